@@ -1,0 +1,26 @@
+cmake_minimum_required(VERSION 3.25)
+project(usph VERSION 0.1.0 DESCRIPTION "Unified SPH with run-time behavior plugins" LANGUAGES C CXX)
+
+set(CMAKE_CXX_STANDARD 20)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(USPH_BUILD_TESTS "Build the test suite" ON)
+
+include(GNUInstallDirs)
+# The build tree mirrors the install tree, so `build/bin/usph` finds `build/lib/usph/plugins`
+# exactly as an installed `bin/usph` finds `lib/usph/plugins`.
+set(USPH_PLUGIN_DIR "${CMAKE_INSTALL_LIBDIR}/usph/plugins")
+set(CMAKE_RUNTIME_OUTPUT_DIRECTORY "${CMAKE_BINARY_DIR}/${CMAKE_INSTALL_BINDIR}")
+set(USPH_PLUGIN_OUTPUT_DIR "${CMAKE_BINARY_DIR}/${USPH_PLUGIN_DIR}")
+
+add_subdirectory(sdk)
+add_subdirectory(engine)
+add_subdirectory(plugins)
+if(USPH_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()

@@ -1,0 +1,31 @@
+find_package(TBB REQUIRED)
+find_package(Boost 1.74 REQUIRED COMPONENTS filesystem)
+find_package(spdlog REQUIRED)
+find_package(fmt REQUIRED)
+find_package(nlohmann_json 3.10 REQUIRED)
+find_package(CLI11 REQUIRED)
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+
+# The engine as a library, so tests drive the same code the CLI does.
+add_library(usph_engine STATIC
+  core/particles.cpp
+  core/neighbor_search.cpp
+  core/ply_writer.cpp
+  core/registry.cpp
+  core/plugin_report.cpp
+  core/scene.cpp
+  core/spawn.cpp
+  core/blending.cpp
+  core/pass_graph.cpp
+  core/simulation.cpp
+  core/runner.cpp
+)
+target_include_directories(usph_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core)
+target_link_libraries(usph_engine PUBLIC usph::sdk TBB::tbb Boost::filesystem spdlog::spdlog
+  fmt::fmt nlohmann_json::nlohmann_json Eigen3::Eigen ${CMAKE_DL_LIBS})
+target_compile_definitions(usph_engine PUBLIC USPH_VERSION="${PROJECT_VERSION}"
+  USPH_PLUGIN_DIR_RELATIVE="${USPH_PLUGIN_DIR}" USPH_BIN_DIR_RELATIVE="${CMAKE_INSTALL_BINDIR}")
+
+add_executable(usph cli/main.cpp)
+target_link_libraries(usph PRIVATE usph_engine CLI11::CLI11)
+install(TARGETS usph RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -1,0 +1,186 @@
+// usph — the command line: plugins, run, graph, validate.
+#include "plugin_report.hpp"
+#include "registry.hpp"
+#include "runner.hpp"
+#include "scene.hpp"
+#include "simulation.hpp"
+
+#include <CLI/CLI.hpp>
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+#include <tbb/global_control.h>
+#include <tbb/info.h>
+
+#include <cstdio>
+#include <iostream>
+#include <memory>
+#include <optional>
+
+namespace fs = std::filesystem;
+using namespace usph::engine;
+
+namespace {
+
+// Exit codes: 0 success, 1 bad input or a failed run, 2 bad command line (CLI11).
+constexpr int kFailure = 1;
+
+void print_error(const std::string& message) { fmt::print(stderr, "usph: error: {}\n", message); }
+
+struct LoadedScene {
+  std::unique_ptr<Registry> registry;
+  SceneDesc scene;
+};
+
+// Reads a scene, loads the plugins it may use and resolves its behaviors. Prints every error
+// found and returns nothing when there was any.
+std::optional<LoadedScene> load_scene(const fs::path& file, const std::vector<fs::path>& plugin_path) {
+  SceneErrors errors(file);
+  LoadedScene loaded{std::make_unique<Registry>(), read_scene(file, errors)};
+  // Resolve even when reading found errors, so one run reports all of them.
+  loaded.registry->load_directories(plugin_search_path(plugin_path, loaded.scene.plugin_path));
+  resolve_behaviors(loaded.scene, *loaded.registry, errors);
+  if (errors.empty()) return loaded;
+  for (const auto& line : errors.lines()) fmt::print(stderr, "usph: error: {}\n", line);
+  for (const auto& failure : loaded.registry->failures())
+    fmt::print(stderr, "usph: note: plugin {} was refused: {}\n", failure.file.string(), failure.reason);
+  return std::nullopt;
+}
+
+std::unique_ptr<Simulation> make_simulation(const LoadedScene& loaded) {
+  try {
+    return std::make_unique<Simulation>(loaded.scene);
+  } catch (const std::invalid_argument& e) {
+    print_error(e.what());
+  } catch (const SimulationError& e) {
+    print_error(e.what());
+  }
+  return nullptr;
+}
+
+int command_plugins(const std::vector<fs::path>& plugin_path, bool json, bool markdown) {
+  Registry registry;
+  const auto folders = plugin_search_path(plugin_path, {});
+  registry.load_directories(folders);
+  if (json) fmt::print("{}\n", plugins_json(registry, folders).dump(2));
+  else if (markdown) fmt::print("{}", plugins_markdown(registry));
+  else fmt::print("{}", plugins_text(registry, folders));
+  return 0;
+}
+
+int command_validate(const fs::path& file, const std::vector<fs::path>& plugin_path) {
+  auto loaded = load_scene(file, plugin_path);
+  if (!loaded) return kFailure;
+  auto simulation = make_simulation(*loaded);
+  if (!simulation) return kFailure;
+  fmt::print("{}: ok: {} particles in {} sets, {} behavior instances, {} passes in {} groups\n", file.string(),
+             simulation->particles().size(), loaded->scene.sets.size(), loaded->scene.behaviors.size(),
+             simulation->graph().nodes().size(), simulation->graph().groups().size());
+  return 0;
+}
+
+int command_graph(const fs::path& file, const std::vector<fs::path>& plugin_path, double time, bool dot) {
+  auto loaded = load_scene(file, plugin_path);
+  if (!loaded) return kFailure;
+  auto simulation = make_simulation(*loaded);
+  if (!simulation) return kFailure;
+  simulation->prepare_at(time);
+  if (dot) fmt::print("{}", simulation->graph().dot());
+  else fmt::print("pass graph of {} at t = {} s\n{}", file.string(), time, simulation->graph().text());
+  return 0;
+}
+
+struct RunArguments {
+  fs::path scene;
+  fs::path out;
+  std::optional<double> end_time;
+  int threads = 0;
+  fs::path stats;
+  bool quiet = false;
+};
+
+int command_run(const RunArguments& args, const std::vector<fs::path>& plugin_path) {
+  auto loaded = load_scene(args.scene, plugin_path);
+  if (!loaded) return kFailure;
+  const int threads = args.threads > 0 ? args.threads : tbb::info::default_concurrency();
+  tbb::global_control parallelism(tbb::global_control::max_allowed_parallelism, std::size_t(threads));
+  auto simulation = make_simulation(*loaded);
+  if (!simulation) return kFailure;
+  RunOptions options;
+  options.output_folder = args.out.empty() ? loaded->scene.output_folder : args.out;
+  options.end_time = args.end_time.value_or(loaded->scene.end_time);
+  options.progress = !args.quiet;
+  spdlog::info("{}: {} particles, {} threads, until t = {} s, frames to {}", args.scene.string(),
+               simulation->particles().size(), threads, options.end_time, options.output_folder.string());
+  RunSummary summary;
+  int status = 0;
+  try {
+    summary = run_to_end(*simulation, options);
+  } catch (const std::exception& e) {
+    print_error(e.what());
+    status = kFailure;
+  }
+  if (!args.stats.empty()) {
+    try {
+      write_file_atomically(args.stats, run_statistics(*simulation, summary, threads).dump(2) + "\n");
+    } catch (const std::exception& e) {
+      print_error(e.what());
+      status = kFailure;
+    }
+  }
+  if (status == 0)
+    spdlog::info("done: {} steps, {} frames, {:.2f} s wall, {:.3f} ms per step", simulation->step_count(),
+                 summary.frames, summary.wall_seconds,
+                 1e3 * simulation->step_times().total / std::max<double>(1, double(simulation->step_count())));
+  return status;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  CLI::App app{"usph — unified SPH with run-time behavior plugins", "usph"};
+  app.set_version_flag("--version", std::string("usph ") + USPH_VERSION);
+  app.require_subcommand(1);
+  std::vector<fs::path> plugin_path;
+  bool verbose = false;
+  app.add_option("--plugin-path", plugin_path, "Folder to load plugins from (repeatable; searched first)");
+  app.add_flag("-v,--verbose", verbose, "Log debug messages");
+
+  bool json = false, markdown = false;
+  auto* plugins = app.add_subcommand("plugins", "List the behaviors found on the plugin path");
+  plugins->add_flag("--json", json, "Print as JSON");
+  plugins->add_flag("--markdown", markdown, "Print the reference pages as Markdown");
+  plugins->add_option("--plugin-path", plugin_path, "Folder to load plugins from (repeatable)");
+
+  RunArguments run;
+  auto* run_command = app.add_subcommand("run", "Simulate a scene and write frames");
+  run_command->add_option("scene", run.scene, "Scene file")->required();
+  run_command->add_option("--out", run.out, "Output folder (default: the scene's output.folder)");
+  run_command->add_option("--end-time", run.end_time, "Simulated time to stop at, s")->check(CLI::PositiveNumber);
+  run_command->add_option("--threads", run.threads, "Worker threads (default: all cores)")->check(CLI::Range(1, 1024));
+  run_command->add_option("--stats", run.stats, "Write run statistics as JSON to this file");
+  run_command->add_flag("-q,--quiet", run.quiet, "No progress lines");
+  run_command->add_option("--plugin-path", plugin_path, "Folder to load plugins from (repeatable)");
+
+  fs::path scene;
+  double time = 0;
+  bool dot = false;
+  auto* graph = app.add_subcommand("graph", "Print the pass graph of the behaviors active at a time");
+  graph->add_option("scene", scene, "Scene file")->required();
+  graph->add_option("--time", time, "Time at which to evaluate the timeline, s")->check(CLI::NonNegativeNumber);
+  graph->add_flag("--dot", dot, "Print Graphviz DOT");
+  graph->add_option("--plugin-path", plugin_path, "Folder to load plugins from (repeatable)");
+
+  auto* validate = app.add_subcommand("validate", "Check a scene without running it");
+  validate->add_option("scene", scene, "Scene file")->required();
+  validate->add_option("--plugin-path", plugin_path, "Folder to load plugins from (repeatable)");
+
+  CLI11_PARSE(app, argc, argv);
+  spdlog::set_pattern("[%H:%M:%S] %^%l%$ %v");
+  spdlog::set_level(verbose ? spdlog::level::debug : spdlog::level::info);
+
+  if (*plugins) return command_plugins(plugin_path, json, markdown);
+  if (*run_command) return command_run(run, plugin_path);
+  if (*graph) return command_graph(scene, plugin_path, time, dot);
+  if (*validate) return command_validate(scene, plugin_path);
+  return kFailure;
+}

@@ -1,0 +1,882 @@
+#include "neighbor_search.hpp"
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <array>
+#include <atomic>
+#include <bit>
+#include <cmath>
+#include <cstdlib>
+#include <cstring>
+#include <limits>
+#include <stdexcept>
+
+#if defined(__x86_64__) || defined(__i386__)
+#include <immintrin.h>
+#define USPH_NSEARCH_X86 1
+#endif
+
+namespace usph::engine {
+
+namespace {
+
+constexpr unsigned kAxisBits = 21;  // Morton key: 3 x 21 bits
+constexpr uint32_t kMaxCoord = (1u << kAxisBits) - 1;
+constexpr uint32_t kNoCell = std::numeric_limits<uint32_t>::max();
+constexpr std::size_t kParticleGrain = 4096;
+constexpr std::size_t kCellGrain = 16;
+constexpr uint32_t kSimdWidth = 16;  // candidates are padded to whole AVX-512 vectors
+constexpr float kInfinity = std::numeric_limits<float>::infinity();
+
+// Spreads the low 21 bits of v to every third bit (bit b goes to bit 3b).
+constexpr uint64_t spread_bits(uint32_t v) {
+  uint64_t x = v & kMaxCoord;
+  x = (x | x << 32) & 0x1f00000000ffffull;
+  x = (x | x << 16) & 0x1f0000ff0000ffull;
+  x = (x | x << 8) & 0x100f00f00f00f00full;
+  x = (x | x << 4) & 0x10c30c30c30c30c3ull;
+  x = (x | x << 2) & 0x1249249249249249ull;
+  return x;
+}
+
+uint32_t compact_bits(uint64_t x) {
+  x &= 0x1249249249249249ull;
+  x = (x ^ (x >> 2)) & 0x10c30c30c30c30c3ull;
+  x = (x ^ (x >> 4)) & 0x100f00f00f00f00full;
+  x = (x ^ (x >> 8)) & 0x1f0000ff0000ffull;
+  x = (x ^ (x >> 16)) & 0x1f00000000ffffull;
+  x = (x ^ (x >> 32)) & kMaxCoord;
+  return static_cast<uint32_t>(x);
+}
+
+constexpr auto kSpreadByte = [] {
+  std::array<uint64_t, 256> table{};
+  for (uint32_t v = 0; v < 256; ++v) table[v] = spread_bits(v);
+  return table;
+}();
+
+// spread_bits by table, a byte at a time: the key is computed twice per particle and step.
+uint64_t spread_bits_fast(uint32_t v) {
+  return kSpreadByte[v & 255] | kSpreadByte[(v >> 8) & 255] << 24 | kSpreadByte[(v >> 16) & 31] << 48;
+}
+
+uint64_t morton_key(const uint32_t c[3]) {
+  return spread_bits_fast(c[0]) | spread_bits_fast(c[1]) << 1 | spread_bits_fast(c[2]) << 2;
+}
+
+void morton_decode(uint64_t key, uint32_t c[3]) {
+  for (int a = 0; a < 3; ++a) c[a] = compact_bits(key >> a);
+}
+
+// Morton order of a cell's 3^d neighbors, without computing and sorting their keys. Along each
+// axis the coordinates c-1, c, c+1 form a pair that differs only in bit 0 and a single one that
+// differs from the pair first at a higher bit, `level`. Keys compare lexicographically on these
+// splits taken by their bit position in the key: the coarse ones (position 3 level + axis, >= 3)
+// by descending position, then the bit-0 ones of z, y, x. rank() packs them into 6 bits.
+class NeighborOrder {
+ public:
+  explicit NeighborOrder(const uint32_t center[3]) {
+    unsigned position[3];
+    for (unsigned a = 0; a < 3; ++a) {
+      const bool even = (center[a] & 1) == 0;
+      const auto level = static_cast<unsigned>(even ? std::countr_zero(center[a]) : std::countr_one(center[a]));
+      position[a] = 3 * level + a;
+    }
+    for (unsigned a = 0; a < 3; ++a) {
+      unsigned slot = 5;
+      for (unsigned b = 0; b < 3; ++b) slot -= position[b] > position[a] ? 1 : 0;
+      const bool even = (center[a] & 1) == 0;
+      static constexpr unsigned kCoarse[2][3] = {{0, 0, 1}, {0, 1, 1}};  // [even][offset + 1]
+      static constexpr unsigned kFine[2][3] = {{0, 1, 0}, {0, 0, 1}};
+      for (unsigned d = 0; d < 3; ++d) part_[a][d] = static_cast<uint8_t>(kCoarse[even][d] << slot | kFine[even][d] << a);
+    }
+  }
+  unsigned rank(int dx, int dy, int dz) const { return part_[0][dx + 1] | part_[1][dy + 1] | part_[2][dz + 1]; }
+
+ private:
+  uint8_t part_[3][3];
+};
+
+// ---- bounds ------------------------------------------------------------------------------------
+
+struct Bounds {
+  float lo[3] = {kInfinity, kInfinity, kInfinity};
+  float hi[3] = {-kInfinity, -kInfinity, -kInfinity};
+  void merge(const Bounds& other) {
+    for (int a = 0; a < 3; ++a) {
+      lo[a] = std::min(lo[a], other.lo[a]);
+      hi[a] = std::max(hi[a], other.hi[a]);
+    }
+  }
+};
+
+// Smallest and largest value of values[begin, end), NaN skipped (it never compares true).
+void extent_portable(const float* values, uint32_t begin, uint32_t end, float& lo, float& hi) {
+  float low = lo, high = hi;
+  for (uint32_t i = begin; i < end; ++i) {
+    low = values[i] < low ? values[i] : low;
+    high = values[i] > high ? values[i] : high;
+  }
+  lo = low;
+  hi = high;
+}
+
+#ifdef USPH_NSEARCH_X86
+// min/max return their second operand when one is NaN, so NaN is skipped here as well.
+__attribute__((target("avx512f"))) void extent_avx512(const float* values, uint32_t begin, uint32_t end, float& lo,
+                                                      float& hi) {
+  __m512 low = _mm512_set1_ps(lo), high = _mm512_set1_ps(hi);
+  uint32_t i = begin;
+  for (; i + 16 <= end; i += 16) {
+    const __m512 v = _mm512_loadu_ps(values + i);
+    low = _mm512_min_ps(v, low);
+    high = _mm512_max_ps(v, high);
+  }
+  lo = _mm512_reduce_min_ps(low);
+  hi = _mm512_reduce_max_ps(high);
+  extent_portable(values, i, end, lo, hi);
+}
+#endif
+
+using ExtentKernel = void (*)(const float* values, uint32_t begin, uint32_t end, float& lo, float& hi);
+
+bool has_avx512();
+
+Bounds compute_bounds(const PositionArrays& p, unsigned dimension) {
+  ExtentKernel extent = extent_portable;
+#ifdef USPH_NSEARCH_X86
+  if (has_avx512()) extent = extent_avx512;
+#endif
+  const float* axes[3] = {p.x, p.y, p.z};
+  const auto add_range = [&](const tbb::blocked_range<uint32_t>& r, Bounds b) {
+    for (unsigned a = 0; a < dimension; ++a) extent(axes[a], r.begin(), r.end(), b.lo[a], b.hi[a]);
+    return b;
+  };
+  return tbb::parallel_reduce(tbb::blocked_range<uint32_t>(0, p.count, kParticleGrain), Bounds{}, add_range,
+                              [](Bounds a, const Bounds& b) { a.merge(b); return a; });
+}
+
+}  // namespace
+
+// Maps positions to cells: coords = floor((x - min) / cell size), computed in double so that
+// two particles closer than the cell size never land more than one cell apart.
+struct detail::CellGrid {
+  unsigned dimension = 3;
+  double origin[3] = {0, 0, 0};
+  double inverse_cell_size = 1;
+  uint32_t cells[3] = {1, 1, 1};  // occupied extent per axis
+
+  uint32_t coord(float x, int axis) const {
+    const double q = (static_cast<double>(x) - origin[axis]) * inverse_cell_size;
+    if (!(q >= 0.0)) return 0;  // NaN
+    return q >= kMaxCoord ? kMaxCoord : static_cast<uint32_t>(q);
+  }
+  uint64_t key(const PositionArrays& p, uint32_t i) const {
+    const uint32_t c[3] = {coord(p.x[i], 0), coord(p.y[i], 1), dimension == 3 ? coord(p.z[i], 2) : 0u};
+    return morton_key(c);
+  }
+  unsigned key_bits() const {
+    const uint32_t widest = std::max({cells[0], cells[1], cells[2]}) - 1;
+    return 3 * static_cast<unsigned>(std::bit_width(widest));
+  }
+  uint64_t dense_size() const { return uint64_t{cells[0]} * cells[1] * cells[2]; }
+  uint64_t dense_index(const uint32_t c[3]) const { return (uint64_t{c[2]} * cells[1] + c[1]) * cells[0] + c[0]; }
+};
+
+namespace {
+
+using detail::CellGrid;
+
+CellGrid make_cell_grid(const PositionArrays& p, float radius, unsigned dimension) {
+  if (dimension != 2 && dimension != 3) throw std::invalid_argument("neighbor search: dimension must be 2 or 3");
+  if (!(radius > 0.0f) || !std::isfinite(radius))
+    throw std::invalid_argument("neighbor search: radius must be positive and finite");
+  CellGrid grid;
+  grid.dimension = dimension;
+  grid.inverse_cell_size = 1.0 / static_cast<double>(radius);
+  const Bounds bounds = compute_bounds(p, dimension);
+  for (unsigned a = 0; a < dimension; ++a) {
+    grid.origin[a] = bounds.lo[a] <= bounds.hi[a] ? bounds.lo[a] : 0.0f;  // else no number at all
+    grid.cells[a] = grid.coord(bounds.hi[a], static_cast<int>(a)) + 1;
+  }
+  return grid;
+}
+
+// ---- radix sort ------------------------------------------------------------------------------
+
+constexpr unsigned kDigitBits = 8;
+constexpr uint32_t kDigits = 1u << kDigitBits;
+
+// One stable counting-sort pass of (key, value) pairs by the digit at `shift`. Fixed blocks
+// count their digits in parallel, then scatter in input order to their precomputed slots, so
+// the result does not depend on the thread count.
+void radix_pass(const uint64_t* keys, const uint32_t* values, uint64_t* out_keys, uint32_t* out_values,
+                uint32_t n, unsigned shift, std::vector<uint32_t>& histogram) {
+  const uint32_t blocks = std::clamp<uint32_t>(n / 16384, 1, 64);
+  const uint32_t block_size = (n + blocks - 1) / blocks;
+  histogram.assign(std::size_t{blocks} * kDigits, 0);
+  const auto digit = [&](uint32_t i) { return static_cast<uint32_t>(keys[i] >> shift) & (kDigits - 1); };
+  tbb::parallel_for(0u, blocks, [&](uint32_t b) {
+    uint32_t* count = &histogram[std::size_t{b} * kDigits];
+    for (uint32_t i = b * block_size, end = std::min(n, i + block_size); i < end; ++i) ++count[digit(i)];
+  });
+  uint32_t next = 0;  // counts -> first slot of each (block, digit), digit-major
+  for (uint32_t d = 0; d < kDigits; ++d)
+    for (uint32_t b = 0; b < blocks; ++b) {
+      uint32_t& entry = histogram[std::size_t{b} * kDigits + d];
+      const uint32_t count = entry;
+      entry = next;
+      next += count;
+    }
+  tbb::parallel_for(0u, blocks, [&](uint32_t b) {
+    uint32_t* slot = &histogram[std::size_t{b} * kDigits];
+    for (uint32_t i = b * block_size, end = std::min(n, i + block_size); i < end; ++i) {
+      const uint32_t s = slot[digit(i)]++;
+      out_keys[s] = keys[i];
+      out_values[s] = values[i];
+    }
+  });
+}
+
+uint32_t mask_words(uint32_t candidates) { return (candidates + 63) / 64; }
+
+uint32_t round_up(uint32_t n, uint32_t multiple) { return (n + multiple - 1) / multiple * multiple; }
+
+constexpr uint32_t kCopyChunk = 8;
+
+// Copies a short run in fixed chunks (inlined moves, not a library call per run); may write up
+// to kCopyChunk - 1 floats past dst + n, and reads past the run only inside the array.
+void copy_run(const float* array, uint32_t array_size, uint32_t begin, uint32_t n, float* dst) {
+  if (begin + round_up(n, kCopyChunk) > array_size) {
+    std::copy_n(array + begin, n, dst);
+    return;
+  }
+  for (uint32_t k = 0; k < n; k += kCopyChunk) std::memcpy(dst + k, array + begin + k, kCopyChunk * sizeof(float));
+}
+
+// ---- SIMD kernels ------------------------------------------------------------------------------
+// One occupied cell at a time: its candidates (the particles of its 3^d neighbor cells) are
+// gathered contiguously, and each particle of the cell gets a mask with one bit per candidate
+// closer than the radius (pass 1); pass 2 turns the set bits into indices.
+//
+// Every path computes d2 = fma(dz, dz, fma(dy, dy, dx * dx)) with dx = x_j - x_i in float, so
+// all give the same lists (the fused form is the fast one on the vector units).
+
+using detail::IndexRange;
+
+struct CellJob {
+  PositionArrays positions;  // z is null in 2D
+  const IndexRange* ranges;  // ascending, disjoint
+  uint32_t range_count;
+  uint32_t candidates;       // particles in the ranges
+  uint32_t first, count;     // the cell's own particles
+  uint64_t* masks;           // count x mask_words(candidates)
+};
+
+// Per-thread buffers, each with room for round_up(candidates, kSimdWidth) + kSimdWidth.
+struct CandidateBuffers {
+  float* x;
+  float* y;
+  float* z;
+  uint32_t* index;
+};
+
+using KeyKernel = void (*)(const CellGrid& grid, const PositionArrays& p, uint32_t begin, uint32_t end,
+                           uint64_t* keys);
+using MaskKernel = void (*)(const CellJob& job, const CandidateBuffers& buffers, float r2, uint32_t* counts);
+using DecodeKernel = void (*)(const CellJob& job, const CandidateBuffers& buffers, const uint32_t* offsets,
+                              uint32_t* indices);
+
+// Candidate position of the cell's first particle (its own cell is one of the ranges).
+uint32_t self_position(const CellJob& job) {
+  uint32_t k = 0;
+  for (uint32_t r = 0; r < job.range_count; ++r) {
+    const IndexRange range = job.ranges[r];
+    if (job.first >= range.begin && job.first < range.end) return k + (job.first - range.begin);
+    k += range.end - range.begin;
+  }
+  return k;
+}
+
+// Stores mask word `base / 64` without the particle itself (candidate `self`) and returns its
+// neighbor count; in registers, as reading the stored words back stalls on store forwarding.
+[[gnu::always_inline]] inline uint32_t store_mask_word(uint64_t* mask, uint32_t base, uint64_t word, uint32_t self) {
+  const uint64_t self_bit = base / 64 == self / 64 ? uint64_t{1} << (self % 64) : 0;
+  word &= ~self_bit;
+  mask[base / 64] = word;
+  return static_cast<uint32_t>(__builtin_popcountll(word));
+}
+
+// -- portable
+
+void keys_portable(const CellGrid& grid, const PositionArrays& p, uint32_t begin, uint32_t end, uint64_t* keys) {
+  for (uint32_t i = begin; i < end; ++i) keys[i] = grid.key(p, i);
+}
+
+// Positions of the candidates, then +inf (never within the radius) up to a whole vector.
+void gather_portable(const CellJob& job, const CandidateBuffers& b) {
+  const PositionArrays& p = job.positions;
+  uint32_t k = 0;
+  for (uint32_t r = 0; r < job.range_count; ++r) {
+    const uint32_t begin = job.ranges[r].begin, n = job.ranges[r].end - begin;
+    copy_run(p.x, p.count, begin, n, b.x + k);
+    copy_run(p.y, p.count, begin, n, b.y + k);
+    if (p.z) copy_run(p.z, p.count, begin, n, b.z + k);
+    k += n;
+  }
+  for (uint32_t pad = k; pad < round_up(k, kSimdWidth); ++pad) {
+    b.x[pad] = b.y[pad] = kInfinity;
+    if (p.z) b.z[pad] = kInfinity;
+  }
+}
+
+template <unsigned Dim>
+void cell_masks_portable(const CellJob& job, const CandidateBuffers& b, float r2, uint32_t* counts) {
+  gather_portable(job, b);
+  const uint32_t padded = round_up(job.candidates, kSimdWidth), words = mask_words(job.candidates);
+  const PositionArrays& p = job.positions;
+  uint64_t* masks = job.masks;
+  for (uint32_t i = 0, self = self_position(job); i < job.count; ++i, ++self, masks += words) {
+    const uint32_t q = job.first + i;
+    const float qx = p.x[q], qy = p.y[q], qz = Dim == 3 ? p.z[q] : 0.0f;
+    uint32_t count = 0;
+    for (uint32_t base = 0; base < padded; base += 64) {
+      uint64_t word = 0;
+      for (uint32_t k = base, end = std::min(padded, base + 64); k < end; ++k) {
+        const float dx = b.x[k] - qx, dy = b.y[k] - qy;
+        float d2 = std::fma(dy, dy, dx * dx);
+        if constexpr (Dim == 3) {
+          const float dz = b.z[k] - qz;
+          d2 = std::fma(dz, dz, d2);
+        }
+        word |= uint64_t{d2 < r2} << (k - base);
+      }
+      count += store_mask_word(masks, base, word, self);
+    }
+    counts[i] = count;
+  }
+}
+
+void decode_portable(const CellJob& job, const CandidateBuffers& b, const uint32_t* offsets, uint32_t* indices) {
+  uint32_t* index = b.index;
+  for (uint32_t r = 0; r < job.range_count; ++r)
+    for (uint32_t j = job.ranges[r].begin; j < job.ranges[r].end; ++j) *index++ = j;
+  const uint32_t words = mask_words(job.candidates);
+  const uint64_t* masks = job.masks;
+  for (uint32_t i = 0; i < job.count; ++i, masks += words) {
+    uint32_t* out = indices + offsets[i];
+    for (uint32_t w = 0; w < words; ++w)
+      for (uint64_t bits = masks[w]; bits != 0; bits &= bits - 1)
+        *out++ = b.index[w * 64 + static_cast<uint32_t>(std::countr_zero(bits))];
+  }
+}
+
+#ifdef USPH_NSEARCH_X86
+// -- AVX2: 8 candidates per instruction
+
+template <unsigned Dim>
+__attribute__((target("avx2,fma,popcnt"))) void cell_masks_avx2(const CellJob& job, const CandidateBuffers& b,
+                                                                float r2, uint32_t* counts) {
+  gather_portable(job, b);
+  const uint32_t padded = round_up(job.candidates, kSimdWidth), words = mask_words(job.candidates);
+  const PositionArrays& p = job.positions;
+  const __m256 limit = _mm256_set1_ps(r2);
+  uint64_t* masks = job.masks;
+  for (uint32_t i = 0, self = self_position(job); i < job.count; ++i, ++self, masks += words) {
+    const uint32_t q = job.first + i;
+    const __m256 qx = _mm256_set1_ps(p.x[q]), qy = _mm256_set1_ps(p.y[q]);
+    const __m256 qz = _mm256_set1_ps(Dim == 3 ? p.z[q] : 0.0f);
+    uint32_t count = 0;
+    for (uint32_t base = 0; base < padded; base += 64) {
+      uint64_t word = 0;
+      for (uint32_t k = base, end = std::min(padded, base + 64); k < end; k += 8) {
+        const __m256 dx = _mm256_sub_ps(_mm256_loadu_ps(b.x + k), qx);
+        const __m256 dy = _mm256_sub_ps(_mm256_loadu_ps(b.y + k), qy);
+        __m256 d2 = _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx));
+        if constexpr (Dim == 3) {
+          const __m256 dz = _mm256_sub_ps(_mm256_loadu_ps(b.z + k), qz);
+          d2 = _mm256_fmadd_ps(dz, dz, d2);
+        }
+        const auto inside = static_cast<uint32_t>(_mm256_movemask_ps(_mm256_cmp_ps(d2, limit, _CMP_LT_OQ)));
+        word |= uint64_t{inside} << (k - base);
+      }
+      count += store_mask_word(masks, base, word, self);
+    }
+    counts[i] = count;
+  }
+}
+
+// -- AVX-512: 16 candidates per instruction
+
+__attribute__((target("avx512f"))) inline __mmask16 first_lanes_avx512(uint32_t n) {
+  return n >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << n) - 1);
+}
+
+__attribute__((target("avx512f"))) inline __m512i spread_bits_avx512(__m512i x) {
+  x = _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 32)), _mm512_set1_epi64(0x1f00000000ffffll));
+  x = _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 16)), _mm512_set1_epi64(0x1f0000ff0000ffll));
+  x = _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 8)), _mm512_set1_epi64(0x100f00f00f00f00fll));
+  x = _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 4)), _mm512_set1_epi64(0x10c30c30c30c30c3ll));
+  return _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 2)), _mm512_set1_epi64(0x1249249249249249ll));
+}
+
+// 8 keys at a time; the same arithmetic as CellGrid::coord (max/min return their second operand
+// for NaN, so NaN lands in cell 0 as there).
+__attribute__((target("avx512f"))) void keys_avx512(const CellGrid& grid, const PositionArrays& p, uint32_t begin,
+                                                    uint32_t end, uint64_t* keys) {
+  const float* axes[3] = {p.x, p.y, p.z};
+  const __m512d inverse = _mm512_set1_pd(grid.inverse_cell_size);
+  const __m512d top = _mm512_set1_pd(kMaxCoord);
+  uint32_t i = begin;
+  for (; i + 8 <= end; i += 8) {
+    __m512i key = _mm512_setzero_si512();
+    for (unsigned a = 0; a < grid.dimension; ++a) {
+      const __m512d x = _mm512_cvtps_pd(_mm256_loadu_ps(axes[a] + i));
+      __m512d q = _mm512_mul_pd(_mm512_sub_pd(x, _mm512_set1_pd(grid.origin[a])), inverse);
+      q = _mm512_min_pd(_mm512_max_pd(q, _mm512_setzero_pd()), top);
+      const __m512i coord = _mm512_cvtepu32_epi64(_mm512_cvttpd_epu32(q));
+      key = _mm512_or_si512(key, _mm512_sll_epi64(spread_bits_avx512(coord), _mm_cvtsi32_si128(static_cast<int>(a))));
+    }
+    _mm512_storeu_si512(keys + i, key);
+  }
+  keys_portable(grid, p, i, end, keys);
+}
+
+// Plain loads where the vector stays inside the array, masked ones at its end.
+__attribute__((target("avx512f"))) inline __m512 load_run_avx512(const float* array, uint32_t array_size,
+                                                                 uint32_t at, uint32_t remaining) {
+  if (at + 16 <= array_size) return _mm512_loadu_ps(array + at);
+  return _mm512_maskz_loadu_ps(first_lanes_avx512(remaining), array + at);
+}
+
+// Whole-vector copies; the lanes past a run are overwritten by the next run or the padding.
+__attribute__((target("avx512f"))) void gather_avx512(const CellJob& job, const CandidateBuffers& b) {
+  const PositionArrays& p = job.positions;
+  uint32_t k = 0;
+  for (uint32_t r = 0; r < job.range_count; ++r) {
+    const uint32_t begin = job.ranges[r].begin, n = job.ranges[r].end - begin;
+    for (uint32_t t = 0; t < n; t += 16) {
+      _mm512_storeu_ps(b.x + k + t, load_run_avx512(p.x, p.count, begin + t, n - t));
+      _mm512_storeu_ps(b.y + k + t, load_run_avx512(p.y, p.count, begin + t, n - t));
+      if (p.z) _mm512_storeu_ps(b.z + k + t, load_run_avx512(p.z, p.count, begin + t, n - t));
+    }
+    k += n;
+  }
+  const __m512 infinity = _mm512_set1_ps(kInfinity);
+  _mm512_storeu_ps(b.x + k, infinity);
+  _mm512_storeu_ps(b.y + k, infinity);
+  if (p.z) _mm512_storeu_ps(b.z + k, infinity);
+}
+
+template <unsigned Dim>
+__attribute__((target("avx512f,popcnt"))) void cell_masks_avx512(const CellJob& job, const CandidateBuffers& b,
+                                                                 float r2, uint32_t* counts) {
+  gather_avx512(job, b);
+  const uint32_t padded = round_up(job.candidates, kSimdWidth), words = mask_words(job.candidates);
+  const PositionArrays& p = job.positions;
+  const __m512 limit = _mm512_set1_ps(r2);
+  uint64_t* masks = job.masks;
+  for (uint32_t i = 0, self = self_position(job); i < job.count; ++i, ++self, masks += words) {
+    const uint32_t q = job.first + i;
+    const __m512 qx = _mm512_set1_ps(p.x[q]), qy = _mm512_set1_ps(p.y[q]);
+    const __m512 qz = _mm512_set1_ps(Dim == 3 ? p.z[q] : 0.0f);
+    uint32_t count = 0;
+    for (uint32_t base = 0; base < padded; base += 64) {
+      uint64_t word = 0;
+      for (uint32_t k = base, end = std::min(padded, base + 64); k < end; k += 16) {
+        const __m512 dx = _mm512_sub_ps(_mm512_loadu_ps(b.x + k), qx);
+        const __m512 dy = _mm512_sub_ps(_mm512_loadu_ps(b.y + k), qy);
+        __m512 d2 = _mm512_fmadd_ps(dy, dy, _mm512_mul_ps(dx, dx));
+        if constexpr (Dim == 3) {
+          const __m512 dz = _mm512_sub_ps(_mm512_loadu_ps(b.z + k), qz);
+          d2 = _mm512_fmadd_ps(dz, dz, d2);
+        }
+        const uint64_t inside = _mm512_cmp_ps_mask(d2, limit, _CMP_LT_OQ);
+        word |= inside << (k - base);
+      }
+      count += store_mask_word(masks, base, word, self);
+    }
+    counts[i] = count;
+  }
+}
+
+// Compresses 16 candidates at a time by their mask bits: no branch per neighbor. Full-width
+// stores may spill past a list; the next store overwrites that, and the cell's last stores
+// are masked so nothing lands outside the cell's part of the output.
+__attribute__((target("avx512f,popcnt"))) void decode_avx512(const CellJob& job, const CandidateBuffers& b,
+                                                             const uint32_t* offsets, uint32_t* indices) {
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  uint32_t k = 0;
+  for (uint32_t r = 0; r < job.range_count; ++r) {
+    const uint32_t begin = job.ranges[r].begin, n = job.ranges[r].end - begin;
+    for (uint32_t t = 0; t < n; t += 16)
+      _mm512_storeu_si512(b.index + k + t, _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(begin + t)), lane));
+    k += n;
+  }
+  const uint32_t padded = round_up(job.candidates, kSimdWidth), words = mask_words(job.candidates);
+  const uint32_t* const cell_end = indices + offsets[job.count];
+  const uint64_t* masks = job.masks;
+  for (uint32_t i = 0; i < job.count; ++i, masks += words) {
+    uint32_t* out = indices + offsets[i];
+    for (uint32_t t = 0; t < padded; t += 16) {
+      const auto bits = static_cast<__mmask16>(masks[t / 64] >> (t % 64));
+      const __m512i packed = _mm512_maskz_compress_epi32(bits, _mm512_loadu_si512(b.index + t));
+      const auto n = static_cast<uint32_t>(__builtin_popcount(bits));
+      if (out + 16 <= cell_end)
+        _mm512_storeu_si512(out, packed);
+      else
+        _mm512_mask_storeu_epi32(out, first_lanes_avx512(n), packed);
+      out += n;
+    }
+  }
+}
+#endif
+
+struct Kernels {
+  KeyKernel keys;
+  MaskKernel masks;
+  DecodeKernel decode;
+};
+
+// USPH_SIMD=portable|avx2 caps the instruction set, so tests cover every path on any machine.
+unsigned simd_cap() {
+  const char* cap = std::getenv("USPH_SIMD");
+  if (cap == nullptr) return 2;
+  return std::strcmp(cap, "portable") == 0 ? 0 : std::strcmp(cap, "avx2") == 0 ? 1 : 2;
+}
+
+bool has_avx512() {
+#ifdef USPH_NSEARCH_X86
+  __builtin_cpu_init();
+  return simd_cap() >= 2 && __builtin_cpu_supports("avx512f");
+#else
+  return false;
+#endif
+}
+
+bool has_avx2() {
+#ifdef USPH_NSEARCH_X86
+  __builtin_cpu_init();
+  return simd_cap() >= 1 && __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma");
+#else
+  return false;
+#endif
+}
+
+Kernels select_kernels(unsigned dimension) {
+  const bool three = dimension == 3;
+#ifdef USPH_NSEARCH_X86
+  if (has_avx512()) return {keys_avx512, three ? cell_masks_avx512<3> : cell_masks_avx512<2>, decode_avx512};
+  if (has_avx2()) return {keys_portable, three ? cell_masks_avx2<3> : cell_masks_avx2<2>, decode_portable};
+#endif
+  return {keys_portable, three ? cell_masks_portable<3> : cell_masks_portable<2>, decode_portable};
+}
+
+// Exclusive prefix sum of counts[1..n] in place (counts[0] = 0); throws when it overflows.
+void exclusive_scan_counts(uint32_t* counts, uint32_t n) {
+  uint64_t total = 0;
+  for (uint32_t i = 1; i <= n; ++i) {
+    total += counts[i];
+    counts[i] = static_cast<uint32_t>(total);
+  }
+  if (total > std::numeric_limits<uint32_t>::max())
+    throw std::length_error("neighbor search: more than 2^32 neighbor pairs");
+}
+
+}  // namespace
+
+// ---- public -----------------------------------------------------------------------------------
+
+void NeighborSearch::compute_sort_order(const PositionArrays& p, float radius, unsigned dimension) {
+  const Grid grid = make_cell_grid(p, radius, dimension);
+  compute_keys(p, grid);
+  sort_by_key(keys_, order_, grid.key_bits());
+  sort_cell_size_ = radius;
+}
+
+void NeighborSearch::build(const PositionArrays& p, float radius, unsigned dimension) {
+  const Grid grid = make_cell_grid(p, radius, dimension);
+  offsets_.resize(std::size_t{p.count} + 1);
+  offsets_[0] = 0;
+  if (p.count == 0) {
+    indices_.clear();
+    return;
+  }
+  if (compute_keys(p, grid)) return build_sorted(p, grid, radius);
+  // Storage sorted by cells of the last sort's size s is sorted by cells of s * 2^k as well
+  // (scaling by a power of two is exact): search with the smallest such cells >= radius, larger
+  // than needed, rather than sorting again.
+  if (sort_cell_size_ > 0.0f) {
+    float cell_size = sort_cell_size_;
+    while (cell_size < radius) cell_size *= 2.0f;
+    const Grid coarse = make_cell_grid(p, cell_size, dimension);
+    if (std::isfinite(cell_size) && compute_keys(p, coarse)) return build_sorted(p, coarse, radius);
+    compute_keys(p, grid);
+  }
+  build_unsorted(p, grid, radius);
+}
+
+double NeighborSearch::mean_neighbors() const {
+  const std::size_t count = offsets_.empty() ? 0 : offsets_.size() - 1;
+  return count == 0 ? 0.0 : static_cast<double>(pair_count()) / static_cast<double>(count);
+}
+
+std::size_t NeighborSearch::bytes() const {
+  const auto capacity = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
+  return capacity(order_) + capacity(keys_) + capacity(offsets_) + capacity(indices_) + capacity(sort_keys_) +
+         capacity(sort_values_) + capacity(histogram_) + capacity(cell_keys_) + capacity(cell_start_) +
+         capacity(cell_lookup_) + capacity(cell_ranges_) + capacity(cell_range_count_) + capacity(cell_candidates_) +
+         capacity(mask_offset_) + capacity(masks_) + capacity(input_order_) + capacity(sorted_x_) +
+         capacity(sorted_y_) + capacity(sorted_z_) + capacity(remap_offsets_) + capacity(remap_indices_) +
+         capacity(scratch_positions_) + capacity(scratch_indices_);
+}
+
+// ---- keys and sorting -------------------------------------------------------------------------
+
+// Fills keys_ and tells whether they are already in ascending order.
+bool NeighborSearch::compute_keys(const PositionArrays& p, const Grid& grid) {
+  const KeyKernel kernel = select_kernels(grid.dimension).keys;
+  keys_.resize(p.count);
+  std::atomic<bool> sorted{true};
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, p.count, kParticleGrain), [&](const auto& r) {
+    kernel(grid, p, r.begin(), r.end(), keys_.data());
+    bool ascending = r.begin() == 0 || grid.key(p, r.begin() - 1) <= keys_[r.begin()];
+    for (uint32_t i = r.begin() + 1; i < r.end(); ++i) ascending &= keys_[i - 1] <= keys_[i];
+    if (!ascending) sorted.store(false, std::memory_order_relaxed);
+  });
+  return sorted.load();
+}
+
+// Sorts keys ascending and sets order to the permutation that does it; LSD radix passes are
+// stable, so equal keys keep ascending indices.
+void NeighborSearch::sort_by_key(std::vector<uint64_t>& keys, std::vector<uint32_t>& order, unsigned key_bits) {
+  const auto n = static_cast<uint32_t>(keys.size());
+  order.resize(n);
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, n, kParticleGrain), [&](const auto& r) {
+    for (uint32_t i = r.begin(); i < r.end(); ++i) order[i] = i;
+  });
+  sort_keys_.resize(n);
+  sort_values_.resize(n);
+  for (unsigned shift = 0; shift < key_bits; shift += kDigitBits) {
+    radix_pass(keys.data(), order.data(), sort_keys_.data(), sort_values_.data(), n, shift, histogram_);
+    keys.swap(sort_keys_);
+    order.swap(sort_values_);
+  }
+}
+
+// ---- build ------------------------------------------------------------------------------------
+
+void NeighborSearch::build_sorted(const PositionArrays& p, const Grid& grid, float radius) {
+  find_cells(p.count);
+  build_cell_lookup(grid);
+  find_candidate_ranges(grid);
+  compute_neighbor_masks(p, radius, grid.dimension);
+  sum_neighbor_counts(p.count);
+  fill_neighbor_indices(p, grid.dimension);
+}
+
+// Correct for any input order: sorts a private copy of the positions, builds on it and maps the
+// lists back (slower than building on storage sorted by compute_sort_order's order).
+void NeighborSearch::build_unsorted(const PositionArrays& p, const Grid& grid, float radius) {
+  sort_by_key(keys_, input_order_, grid.key_bits());
+  const bool three = grid.dimension == 3;
+  sorted_x_.resize(p.count);
+  sorted_y_.resize(p.count);
+  sorted_z_.resize(three ? p.count : 0);
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, p.count, kParticleGrain), [&](const auto& r) {
+    for (uint32_t s = r.begin(); s < r.end(); ++s) {
+      const uint32_t i = input_order_[s];
+      sorted_x_[s] = p.x[i];
+      sorted_y_[s] = p.y[i];
+      if (three) sorted_z_[s] = p.z[i];
+    }
+  });
+  build_sorted({sorted_x_.data(), sorted_y_.data(), three ? sorted_z_.data() : nullptr, p.count}, grid, radius);
+  remap_to_input_order(p.count);
+}
+
+// Occupied cells are the runs of equal keys.
+void NeighborSearch::find_cells(uint32_t count) {
+  cell_keys_.clear();
+  cell_start_.clear();
+  for (uint32_t i = 0; i < count; ++i)
+    if (i == 0 || keys_[i] != keys_[i - 1]) {
+      cell_keys_.push_back(keys_[i]);
+      cell_start_.push_back(i);
+    }
+  cell_start_.push_back(count);
+}
+
+// A dense table from grid cell to occupied cell when the occupied extent is compact; otherwise
+// find_cell_by_key is the fallback: a binary search on the sorted cell keys.
+void NeighborSearch::build_cell_lookup(const Grid& grid) {
+  const uint64_t limit = 8 * uint64_t{cell_keys_.size()} + 4096;
+  if (grid.dense_size() > limit) {
+    cell_lookup_.clear();
+    return;
+  }
+  cell_lookup_.assign(grid.dense_size(), kNoCell);
+  for (uint32_t c = 0; c < cell_keys_.size(); ++c) {
+    uint32_t coords[3];
+    morton_decode(cell_keys_[c], coords);
+    cell_lookup_[grid.dense_index(coords)] = c;
+  }
+}
+
+// The occupied cell at coords (inside the grid), or kNoCell, by binary search.
+uint32_t NeighborSearch::find_cell_by_key(const uint32_t coords[3]) const {
+  const uint64_t key = morton_key(coords);
+  const auto it = std::lower_bound(cell_keys_.begin(), cell_keys_.end(), key);
+  return it != cell_keys_.end() && *it == key ? static_cast<uint32_t>(it - cell_keys_.begin()) : kNoCell;
+}
+
+void NeighborSearch::find_candidate_ranges(const Grid& grid) {
+  const auto cells = static_cast<uint32_t>(cell_keys_.size());
+  cell_ranges_.resize(std::size_t{cells} * kMaxRanges);
+  cell_range_count_.resize(cells);
+  cell_candidates_.resize(cells);
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, cells, kCellGrain), [&](const auto& r) {
+    for (uint32_t c = r.begin(); c < r.end(); ++c) collect_neighbor_ranges(grid, c);
+  });
+  mask_offset_.resize(std::size_t{cells} + 1);
+  std::size_t words = 0;
+  uint32_t most_candidates = 0;
+  for (uint32_t c = 0; c < cells; ++c) {
+    mask_offset_[c] = words;
+    words += std::size_t{cell_start_[c + 1] - cell_start_[c]} * mask_words(cell_candidates_[c]);
+    most_candidates = std::max(most_candidates, cell_candidates_[c]);
+  }
+  mask_offset_[cells] = words;
+  masks_.resize(words);
+  size_scratch(most_candidates);
+}
+
+// Room for the largest cell's candidates, padded, plus one vector of slack for full-width
+// writes, for every thread of the arena.
+void NeighborSearch::size_scratch(uint32_t most_candidates) {
+  scratch_stride_ = round_up(most_candidates, kSimdWidth) + kSimdWidth;
+  const auto slots = static_cast<std::size_t>(tbb::this_task_arena::max_concurrency());
+  if (scratch_indices_.size() < slots * scratch_stride_) {
+    scratch_positions_.resize(3 * slots * scratch_stride_);
+    scratch_indices_.resize(slots * scratch_stride_);
+  }
+}
+
+// The particle ranges of the cell's 3^d neighbor cells in ascending order (cells are stored in
+// key order), touching ranges merged, so candidates come out in ascending index order.
+void NeighborSearch::collect_neighbor_ranges(const Grid& grid, uint32_t cell) {
+  uint32_t center[3];
+  morton_decode(cell_keys_[cell], center);
+  const NeighborOrder order(center);
+  int low[3], high[3];
+  for (int a = 0; a < 3; ++a) {
+    low[a] = center[a] > 0 ? -1 : 0;
+    high[a] = center[a] + 1 < grid.cells[a] ? 1 : 0;
+  }
+  Range by_rank[64];
+  uint64_t present = 0;
+  const auto add_neighbors = [&](auto find) {
+    for (int dz = low[2]; dz <= high[2]; ++dz)
+      for (int dy = low[1]; dy <= high[1]; ++dy)
+        for (int dx = low[0]; dx <= high[0]; ++dx) {
+          const uint32_t neighbor = find(dx, dy, dz);
+          if (neighbor == kNoCell) continue;
+          const unsigned rank = order.rank(dx, dy, dz);
+          by_rank[rank] = {cell_start_[neighbor], cell_start_[neighbor + 1]};
+          present |= uint64_t{1} << rank;
+        }
+  };
+  if (!cell_lookup_.empty()) {  // dense table: neighbors are fixed strides apart
+    const uint32_t* at_center = &cell_lookup_[grid.dense_index(center)];
+    const int64_t row = grid.cells[0], plane = int64_t{grid.cells[0]} * grid.cells[1];
+    add_neighbors([&](int dx, int dy, int dz) { return at_center[dz * plane + dy * row + dx]; });
+  } else {
+    add_neighbors([&](int dx, int dy, int dz) {
+      const uint32_t coords[3] = {center[0] + dx, center[1] + dy, center[2] + dz};
+      return find_cell_by_key(coords);
+    });
+  }
+  // Merge touching ranges with the current run kept in registers and stores only: reading back
+  // the last stored range, or branching on the unpredictable "touching", costs more.
+  Range* out = &cell_ranges_[std::size_t{cell} * kMaxRanges];
+  Range run = by_rank[std::countr_zero(present)];  // the cell itself is always present
+  uint32_t merged = 0, candidates = run.end - run.begin;
+  for (present &= present - 1; present != 0; present &= present - 1) {
+    const Range range = by_rank[std::countr_zero(present)];
+    candidates += range.end - range.begin;
+    const uint32_t touching = range.begin == run.end ? ~0u : 0u;
+    out[merged] = run;
+    merged += 1u - (touching & 1u);
+    run.begin = (run.begin & touching) | (range.begin & ~touching);
+    run.end = range.end;
+  }
+  out[merged++] = run;
+  cell_range_count_[cell] = static_cast<uint8_t>(merged);
+  cell_candidates_[cell] = candidates;
+}
+
+// Pass 1: per particle, one bit per candidate of its cell; the count goes to offsets_[i + 1].
+void NeighborSearch::compute_neighbor_masks(const PositionArrays& p, float radius, unsigned dimension) {
+  const MaskKernel kernel = select_kernels(dimension).masks;
+  const float r2 = radius * radius;
+  const PositionArrays positions{p.x, p.y, dimension == 3 ? p.z : nullptr, p.count};
+  for_each_cell(positions, [&](const CellJob& job, const CandidateBuffers& buffers) {
+    kernel(job, buffers, r2, &offsets_[std::size_t{job.first} + 1]);
+  });
+}
+
+void NeighborSearch::sum_neighbor_counts(uint32_t count) {
+  exclusive_scan_counts(offsets_.data(), count);
+  indices_.resize(offsets_[count]);
+}
+
+// Pass 2: the candidates whose bits are set, in candidate (= ascending index) order.
+void NeighborSearch::fill_neighbor_indices(const PositionArrays& p, unsigned dimension) {
+  const DecodeKernel decode = select_kernels(dimension).decode;
+  const PositionArrays positions{p.x, p.y, dimension == 3 ? p.z : nullptr, p.count};
+  for_each_cell(positions, [&](const CellJob& job, const CandidateBuffers& buffers) {
+    decode(job, buffers, &offsets_[job.first], indices_.data());
+  });
+}
+
+// Runs f(job, buffers) for every occupied cell, in parallel, with the thread's buffers.
+template <class F>
+void NeighborSearch::for_each_cell(const PositionArrays& p, F&& f) {
+  const auto cells = static_cast<uint32_t>(cell_keys_.size());
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, cells, kCellGrain), [&](const auto& r) {
+    const auto slot = static_cast<std::size_t>(tbb::this_task_arena::current_thread_index()) * scratch_stride_;
+    float* positions = &scratch_positions_[3 * slot];
+    const CandidateBuffers buffers{positions, positions + scratch_stride_, positions + 2 * scratch_stride_,
+                                   &scratch_indices_[slot]};
+    for (uint32_t c = r.begin(); c < r.end(); ++c)
+      f(CellJob{p, &cell_ranges_[std::size_t{c} * kMaxRanges], cell_range_count_[c], cell_candidates_[c],
+                cell_start_[c], cell_start_[c + 1] - cell_start_[c], &masks_[mask_offset_[c]]},
+        buffers);
+  });
+}
+
+// Lists were built on the privately sorted copy: renumber them to the input order and sort
+// each list, since the renumbering does not keep them ascending.
+void NeighborSearch::remap_to_input_order(uint32_t count) {
+  remap_offsets_.resize(std::size_t{count} + 1);
+  remap_offsets_[0] = 0;
+  for (uint32_t s = 0; s < count; ++s) remap_offsets_[input_order_[s] + 1] = offsets_[s + 1] - offsets_[s];
+  exclusive_scan_counts(remap_offsets_.data(), count);
+  remap_indices_.resize(indices_.size());
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, count, 1024), [&](const auto& r) {
+    for (uint32_t s = r.begin(); s < r.end(); ++s) {
+      uint32_t* const first = remap_indices_.data() + remap_offsets_[input_order_[s]];
+      uint32_t* out = first;
+      for (uint32_t k = offsets_[s]; k < offsets_[s + 1]; ++k) *out++ = input_order_[indices_[k]];
+      std::sort(first, out);
+    }
+  });
+  offsets_.swap(remap_offsets_);
+  indices_.swap(remap_indices_);
+}
+
+}  // namespace usph::engine

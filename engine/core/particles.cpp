@@ -1,0 +1,89 @@
+#include "particles.hpp"
+
+#include <algorithm>
+#include <stdexcept>
+
+namespace usph::engine {
+
+int ParticleStore::add_field(const FieldInfo& info) {
+  if (int k = find(info.name); k >= 0) {
+    if (fields_[k].info.type != info.type)
+      throw std::invalid_argument("field '" + info.name + "' declared with two different types (by '" +
+                                  fields_[k].info.owner + "' and '" + info.owner + "')");
+    return k;
+  }
+  Column& column = fields_.emplace_back();
+  column.info = info;
+  fill_new(column, 0, size_);
+  return static_cast<int>(fields_.size()) - 1;
+}
+
+int ParticleStore::find(std::string_view name) const {
+  for (std::size_t k = 0; k < fields_.size(); ++k)
+    if (fields_[k].info.name == name) return static_cast<int>(k);
+  return -1;
+}
+
+void ParticleStore::fill_new(Column& column, uint32_t from, uint32_t to) {
+  if (column.info.type == USPH_FIELD_INT) {
+    column.i.resize(to);
+    std::fill(column.i.begin() + from, column.i.end(), static_cast<int32_t>(column.info.initial_value));
+    return;
+  }
+  for (int c = 0; c < components(column.info.type); ++c) {
+    column.f[c].resize(to);
+    std::fill(column.f[c].begin() + from, column.f[c].end(), static_cast<float>(column.info.initial_value));
+  }
+}
+
+void ParticleStore::resize(uint32_t n) {
+  for (Column& column : fields_) fill_new(column, std::min(size_, n), n);
+  size_ = n;
+}
+
+void ParticleStore::reserve(uint32_t n) {
+  for (Column& column : fields_) {
+    column.i.reserve(column.info.type == USPH_FIELD_INT ? n : 0);
+    for (int c = 0; c < components(column.info.type) && column.info.type != USPH_FIELD_INT; ++c)
+      column.f[c].reserve(n);
+  }
+  scratch_f_.reserve(n);
+  scratch_i_.reserve(n);
+}
+
+void* ParticleStore::data(int field, int c) {
+  Column& column = fields_.at(field);
+  return column.info.type == USPH_FIELD_INT ? static_cast<void*>(column.i.data())
+                                            : static_cast<void*>(column.f[c].data());
+}
+
+const void* ParticleStore::data(int field, int c) const {
+  return const_cast<ParticleStore*>(this)->data(field, c);
+}
+
+void ParticleStore::permute(std::span<const uint32_t> order) {
+  scratch_f_.resize(size_);
+  scratch_i_.resize(size_);
+  for (Column& column : fields_) {
+    if (column.info.type == USPH_FIELD_INT) {
+      for (uint32_t k = 0; k < size_; ++k) scratch_i_[k] = column.i[order[k]];
+      std::copy(scratch_i_.begin(), scratch_i_.begin() + size_, column.i.begin());
+      continue;
+    }
+    for (int c = 0; c < components(column.info.type); ++c) {
+      std::vector<float>& values = column.f[c];
+      for (uint32_t k = 0; k < size_; ++k) scratch_f_[k] = values[order[k]];
+      std::copy(scratch_f_.begin(), scratch_f_.begin() + size_, values.begin());
+    }
+  }
+}
+
+std::size_t ParticleStore::bytes() const {
+  std::size_t total = 0;
+  for (const Column& column : fields_)
+    total += column.i.capacity() * sizeof(int32_t) +
+             (column.f[0].capacity() + column.f[1].capacity() + column.f[2].capacity()) * sizeof(float);
+  return total;
+}
+
+}  // namespace usph::engine

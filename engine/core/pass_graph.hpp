@@ -1,0 +1,59 @@
+// The pass graph: the passes of the active behaviors, ordered by stage and by the fields they
+// declare, and cut into groups that run fused — block by block, every pass of the group on the
+// block before the next block — unless a pass reads neighbors' values of a field another pass
+// of the group produces (then a barrier: a new group).
+#pragma once
+
+#include "particles.hpp"
+#include "registry.hpp"
+
+#include <string>
+#include <vector>
+
+namespace usph::engine {
+
+struct GraphNode {
+  int slot = 0;                  // index of the behavior type among the scheduled ones
+  const BehaviorType* type = nullptr;
+  const PassDecl* pass = nullptr;
+  std::vector<int> field_ids;    // particle-store field index of each access
+};
+
+struct GraphEdge {
+  int from = 0;
+  int to = 0;
+  int field_id = 0;
+  std::string field;
+  bool barrier = false;          // the reader needs the field complete on all particles
+};
+
+struct PassGroup {
+  usph_stage stage = USPH_STAGE_STATE;
+  bool cluster = false;          // cluster passes run alone, one cluster per batch
+  std::vector<int> nodes;        // in execution order
+};
+
+class PassGraph {
+ public:
+  // `types` are the active behavior types, in scene order. Throws std::invalid_argument when a
+  // pass accesses a field nobody declares or the declared dependencies form a cycle.
+  static PassGraph build(const std::vector<const BehaviorType*>& types, const ParticleStore& store);
+
+  const std::vector<GraphNode>& nodes() const { return nodes_; }
+  const std::vector<GraphEdge>& edges() const { return edges_; }
+  const std::vector<PassGroup>& groups() const { return groups_; }
+  // Largest neighbor search radius needed, in units of the support radius (0: no neighbor pass).
+  float max_radius_factor() const;
+  // Fields some pass accumulates into; the engine zeroes them at the start of every step.
+  std::vector<int> accumulated_fields() const;
+
+  std::string text() const;
+  std::string dot() const;
+
+ private:
+  std::vector<GraphNode> nodes_;
+  std::vector<GraphEdge> edges_;
+  std::vector<PassGroup> groups_;
+};
+
+}  // namespace usph::engine

@@ -1,0 +1,126 @@
+#include "plugin_report.hpp"
+
+#include <fmt/format.h>
+
+namespace usph::engine {
+namespace {
+
+std::string number(double v) { return fmt::format("{:g}", v); }
+
+std::string range_text(const PropertyDecl& p) {
+  if (p.type == USPH_PROP_STRING || p.type == USPH_PROP_BOOL) return "";
+  if (p.type == USPH_PROP_ENUM) return fmt::format("{}", fmt::join(p.choices, " | "));
+  return fmt::format("[{}, {}]", number(p.min_value), number(p.max_value));
+}
+
+std::string accesses_text(const PassDecl& pass) {
+  std::vector<std::string> parts;
+  for (const FieldAccess& a : pass.accesses) parts.push_back(fmt::format("{} {}", to_string(a.access), a.field));
+  return fmt::format("{}", fmt::join(parts, ", "));
+}
+
+std::string pass_shape(const PassDecl& pass) {
+  std::string s = fmt::format("{} {}", to_string(pass.kind), to_string(pass.stage));
+  if (pass.kind == USPH_PASS_NEIGHBOR && pass.radius_factor != 1.0f) s += fmt::format(" radius x{}", number(pass.radius_factor));
+  if (pass.kind == USPH_PASS_CLUSTER) s += fmt::format(" by {}", pass.cluster_field);
+  if (pass.flags & USPH_PASS_ANTISYMMETRIC) s += " antisymmetric";
+  return s;
+}
+
+}  // namespace
+
+std::string default_text(const PropertyDecl& p) {
+  switch (p.type) {
+    case USPH_PROP_VEC3:
+      return fmt::format("[{}, {}, {}]", number(p.default_value[0]), number(p.default_value[1]), number(p.default_value[2]));
+    case USPH_PROP_STRING: return fmt::format("\"{}\"", p.default_string);
+    case USPH_PROP_BOOL: return p.default_value[0] != 0 ? "true" : "false";
+    case USPH_PROP_ENUM: return fmt::format("\"{}\"", p.choices.at(std::size_t(p.default_value[0])));
+    default: return number(p.default_value[0]);
+  }
+}
+
+std::string plugins_text(const Registry& registry, const std::vector<std::filesystem::path>& searched) {
+  std::string out;
+  for (const auto& b : registry.behaviors()) {
+    out += fmt::format("{} {}  — {}\n  plugin {} {} (ABI {}.{}) from {}\n", b->id, b->version, b->doc, b->plugin->name,
+                       b->plugin->version, b->plugin->abi_major, b->plugin->abi_minor, b->plugin->file.string());
+    if (!b->properties.empty()) out += "  properties:\n";
+    for (const auto& p : b->properties)
+      out += fmt::format("    {:<22} {:<6} default {:<16} {:<18} {:<8} blend {:<8} {}\n", p.name, to_string(p.type),
+                         default_text(p), range_text(p), p.unit, to_string(p.blend), p.doc);
+    if (!b->fields.empty()) out += "  fields:\n";
+    for (const auto& f : b->fields)
+      out += fmt::format("    {:<22} {:<6} initial {:<8} {:<8} {}\n", f.name, to_string(f.type), number(f.initial_value),
+                         f.unit, f.doc);
+    out += "  passes:\n";
+    for (const auto& pass : b->passes)
+      out += fmt::format("    {:<22} {}\n      {}\n", pass.name, pass_shape(pass), accesses_text(pass));
+    out += "\n";
+  }
+  if (registry.behaviors().empty()) out += "no behaviors found\n";
+  out += "searched:\n";
+  for (const auto& folder : searched) out += fmt::format("  {}\n", folder.string());
+  if (!registry.failures().empty()) out += "refused:\n";
+  for (const auto& f : registry.failures()) out += fmt::format("  {}: {}\n", f.file.string(), f.reason);
+  return out;
+}
+
+nlohmann::json plugins_json(const Registry& registry, const std::vector<std::filesystem::path>& searched) {
+  using nlohmann::json;
+  json behaviors = json::array();
+  for (const auto& b : registry.behaviors()) {
+    json properties = json::array(), fields = json::array(), passes = json::array();
+    for (const auto& p : b->properties) {
+      json entry = {{"name", p.name}, {"type", to_string(p.type)}, {"blend", to_string(p.blend)},
+                    {"unit", p.unit}, {"doc", p.doc}, {"default", json::parse(default_text(p))}};
+      if (p.type != USPH_PROP_STRING && p.type != USPH_PROP_BOOL) entry["min"] = p.min_value, entry["max"] = p.max_value;
+      if (p.type == USPH_PROP_ENUM) entry["choices"] = p.choices;
+      properties.push_back(entry);
+    }
+    for (const auto& f : b->fields)
+      fields.push_back({{"name", f.name}, {"type", to_string(f.type)}, {"initial", f.initial_value}, {"unit", f.unit}, {"doc", f.doc}});
+    for (const auto& pass : b->passes) {
+      json accesses = json::array();
+      for (const auto& a : pass.accesses) accesses.push_back({{"field", a.field}, {"access", to_string(a.access)}});
+      passes.push_back({{"name", pass.name}, {"kind", to_string(pass.kind)}, {"stage", to_string(pass.stage)},
+                        {"radius_factor", pass.radius_factor}, {"cluster_field", pass.cluster_field},
+                        {"antisymmetric", (pass.flags & USPH_PASS_ANTISYMMETRIC) != 0}, {"doc", pass.doc},
+                        {"fields", accesses}});
+    }
+    behaviors.push_back({{"id", b->id}, {"version", b->version}, {"doc", b->doc},
+                         {"plugin", {{"name", b->plugin->name}, {"version", b->plugin->version},
+                                     {"file", b->plugin->file.string()},
+                                     {"abi", fmt::format("{}.{}", b->plugin->abi_major, b->plugin->abi_minor)}}},
+                         {"properties", properties}, {"fields", fields}, {"passes", passes}});
+  }
+  json refused = json::array();
+  for (const auto& f : registry.failures()) refused.push_back({{"file", f.file.string()}, {"reason", f.reason}});
+  json folders = json::array();
+  for (const auto& folder : searched) folders.push_back(folder.string());
+  return {{"behaviors", behaviors}, {"refused", refused}, {"searched", folders}};
+}
+
+std::string plugins_markdown(const Registry& registry) {
+  std::string out = "# Behavior reference\n\nGenerated by `usph plugins --markdown` from the plugins' own declarations.\n";
+  for (const auto& b : registry.behaviors()) {
+    out += fmt::format("\n## {}\n\n{}\n\nVersion {}, plugin `{}` {}.\n", b->id, b->doc, b->version, b->plugin->name, b->plugin->version);
+    if (!b->properties.empty()) {
+      out += "\n### Properties\n\n| name | type | default | range | unit | blend | description |\n|---|---|---|---|---|---|---|\n";
+      for (const auto& p : b->properties)
+        out += fmt::format("| `{}` | {} | `{}` | {} | {} | {} | {} |\n", p.name, to_string(p.type), default_text(p),
+                           range_text(p), p.unit, to_string(p.blend), p.doc);
+    }
+    if (!b->fields.empty()) {
+      out += "\n### Fields it adds\n\n| name | type | initial | unit | description |\n|---|---|---|---|---|\n";
+      for (const auto& f : b->fields)
+        out += fmt::format("| `{}` | {} | {} | {} | {} |\n", f.name, to_string(f.type), number(f.initial_value), f.unit, f.doc);
+    }
+    out += "\n### Passes\n\n| pass | kind, stage | fields | description |\n|---|---|---|---|\n";
+    for (const auto& pass : b->passes)
+      out += fmt::format("| `{}` | {} | {} | {} |\n", pass.name, pass_shape(pass), accesses_text(pass), pass.doc);
+  }
+  return out;
+}
+
+}  // namespace usph::engine

@@ -1,0 +1,354 @@
+#include "registry.hpp"
+
+#include <usph/standard_names.h>
+
+#include <boost/dll/runtime_symbol_info.hpp>
+#include <boost/dll/shared_library.hpp>
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdlib>
+#include <set>
+#include <stdexcept>
+
+namespace usph::engine {
+namespace {
+
+// Refusal of a plugin: the message names what is wrong and where in the declarations.
+struct Refusal : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+template <class... Args>
+[[noreturn]] void refuse(fmt::format_string<Args...> format, Args&&... args) {
+  throw Refusal(fmt::format(format, std::forward<Args>(args)...));
+}
+
+// Element i of a plugin's array, walked with the writer's struct size (structs grow by appending).
+template <class T>
+const T& element(const T* array, uint32_t i) {
+  const uint32_t stride = array[0].struct_size;
+  return *reinterpret_cast<const T*>(reinterpret_cast<const char*>(array) + std::size_t(i) * stride);
+}
+
+template <class T>
+void require_size(const T& s, const char* what, const std::string& where) {
+  if (s.struct_size < sizeof(T))
+    refuse("{}: {} struct_size {} is smaller than the {} bytes of ABI {}.{}", where, what,
+           s.struct_size, sizeof(T), USPH_ABI_MAJOR, USPH_ABI_MINOR);
+}
+
+std::string text(const char* s) { return s ? std::string(s) : std::string(); }
+
+bool well_formed_id(const std::string& id) {
+  if (id.empty() || !(id[0] >= 'a' && id[0] <= 'z')) return false;
+  return std::all_of(id.begin(), id.end(),
+                     [](char c) { return (c >= 'a' && c <= 'z') || (c >= '0' && c <= '9') || c == '_'; });
+}
+
+void require_id(const std::string& id, const std::string& what) {
+  if (!well_formed_id(id)) refuse("{} '{}' is not lower_snake_case ([a-z][a-z0-9_]*)", what, id);
+}
+
+template <class Item>
+void require_unique(const std::vector<Item>& items, const std::string& where, const char* what) {
+  std::set<std::string> seen;
+  for (const Item& item : items)
+    if (!seen.insert(item.name).second) refuse("{}: duplicate {} name '{}'", where, what, item.name);
+}
+
+PropertyDecl read_property(const usph_property_decl& p, const std::string& where) {
+  require_size(p, "property", where);
+  PropertyDecl d;
+  d.name = text(p.name);
+  require_id(d.name, where + ": property");
+  const std::string at = where + ": property '" + d.name + "'";
+  if (p.type < USPH_PROP_SCALAR || p.type > USPH_PROP_ENUM) refuse("{}: unknown property type {}", at, p.type);
+  if (p.blend < USPH_BLEND_MEAN || p.blend > USPH_BLEND_DOMINANT) refuse("{}: unknown blend rule {}", at, p.blend);
+  d.type = static_cast<usph_property_type>(p.type);
+  d.blend = static_cast<usph_blend_rule>(p.blend);
+  std::copy(p.default_value, p.default_value + 3, d.default_value);
+  d.min_value = p.min_value;
+  d.max_value = p.max_value;
+  d.default_string = text(p.default_string);
+  d.unit = text(p.unit);
+  d.doc = text(p.doc);
+  for (uint32_t k = 0; k < p.choice_count; ++k) d.choices.push_back(text(p.choices[k]));
+
+  const bool numeric = d.type != USPH_PROP_STRING;
+  const bool continuous = d.type == USPH_PROP_SCALAR || d.type == USPH_PROP_VEC3;
+  if (!continuous && d.blend != USPH_BLEND_DOMINANT && d.type != USPH_PROP_INT)
+    refuse("{}: a {} property blends only by 'dominant'", at, to_string(d.type));
+  if (d.type == USPH_PROP_ENUM) {
+    if (d.choices.empty()) refuse("{}: enum without choices", at);
+    d.min_value = 0;
+    d.max_value = double(d.choices.size()) - 1;
+  }
+  if (numeric) {
+    if (!(d.min_value <= d.max_value)) refuse("{}: range [{}, {}] is empty", at, d.min_value, d.max_value);
+    const int n = d.type == USPH_PROP_VEC3 ? 3 : 1;
+    for (int c = 0; c < n; ++c) {
+      const double v = d.default_value[c];
+      if (!std::isfinite(v) || v < d.min_value || v > d.max_value)
+        refuse("{}: default {} is outside its range [{}, {}]", at, v, d.min_value, d.max_value);
+      if (d.type != USPH_PROP_SCALAR && d.type != USPH_PROP_VEC3 && v != std::floor(v))
+        refuse("{}: default {} is not a whole number", at, v);
+    }
+  }
+  return d;
+}
+
+FieldInfo read_field(const usph_field_decl& f, const std::string& where, const std::string& owner) {
+  require_size(f, "field", where);
+  FieldInfo info;
+  info.name = text(f.name);
+  require_id(info.name, where + ": field");
+  if (f.type < USPH_FIELD_FLOAT || f.type > USPH_FIELD_INT)
+    refuse("{}: field '{}' has unknown type {}", where, info.name, f.type);
+  info.type = static_cast<usph_field_type>(f.type);
+  info.initial_value = f.initial_value;
+  info.unit = text(f.unit);
+  info.doc = text(f.doc);
+  info.owner = owner;
+  for (const FieldInfo& standard : standard_fields())
+    if (standard.name == info.name && standard.type != info.type)
+      refuse("{}: field '{}' clashes with the standard field of type {}", where, info.name,
+             to_string(standard.type));
+  return info;
+}
+
+PassDecl read_pass(const usph_pass_decl& p, const std::string& where) {
+  require_size(p, "pass", where);
+  PassDecl d;
+  d.name = text(p.name);
+  require_id(d.name, where + ": pass");
+  const std::string at = where + ": pass '" + d.name + "'";
+  if (p.kind < USPH_PASS_PARTICLE || p.kind > USPH_PASS_CLUSTER) refuse("{}: unknown pass kind {}", at, p.kind);
+  if (p.stage < USPH_STAGE_STATE || p.stage > USPH_STAGE_UPDATE) refuse("{}: unknown stage {}", at, p.stage);
+  if (!p.run) refuse("{}: no run function", at);
+  d.kind = static_cast<usph_pass_kind>(p.kind);
+  d.stage = static_cast<usph_stage>(p.stage);
+  d.flags = p.flags;
+  d.doc = text(p.doc);
+  d.run = p.run;
+  d.radius_factor = p.radius_factor;
+  d.cluster_field = text(p.cluster_field);
+  if (d.kind == USPH_PASS_NEIGHBOR && !(d.radius_factor > 0.0f && d.radius_factor <= 8.0f))
+    refuse("{}: radius factor {} is outside (0, 8]", at, d.radius_factor);
+  if (d.kind == USPH_PASS_CLUSTER && d.cluster_field.empty()) refuse("{}: cluster pass without cluster field", at);
+  for (uint32_t k = 0; k < p.access_count; ++k) {
+    const usph_field_access& a = element(p.accesses, k);
+    require_size(a, "field access", at);
+    FieldAccess access{text(a.field), static_cast<usph_access>(a.access)};
+    if (a.access < USPH_READ || a.access > USPH_ACCUMULATE)
+      refuse("{}: field '{}' has unknown access mode {}", at, access.field, a.access);
+    if (access.field.empty()) refuse("{}: field access without a field name", at);
+    for (const FieldAccess& other : d.accesses)
+      if (other.field == access.field) refuse("{}: field '{}' is listed twice", at, access.field);
+    d.accesses.push_back(std::move(access));
+  }
+  return d;
+}
+
+std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& b, const std::string& where) {
+  require_size(b, "behavior", where);
+  auto type = std::make_shared<BehaviorType>();
+  type->id = text(b.id);
+  require_id(type->id, where + ": behavior id");
+  const std::string at = where + ": behavior '" + type->id + "'";
+  type->version = text(b.version);
+  if (type->version.empty()) refuse("{}: no version", at);
+  type->doc = text(b.doc);
+  for (uint32_t k = 0; k < b.property_count; ++k) type->properties.push_back(read_property(element(b.properties, k), at));
+  for (uint32_t k = 0; k < b.field_count; ++k) type->fields.push_back(read_field(element(b.fields, k), at, type->id));
+  for (uint32_t k = 0; k < b.pass_count; ++k) type->passes.push_back(read_pass(element(b.passes, k), at));
+  require_unique(type->properties, at, "property");
+  require_unique(type->fields, at, "field");
+  require_unique(type->passes, at, "pass");
+  if (type->passes.empty()) refuse("{}: declares no pass", at);
+  type->time_step_bound = b.time_step_bound;
+  return type;
+}
+
+void split_path_list(const char* list, std::vector<std::filesystem::path>& out) {
+  if (!list) return;
+  std::string s(list);
+  std::size_t start = 0;
+  while (start <= s.size()) {
+    std::size_t end = s.find(':', start);
+    if (end == std::string::npos) end = s.size();
+    if (end > start) out.emplace_back(s.substr(start, end - start));
+    start = end + 1;
+  }
+}
+
+}  // namespace
+
+int BehaviorType::find_property(std::string_view name) const {
+  for (std::size_t k = 0; k < properties.size(); ++k)
+    if (properties[k].name == name) return static_cast<int>(k);
+  return -1;
+}
+
+const std::vector<FieldInfo>& standard_fields() {
+  static const std::vector<FieldInfo> fields = {
+      {USPH_FIELD_POSITION, USPH_FIELD_VEC3, 0.0, "m", "Position; integrated by the engine.", "engine"},
+      {USPH_FIELD_VELOCITY, USPH_FIELD_VEC3, 0.0, "m/s", "Velocity; integrated by the engine.", "engine"},
+      {USPH_FIELD_ACCELERATION, USPH_FIELD_VEC3, 0.0, "m/s^2", "Acceleration; zeroed every step, forces add to it.", "engine"},
+      {USPH_FIELD_MASS, USPH_FIELD_FLOAT, 0.0, "kg", "Mass.", "engine"},
+      {USPH_FIELD_ID, USPH_FIELD_INT, -1.0, "1", "Stable particle id.", "engine"},
+      {USPH_FIELD_SET, USPH_FIELD_INT, -1.0, "1", "Index of the particle set the particle came from.", "engine"},
+      {USPH_FIELD_FIXED, USPH_FIELD_INT, 0.0, "1", "1: not integrated (static walls).", "engine"},
+  };
+  return fields;
+}
+
+void Registry::load_directories(const std::vector<std::filesystem::path>& folders) {
+  const std::string suffix = boost::dll::shared_library::suffix().string();
+  for (const auto& folder : folders) {
+    std::error_code ec;
+    if (!std::filesystem::is_directory(folder, ec)) continue;
+    std::vector<std::filesystem::path> files;
+    for (const auto& entry : std::filesystem::directory_iterator(folder, ec))
+      if (entry.is_regular_file() && entry.path().extension() == suffix) files.push_back(entry.path());
+    std::sort(files.begin(), files.end());
+    for (const auto& file : files) load_file(file);
+  }
+}
+
+bool Registry::load_file(const std::filesystem::path& file) {
+  const std::string where = file.string();
+  try {
+    auto library = std::make_shared<boost::dll::shared_library>();
+    boost::system::error_code ec;
+    library->load(boost::dll::fs::path(file.string()),
+                  boost::dll::load_mode::rtld_now | boost::dll::load_mode::rtld_local, ec);
+    if (ec) refuse("cannot load library: {}", ec.message());
+    if (!library->has(USPH_ENTRY_POINT_NAME))
+      refuse("not a usph plugin: no exported '{}' entry point", USPH_ENTRY_POINT_NAME);
+    auto entry = library->get<const usph_plugin*(uint32_t, uint32_t)>(USPH_ENTRY_POINT_NAME);
+    const usph_plugin* plugin = entry(USPH_ABI_MAJOR, USPH_ABI_MINOR);
+    if (!plugin) refuse("the plugin declined ABI {}.{} (its entry point returned no plugin)", USPH_ABI_MAJOR, USPH_ABI_MINOR);
+    if (plugin->struct_size < sizeof(uint32_t) * 3) refuse("plugin struct_size {} is too small", plugin->struct_size);
+    if (plugin->abi_major != USPH_ABI_MAJOR)
+      refuse("ABI major version {} (plugin) differs from {} (engine); rebuild the plugin against this SDK",
+             plugin->abi_major, USPH_ABI_MAJOR);
+    if (plugin->abi_minor > USPH_ABI_MINOR)
+      refuse("ABI {}.{} is newer than this engine's {}.{}; update usph", plugin->abi_major, plugin->abi_minor,
+             USPH_ABI_MAJOR, USPH_ABI_MINOR);
+    require_size(*plugin, "plugin", where);
+
+    auto info = std::make_shared<PluginInfo>();
+    info->file = file;
+    info->name = text(plugin->name);
+    info->version = text(plugin->version);
+    info->doc = text(plugin->doc);
+    info->abi_major = plugin->abi_major;
+    info->abi_minor = plugin->abi_minor;
+    if (info->name.empty() || info->version.empty()) refuse("plugin without a name or version");
+
+    std::vector<std::shared_ptr<BehaviorType>> types;
+    for (uint32_t k = 0; k < plugin->behavior_count; ++k) {
+      auto type = read_behavior(element(plugin->behaviors, k), "plugin '" + info->name + "'");
+      for (const auto& other : types)
+        if (other->id == type->id) refuse("plugin '{}': duplicate behavior id '{}'", info->name, type->id);
+      if (const BehaviorType* existing = find(type->id))
+        refuse("behavior '{}' is already provided by {}", type->id, existing->plugin->file.string());
+      type->plugin = info;
+      type->library = library;
+      types.push_back(std::move(type));
+    }
+    if (types.empty()) refuse("plugin '{}' declares no behavior", info->name);
+    plugins_.push_back(info);
+    behaviors_.insert(behaviors_.end(), types.begin(), types.end());
+    return true;
+  } catch (const std::exception& e) {
+    failures_.push_back({file, e.what()});
+    return false;
+  }
+}
+
+const BehaviorType* Registry::find(std::string_view id) const {
+  for (const auto& b : behaviors_)
+    if (b->id == id) return b.get();
+  return nullptr;
+}
+
+std::vector<std::string> Registry::ids() const {
+  std::vector<std::string> out;
+  for (const auto& b : behaviors_) out.push_back(b->id);
+  return out;
+}
+
+std::vector<std::filesystem::path> plugin_search_path(const std::vector<std::filesystem::path>& from_command_line,
+                                                      const std::vector<std::filesystem::path>& from_scene) {
+  std::vector<std::filesystem::path> path = from_command_line;
+  split_path_list(std::getenv("USPH_PLUGIN_PATH"), path);
+  path.insert(path.end(), from_scene.begin(), from_scene.end());
+  const std::filesystem::path exe = boost::dll::program_location().string();
+  path.push_back(exe.parent_path().parent_path() / USPH_PLUGIN_DIR_RELATIVE);
+  return path;
+}
+
+std::string to_string(usph_pass_kind kind) {
+  switch (kind) {
+    case USPH_PASS_PARTICLE: return "PARTICLE";
+    case USPH_PASS_NEIGHBOR: return "NEIGHBOR";
+    case USPH_PASS_CLUSTER: return "CLUSTER";
+  }
+  return "?";
+}
+
+std::string to_string(usph_stage stage) {
+  switch (stage) {
+    case USPH_STAGE_STATE: return "STATE";
+    case USPH_STAGE_FORCE: return "FORCE";
+    case USPH_STAGE_UPDATE: return "UPDATE";
+  }
+  return "?";
+}
+
+std::string to_string(usph_access access) {
+  switch (access) {
+    case USPH_READ: return "read";
+    case USPH_READ_NEIGHBORS: return "read_neighbors";
+    case USPH_WRITE: return "write";
+    case USPH_ACCUMULATE: return "accumulate";
+  }
+  return "?";
+}
+
+std::string to_string(usph_property_type type) {
+  switch (type) {
+    case USPH_PROP_SCALAR: return "scalar";
+    case USPH_PROP_INT: return "int";
+    case USPH_PROP_BOOL: return "bool";
+    case USPH_PROP_VEC3: return "vec3";
+    case USPH_PROP_STRING: return "string";
+    case USPH_PROP_ENUM: return "enum";
+  }
+  return "?";
+}
+
+std::string to_string(usph_field_type type) {
+  switch (type) {
+    case USPH_FIELD_FLOAT: return "float";
+    case USPH_FIELD_VEC3: return "vec3";
+    case USPH_FIELD_INT: return "int";
+  }
+  return "?";
+}
+
+std::string to_string(usph_blend_rule rule) {
+  switch (rule) {
+    case USPH_BLEND_MEAN: return "mean";
+    case USPH_BLEND_MAX: return "max";
+    case USPH_BLEND_MIN: return "min";
+    case USPH_BLEND_SUM: return "sum";
+    case USPH_BLEND_DOMINANT: return "dominant";
+  }
+  return "?";
+}
+
+}  // namespace usph::engine

@@ -1,0 +1,117 @@
+// Plugin loading and the registry of behavior types.
+//
+// A plugin's C declarations are validated and copied into the C++ types below at load; only
+// the pass and time-step function pointers keep pointing into the library, which therefore
+// stays loaded (shared_ptr) while any BehaviorType made from it lives.
+#pragma once
+
+#include "particles.hpp"
+
+#include <usph/abi.h>
+
+#include <filesystem>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace boost::dll {
+class shared_library;
+}
+
+namespace usph::engine {
+
+struct PropertyDecl {
+  std::string name;
+  usph_property_type type = USPH_PROP_SCALAR;
+  usph_blend_rule blend = USPH_BLEND_MEAN;
+  double default_value[3] = {0, 0, 0};
+  double min_value = 0;
+  double max_value = 0;
+  std::string default_string;
+  std::vector<std::string> choices;
+  std::string unit;
+  std::string doc;
+};
+
+struct FieldAccess {
+  std::string field;
+  usph_access access = USPH_READ;
+};
+
+struct PassDecl {
+  std::string name;
+  std::string doc;
+  usph_pass_kind kind = USPH_PASS_PARTICLE;
+  usph_stage stage = USPH_STAGE_FORCE;
+  uint32_t flags = 0;
+  float radius_factor = 1.0f;
+  std::string cluster_field;
+  std::vector<FieldAccess> accesses;
+  usph_pass_fn run = nullptr;
+};
+
+struct PluginInfo {
+  std::filesystem::path file;
+  std::string name;
+  std::string version;
+  std::string doc;
+  uint32_t abi_major = 0;
+  uint32_t abi_minor = 0;
+};
+
+struct BehaviorType {
+  std::string id;
+  std::string version;
+  std::string doc;
+  std::vector<PropertyDecl> properties;
+  std::vector<FieldInfo> fields;
+  std::vector<PassDecl> passes;
+  usph_time_step_fn time_step_bound = nullptr;
+  std::shared_ptr<const PluginInfo> plugin;
+  std::shared_ptr<boost::dll::shared_library> library;  // keeps the code of `passes` loaded
+
+  int find_property(std::string_view name) const;
+};
+
+struct LoadFailure {
+  std::filesystem::path file;
+  std::string reason;
+};
+
+// The standard fields every particle has (see usph/standard_names.h).
+const std::vector<FieldInfo>& standard_fields();
+
+class Registry {
+ public:
+  // Loads every shared library in each folder (not recursive), in name order. Earlier folders
+  // win when two plugins provide the same behavior id. Missing folders are skipped.
+  void load_directories(const std::vector<std::filesystem::path>& folders);
+  // Loads one plugin file. Returns false (and records why) when it is refused.
+  bool load_file(const std::filesystem::path& file);
+
+  const BehaviorType* find(std::string_view id) const;
+  const std::vector<std::shared_ptr<const BehaviorType>>& behaviors() const { return behaviors_; }
+  const std::vector<std::shared_ptr<const PluginInfo>>& plugins() const { return plugins_; }
+  const std::vector<LoadFailure>& failures() const { return failures_; }
+  std::vector<std::string> ids() const;
+
+ private:
+  std::vector<std::shared_ptr<const BehaviorType>> behaviors_;
+  std::vector<std::shared_ptr<const PluginInfo>> plugins_;
+  std::vector<LoadFailure> failures_;
+};
+
+// The folders searched for plugins, in order: the command line's, USPH_PLUGIN_PATH's (split on
+// ':'), the scene's, then the install folder beside the executable (<bin>/../lib/usph/plugins).
+std::vector<std::filesystem::path> plugin_search_path(
+    const std::vector<std::filesystem::path>& from_command_line,
+    const std::vector<std::filesystem::path>& from_scene);
+
+std::string to_string(usph_pass_kind kind);
+std::string to_string(usph_stage stage);
+std::string to_string(usph_access access);
+std::string to_string(usph_property_type type);
+std::string to_string(usph_field_type type);
+std::string to_string(usph_blend_rule rule);
+
+}  // namespace usph::engine

@@ -1,0 +1,124 @@
+#include "runner.hpp"
+
+#include "ply_writer.hpp"
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+
+namespace usph::engine {
+namespace {
+
+std::filesystem::path frame_path(const std::filesystem::path& folder, uint64_t frame) {
+  return folder / fmt::format("frame_{:05d}.ply", frame);
+}
+
+void require_writable_folder(const std::filesystem::path& folder) {
+  std::error_code ec;
+  std::filesystem::create_directories(folder, ec);
+  if (ec || !std::filesystem::is_directory(folder))
+    throw std::runtime_error(fmt::format("cannot create the output folder '{}': {}", folder.string(),
+                                         ec ? ec.message() : "not a folder"));
+  const auto probe = folder / ".usph_write_test";
+  std::ofstream out(probe);
+  if (!out) throw std::runtime_error(fmt::format("the output folder '{}' is not writable", folder.string()));
+  out.close();
+  std::filesystem::remove(probe, ec);
+}
+
+double median(std::vector<double> values) {
+  if (values.empty()) return 0;
+  std::nth_element(values.begin(), values.begin() + values.size() / 2, values.end());
+  return values[values.size() / 2];
+}
+
+}  // namespace
+
+void write_file_atomically(const std::filesystem::path& file, const std::string& text) {
+  const auto temporary = std::filesystem::path(file.string() + ".tmp");
+  {
+    std::ofstream out(temporary, std::ios::binary);
+    out << text;
+    out.close();
+    if (!out) throw std::runtime_error(fmt::format("cannot write '{}'", file.string()));
+  }
+  std::error_code ec;
+  std::filesystem::rename(temporary, file, ec);
+  if (ec) throw std::runtime_error(fmt::format("cannot write '{}': {}", file.string(), ec.message()));
+}
+
+RunSummary run_to_end(Simulation& simulation, const RunOptions& options) {
+  RunSummary summary;
+  const auto start = std::chrono::steady_clock::now();
+  if (options.write_frames) require_writable_folder(options.output_folder);
+  const double frame_interval = 1.0 / simulation.scene().frame_rate;
+  auto write_frame = [&] {
+    if (options.write_frames) write_ply(frame_path(options.output_folder, summary.frames), simulation.particles());
+    if (options.progress)
+      spdlog::info("frame {:5d}  t = {:.4f} s  steps {}  dt {:.3g} s", summary.frames, simulation.time(),
+                   simulation.step_count(), simulation.last_dt());
+    ++summary.frames;
+  };
+  write_frame();
+  // Frame k is due at k * interval; tolerance for round-off in the sum of steps.
+  const double epsilon = 1e-9 * std::max(1.0, options.end_time);
+  while (simulation.time() < options.end_time - epsilon) {
+    const double next_frame = std::min(options.end_time, double(summary.frames) * frame_interval);
+    simulation.limit_next_step_to(next_frame);
+    simulation.step();
+    if (simulation.time() >= next_frame - epsilon) write_frame();
+  }
+  summary.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return summary;
+}
+
+nlohmann::json run_statistics(const Simulation& simulation, const RunSummary& summary, int threads) {
+  using nlohmann::json;
+  const double steps = std::max<double>(1, double(simulation.step_count()));
+  const auto& times = simulation.step_times();
+  const auto& graph = simulation.graph();
+  std::vector<double> ms;
+  for (double s : simulation.step_durations()) ms.push_back(1e3 * s);
+  json passes = json::array();
+  for (std::size_t n = 0; n < graph.nodes().size(); ++n) {
+    const GraphNode& node = graph.nodes()[n];
+    int group = 0;
+    for (std::size_t g = 0; g < graph.groups().size(); ++g)
+      if (std::count(graph.groups()[g].nodes.begin(), graph.groups()[g].nodes.end(), int(n))) group = int(g);
+    passes.push_back({{"behavior", node.type->id},
+                      {"pass", node.pass->name},
+                      {"kind", to_string(node.pass->kind)},
+                      {"stage", to_string(node.pass->stage)},
+                      {"group", group},
+                      {"thread_ms_per_step", 1e3 * simulation.pass_seconds()[n] / steps}});
+  }
+  json groups = json::array();
+  for (std::size_t g = 0; g < graph.groups().size(); ++g)
+    groups.push_back({{"group", g},
+                      {"stage", to_string(graph.groups()[g].stage)},
+                      {"passes", graph.groups()[g].nodes.size()},
+                      {"ms_per_step", 1e3 * simulation.group_seconds()[g] / steps}});
+  const double particles = std::max<double>(1, simulation.particles().size());
+  const double mean_ms = ms.empty() ? 0 : 1e3 * times.total / steps;
+  return {{"particles", simulation.particles().size()},
+          {"threads", threads},
+          {"steps", simulation.step_count()},
+          {"frames", summary.frames},
+          {"simulated_time_s", simulation.time()},
+          {"wall_time_s", summary.wall_seconds},
+          {"ms_per_step", {{"mean", mean_ms}, {"median", median(ms)}}},
+          {"neighbor_search_ms_per_step", 1e3 * times.neighbor_search / steps},
+          {"neighbor_search_share", times.total > 0 ? times.neighbor_search / times.total : 0.0},
+          {"blending_ms_per_step", 1e3 * times.blending / steps},
+          {"integration_ms_per_step", 1e3 * times.integration / steps},
+          {"mean_neighbors", simulation.neighbors().mean_neighbors()},
+          {"bytes_per_particle", double(simulation.particles().bytes() + simulation.neighbors().bytes()) / particles},
+          {"passes", passes},
+          {"groups", groups}};
+}
+
+}  // namespace usph::engine

@@ -1,0 +1,459 @@
+#include "scene.hpp"
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <cmath>
+#include <fstream>
+#include <limits>
+#include <set>
+#include <sstream>
+
+namespace usph::engine {
+namespace {
+
+using nlohmann::json;
+
+std::size_t edit_distance(const std::string& a, const std::string& b) {
+  std::vector<std::size_t> row(b.size() + 1);
+  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
+  for (std::size_t i = 1; i <= a.size(); ++i) {
+    std::size_t diagonal = row[0];
+    row[0] = i;
+    for (std::size_t j = 1; j <= b.size(); ++j) {
+      const std::size_t up = row[j];
+      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] != b[j - 1])});
+      diagonal = up;
+    }
+  }
+  return row[b.size()];
+}
+
+std::string type_name(const json& j) { return j.type_name(); }
+
+// Reads one JSON object, tracking its pointer; reports wrong types, out-of-range values and
+// keys it was not asked for (so typos are never silently ignored).
+class ObjectReader {
+ public:
+  ObjectReader(const json& node, std::string pointer, SceneErrors& errors)
+      : node_(node), pointer_(std::move(pointer)), errors_(errors) {
+    if (!node_.is_object()) {
+      error(pointer_, fmt::format("expected an object, found {}", type_name(node_)));
+      valid_ = false;
+    }
+  }
+  bool valid() const { return valid_; }
+  bool has(const std::string& key) {
+    known_.insert(key);
+    return valid_ && node_.contains(key);
+  }
+  const json& at(const std::string& key) { known_.insert(key); return node_.at(key); }
+  std::string at_pointer(const std::string& key) const { return pointer_ + "/" + key; }
+  const std::string& pointer() const { return pointer_; }
+
+  double number(const std::string& key, double fallback, double lo, double hi, bool exclusive_lo = false) {
+    if (!has(key)) return fallback;
+    const json& v = at(key);
+    if (!v.is_number()) {
+      error(at_pointer(key), fmt::format("expected a number, found {}", type_name(v)));
+      return fallback;
+    }
+    const double x = v.get<double>();
+    if (!std::isfinite(x) || x < lo || x > hi || (exclusive_lo && x == lo)) {
+      error(at_pointer(key), fmt::format("{} is outside the allowed range {}{}, {}]", x, exclusive_lo ? "(" : "[", lo, hi));
+      return fallback;
+    }
+    return x;
+  }
+  int integer(const std::string& key, int fallback, int lo, int hi) {
+    const double x = number(key, fallback, lo, hi);
+    if (x != std::floor(x)) {
+      error(at_pointer(key), fmt::format("expected a whole number, found {}", x));
+      return fallback;
+    }
+    return static_cast<int>(x);
+  }
+  bool boolean(const std::string& key, bool fallback) {
+    if (!has(key)) return fallback;
+    const json& v = at(key);
+    if (!v.is_boolean()) {
+      error(at_pointer(key), fmt::format("expected true or false, found {}", type_name(v)));
+      return fallback;
+    }
+    return v.get<bool>();
+  }
+  std::string text(const std::string& key, const std::string& fallback, bool required = false) {
+    if (!has(key)) {
+      if (required) error(pointer_, fmt::format("missing required key '{}'", key));
+      return fallback;
+    }
+    const json& v = at(key);
+    if (!v.is_string() || v.get<std::string>().empty()) {
+      error(at_pointer(key), fmt::format("expected a non-empty string, found {}", type_name(v)));
+      return fallback;
+    }
+    return v.get<std::string>();
+  }
+  // A vector of `dimension` numbers (the third component is 0 in 2D).
+  Vec3d vec(const std::string& key, Vec3d fallback, int dimension, bool required = false) {
+    if (!has(key)) {
+      if (required) error(pointer_, fmt::format("missing required key '{}'", key));
+      return fallback;
+    }
+    const json& v = at(key);
+    if (!v.is_array() || v.size() != std::size_t(dimension) ||
+        !std::all_of(v.begin(), v.end(), [](const json& x) { return x.is_number(); })) {
+      error(at_pointer(key), fmt::format("expected an array of {} numbers (the scene is {}D)", dimension, dimension));
+      return fallback;
+    }
+    Vec3d out{0, 0, 0};
+    for (int c = 0; c < dimension; ++c) out[c] = v[c].get<double>();
+    return out;
+  }
+  // Call last: every key not asked for is an error.
+  void reject_unknown_keys() {
+    if (!valid_) return;
+    std::vector<std::string> known(known_.begin(), known_.end());
+    for (const auto& [key, value] : node_.items())
+      if (!known_.count(key))
+        error(at_pointer(key), fmt::format("unknown key '{}'{}", key, suggest(key, known)));
+  }
+  void error(const std::string& where, const std::string& message) { errors_.add(where, message); }
+
+ private:
+  const json& node_;
+  std::string pointer_;
+  SceneErrors& errors_;
+  std::set<std::string> known_;
+  bool valid_ = true;
+};
+
+std::string line_and_column(const std::string& text, std::size_t byte) {
+  std::size_t line = 1, column = 1;
+  for (std::size_t k = 0; k < std::min(byte, text.size()); ++k) {
+    if (text[k] == '\n') {
+      ++line;
+      column = 1;
+    } else {
+      ++column;
+    }
+  }
+  return fmt::format("line {}, column {}", line, column);
+}
+
+void read_time(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
+  if (!scene.has("time")) return;
+  ObjectReader time(scene.at("time"), scene.at_pointer("time"), errors);
+  if (!time.valid()) return;
+  out.end_time = time.number("end", out.end_time, 0, 1e9, true);
+  out.cfl = time.number("cfl", out.cfl, 0, 1, true);
+  out.max_step = time.number("max_step", out.max_step, 0, 10, true);
+  out.fixed_step = time.number("fixed_step", 0, 0, 10);
+  time.reject_unknown_keys();
+}
+
+void read_output(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
+  if (!scene.has("output")) return;
+  ObjectReader output(scene.at("output"), scene.at_pointer("output"), errors);
+  if (!output.valid()) return;
+  out.output_folder = output.text("folder", out.output_folder.string());
+  out.frame_rate = output.number("frame_rate", out.frame_rate, 0, 1e6, true);
+  const std::string format = output.text("format", "ply");
+  if (format != "ply") output.error(output.at_pointer("format"), fmt::format("unknown format '{}'; expected 'ply'", format));
+  output.reject_unknown_keys();
+}
+
+void read_shape(ObjectReader& set, ParticleSetDesc& out, int dimension, SceneErrors& errors) {
+  const std::vector<std::string> shapes = {"box", "sphere", "container"};
+  int found = 0;
+  for (const auto& name : shapes) found += set.has(name) ? 1 : 0;
+  if (found != 1) {
+    set.error(set.pointer(), found == 0 ? "missing shape: expected one of 'box', 'sphere', 'container'"
+                                        : "more than one shape: give one of 'box', 'sphere', 'container'");
+    return;
+  }
+  auto extent = [&](ObjectReader& shape) {
+    const std::size_t errors_before = errors.size();
+    out.min = shape.vec("min", {0, 0, 0}, dimension, true);
+    out.max = shape.vec("max", {0, 0, 0}, dimension, true);
+    if (errors.size() != errors_before) return;  // no extent to check
+    for (int c = 0; c < dimension; ++c)
+      if (!(out.min[c] < out.max[c]))
+        shape.error(shape.pointer(), fmt::format("empty extent: min[{}] = {} is not below max[{}] = {}", c, out.min[c], c, out.max[c]));
+  };
+  if (set.has("box")) {
+    ObjectReader shape(set.at("box"), set.at_pointer("box"), errors);
+    if (!shape.valid()) return;
+    out.shape = ShapeKind::box;
+    extent(shape);
+    shape.reject_unknown_keys();
+  } else if (set.has("sphere")) {
+    ObjectReader shape(set.at("sphere"), set.at_pointer("sphere"), errors);
+    if (!shape.valid()) return;
+    out.shape = ShapeKind::sphere;
+    out.center = shape.vec("center", {0, 0, 0}, dimension, true);
+    out.radius = shape.number("radius", 0, 0, 1e6, true);
+    if (!shape.has("radius")) shape.error(shape.pointer(), "missing required key 'radius'");
+    shape.reject_unknown_keys();
+  } else {
+    ObjectReader shape(set.at("container"), set.at_pointer("container"), errors);
+    if (!shape.valid()) return;
+    out.shape = ShapeKind::container;
+    extent(shape);
+    out.layers = shape.integer("layers", 1, 1, 10);
+    out.open_top = shape.boolean("open_top", true);
+    shape.reject_unknown_keys();
+  }
+}
+
+void read_sets(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
+  if (!scene.has("particle_sets")) {
+    scene.error(scene.pointer().empty() ? "/" : scene.pointer(), "missing required key 'particle_sets'");
+    return;
+  }
+  const json& sets = scene.at("particle_sets");
+  const std::string pointer = scene.at_pointer("particle_sets");
+  if (!sets.is_array() || sets.empty()) {
+    errors.add(pointer, "expected a non-empty array of particle sets");
+    return;
+  }
+  for (std::size_t k = 0; k < sets.size(); ++k) {
+    ObjectReader set(sets[k], fmt::format("{}/{}", pointer, k), errors);
+    if (!set.valid()) continue;
+    ParticleSetDesc d;
+    d.pointer = set.pointer();
+    d.name = set.text("name", fmt::format("set{}", k), true);
+    for (const auto& other : out.sets)
+      if (other.name == d.name) set.error(set.at_pointer("name"), fmt::format("duplicate particle set name '{}'", d.name));
+    read_shape(set, d, out.dimension, errors);
+    d.density = set.number("density", d.density, 0, 1e6, true);
+    d.velocity = set.vec("velocity", d.velocity, out.dimension);
+    d.fixed = set.boolean("fixed", d.fixed);
+    if (set.has("fields")) {
+      ObjectReader fields(set.at("fields"), set.at_pointer("fields"), errors);
+      if (fields.valid())
+        for (const auto& [name, value] : set.at("fields").items()) {
+          const double x = fields.number(name, 0, -1e30, 1e30);
+          d.field_values.emplace_back(name, x);
+        }
+    }
+    set.reject_unknown_keys();
+    out.sets.push_back(std::move(d));
+  }
+}
+
+std::vector<std::string> set_names(const SceneDesc& scene) {
+  std::vector<std::string> names;
+  for (const auto& s : scene.sets) names.push_back(s.name);
+  return names;
+}
+
+void read_behaviors(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
+  if (!scene.has("behaviors")) {
+    scene.error("/", "missing required key 'behaviors'");
+    return;
+  }
+  const json& list = scene.at("behaviors");
+  const std::string pointer = scene.at_pointer("behaviors");
+  if (!list.is_array()) {
+    errors.add(pointer, fmt::format("expected an array of behavior instances, found {}", type_name(list)));
+    return;
+  }
+  for (std::size_t k = 0; k < list.size(); ++k) {
+    ObjectReader b(list[k], fmt::format("{}/{}", pointer, k), errors);
+    if (!b.valid()) continue;
+    BehaviorInstanceDesc d;
+    d.pointer = b.pointer();
+    d.type_id = b.text("type", "", true);
+    d.name = b.text("name", d.type_id);
+    for (const auto& other : out.behaviors)
+      if (other.name == d.name && !d.name.empty())
+        b.error(b.pointer(), fmt::format("duplicate behavior instance name '{}'; give each a distinct 'name'", d.name));
+    if (!b.has("particles")) {
+      b.error(b.pointer(), "missing required key 'particles' (the particle sets it applies to)");
+    } else {
+      const json& sets = b.at("particles");
+      if (!sets.is_array() || sets.empty()) b.error(b.at_pointer("particles"), "expected a non-empty array of particle set names");
+      else
+        for (std::size_t s = 0; s < sets.size(); ++s) {
+          const std::string where = fmt::format("{}/{}", b.at_pointer("particles"), s);
+          if (!sets[s].is_string()) {
+            errors.add(where, "expected a particle set name");
+            continue;
+          }
+          const auto names = set_names(out);
+          const auto it = std::find(names.begin(), names.end(), sets[s].get<std::string>());
+          if (it == names.end())
+            errors.add(where, fmt::format("unknown particle set '{}'{}", sets[s].get<std::string>(), suggest(sets[s].get<std::string>(), names)));
+          else
+            d.sets.push_back(static_cast<int>(it - names.begin()));
+        }
+    }
+    if (b.has("properties")) {
+      d.properties = b.at("properties");
+      if (!d.properties.is_object()) b.error(b.at_pointer("properties"), "expected an object of property values");
+    }
+    b.reject_unknown_keys();
+    out.behaviors.push_back(std::move(d));
+  }
+}
+
+// Checks one property value against its declaration and stores it.
+void read_property_value(const PropertyDecl& decl, const json& v, const std::string& where, int dimension,
+                         PropertyValue& out, SceneErrors& errors) {
+  auto in_range = [&](double x) {
+    if (x < decl.min_value || x > decl.max_value) {
+      errors.add(where, fmt::format("{} is outside the range [{}, {}] of property '{}'", x, decl.min_value, decl.max_value, decl.name));
+      return false;
+    }
+    return true;
+  };
+  switch (decl.type) {
+    case USPH_PROP_SCALAR:
+    case USPH_PROP_INT:
+      if (!v.is_number() || (decl.type == USPH_PROP_INT && v.get<double>() != std::floor(v.get<double>()))) {
+        errors.add(where, fmt::format("property '{}' expects {}, found {}", decl.name,
+                                      decl.type == USPH_PROP_INT ? "a whole number" : "a number", v.dump()));
+        return;
+      }
+      if (in_range(v.get<double>())) out.number[0] = v.get<double>();
+      return;
+    case USPH_PROP_BOOL:
+      if (!v.is_boolean()) {
+        errors.add(where, fmt::format("property '{}' expects true or false, found {}", decl.name, v.dump()));
+        return;
+      }
+      out.number[0] = v.get<bool>() ? 1 : 0;
+      return;
+    case USPH_PROP_VEC3: {
+      if (!v.is_array() || v.size() != std::size_t(dimension) ||
+          !std::all_of(v.begin(), v.end(), [](const json& x) { return x.is_number(); })) {
+        errors.add(where, fmt::format("property '{}' expects an array of {} numbers, found {}", decl.name, dimension, v.dump()));
+        return;
+      }
+      double value[3] = {0, 0, 0};
+      for (int c = 0; c < dimension; ++c)
+        if (!in_range(value[c] = v[c].get<double>())) return;
+      std::copy(value, value + 3, out.number);
+      return;
+    }
+    case USPH_PROP_STRING:
+      if (!v.is_string()) {
+        errors.add(where, fmt::format("property '{}' expects a string, found {}", decl.name, v.dump()));
+        return;
+      }
+      out.text = v.get<std::string>();
+      return;
+    case USPH_PROP_ENUM: {
+      const auto it = v.is_string() ? std::find(decl.choices.begin(), decl.choices.end(), v.get<std::string>()) : decl.choices.end();
+      if (it == decl.choices.end()) {
+        errors.add(where, fmt::format("property '{}' expects one of {}, found {}", decl.name, fmt::join(decl.choices, ", "), v.dump()));
+        return;
+      }
+      out.number[0] = double(it - decl.choices.begin());
+      return;
+    }
+  }
+}
+
+}  // namespace
+
+void SceneErrors::add(const std::string& where, const std::string& message) {
+  lines_.push_back(fmt::format("{}:{}: {}", file_.string(), where.empty() ? "/" : where, message));
+}
+
+std::string SceneErrors::joined() const { return fmt::format("{}", fmt::join(lines_, "\n")); }
+
+std::string suggest(const std::string& name, const std::vector<std::string>& candidates) {
+  if (candidates.empty()) return "";
+  const std::string* best = nullptr;
+  std::size_t best_distance = std::numeric_limits<std::size_t>::max();
+  for (const auto& c : candidates) {
+    const std::size_t d = edit_distance(name, c);
+    if (d < best_distance) best_distance = d, best = &c;
+  }
+  if (best && best_distance <= std::max<std::size_t>(2, name.size() / 3)) return fmt::format("; did you mean '{}'?", *best);
+  return fmt::format("; expected one of: {}", fmt::join(candidates, ", "));
+}
+
+SceneDesc read_scene(const std::filesystem::path& file, SceneErrors& errors) {
+  SceneDesc out;
+  out.file = file;
+  std::ifstream in(file, std::ios::binary);
+  if (!in) {
+    errors.add("", "cannot open the scene file");
+    return out;
+  }
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  const std::string text = buffer.str();
+  json root;
+  try {
+    root = json::parse(text);
+  } catch (const json::parse_error& e) {
+    std::string what = e.what();
+    if (auto p = what.find("parse error at "); p != std::string::npos)  // drop nlohmann's own position
+      if (auto colon = what.find(": ", p); colon != std::string::npos) what = what.substr(colon + 2);
+    errors.add(line_and_column(text, e.byte == 0 ? 0 : e.byte - 1), "malformed JSON: " + what);
+    return out;
+  }
+  ObjectReader scene(root, "", errors);
+  if (!scene.valid()) return out;
+  scene.integer("usph_scene", 1, 1, 1);
+  out.dimension = scene.integer("dimension", 3, 2, 3);
+  out.spacing = scene.number("spacing", out.spacing, 0, 1e6, true);
+  const std::string kernel = scene.text("kernel", "cubic_spline");
+  if (kernel == "cubic_spline") out.kernel = USPH_KERNEL_CUBIC_SPLINE;
+  else if (kernel == "wendland_c2") out.kernel = USPH_KERNEL_WENDLAND_C2;
+  else errors.add("/kernel", fmt::format("unknown kernel '{}'{}", kernel, suggest(kernel, {"cubic_spline", "wendland_c2"})));
+  out.support_factor = scene.number("support_factor", out.support_factor, 1, 4);
+  if (scene.has("plugin_path")) {
+    const json& list = scene.at("plugin_path");
+    if (!list.is_array() || !std::all_of(list.begin(), list.end(), [](const json& p) { return p.is_string(); }))
+      errors.add("/plugin_path", "expected an array of folder names");
+    else
+      for (const auto& p : list) {
+        std::filesystem::path folder = p.get<std::string>();
+        out.plugin_path.push_back(folder.is_absolute() ? folder : file.parent_path() / folder);
+      }
+  }
+  read_time(scene, out, errors);
+  read_output(scene, out, errors);
+  read_sets(scene, out, errors);
+  read_behaviors(scene, out, errors);
+  scene.reject_unknown_keys();
+  return out;
+}
+
+void resolve_behaviors(SceneDesc& scene, const Registry& registry, SceneErrors& errors) {
+  const auto ids = registry.ids();
+  for (auto& b : scene.behaviors) {
+    if (b.type_id.empty()) continue;  // already reported
+    b.type = registry.find(b.type_id);
+    if (!b.type) {
+      errors.add(b.pointer + "/type", fmt::format("unknown behavior '{}'{}", b.type_id,
+                                                  ids.empty() ? "; no plugins were found on the plugin path" : suggest(b.type_id, ids)));
+      continue;
+    }
+    b.values.assign(b.type->properties.size(), PropertyValue{});
+    std::vector<std::string> names;
+    for (std::size_t k = 0; k < b.type->properties.size(); ++k) {
+      const PropertyDecl& p = b.type->properties[k];
+      std::copy(p.default_value, p.default_value + 3, b.values[k].number);
+      b.values[k].text = p.default_string;
+      names.push_back(p.name);
+    }
+    if (!b.properties.is_object()) continue;
+    for (const auto& [name, value] : b.properties.items()) {
+      const std::string where = b.pointer + "/properties/" + name;
+      const int k = b.type->find_property(name);
+      if (k < 0) {
+        errors.add(where, fmt::format("unknown property '{}' of behavior '{}'{}", name, b.type_id, suggest(name, names)));
+        continue;
+      }
+      read_property_value(b.type->properties[k], value, where, scene.dimension, b.values[k], errors);
+    }
+  }
+}
+
+}  // namespace usph::engine

@@ -1,0 +1,97 @@
+// Scene files: JSON read into a checked description. Every error names the file and the place
+// in it (a JSON pointer, or line and column for syntax errors), and all errors are collected
+// in one pass rather than stopping at the first.
+#pragma once
+
+#include "registry.hpp"
+
+#include <nlohmann/json.hpp>
+
+#include <array>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace usph::engine {
+
+using Vec3d = std::array<double, 3>;
+
+class SceneErrors {
+ public:
+  explicit SceneErrors(std::filesystem::path file) : file_(std::move(file)) {}
+  // `where` is a JSON pointer ("/behaviors/0/type") or "line L, column C".
+  void add(const std::string& where, const std::string& message);
+  bool empty() const { return lines_.empty(); }
+  std::size_t size() const { return lines_.size(); }
+  const std::vector<std::string>& lines() const { return lines_; }
+  std::string joined() const;  // one error per line
+  const std::filesystem::path& file() const { return file_; }
+
+ private:
+  std::filesystem::path file_;
+  std::vector<std::string> lines_;
+};
+
+enum class ShapeKind { box, sphere, container };
+
+struct ParticleSetDesc {
+  std::string name;
+  std::string pointer;  // JSON pointer of the set, for later messages
+  ShapeKind shape = ShapeKind::box;
+  Vec3d min{0, 0, 0}, max{0, 0, 0};  // box, container (inner extent)
+  Vec3d center{0, 0, 0};
+  double radius = 0;                 // sphere
+  int layers = 1;                    // container wall thickness, in particles
+  bool open_top = true;              // container
+  double density = 1000;             // sets particle mass = density * spacing^dimension
+  Vec3d velocity{0, 0, 0};
+  bool fixed = false;                // not integrated
+  std::vector<std::pair<std::string, double>> field_values;  // initial values of named fields
+};
+
+// One property value of an instance: numbers (scalar, int, bool, enum index, vec3) or a string.
+struct PropertyValue {
+  double number[3] = {0, 0, 0};
+  std::string text;
+};
+
+struct BehaviorInstanceDesc {
+  std::string name;
+  std::string type_id;
+  std::string pointer;
+  const BehaviorType* type = nullptr;  // resolved against the registry
+  std::vector<int> sets;               // indices into SceneDesc::sets
+  std::vector<PropertyValue> values;   // one per property of the type, defaults filled in
+  nlohmann::json properties;           // as written, checked by resolve_behaviors()
+};
+
+struct SceneDesc {
+  std::filesystem::path file;
+  int dimension = 3;
+  double spacing = 0.02;
+  usph_kernel_type kernel = USPH_KERNEL_CUBIC_SPLINE;
+  double support_factor = 2.0;  // support radius = support_factor * spacing
+  std::vector<std::filesystem::path> plugin_path;  // resolved relative to the scene file
+  double end_time = 1.0;
+  double cfl = 0.4;
+  double max_step = 1e-3;
+  double fixed_step = 0;  // > 0: constant time step
+  double frame_rate = 30;
+  std::filesystem::path output_folder = "out";
+  std::vector<ParticleSetDesc> sets;
+  std::vector<BehaviorInstanceDesc> behaviors;
+
+  double support_radius() const { return support_factor * spacing; }
+};
+
+// Reads the file and checks everything that does not depend on plugins. Errors go to `errors`;
+// the description is usable for resolve_behaviors() only when no error was added.
+SceneDesc read_scene(const std::filesystem::path& file, SceneErrors& errors);
+
+// Resolves behavior types and property values against the loaded plugins.
+void resolve_behaviors(SceneDesc& scene, const Registry& registry, SceneErrors& errors);
+
+// "did you mean 'x'?" for the closest of `candidates`, or a list of them when none is close.
+std::string suggest(const std::string& name, const std::vector<std::string>& candidates);
+
+}  // namespace usph::engine

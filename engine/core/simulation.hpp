@@ -1,0 +1,114 @@
+// One simulation: particles, the scheduled passes of the active behaviors, and the step.
+//
+// A step: sort particles by cell and rebuild neighbor lists; evaluate weights and blended
+// properties; choose the time step; zero accumulated fields; run the STATE and FORCE groups;
+// integrate velocities; run the UPDATE groups; integrate positions.
+#pragma once
+
+#include "blending.hpp"
+#include "neighbor_search.hpp"
+#include "pass_graph.hpp"
+#include "particles.hpp"
+#include "scene.hpp"
+
+#include <atomic>
+#include <chrono>
+#include <memory>
+#include <stdexcept>
+#include <string>
+#include <vector>
+
+namespace usph::engine {
+
+// A pass reported an error, or the state became invalid. The message names plugin, behavior,
+// pass, step and time.
+struct SimulationError : std::runtime_error {
+  using std::runtime_error::runtime_error;
+};
+
+// Time spent per step, accumulated over the run.
+struct StepTimes {
+  double neighbor_search = 0;  // s, sort + permute + lists
+  double blending = 0;         // s, weights and properties
+  double integration = 0;      // s
+  double total = 0;            // s
+};
+
+class Simulation {
+ public:
+  // `scene` must be resolved (resolve_behaviors without errors). Throws std::invalid_argument
+  // with a "file:pointer: message" text for problems found while setting it up.
+  explicit Simulation(const SceneDesc& scene);
+
+  void step();
+  double time() const { return time_; }
+  uint64_t step_count() const { return steps_; }
+  double last_dt() const { return last_dt_; }
+  // Caps the next step so it ends exactly at `t` (frame times).
+  void limit_next_step_to(double t) { step_limit_time_ = t; }
+
+  const SceneDesc& scene() const { return scene_; }
+  const ParticleStore& particles() const { return particles_; }
+  ParticleStore& particles() { return particles_; }
+  const PassGraph& graph() const { return graph_; }
+  const NeighborSearch& neighbors() const { return search_; }
+  // Everything a step needs before its passes: particles sorted by cell, neighbor lists,
+  // weights and blended properties at the current time, the graph of the active behaviors.
+  // step() calls it; call it directly to inspect the state (usph graph).
+  void prepare();
+  // prepare() as if the simulation stood at time t (usph graph --time).
+  void prepare_at(double t) { time_ = t; prepare(); }
+
+  // Timing: per graph node, thread-seconds summed over batches; per group, wall seconds.
+  const std::vector<double>& pass_seconds() const { return pass_seconds_; }
+  const std::vector<double>& group_seconds() const { return group_seconds_; }
+  const StepTimes& step_times() const { return times_; }
+  const std::vector<double>& step_durations() const { return step_durations_; }
+
+ private:
+  void build_slots();
+  void spawn_particles();
+  void sort_and_search();
+  void evaluate_behaviors();
+  double choose_time_step();
+  void run_group(const PassGroup& group, double dt);
+  void run_cluster_group(const PassGroup& group, double dt);
+  void prepare_contexts(double dt);
+  void integrate_velocities(double dt);
+  void integrate_positions(double dt);
+  [[noreturn]] void fail_pass(const GraphNode& node, const std::string& message) const;
+
+  SceneDesc scene_;
+  ParticleStore particles_;
+  NeighborSearch search_;
+  std::vector<BehaviorSlot> slots_;
+  std::vector<int> scheduled_slots_;  // slots in the graph, by the graph's slot index
+  PassGraph graph_;
+  std::vector<int> accumulated_;
+
+  // Per graph node: the context handed to the plugin and its field views.
+  std::vector<usph_pass_context> contexts_;
+  std::vector<std::vector<usph_field_view>> field_views_;
+  std::vector<double> pass_seconds_;
+  std::vector<double> group_seconds_;
+  std::vector<std::unique_ptr<std::atomic<int64_t>>> pass_nanoseconds_;
+
+  // Cluster membership, rebuilt per step for each cluster pass: members sorted by cluster.
+  std::vector<uint32_t> cluster_members_;
+  std::vector<uint32_t> cluster_offsets_;
+  std::vector<int32_t> cluster_ids_;
+
+  int position_ = -1, velocity_ = -1, acceleration_ = -1, fixed_ = -1, set_ = -1;
+  double time_ = 0;
+  double last_dt_ = 0;
+  double step_limit_time_ = -1;
+  bool prepared_ = false;
+  float searched_radius_factor_ = 0;
+  float max_speed_ = 0;
+  float max_acceleration_ = 0;
+  uint64_t steps_ = 0;
+  StepTimes times_;
+  std::vector<double> step_durations_;
+};
+
+}  // namespace usph::engine

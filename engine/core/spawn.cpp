@@ -1,0 +1,117 @@
+#include "spawn.hpp"
+
+#include <usph/standard_names.h>
+
+#include <fmt/format.h>
+
+#include <cmath>
+#include <functional>
+#include <stdexcept>
+
+namespace usph::engine {
+namespace {
+
+using Visit = std::function<void(const Vec3d&)>;
+
+bool inside_box(const Vec3d& p, const Vec3d& lo, const Vec3d& hi, int dim) {
+  for (int c = 0; c < dim; ++c)
+    if (p[c] < lo[c] || p[c] > hi[c]) return false;
+  return true;
+}
+
+// Lattice points anchor + (k + 1/2) s inside [lo, hi] per axis, the lattice anchored at `anchor`
+// so that walls and fluid of the same scene line up.
+void lattice(const Vec3d& lo, const Vec3d& hi, const Vec3d& anchor, double s, int dim, const Visit& visit) {
+  long first[3] = {0, 0, 0}, last[3] = {0, 0, 0};
+  for (int c = 0; c < dim; ++c) {
+    first[c] = static_cast<long>(std::ceil((lo[c] - anchor[c]) / s - 0.5 - 1e-9));
+    last[c] = static_cast<long>(std::floor((hi[c] - anchor[c]) / s - 0.5 + 1e-9));
+  }
+  for (long k2 = first[2]; k2 <= last[2]; ++k2)
+    for (long k1 = first[1]; k1 <= last[1]; ++k1)
+      for (long k0 = first[0]; k0 <= last[0]; ++k0) {
+        Vec3d p{anchor[0] + (k0 + 0.5) * s, anchor[1] + (k1 + 0.5) * s, dim == 3 ? anchor[2] + (k2 + 0.5) * s : 0.0};
+        visit(p);
+      }
+}
+
+void visit_set(const ParticleSetDesc& set, double s, int dim, const Visit& visit) {
+  switch (set.shape) {
+    case ShapeKind::box:
+      lattice(set.min, set.max, set.min, s, dim, visit);
+      return;
+    case ShapeKind::sphere: {
+      const Vec3d lo{set.center[0] - set.radius, set.center[1] - set.radius, set.center[2] - set.radius};
+      const Vec3d hi{set.center[0] + set.radius, set.center[1] + set.radius, set.center[2] + set.radius};
+      lattice(lo, hi, lo, s, dim, [&](const Vec3d& p) {
+        double d2 = 0;
+        for (int c = 0; c < dim; ++c) d2 += (p[c] - set.center[c]) * (p[c] - set.center[c]);
+        if (d2 <= set.radius * set.radius) visit(p);
+      });
+      return;
+    }
+    case ShapeKind::container: {
+      // `layers` of particles outside the inner extent; y is up and an open top has no lid.
+      const double t = set.layers * s;
+      Vec3d lo = set.min, hi = set.max;
+      for (int c = 0; c < dim; ++c) {
+        lo[c] -= t;
+        hi[c] += (c == 1 && set.open_top) ? 0.0 : t;
+      }
+      lattice(lo, hi, lo, s, dim, [&](const Vec3d& p) {
+        if (!inside_box(p, set.min, set.max, dim)) visit(p);
+      });
+      return;
+    }
+  }
+}
+
+}  // namespace
+
+uint64_t count_particles(const SceneDesc& scene) {
+  uint64_t count = 0;
+  for (const auto& set : scene.sets) visit_set(set, scene.spacing, scene.dimension, [&](const Vec3d&) { ++count; });
+  return count;
+}
+
+void spawn_particles(const SceneDesc& scene, ParticleStore& particles) {
+  const int position = particles.find(USPH_FIELD_POSITION), velocity = particles.find(USPH_FIELD_VELOCITY);
+  const int mass = particles.find(USPH_FIELD_MASS), id = particles.find(USPH_FIELD_ID);
+  const int set_field = particles.find(USPH_FIELD_SET), fixed = particles.find(USPH_FIELD_FIXED);
+  const double volume = std::pow(scene.spacing, scene.dimension);
+  for (std::size_t k = 0; k < scene.sets.size(); ++k) {
+    const ParticleSetDesc& set = scene.sets[k];
+    const uint32_t first = particles.size();
+    std::vector<Vec3d> points;
+    visit_set(set, scene.spacing, scene.dimension, [&](const Vec3d& p) { points.push_back(p); });
+    if (points.empty())
+      throw std::invalid_argument(fmt::format("{}:{}: the shape holds no particle at spacing {}", scene.file.string(),
+                                              set.pointer, scene.spacing));
+    particles.resize(first + static_cast<uint32_t>(points.size()));
+    for (std::size_t p = 0; p < points.size(); ++p) {
+      const uint32_t i = first + static_cast<uint32_t>(p);
+      for (int c = 0; c < 3; ++c) {
+        particles.floats(position, c)[i] = static_cast<float>(points[p][c]);
+        particles.floats(velocity, c)[i] = static_cast<float>(set.velocity[c]);
+      }
+      particles.floats(mass)[i] = static_cast<float>(set.density * volume);
+      particles.ints(id)[i] = static_cast<int32_t>(i);
+      particles.ints(set_field)[i] = static_cast<int32_t>(k);
+      particles.ints(fixed)[i] = set.fixed ? 1 : 0;
+    }
+    for (const auto& [name, value] : set.field_values) {
+      const int field = particles.find(name);
+      if (field < 0 || name == USPH_FIELD_ID || name == USPH_FIELD_SET)
+        throw std::invalid_argument(fmt::format("{}:{}/fields/{}: no field '{}' on these particles (fields come from the engine and the scene's behaviors)",
+                                                scene.file.string(), set.pointer, name, name));
+      const int components = particles.info(field).type == USPH_FIELD_VEC3 ? 3 : 1;
+      for (uint32_t i = first; i < particles.size(); ++i)
+        for (int c = 0; c < components; ++c) {
+          if (particles.info(field).type == USPH_FIELD_INT) particles.ints(field)[i] = static_cast<int32_t>(value);
+          else particles.floats(field, c)[i] = static_cast<float>(value);
+        }
+    }
+  }
+}
+
+}  // namespace usph::engine

@@ -1,0 +1,5 @@
+# Every in-tree behavior is built exactly as a third-party plugin is: against usph::sdk only,
+# with usph_add_behavior_plugin(). Each folder also builds on its own against an installed usph.
+add_subdirectory(gravity)
+add_subdirectory(fluid)
+add_subdirectory(boundary)

@@ -1,0 +1,207 @@
+// fluid: weakly compressible SPH (WCSPH).
+//
+// Density by summation, Tait equation of state, symmetric pressure force, Morris laminar
+// viscosity and Monaghan artificial viscosity. Solid neighbors (particles the fluid is not on:
+// walls, rigid bodies) act through Akinci et al. 2012 boundary handling: their mass is the
+// boundary volume times the rest density (set by the boundary behavior), so they add to the
+// density sum and push back with the fluid particle's own pressure.
+#include <usph/kernels.hpp>
+#include <usph/sdk.hpp>
+
+#include <algorithm>
+#include <cmath>
+
+namespace {
+
+constexpr const char* kDensity = "density";
+constexpr const char* kPressure = "pressure";
+
+// 1 / x, or 0 for x <= 0: solid neighbors carry no density, and a massless particle must not
+// produce NaNs.
+inline float safe_inverse(float x) { return x > 0.0f ? 1.0f / x : 0.0f; }
+
+// ---- pass "density" --------------------------------------------------------------------------
+
+// Tait: p = B ((rho/rho0)^gamma - 1), B = rho0 c^2 / gamma; clamped at 0 so the free surface
+// does not pull particles together (tensile instability).
+inline float tait_pressure(float rho, float rho0, float c, float gamma) {
+  const float b = rho0 * c * c / gamma;
+  return std::max(0.0f, b * (std::pow(rho / rho0, gamma) - 1.0f));
+}
+
+void density(const usph::Pass& pass) {
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto m = pass.read(USPH_FIELD_MASS);
+  const auto rho = pass.write(kDensity);
+  const auto p = pass.write(kPressure);
+  const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
+  const auto c = pass.scalar_property(USPH_PROP_SPEED_OF_SOUND);
+  const auto gamma = pass.scalar_property("exponent");
+  const auto weight = pass.weights();
+  const uint32_t begin = pass.begin(), end = pass.end();
+
+  usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
+    const float w0 = W.value(0.0f);
+    for (uint32_t i = begin; i < end; ++i) {
+      if (weight[i] == 0.0f) continue;
+      const usph::Vec3 xi = x[i];
+      // All neighbors count: wall particles carry their Akinci boundary mass.
+      float sum = m[i] * w0;
+      for (const uint32_t j : pass.neighbors(i)) sum += m[j] * W.value((xi - x[j]).norm());
+      rho[i] = sum;
+      p[i] = tait_pressure(sum, rho0[i], c[i], gamma[i]);
+    }
+  });
+}
+
+// ---- pass "pressure_viscosity" ---------------------------------------------------------------
+
+// Views and per-batch constants of the force pass, taken once per batch.
+struct ForceInput {
+  usph::Vec3ReadView x, v;
+  usph::ReadView<float> m, rho, p;
+  usph::PropertyView<float> weight, nu, alpha, c;
+  float h;             // support radius
+  float eta2;          // 0.01 h^2: keeps the viscous terms finite as r -> 0
+  float laminar_factor;  // 2 (d + 2), Morris et al. 1997
+};
+
+// Per-particle quantities of i that every pair term uses.
+struct Own {
+  usph::Vec3 x, v;
+  float rho, p_over_rho2, nu, alpha, c;
+};
+
+// Fluid-fluid pair: pressure, laminar and artificial viscosity. Returns the acceleration of i.
+inline usph::Vec3 fluid_pair(const ForceInput& in, const Own& i, uint32_t j, usph::Vec3 xij,
+                             float r2, usph::Vec3 grad) {
+  const float mj = in.m[j];
+  const float rhoj = in.rho[j];
+  const float inv_rhoj = safe_inverse(rhoj);
+  const float pj_over_rho2 = in.p[j] * inv_rhoj * inv_rhoj;
+  float s = -mj * (i.p_over_rho2 + pj_over_rho2);  // pressure
+
+  const float vx = (i.v - in.v[j]).dot(xij);
+  const float mu = vx / (r2 + in.eta2);
+  const float nu_ij = 0.5f * (i.nu + in.nu[j]);
+  // Morris laminar viscosity, with the mean density so the pair term stays antisymmetric.
+  const float inv_rho_mean = safe_inverse(0.5f * (i.rho + rhoj));
+  s += in.laminar_factor * nu_ij * mj * inv_rho_mean * mu;
+  if (vx < 0.0f) {  // approaching: Monaghan artificial viscosity
+    const float alpha_ij = 0.5f * (i.alpha + in.alpha[j]);
+    const float c_ij = 0.5f * (i.c + in.c[j]);
+    const float pi_ij = -alpha_ij * c_ij * in.h * mu * inv_rho_mean;
+    s -= mj * pi_ij;
+  }
+  return s * grad;
+}
+
+template <class Kernel>
+usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, const Kernel& W,
+                              uint32_t i) {
+  const float inv_rho = safe_inverse(in.rho[i]);
+  const Own own{in.x[i], in.v[i], in.rho[i], in.p[i] * inv_rho * inv_rho,
+                in.nu[i], in.alpha[i], in.c[i]};
+  usph::Vec3 a;
+  for (const uint32_t j : pass.neighbors(i)) {
+    const usph::Vec3 xij = own.x - in.x[j];
+    const float r2 = xij.squared_norm();
+    const usph::Vec3 grad = W.gradient_factor(std::sqrt(r2)) * xij;
+    if (in.weight[j] > 0.0f)
+      a += fluid_pair(in, own, j, xij, r2, grad);
+    else  // solid (Akinci): m_j = Psi_j = rho0 V_j; free slip, so no viscosity
+      a -= (in.m[j] * own.p_over_rho2) * grad;
+  }
+  return a;
+}
+
+void pressure_viscosity(const usph::Pass& pass) {
+  const float h = pass.support_radius();
+  const ForceInput in{pass.read_vec3(USPH_FIELD_POSITION), pass.read_vec3(USPH_FIELD_VELOCITY),
+                      pass.read(USPH_FIELD_MASS), pass.read(kDensity), pass.read(kPressure),
+                      pass.weights(), pass.scalar_property(USPH_PROP_VISCOSITY),
+                      pass.scalar_property("artificial_viscosity"),
+                      pass.scalar_property(USPH_PROP_SPEED_OF_SOUND),
+                      h, 0.01f * h * h, 2.0f * (float(pass.dimension()) + 2.0f)};
+  const auto acceleration = pass.write_vec3(USPH_FIELD_ACCELERATION);
+  const uint32_t begin = pass.begin(), end = pass.end();
+
+  usph::with_kernel(pass.kernel_type(), h, pass.dimension(), [&](const auto& W) {
+    for (uint32_t i = begin; i < end; ++i) {
+      const float w = in.weight[i];
+      if (w == 0.0f) continue;
+      acceleration.add(i, w * fluid_acceleration(pass, in, W, i));
+    }
+  });
+}
+
+// ---- time step -------------------------------------------------------------------------------
+
+// Largest value of a blended property over the particles the fluid is on. Uniform properties
+// need no loop.
+float max_over_fluid(const usph::Pass& pass, usph::PropertyView<float> prop) {
+  if (!prop.data) return 0.0f;
+  if (prop.uniform()) return prop[0];
+  const usph_pass_context& ctx = pass.context();
+  float best = 0.0f;
+  for (uint32_t i = 0; i < ctx.particle_count; ++i)
+    if (!ctx.weight || ctx.weight[i * ctx.weight_stride] > 0.0f) best = std::max(best, prop[i]);
+  return best;
+}
+
+// Acoustic CFL dt <= 0.2 h / c_max, and viscous diffusion dt <= 0.125 (h/2)^2 / nu_max.
+double time_step(const usph::Pass& pass) {
+  const double h = pass.support_radius();
+  const double c_max = max_over_fluid(pass, pass.scalar_property(USPH_PROP_SPEED_OF_SOUND));
+  const double nu_max = max_over_fluid(pass, pass.scalar_property(USPH_PROP_VISCOSITY));
+  double dt = 0.0;  // <= 0: no bound
+  if (c_max > 0.0) dt = 0.2 * h / c_max;
+  if (nu_max > 0.0) {
+    const double viscous = 0.125 * (0.5 * h) * (0.5 * h) / nu_max;
+    dt = dt > 0.0 ? std::min(dt, viscous) : viscous;
+  }
+  return dt;
+}
+
+// ---- declaration -----------------------------------------------------------------------------
+
+usph::Behavior declare() {
+  usph::Behavior b("fluid", "1.0.0", "Weakly compressible SPH fluid (Tait equation of state).");
+  b.scalar(USPH_PROP_REST_DENSITY, 1000).range(1, 1e5).unit("kg/m^3")
+      .doc("Density of the fluid at rest.");
+  b.scalar(USPH_PROP_SPEED_OF_SOUND, 30).range(0.1, 1e4).unit("m/s")
+      .doc("Numerical speed of sound; about 10x the largest flow speed keeps density errors ~1%.");
+  b.scalar("exponent", 7).range(1, 10).unit("1")
+      .doc("Tait exponent gamma of the equation of state.");
+  b.scalar(USPH_PROP_VISCOSITY, 1e-6).range(0, 1e3).unit("m^2/s")
+      .doc("Kinematic viscosity of the laminar (Morris) viscosity term.");
+  b.scalar("artificial_viscosity", 0.02).range(0, 1).unit("1")
+      .doc("Monaghan artificial viscosity alpha, acting on approaching particles only.");
+
+  b.field(kDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3", "SPH density by summation.");
+  b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "Tait pressure, clamped at 0.");
+
+  b.pass("density", USPH_PASS_NEIGHBOR, USPH_STAGE_STATE)
+      .reads_neighbors(USPH_FIELD_POSITION)
+      .reads_neighbors(USPH_FIELD_MASS)
+      .writes(kDensity)
+      .writes(kPressure)
+      .doc("Density by summation over all neighbors, then pressure by the Tait equation.")
+      .run<density>();
+  b.pass("pressure_viscosity", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
+      .antisymmetric()
+      .reads_neighbors(USPH_FIELD_POSITION)
+      .reads_neighbors(USPH_FIELD_VELOCITY)
+      .reads_neighbors(USPH_FIELD_MASS)
+      .reads_neighbors(kDensity)
+      .reads_neighbors(kPressure)
+      .accumulates(USPH_FIELD_ACCELERATION)
+      .doc("Pressure force, laminar and artificial viscosity; Akinci pressure from solids.")
+      .run<pressure_viscosity>();
+  b.time_step_bound<time_step>();
+  return b;
+}
+
+}  // namespace
+
+USPH_PLUGIN("fluid", "1.0.0", "Weakly compressible SPH fluid.", declare)

@@ -1,0 +1,11 @@
+# Plugins made to be refused by the loader (the first line of each source says why).
+# Built beside the tests, never installed.
+if(NOT TARGET usph::sdk)
+  find_package(usph 0.1 REQUIRED)
+endif()
+foreach(name
+    bad_abi_major bad_abi_minor bad_no_entry bad_null_entry bad_default_range
+    bad_duplicate_property bad_duplicate_behavior bad_field_type bad_pass_kind
+    bad_unknown_access)
+  usph_add_behavior_plugin(${name} SOURCES ${name}.cpp OUTPUT_DIR ${CMAKE_CURRENT_BINARY_DIR} NO_INSTALL)
+endforeach()

@@ -1,0 +1,82 @@
+// A water column at rest in a tank (scenes/hydrostatic.json) settles to the hydrostatic
+// pressure p = rho0 g (H - y); mass is conserved exactly and no particle leaves the tank.
+#include "../support.hpp"
+#include "measure.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <numeric>
+
+using namespace usph;
+
+TEST_CASE("hydrostatic column: pressure follows rho g (H - y)") {
+  auto loaded = test::load_scene(test::scene_dir / "hydrostatic.json");
+  engine::Simulation sim(loaded.scene);
+  const auto before = test::sample(sim, "water");
+  const double mass_before = std::accumulate(before.mass.begin(), before.mass.end(), 0.0);
+  const double s = loaded.scene.spacing, width = 0.2, g = 9.81, rho0 = 1000;
+
+  // The column starts without pressure, drops and rings; a WCSPH column at rest keeps an
+  // acoustic oscillation of a few percent for seconds. So pressure is averaged per height bin
+  // over the second half of the run, where the ringing averages out.
+  const double average_from = 0.5 * loaded.scene.end_time;
+  std::vector<double> bin_pressure(200, 0.0);
+  std::vector<int> bin_count(200, 0);
+  double surface_sum = 0;
+  int samples = 0;
+  while (sim.time() < loaded.scene.end_time) {
+    sim.step();
+    if (sim.time() < average_from) continue;
+    const auto water = test::sample(sim, "water");
+    surface_sum += *std::max_element(water.y.begin(), water.y.end()) + 0.5 * s;
+    ++samples;
+    for (std::size_t i = 0; i < water.y.size(); ++i) {
+      if (water.x[i] < 2 * s || water.x[i] > width - 2 * s) continue;  // away from the side walls
+      const int bin = static_cast<int>(water.y[i] / s);
+      if (bin < 0 || bin >= 200) continue;
+      bin_pressure[bin] += water.pressure[i];
+      ++bin_count[bin];
+    }
+  }
+  const auto after = test::sample(sim, "water");
+
+  // Mass: the fluid's particles and their masses never change (bit for bit).
+  REQUIRE(after.mass.size() == before.mass.size());
+  CHECK(std::accumulate(after.mass.begin(), after.mass.end(), 0.0) == mass_before);
+
+  // Nothing leaves the tank (inner extent 0.2 x 0.5 m; half a spacing of slack for the
+  // particle radius).
+  for (std::size_t i = 0; i < after.x.size(); ++i) {
+    CHECK(after.x[i] > -0.5 * s);
+    CHECK(after.x[i] < width + 0.5 * s);
+    CHECK(after.y[i] > -0.5 * s);
+  }
+  // At rest: the remaining motion is acoustic ringing, well under 1% of the sound speed.
+  CHECK(*std::max_element(after.speed.begin(), after.speed.end()) < 0.1);
+
+  // Time-averaged pressure against rho0 g (H - y), H the mean free surface height.
+  // Tolerance: RMS 5% of the bottom pressure rho0 g H over the interior bins, and the slope
+  // dp/dy within 5% of -rho0 g. Two layers at the bottom wall and three below the surface are
+  // left out: there the kernel is truncated (Akinci walls, free surface) and the pressure is
+  // known to deviate. WCSPH at c = 20 m/s adds density noise of ~1%.
+  const double H = surface_sum / samples;
+  const double p_bottom = rho0 * g * H;
+  double squared_error = 0, sy = 0, sp = 0, syy = 0, syp = 0;
+  int bins = 0;
+  for (int b = 2; b < 200; ++b) {
+    const double y = (b + 0.5) * s;
+    if (y > H - 3 * s || bin_count[b] == 0) continue;
+    const double p = bin_pressure[b] / bin_count[b];
+    const double expected = rho0 * g * (H - y);
+    squared_error += (p - expected) * (p - expected);
+    sy += y, sp += p, syy += y * y, syp += y * p;
+    ++bins;
+  }
+  REQUIRE(bins > 20);
+  const double rms = std::sqrt(squared_error / bins);
+  const double slope = (bins * syp - sy * sp) / (bins * syy - sy * sy);
+  MESSAGE("H = " << H << " m, RMS error " << rms << " Pa = " << 100 * rms / p_bottom << "% of rho g H; dp/dy = "
+                 << slope << " Pa/m (expected " << -rho0 * g << ")");
+  CHECK(rms < 0.05 * p_bottom);
+  CHECK(slope == doctest::Approx(-rho0 * g).epsilon(0.05));
+}

@@ -1,0 +1,123 @@
+#include <usph/kernels.hpp>
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
+#include <numbers>
+#include <string>
+
+using usph::CubicSplineKernel;
+using usph::WendlandC2Kernel;
+
+namespace {
+
+// Integral of W over the plane (2D: 2 pi r W dr) or space (3D: 4 pi r^2 W dr), by composite
+// Simpson in double over [0, h]; W itself is evaluated in float as the plugins do.
+template <class Kernel>
+double integral(const Kernel& kernel, unsigned dimension) {
+  const double h = kernel.support_radius();
+  const int intervals = 20000;  // even
+  const double step = h / intervals;
+  const auto integrand = [&](double r) {
+    const double w = kernel.value(static_cast<float>(r));
+    return dimension == 3 ? 4.0 * std::numbers::pi * r * r * w : 2.0 * std::numbers::pi * r * w;
+  };
+  double sum = integrand(0.0) + integrand(h);
+  for (int k = 1; k < intervals; ++k) sum += (k % 2 == 1 ? 4.0 : 2.0) * integrand(k * step);
+  return sum * step / 3.0;
+}
+
+// Sum over a cubic lattice of spacing s around a lattice point: s^3 W(|x_j|).
+template <class Kernel>
+double lattice_sum(const Kernel& kernel, double spacing) {
+  const int reach = static_cast<int>(kernel.support_radius() / spacing) + 1;
+  double sum = 0.0;
+  for (int i = -reach; i <= reach; ++i)
+    for (int j = -reach; j <= reach; ++j)
+      for (int k = -reach; k <= reach; ++k)
+        sum += kernel.value(static_cast<float>(spacing * std::sqrt(double(i * i + j * j + k * k))));
+  return sum * spacing * spacing * spacing;
+}
+
+template <class Kernel>
+void check_kernel(const std::string& name, unsigned dimension, float h) {
+  CAPTURE(name);
+  CAPTURE(dimension);
+  CAPTURE(h);
+  const Kernel kernel(h, dimension);
+  CHECK(std::abs(kernel.support_radius() - h) <= 1e-6f * h);
+
+  // Normalized: Simpson's error at this resolution is ~1e-12, float W adds ~1e-7.
+  CHECK(std::abs(integral(kernel, dimension) - 1.0) <= 1e-3);
+
+  // gradient_factor(r) * r is dW/dr: compare with a central difference of value(), step
+  // d = 1e-3 h. Its errors, with W' scale = max|dW/dr| ~ 2 sigma / h: truncation d^2/6 |W'''|
+  // <= 1e-6 h^2 / 6 * 36 sigma / h^3 ~ 3e-6 of the scale; float rounding of W (2^-24 sigma)
+  // over 2d: ~3e-5 of the scale; rounding of r +- d to float: ~6e-5 relative. 1e-3 of the scale
+  // leaves a margin of 5 or more.
+  const float d = 1e-3f * h;
+  double slope_scale = 0.0;
+  for (int k = 1; k < 1000; ++k) {
+    const float r = h * static_cast<float>(k) / 1000.0f;
+    slope_scale = std::max(slope_scale, std::abs(double(kernel.gradient_factor(r)) * r));
+  }
+  for (int k = 2; k < 999; ++k) {
+    const float r = h * static_cast<float>(k) / 1000.0f;
+    const double difference = (double(kernel.value(r + d)) - double(kernel.value(r - d))) / (2.0 * double(d));
+    CAPTURE(r);
+    CHECK(std::abs(double(kernel.gradient_factor(r)) * r - difference) <= 1e-3 * slope_scale);
+  }
+
+  // Compact support: nothing at or beyond h.
+  for (float factor : {1.0f, 1.0001f, 1.5f, 2.0f, 10.0f}) {
+    CHECK(kernel.value(factor * h) == 0.0f);
+    CHECK(kernel.gradient_factor(factor * h) == 0.0f);
+  }
+
+  // Positive and strictly decreasing inside; the gradient points inwards.
+  float previous = kernel.value(0.0f);
+  CHECK(previous > 0.0f);
+  for (int k = 1; k < 1000; ++k) {
+    const float r = h * static_cast<float>(k) / 1000.0f;
+    const float w = kernel.value(r);
+    CAPTURE(r);
+    CHECK(w > 0.0f);
+    CHECK(w < previous);
+    CHECK(kernel.gradient_factor(r) < 0.0f);
+    previous = w;
+  }
+
+  // Finite at r = 0, and the limit of its neighborhood ((dW/dr) / r tends to W''(0)).
+  const float at_zero = kernel.gradient_factor(0.0f);
+  CHECK(std::isfinite(at_zero));
+  CHECK(at_zero < 0.0f);
+  CHECK(std::abs(at_zero - kernel.gradient_factor(1e-4f * h)) <= 1e-3f * std::abs(at_zero));
+}
+
+}  // namespace
+
+TEST_CASE("cubic spline kernel") {
+  for (unsigned dimension : {2u, 3u})
+    for (float h : {1.0f, 0.037f, 4.5f}) check_kernel<CubicSplineKernel>("cubic spline", dimension, h);
+}
+
+TEST_CASE("Wendland C2 kernel") {
+  for (unsigned dimension : {2u, 3u})
+    for (float h : {1.0f, 0.037f, 4.5f}) check_kernel<WendlandC2Kernel>("Wendland C2", dimension, h);
+}
+
+TEST_CASE("lattice sums of the kernels") {
+  // With h = 2s only 33 lattice points lie inside the support, so the sum is a coarse Riemann
+  // sum of the integral (= 1): its error is the kernel's discretization error at that
+  // resolution, not a rounding effect. The cubic spline is exact to 3e-5 there, within 2%
+  // with a wide margin.
+  const double s = 0.01;
+  CHECK(std::abs(lattice_sum(CubicSplineKernel(static_cast<float>(2 * s), 3), s) - 1.0) <= 0.02);
+  // Wendland C2 is flatter near r = 0 and more sharply peaked relative to its support, and at
+  // h = 2s its lattice sum is 1.034 (an analytic property of the kernel, the same in double): it
+  // needs a wider support for a 2% sum, reached by h = 2.5s (1.013) and h = 3s (1.003).
+  CHECK(std::abs(lattice_sum(WendlandC2Kernel(static_cast<float>(2 * s), 3), s) - 1.034) <= 0.002);
+  CHECK(std::abs(lattice_sum(WendlandC2Kernel(static_cast<float>(2.5 * s), 3), s) - 1.0) <= 0.02);
+  CHECK(std::abs(lattice_sum(WendlandC2Kernel(static_cast<float>(3 * s), 3), s) - 1.0) <= 0.005);
+}
