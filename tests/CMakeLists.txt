@@ -32,11 +32,15 @@ target_link_libraries(usph_physics_tests PRIVATE usph_engine doctest::doctest)
 target_compile_definitions(usph_physics_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 target_include_directories(usph_physics_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 add_dependencies(usph_physics_tests gravity fluid boundary)
-foreach(case "hydrostatic column*" "dam break*")
-  string(REGEX REPLACE "[^a-z]+" "_" name "${case}")
-  add_test(NAME physics_${name} COMMAND usph_physics_tests "--test-case=${case}")
-endforeach()
+add_test(NAME physics_hydrostatic COMMAND usph_physics_tests "--test-case=hydrostatic column*")
+add_test(NAME physics_dam_break COMMAND usph_physics_tests "--test-case=dam break*")
 
 # Plugins the tests load: ones made to be refused, and test-only behaviors.
 add_subdirectory(bad_plugins)
 add_subdirectory(plugins)
+
+# The command line and the installed tree, as a user meets them.
+add_test(NAME cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.sh $<TARGET_FILE:usph>
+  ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/bad_plugins ${CMAKE_CURRENT_BINARY_DIR}/cli_work)
+add_test(NAME install COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.sh ${CMAKE_BINARY_DIR}
+  ${CMAKE_CURRENT_BINARY_DIR}/install_work)

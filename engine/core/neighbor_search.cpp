@@ -244,6 +244,13 @@ void radix_pass(const uint64_t* keys, const uint32_t* values, uint64_t* out_keys
 
 uint32_t mask_words(uint32_t candidates) { return (candidates + 63) / 64; }
 
+// The first 64-byte aligned element: vector loads that straddle cache lines cost two.
+template <class T>
+T* align_to_vector(T* p) {
+  constexpr std::uintptr_t kAlign = kSimdWidth * 4;
+  return reinterpret_cast<T*>((reinterpret_cast<std::uintptr_t>(p) + kAlign - 1) & ~(kAlign - 1));
+}
+
 uint32_t round_up(uint32_t n, uint32_t multiple) { return (n + multiple - 1) / multiple * multiple; }
 
 constexpr uint32_t kCopyChunk = 8;
@@ -756,13 +763,13 @@ void NeighborSearch::find_candidate_ranges(const Grid& grid) {
 }
 
 // Room for the largest cell's candidates, padded, plus one vector of slack for full-width
-// writes, for every thread of the arena.
+// writes, for every thread of the arena; slices are 64-byte aligned.
 void NeighborSearch::size_scratch(uint32_t most_candidates) {
   scratch_stride_ = round_up(most_candidates, kSimdWidth) + kSimdWidth;
   const auto slots = static_cast<std::size_t>(tbb::this_task_arena::max_concurrency());
-  if (scratch_indices_.size() < slots * scratch_stride_) {
-    scratch_positions_.resize(3 * slots * scratch_stride_);
-    scratch_indices_.resize(slots * scratch_stride_);
+  if (scratch_indices_.size() < slots * scratch_stride_ + kSimdWidth) {
+    scratch_positions_.resize(3 * slots * scratch_stride_ + kSimdWidth);  // + room to align
+    scratch_indices_.resize(slots * scratch_stride_ + kSimdWidth);
   }
 }
 
@@ -849,9 +856,9 @@ void NeighborSearch::for_each_cell(const PositionArrays& p, F&& f) {
   const auto cells = static_cast<uint32_t>(cell_keys_.size());
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, cells, kCellGrain), [&](const auto& r) {
     const auto slot = static_cast<std::size_t>(tbb::this_task_arena::current_thread_index()) * scratch_stride_;
-    float* positions = &scratch_positions_[3 * slot];
+    float* positions = align_to_vector(scratch_positions_.data()) + 3 * slot;
     const CandidateBuffers buffers{positions, positions + scratch_stride_, positions + 2 * scratch_stride_,
-                                   &scratch_indices_[slot]};
+                                   align_to_vector(scratch_indices_.data()) + slot};
     for (uint32_t c = r.begin(); c < r.end(); ++c)
       f(CellJob{p, &cell_ranges_[std::size_t{c} * kMaxRanges], cell_range_count_[c], cell_candidates_[c],
                 cell_start_[c], cell_start_[c + 1] - cell_start_[c], &masks_[mask_offset_[c]]},

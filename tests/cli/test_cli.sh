@@ -1,0 +1,59 @@
+#!/usr/bin/env bash
+# The command line as a user drives it: usph plugins / validate / graph / run.
+# Usage: test_cli.sh <usph> <source dir> <bad plugin dir> <work dir>
+set -uo pipefail
+usph=$1; src=$2; bad_plugins=$3; work=$4
+rm -rf "$work" && mkdir -p "$work"
+failures=0; passes=0
+check() {  # check <description> <command...>: the command must succeed
+  local what=$1; shift
+  if "$@" >"$work/last.out" 2>"$work/last.err"; then passes=$((passes + 1)); else
+    failures=$((failures + 1)); echo "FAIL: $what"; sed 's/^/  | /' "$work/last.out" "$work/last.err" | head -20; fi
+}
+fails_with() {  # fails_with <description> <expected stderr text> <command...>: must fail, saying that
+  local what=$1 expected=$2; shift 2
+  if "$@" >"$work/last.out" 2>"$work/last.err"; then
+    failures=$((failures + 1)); echo "FAIL (succeeded): $what"
+  elif grep -qF -- "$expected" "$work/last.err"; then passes=$((passes + 1)); else
+    failures=$((failures + 1)); echo "FAIL: $what: stderr lacks '$expected'"; sed 's/^/  | /' "$work/last.err" | head -10; fi
+}
+expect() {  # expect <description> <text>: the last command's output holds the text
+  if grep -qF -- "$2" "$work/last.out"; then passes=$((passes + 1)); else
+    failures=$((failures + 1)); echo "FAIL: $1: output lacks '$2'"; fi
+}
+
+check "plugins lists behaviors with properties and passes" "$usph" plugins
+expect "  fluid with its rest_density" "rest_density"
+expect "  pass kinds and stages" "NEIGHBOR STATE"
+check "plugins --json" "$usph" plugins --json
+expect "  json names the fluid" '"id": "fluid"'
+expect "  json names the plugin file" 'usph_fluid.so'
+check "plugins --markdown" "$usph" plugins --markdown
+expect "  markdown has a property table" "| \`rest_density\` |"
+check "refused plugins are listed with the reason" "$usph" plugins --plugin-path "$bad_plugins"
+expect "  ABI mismatch named" "ABI major version 2 (plugin) differs from 1 (engine)"
+expect "  good plugins still listed" "fluid 1.0.0"
+
+check "validate a good scene" "$usph" validate "$src/scenes/dam_break.json"
+expect "  says ok with counts" "ok: 4088 particles"
+fails_with "validate a bad scene" "did you mean 'viscosity'?" "$usph" validate "$src/tests/bad_scenes/unknown_property.json"
+fails_with "validate reports every error" "property 'speed_of_sound' expects a number" "$usph" validate "$src/tests/bad_scenes/several_errors.json"
+fails_with "missing scene file" "cannot open the scene file" "$usph" validate "$work/nope.json"
+
+check "graph as text" "$usph" graph "$src/scenes/dam_break.json" --time 0.5
+expect "  groups and dependencies" "boundary.volume -> fluid.density  [mass, barrier]"
+check "graph as DOT" "$usph" graph "$src/scenes/dam_break.json" --dot
+expect "  is a digraph" "digraph usph_passes"
+
+check "run writes frames and stats" "$usph" run "$src/scenes/hydrostatic.json" --end-time 0.2 --out "$work/frames" --stats "$work/stats.json" --threads 2 -q
+check "  frame 0 and the last frame" test -s "$work/frames/frame_00000.ply" -a -s "$work/frames/frame_00002.ply"
+check "  no temporary file left" bash -c "! ls '$work/frames' | grep -q tmp"
+check "  stats has ms per step" grep -q '"median"' "$work/stats.json"
+check "  stats has per-pass times" grep -q '"pressure_viscosity"' "$work/stats.json"
+check "  stats has mean neighbors" grep -q '"mean_neighbors"' "$work/stats.json"
+check "  PLY header has every field" bash -c "head -c 2000 '$work/frames/frame_00001.ply' | grep -aq 'property float pressure'"
+fails_with "unwritable output folder" "cannot create the output folder" "$usph" run "$src/scenes/hydrostatic.json" --out /proc/usph_frames -q
+fails_with "bad thread count" "--threads" "$usph" run "$src/scenes/hydrostatic.json" --threads 0
+
+echo "$passes passed, $failures failed"
+[ "$failures" -eq 0 ]
