@@ -24,6 +24,7 @@ std::string pass_shape(const PassDecl& pass) {
   if (pass.kind == USPH_PASS_NEIGHBOR && pass.radius_factor != 1.0f) s += fmt::format(" radius x{}", number(pass.radius_factor));
   if (pass.kind == USPH_PASS_CLUSTER) s += fmt::format(" by {}", pass.cluster_field);
   if (pass.flags & USPH_PASS_ANTISYMMETRIC) s += " antisymmetric";
+  if (pass.flags & USPH_PASS_WEIGHT_LINEAR) s += " weight-linear";
   return s;
 }
 
@@ -85,7 +86,8 @@ nlohmann::json plugins_json(const Registry& registry, const std::vector<std::fil
       for (const auto& a : pass.accesses) accesses.push_back({{"field", a.field}, {"access", to_string(a.access)}});
       passes.push_back({{"name", pass.name}, {"kind", to_string(pass.kind)}, {"stage", to_string(pass.stage)},
                         {"radius_factor", pass.radius_factor}, {"cluster_field", pass.cluster_field},
-                        {"antisymmetric", (pass.flags & USPH_PASS_ANTISYMMETRIC) != 0}, {"doc", pass.doc},
+                        {"antisymmetric", (pass.flags & USPH_PASS_ANTISYMMETRIC) != 0},
+                        {"weight_linear", (pass.flags & USPH_PASS_WEIGHT_LINEAR) != 0}, {"doc", pass.doc},
                         {"fields", accesses}});
     }
     behaviors.push_back({{"id", b->id}, {"version", b->version}, {"doc", b->doc},

@@ -127,6 +127,7 @@ PassDecl read_pass(const usph_pass_decl& p, const std::string& where) {
   if (p.kind < USPH_PASS_PARTICLE || p.kind > USPH_PASS_CLUSTER) refuse("{}: unknown pass kind {}", at, p.kind);
   if (p.stage < USPH_STAGE_STATE || p.stage > USPH_STAGE_UPDATE) refuse("{}: unknown stage {}", at, p.stage);
   if (!p.run) refuse("{}: no run function", at);
+  if (p.flags & ~(USPH_PASS_ANTISYMMETRIC | USPH_PASS_WEIGHT_LINEAR)) refuse("{}: unknown pass flags {:#x}", at, p.flags);
   d.kind = static_cast<usph_pass_kind>(p.kind);
   d.stage = static_cast<usph_stage>(p.stage);
   d.flags = p.flags;

@@ -190,6 +190,7 @@ usph::Behavior declare() {
       .run<density>();
   b.pass("pressure_viscosity", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
       .antisymmetric()
+      .weight_linear()
       .reads_neighbors(USPH_FIELD_POSITION)
       .reads_neighbors(USPH_FIELD_VELOCITY)
       .reads_neighbors(USPH_FIELD_MASS)

@@ -22,6 +22,7 @@ usph::Behavior declare() {
       .doc("Gravitational acceleration; 2D scenes use y as up.");
   b.pass("apply", USPH_PASS_PARTICLE, USPH_STAGE_FORCE)
       .accumulates(USPH_FIELD_ACCELERATION)
+      .weight_linear()
       .doc("Adds weight * g to the acceleration.")
       .run<apply>();
   return b;

@@ -101,6 +101,7 @@ typedef enum usph_status {
 
 /* Pass flags. */
 #define USPH_PASS_ANTISYMMETRIC 0x1u /* pair terms are antisymmetric: conserves linear momentum */
+#define USPH_PASS_WEIGHT_LINEAR 0x2u /* what it accumulates is proportional to the particle's weight */
 
 /* ---- declarations: what a plugin says about itself (read once, at load) ---------------------- */
 

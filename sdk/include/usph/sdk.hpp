@@ -285,6 +285,8 @@ class PassBuilder {
     return *this;
   }
   PassBuilder& antisymmetric() { d_.flags |= USPH_PASS_ANTISYMMETRIC; return *this; }
+  // Declares that what the pass accumulates is weight(i) times a weight-free term.
+  PassBuilder& weight_linear() { d_.flags |= USPH_PASS_WEIGHT_LINEAR; return *this; }
   PassBuilder& doc(std::string text) { d_.doc = pool_.keep(std::move(text)); return *this; }
   template <void (*Fn)(const Pass&)>
   PassBuilder& run() { d_.run = &detail::pass_trampoline<Fn>; return *this; }
