@@ -208,38 +208,45 @@ CellGrid make_cell_grid(const PositionArrays& p, float radius, unsigned dimensio
 
 // ---- radix sort ------------------------------------------------------------------------------
 
-constexpr unsigned kDigitBits = 8;
-constexpr uint32_t kDigits = 1u << kDigitBits;
-
-// One stable counting-sort pass of (key, value) pairs by the digit at `shift`. Fixed blocks
-// count their digits in parallel, then scatter in input order to their precomputed slots, so
-// the result does not depend on the thread count.
+// One stable counting-sort pass of (key, value) pairs by the `digit_bits` bits at `shift`.
+// Fixed blocks count their digits in parallel, then scatter in input order to precomputed
+// slots: stable, so the result is the same for any block count.
 void radix_pass(const uint64_t* keys, const uint32_t* values, uint64_t* out_keys, uint32_t* out_values,
-                uint32_t n, unsigned shift, std::vector<uint32_t>& histogram) {
-  const uint32_t blocks = std::clamp<uint32_t>(n / 16384, 1, 64);
+                uint32_t n, unsigned shift, unsigned digit_bits, std::vector<uint32_t>& histogram) {
+  const uint32_t digits = 1u << digit_bits;
+  const auto threads = static_cast<uint32_t>(tbb::this_task_arena::max_concurrency());
+  const uint32_t blocks = std::clamp<uint32_t>(n / 16384, 1, threads);
   const uint32_t block_size = (n + blocks - 1) / blocks;
-  histogram.assign(std::size_t{blocks} * kDigits, 0);
-  const auto digit = [&](uint32_t i) { return static_cast<uint32_t>(keys[i] >> shift) & (kDigits - 1); };
+  histogram.assign(std::size_t{blocks} * digits, 0);
+  const auto digit = [&](uint32_t i) { return static_cast<uint32_t>(keys[i] >> shift) & (digits - 1); };
   tbb::parallel_for(0u, blocks, [&](uint32_t b) {
-    uint32_t* count = &histogram[std::size_t{b} * kDigits];
+    uint32_t* count = &histogram[std::size_t{b} * digits];
     for (uint32_t i = b * block_size, end = std::min(n, i + block_size); i < end; ++i) ++count[digit(i)];
   });
   uint32_t next = 0;  // counts -> first slot of each (block, digit), digit-major
-  for (uint32_t d = 0; d < kDigits; ++d)
+  for (uint32_t d = 0; d < digits; ++d)
     for (uint32_t b = 0; b < blocks; ++b) {
-      uint32_t& entry = histogram[std::size_t{b} * kDigits + d];
+      uint32_t& entry = histogram[std::size_t{b} * digits + d];
       const uint32_t count = entry;
       entry = next;
       next += count;
     }
   tbb::parallel_for(0u, blocks, [&](uint32_t b) {
-    uint32_t* slot = &histogram[std::size_t{b} * kDigits];
+    uint32_t* slot = &histogram[std::size_t{b} * digits];
     for (uint32_t i = b * block_size, end = std::min(n, i + block_size); i < end; ++i) {
       const uint32_t s = slot[digit(i)]++;
       out_keys[s] = keys[i];
       out_values[s] = values[i];
     }
   });
+}
+
+// Digits as wide as the particle count allows (a histogram no larger than the data, at most
+// 16 bits), split evenly over the passes: a compact block of 100k particles sorts in one pass.
+unsigned digit_bits_for(uint32_t n, unsigned key_bits) {
+  const unsigned widest = std::clamp(static_cast<unsigned>(std::bit_width(n)) - 1, 8u, 16u);
+  const unsigned passes = (key_bits + widest - 1) / widest;
+  return passes == 0 ? widest : (key_bits + passes - 1) / passes;
 }
 
 uint32_t mask_words(uint32_t candidates) { return (candidates + 63) / 64; }
@@ -284,7 +291,7 @@ struct CellJob {
   uint64_t* masks;           // count x mask_words(candidates)
 };
 
-// Per-thread buffers, each with room for round_up(candidates, kSimdWidth) + kSimdWidth.
+// Per-thread buffers, each with room for round_up(candidates, 64) + kSimdWidth, 64-byte aligned.
 struct CandidateBuffers {
   float* x;
   float* y;
@@ -541,6 +548,59 @@ __attribute__((target("avx512f,popcnt"))) void decode_avx512(const CellJob& job,
     }
   }
 }
+
+// With VBMI2, one byte-compress gives the positions of all set bits of a 64-bit word; two
+// table permutes turn up to 16 of them into particle indices. Rows of more than 16 neighbors
+// in one word are rare and take the extra rounds.
+__attribute__((target("avx512f,avx512bw,avx512vbmi2,popcnt"))) void decode_vbmi2(const CellJob& job,
+                                                                                const CandidateBuffers& b,
+                                                                                const uint32_t* offsets,
+                                                                                uint32_t* indices) {
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  uint32_t k = 0;
+  for (uint32_t r = 0; r < job.range_count; ++r) {
+    const uint32_t begin = job.ranges[r].begin, n = job.ranges[r].end - begin;
+    for (uint32_t t = 0; t < n; t += 16)
+      _mm512_storeu_si512(b.index + k + t, _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(begin + t)), lane));
+    k += n;
+  }
+  static constexpr auto kByteLanes = [] {
+    std::array<uint8_t, 64> lanes{};
+    for (uint8_t t = 0; t < 64; ++t) lanes[t] = t;
+    return lanes;
+  }();
+  const __m512i bit_positions = _mm512_loadu_si512(kByteLanes.data());
+  const __m512i upper_half = _mm512_set1_epi32(32);
+  const uint32_t words = mask_words(job.candidates);
+  const uint32_t* const cell_end = indices + offsets[job.count];
+  const uint64_t* masks = job.masks;
+  for (uint32_t i = 0; i < job.count; ++i, masks += words) {
+    uint32_t* out = indices + offsets[i];
+    for (uint32_t w = 0; w < words; ++w) {
+      const uint64_t bits = masks[w];
+      const auto n = static_cast<uint32_t>(__builtin_popcountll(bits));
+      __m512i positions = _mm512_maskz_compress_epi8(bits, bit_positions);  // kept in registers:
+      const uint32_t* table = b.index + 64 * w;                            // a store and reload stalls
+      const __m512i t0 = _mm512_loadu_si512(table), t1 = _mm512_loadu_si512(table + 16);
+      const __m512i t2 = _mm512_loadu_si512(table + 32), t3 = _mm512_loadu_si512(table + 48);
+      uint32_t done = 0;
+      do {  // once even for n = 0: a store of nothing beats a mispredicted branch
+        const __m512i at = _mm512_cvtepu8_epi32(_mm512_castsi512_si128(positions));
+        positions = _mm512_alignr_epi64(_mm512_setzero_si512(), positions, 2);  // next 16 bytes
+        const __m512i low = _mm512_permutex2var_epi32(t0, at, t1);
+        const __m512i high = _mm512_permutex2var_epi32(t2, at, t3);
+        const __m512i index = _mm512_mask_blend_epi32(_mm512_test_epi32_mask(at, upper_half), low, high);
+        const uint32_t stored = std::min(n - done, 16u);
+        if (out + 16 <= cell_end)
+          _mm512_storeu_si512(out, index);
+        else
+          _mm512_mask_storeu_epi32(out, first_lanes_avx512(stored), index);
+        out += stored;
+        done += 16;
+      } while (done < n);
+    }
+  }
+}
 #endif
 
 struct Kernels {
@@ -549,17 +609,31 @@ struct Kernels {
   DecodeKernel decode;
 };
 
-// USPH_SIMD=portable|avx2 caps the instruction set, so tests cover every path on any machine.
+// USPH_SIMD=portable|avx2|avx512f caps the instruction set, so tests cover every path on any
+// machine that has the best one.
 unsigned simd_cap() {
   const char* cap = std::getenv("USPH_SIMD");
-  if (cap == nullptr) return 2;
-  return std::strcmp(cap, "portable") == 0 ? 0 : std::strcmp(cap, "avx2") == 0 ? 1 : 2;
+  if (cap == nullptr) return 3;
+  for (unsigned level = 0; const char* name : {"portable", "avx2", "avx512f"}) {
+    if (std::strcmp(cap, name) == 0) return level;
+    ++level;
+  }
+  return 3;
 }
 
 bool has_avx512() {
 #ifdef USPH_NSEARCH_X86
   __builtin_cpu_init();
   return simd_cap() >= 2 && __builtin_cpu_supports("avx512f");
+#else
+  return false;
+#endif
+}
+
+bool has_vbmi2() {
+#ifdef USPH_NSEARCH_X86
+  __builtin_cpu_init();
+  return simd_cap() >= 3 && __builtin_cpu_supports("avx512vbmi2") && __builtin_cpu_supports("avx512bw");
 #else
   return false;
 #endif
@@ -577,7 +651,8 @@ bool has_avx2() {
 Kernels select_kernels(unsigned dimension) {
   const bool three = dimension == 3;
 #ifdef USPH_NSEARCH_X86
-  if (has_avx512()) return {keys_avx512, three ? cell_masks_avx512<3> : cell_masks_avx512<2>, decode_avx512};
+  if (has_avx512())
+    return {keys_avx512, three ? cell_masks_avx512<3> : cell_masks_avx512<2>, has_vbmi2() ? decode_vbmi2 : decode_avx512};
   if (has_avx2()) return {keys_portable, three ? cell_masks_avx2<3> : cell_masks_avx2<2>, decode_portable};
 #endif
   return {keys_portable, three ? cell_masks_portable<3> : cell_masks_portable<2>, decode_portable};
@@ -668,8 +743,9 @@ void NeighborSearch::sort_by_key(std::vector<uint64_t>& keys, std::vector<uint32
   });
   sort_keys_.resize(n);
   sort_values_.resize(n);
-  for (unsigned shift = 0; shift < key_bits; shift += kDigitBits) {
-    radix_pass(keys.data(), order.data(), sort_keys_.data(), sort_values_.data(), n, shift, histogram_);
+  const unsigned digit_bits = digit_bits_for(n, key_bits);
+  for (unsigned shift = 0; shift < key_bits; shift += digit_bits) {
+    radix_pass(keys.data(), order.data(), sort_keys_.data(), sort_values_.data(), n, shift, digit_bits, histogram_);
     keys.swap(sort_keys_);
     order.swap(sort_values_);
   }
@@ -762,10 +838,10 @@ void NeighborSearch::find_candidate_ranges(const Grid& grid) {
   size_scratch(most_candidates);
 }
 
-// Room for the largest cell's candidates, padded, plus one vector of slack for full-width
-// writes, for every thread of the arena; slices are 64-byte aligned.
+// Room for the largest cell's candidates, padded to whole mask words, plus one vector of slack
+// for full-width writes, for every thread of the arena; slices are 64-byte aligned.
 void NeighborSearch::size_scratch(uint32_t most_candidates) {
-  scratch_stride_ = round_up(most_candidates, kSimdWidth) + kSimdWidth;
+  scratch_stride_ = round_up(most_candidates, 64) + kSimdWidth;  // whole mask words of indices
   const auto slots = static_cast<std::size_t>(tbb::this_task_arena::max_concurrency());
   if (scratch_indices_.size() < slots * scratch_stride_ + kSimdWidth) {
     scratch_positions_.resize(3 * slots * scratch_stride_ + kSimdWidth);  // + room to align

@@ -15,14 +15,16 @@
 namespace usph::engine {
 namespace {
 
-// Refusal of a plugin: the message names what is wrong and where in the declarations.
+// Refusal of a plugin: the message names what is wrong and where in the declarations; the rule
+// says which kind of check it failed.
 struct Refusal : std::runtime_error {
-  using std::runtime_error::runtime_error;
+  Refusal(LoadRule broken, const std::string& message) : std::runtime_error(message), rule(broken) {}
+  LoadRule rule;
 };
 
 template <class... Args>
-[[noreturn]] void refuse(fmt::format_string<Args...> format, Args&&... args) {
-  throw Refusal(fmt::format(format, std::forward<Args>(args)...));
+[[noreturn]] void refuse(LoadRule rule, fmt::format_string<Args...> format, Args&&... args) {
+  throw Refusal(rule, fmt::format(format, std::forward<Args>(args)...));
 }
 
 // Element i of a plugin's array, walked with the writer's struct size (structs grow by appending).
@@ -35,7 +37,7 @@ const T& element(const T* array, uint32_t i) {
 template <class T>
 void require_size(const T& s, const char* what, const std::string& where) {
   if (s.struct_size < sizeof(T))
-    refuse("{}: {} struct_size {} is smaller than the {} bytes of ABI {}.{}", where, what,
+    refuse(LoadRule::abi, "{}: {} struct_size {} is smaller than the {} bytes of ABI {}.{}", where, what,
            s.struct_size, sizeof(T), USPH_ABI_MAJOR, USPH_ABI_MINOR);
 }
 
@@ -48,14 +50,14 @@ bool well_formed_id(const std::string& id) {
 }
 
 void require_id(const std::string& id, const std::string& what) {
-  if (!well_formed_id(id)) refuse("{} '{}' is not lower_snake_case ([a-z][a-z0-9_]*)", what, id);
+  if (!well_formed_id(id)) refuse(LoadRule::identifiers, "{} '{}' is not lower_snake_case ([a-z][a-z0-9_]*)", what, id);
 }
 
 template <class Item>
 void require_unique(const std::vector<Item>& items, const std::string& where, const char* what) {
   std::set<std::string> seen;
   for (const Item& item : items)
-    if (!seen.insert(item.name).second) refuse("{}: duplicate {} name '{}'", where, what, item.name);
+    if (!seen.insert(item.name).second) refuse(LoadRule::identifiers, "{}: duplicate {} name '{}'", where, what, item.name);
 }
 
 PropertyDecl read_property(const usph_property_decl& p, const std::string& where) {
@@ -64,8 +66,8 @@ PropertyDecl read_property(const usph_property_decl& p, const std::string& where
   d.name = text(p.name);
   require_id(d.name, where + ": property");
   const std::string at = where + ": property '" + d.name + "'";
-  if (p.type < USPH_PROP_SCALAR || p.type > USPH_PROP_ENUM) refuse("{}: unknown property type {}", at, p.type);
-  if (p.blend < USPH_BLEND_MEAN || p.blend > USPH_BLEND_DOMINANT) refuse("{}: unknown blend rule {}", at, p.blend);
+  if (p.type < USPH_PROP_SCALAR || p.type > USPH_PROP_ENUM) refuse(LoadRule::types, "{}: unknown property type {}", at, p.type);
+  if (p.blend < USPH_BLEND_MEAN || p.blend > USPH_BLEND_DOMINANT) refuse(LoadRule::types, "{}: unknown blend rule {}", at, p.blend);
   d.type = static_cast<usph_property_type>(p.type);
   d.blend = static_cast<usph_blend_rule>(p.blend);
   std::copy(p.default_value, p.default_value + 3, d.default_value);
@@ -79,21 +81,21 @@ PropertyDecl read_property(const usph_property_decl& p, const std::string& where
   const bool numeric = d.type != USPH_PROP_STRING;
   const bool continuous = d.type == USPH_PROP_SCALAR || d.type == USPH_PROP_VEC3;
   if (!continuous && d.blend != USPH_BLEND_DOMINANT && d.type != USPH_PROP_INT)
-    refuse("{}: a {} property blends only by 'dominant'", at, to_string(d.type));
+    refuse(LoadRule::types, "{}: a {} property blends only by 'dominant'", at, to_string(d.type));
   if (d.type == USPH_PROP_ENUM) {
-    if (d.choices.empty()) refuse("{}: enum without choices", at);
+    if (d.choices.empty()) refuse(LoadRule::types, "{}: enum without choices", at);
     d.min_value = 0;
     d.max_value = double(d.choices.size()) - 1;
   }
   if (numeric) {
-    if (!(d.min_value <= d.max_value)) refuse("{}: range [{}, {}] is empty", at, d.min_value, d.max_value);
+    if (!(d.min_value <= d.max_value)) refuse(LoadRule::defaults_in_range, "{}: range [{}, {}] is empty", at, d.min_value, d.max_value);
     const int n = d.type == USPH_PROP_VEC3 ? 3 : 1;
     for (int c = 0; c < n; ++c) {
       const double v = d.default_value[c];
       if (!std::isfinite(v) || v < d.min_value || v > d.max_value)
-        refuse("{}: default {} is outside its range [{}, {}]", at, v, d.min_value, d.max_value);
+        refuse(LoadRule::defaults_in_range, "{}: default {} is outside its range [{}, {}]", at, v, d.min_value, d.max_value);
       if (d.type != USPH_PROP_SCALAR && d.type != USPH_PROP_VEC3 && v != std::floor(v))
-        refuse("{}: default {} is not a whole number", at, v);
+        refuse(LoadRule::defaults_in_range, "{}: default {} is not a whole number", at, v);
     }
   }
   return d;
@@ -105,7 +107,7 @@ FieldInfo read_field(const usph_field_decl& f, const std::string& where, const s
   info.name = text(f.name);
   require_id(info.name, where + ": field");
   if (f.type < USPH_FIELD_FLOAT || f.type > USPH_FIELD_INT)
-    refuse("{}: field '{}' has unknown type {}", where, info.name, f.type);
+    refuse(LoadRule::types, "{}: field '{}' has unknown type {}", where, info.name, f.type);
   info.type = static_cast<usph_field_type>(f.type);
   info.initial_value = f.initial_value;
   info.unit = text(f.unit);
@@ -113,7 +115,7 @@ FieldInfo read_field(const usph_field_decl& f, const std::string& where, const s
   info.owner = owner;
   for (const FieldInfo& standard : standard_fields())
     if (standard.name == info.name && standard.type != info.type)
-      refuse("{}: field '{}' clashes with the standard field of type {}", where, info.name,
+      refuse(LoadRule::types, "{}: field '{}' clashes with the standard field of type {}", where, info.name,
              to_string(standard.type));
   return info;
 }
@@ -124,10 +126,10 @@ PassDecl read_pass(const usph_pass_decl& p, const std::string& where) {
   d.name = text(p.name);
   require_id(d.name, where + ": pass");
   const std::string at = where + ": pass '" + d.name + "'";
-  if (p.kind < USPH_PASS_PARTICLE || p.kind > USPH_PASS_CLUSTER) refuse("{}: unknown pass kind {}", at, p.kind);
-  if (p.stage < USPH_STAGE_STATE || p.stage > USPH_STAGE_UPDATE) refuse("{}: unknown stage {}", at, p.stage);
-  if (!p.run) refuse("{}: no run function", at);
-  if (p.flags & ~(USPH_PASS_ANTISYMMETRIC | USPH_PASS_WEIGHT_LINEAR)) refuse("{}: unknown pass flags {:#x}", at, p.flags);
+  if (p.kind < USPH_PASS_PARTICLE || p.kind > USPH_PASS_CLUSTER) refuse(LoadRule::types, "{}: unknown pass kind {}", at, p.kind);
+  if (p.stage < USPH_STAGE_STATE || p.stage > USPH_STAGE_UPDATE) refuse(LoadRule::types, "{}: unknown stage {}", at, p.stage);
+  if (!p.run) refuse(LoadRule::types, "{}: no run function", at);
+  if (p.flags & ~(USPH_PASS_ANTISYMMETRIC | USPH_PASS_WEIGHT_LINEAR)) refuse(LoadRule::types, "{}: unknown pass flags {:#x}", at, p.flags);
   d.kind = static_cast<usph_pass_kind>(p.kind);
   d.stage = static_cast<usph_stage>(p.stage);
   d.flags = p.flags;
@@ -136,17 +138,17 @@ PassDecl read_pass(const usph_pass_decl& p, const std::string& where) {
   d.radius_factor = p.radius_factor;
   d.cluster_field = text(p.cluster_field);
   if (d.kind == USPH_PASS_NEIGHBOR && !(d.radius_factor > 0.0f && d.radius_factor <= 8.0f))
-    refuse("{}: radius factor {} is outside (0, 8]", at, d.radius_factor);
-  if (d.kind == USPH_PASS_CLUSTER && d.cluster_field.empty()) refuse("{}: cluster pass without cluster field", at);
+    refuse(LoadRule::types, "{}: radius factor {} is outside (0, 8]", at, d.radius_factor);
+  if (d.kind == USPH_PASS_CLUSTER && d.cluster_field.empty()) refuse(LoadRule::types, "{}: cluster pass without cluster field", at);
   for (uint32_t k = 0; k < p.access_count; ++k) {
     const usph_field_access& a = element(p.accesses, k);
     require_size(a, "field access", at);
     FieldAccess access{text(a.field), static_cast<usph_access>(a.access)};
     if (a.access < USPH_READ || a.access > USPH_ACCUMULATE)
-      refuse("{}: field '{}' has unknown access mode {}", at, access.field, a.access);
-    if (access.field.empty()) refuse("{}: field access without a field name", at);
+      refuse(LoadRule::types, "{}: field '{}' has unknown access mode {}", at, access.field, a.access);
+    if (access.field.empty()) refuse(LoadRule::types, "{}: field access without a field name", at);
     for (const FieldAccess& other : d.accesses)
-      if (other.field == access.field) refuse("{}: field '{}' is listed twice", at, access.field);
+      if (other.field == access.field) refuse(LoadRule::identifiers, "{}: field '{}' is listed twice", at, access.field);
     d.accesses.push_back(std::move(access));
   }
   return d;
@@ -159,7 +161,7 @@ std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& b, const s
   require_id(type->id, where + ": behavior id");
   const std::string at = where + ": behavior '" + type->id + "'";
   type->version = text(b.version);
-  if (type->version.empty()) refuse("{}: no version", at);
+  if (type->version.empty()) refuse(LoadRule::version, "{}: no version", at);
   type->doc = text(b.doc);
   for (uint32_t k = 0; k < b.property_count; ++k) type->properties.push_back(read_property(element(b.properties, k), at));
   for (uint32_t k = 0; k < b.field_count; ++k) type->fields.push_back(read_field(element(b.fields, k), at, type->id));
@@ -167,7 +169,7 @@ std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& b, const s
   require_unique(type->properties, at, "property");
   require_unique(type->fields, at, "field");
   require_unique(type->passes, at, "pass");
-  if (type->passes.empty()) refuse("{}: declares no pass", at);
+  if (type->passes.empty()) refuse(LoadRule::types, "{}: declares no pass", at);
   type->time_step_bound = b.time_step_bound;
   return type;
 }
@@ -198,6 +200,7 @@ const std::vector<FieldInfo>& standard_fields() {
       {USPH_FIELD_VELOCITY, USPH_FIELD_VEC3, 0.0, "m/s", "Velocity; integrated by the engine.", "engine"},
       {USPH_FIELD_ACCELERATION, USPH_FIELD_VEC3, 0.0, "m/s^2", "Acceleration; zeroed every step, forces add to it.", "engine"},
       {USPH_FIELD_MASS, USPH_FIELD_FLOAT, 0.0, "kg", "Mass.", "engine"},
+      {USPH_FIELD_VOLUME, USPH_FIELD_FLOAT, 0.0, "m^d", "Rest volume; spacing^dimension at start.", "engine"},
       {USPH_FIELD_ID, USPH_FIELD_INT, -1.0, "1", "Stable particle id.", "engine"},
       {USPH_FIELD_SET, USPH_FIELD_INT, -1.0, "1", "Index of the particle set the particle came from.", "engine"},
       {USPH_FIELD_FIXED, USPH_FIELD_INT, 0.0, "1", "1: not integrated (static walls).", "engine"},
@@ -225,18 +228,18 @@ bool Registry::load_file(const std::filesystem::path& file) {
     boost::system::error_code ec;
     library->load(boost::dll::fs::path(file.string()),
                   boost::dll::load_mode::rtld_now | boost::dll::load_mode::rtld_local, ec);
-    if (ec) refuse("cannot load library: {}", ec.message());
+    if (ec) refuse(LoadRule::entry_point, "cannot load library: {}", ec.message());
     if (!library->has(USPH_ENTRY_POINT_NAME))
-      refuse("not a usph plugin: no exported '{}' entry point", USPH_ENTRY_POINT_NAME);
+      refuse(LoadRule::entry_point, "not a usph plugin: no exported '{}' entry point", USPH_ENTRY_POINT_NAME);
     auto entry = library->get<const usph_plugin*(uint32_t, uint32_t)>(USPH_ENTRY_POINT_NAME);
     const usph_plugin* plugin = entry(USPH_ABI_MAJOR, USPH_ABI_MINOR);
-    if (!plugin) refuse("the plugin declined ABI {}.{} (its entry point returned no plugin)", USPH_ABI_MAJOR, USPH_ABI_MINOR);
-    if (plugin->struct_size < sizeof(uint32_t) * 3) refuse("plugin struct_size {} is too small", plugin->struct_size);
+    if (!plugin) refuse(LoadRule::abi, "the plugin declined ABI {}.{} (its entry point returned no plugin)", USPH_ABI_MAJOR, USPH_ABI_MINOR);
+    if (plugin->struct_size < sizeof(uint32_t) * 3) refuse(LoadRule::abi, "plugin struct_size {} is too small", plugin->struct_size);
     if (plugin->abi_major != USPH_ABI_MAJOR)
-      refuse("ABI major version {} (plugin) differs from {} (engine); rebuild the plugin against this SDK",
+      refuse(LoadRule::abi, "ABI major version {} (plugin) differs from {} (engine); rebuild the plugin against this SDK",
              plugin->abi_major, USPH_ABI_MAJOR);
     if (plugin->abi_minor > USPH_ABI_MINOR)
-      refuse("ABI {}.{} is newer than this engine's {}.{}; update usph", plugin->abi_major, plugin->abi_minor,
+      refuse(LoadRule::abi, "ABI {}.{} is newer than this engine's {}.{}; update usph", plugin->abi_major, plugin->abi_minor,
              USPH_ABI_MAJOR, USPH_ABI_MINOR);
     require_size(*plugin, "plugin", where);
 
@@ -247,25 +250,29 @@ bool Registry::load_file(const std::filesystem::path& file) {
     info->doc = text(plugin->doc);
     info->abi_major = plugin->abi_major;
     info->abi_minor = plugin->abi_minor;
-    if (info->name.empty() || info->version.empty()) refuse("plugin without a name or version");
+    if (info->name.empty()) refuse(LoadRule::identifiers, "plugin without a name");
+    if (info->version.empty()) refuse(LoadRule::version, "plugin '{}' without a version", info->name);
 
     std::vector<std::shared_ptr<BehaviorType>> types;
     for (uint32_t k = 0; k < plugin->behavior_count; ++k) {
       auto type = read_behavior(element(plugin->behaviors, k), "plugin '" + info->name + "'");
       for (const auto& other : types)
-        if (other->id == type->id) refuse("plugin '{}': duplicate behavior id '{}'", info->name, type->id);
+        if (other->id == type->id) refuse(LoadRule::identifiers, "plugin '{}': duplicate behavior id '{}'", info->name, type->id);
       if (const BehaviorType* existing = find(type->id))
-        refuse("behavior '{}' is already provided by {}", type->id, existing->plugin->file.string());
+        refuse(LoadRule::identifiers, "behavior '{}' is already provided by {}", type->id, existing->plugin->file.string());
       type->plugin = info;
       type->library = library;
       types.push_back(std::move(type));
     }
-    if (types.empty()) refuse("plugin '{}' declares no behavior", info->name);
+    if (types.empty()) refuse(LoadRule::types, "plugin '{}' declares no behavior", info->name);
     plugins_.push_back(info);
     behaviors_.insert(behaviors_.end(), types.begin(), types.end());
     return true;
+  } catch (const Refusal& e) {
+    failures_.push_back({file, e.what(), e.rule});
+    return false;
   } catch (const std::exception& e) {
-    failures_.push_back({file, e.what()});
+    failures_.push_back({file, e.what(), LoadRule::entry_point});
     return false;
   }
 }

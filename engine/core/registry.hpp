@@ -73,9 +73,20 @@ struct BehaviorType {
   int find_property(std::string_view name) const;
 };
 
+// The rule a refused plugin broke, so the conformance kit can report it as its own check.
+enum class LoadRule {
+  entry_point,        // not a loadable library, or no usph_plugin_entry
+  abi,                // ABI negotiation: versions, struct sizes, the entry point declined
+  identifiers,        // a name that is not lower_snake_case, or not unique
+  version,            // no version
+  types,              // an unknown type, kind, stage, access mode, blend rule or flag; a pass without code
+  defaults_in_range,  // a default outside its range, or an empty range
+};
+
 struct LoadFailure {
   std::filesystem::path file;
   std::string reason;
+  LoadRule rule = LoadRule::entry_point;
 };
 
 // The standard fields every particle has (see usph/standard_names.h).

@@ -448,7 +448,8 @@ void resolve_behaviors(SceneDesc& scene, const Registry& registry, SceneErrors& 
       const std::string where = b.pointer + "/properties/" + name;
       const int k = b.type->find_property(name);
       if (k < 0) {
-        errors.add(where, fmt::format("unknown property '{}' of behavior '{}'{}", name, b.type_id, suggest(name, names)));
+        errors.add(where, fmt::format("unknown property '{}' of behavior '{}'{}", name, b.type_id,
+                                      names.empty() ? "; it has no properties" : suggest(name, names)));
         continue;
       }
       read_property_value(b.type->properties[k], value, where, scene.dimension, b.values[k], errors);

@@ -77,6 +77,7 @@ uint64_t count_particles(const SceneDesc& scene) {
 void spawn_particles(const SceneDesc& scene, ParticleStore& particles) {
   const int position = particles.find(USPH_FIELD_POSITION), velocity = particles.find(USPH_FIELD_VELOCITY);
   const int mass = particles.find(USPH_FIELD_MASS), id = particles.find(USPH_FIELD_ID);
+  const int volume_field = particles.find(USPH_FIELD_VOLUME);
   const int set_field = particles.find(USPH_FIELD_SET), fixed = particles.find(USPH_FIELD_FIXED);
   const double volume = std::pow(scene.spacing, scene.dimension);
   for (std::size_t k = 0; k < scene.sets.size(); ++k) {
@@ -95,6 +96,7 @@ void spawn_particles(const SceneDesc& scene, ParticleStore& particles) {
         particles.floats(velocity, c)[i] = static_cast<float>(set.velocity[c]);
       }
       particles.floats(mass)[i] = static_cast<float>(set.density * volume);
+      particles.floats(volume_field)[i] = static_cast<float>(volume);
       particles.ints(id)[i] = static_cast<int32_t>(i);
       particles.ints(set_field)[i] = static_cast<int32_t>(k);
       particles.ints(fixed)[i] = set.fixed ? 1 : 0;

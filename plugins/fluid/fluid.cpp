@@ -1,10 +1,11 @@
 // fluid: weakly compressible SPH (WCSPH).
 //
-// Density by summation, Tait equation of state, symmetric pressure force, Morris laminar
-// viscosity and Monaghan artificial viscosity. Solid neighbors (particles the fluid is not on:
-// walls, rigid bodies) act through Akinci et al. 2012 boundary handling: their mass is the
-// boundary volume times the rest density (set by the boundary behavior), so they add to the
-// density sum and push back with the fluid particle's own pressure.
+// Mass from rest density and rest volume (so a keyed rest density changes buoyancy), density
+// by summation in number-density form (rho_i = m_i sum_j W_ij: fluids of different density
+// meet without spurious interface pressure), Tait equation of state, symmetric pressure force,
+// Morris laminar viscosity and Monaghan artificial viscosity. Solid neighbors (particles the
+// fluid is not on: walls, rigid bodies) act through Akinci et al. 2012 boundary handling: they
+// weigh rho0_i V_j in the density sum and push back with the fluid particle's own pressure.
 #include <usph/kernels.hpp>
 #include <usph/sdk.hpp>
 
@@ -29,9 +30,19 @@ inline float tait_pressure(float rho, float rho0, float c, float gamma) {
   return std::max(0.0f, b * (std::pow(rho / rho0, gamma) - 1.0f));
 }
 
+void mass(const usph::Pass& pass) {
+  const auto volume = pass.read(USPH_FIELD_VOLUME);
+  const auto m = pass.write(USPH_FIELD_MASS);
+  const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
+  const auto weight = pass.weights();
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i)
+    if (weight[i] != 0.0f) m[i] = rho0[i] * volume[i];
+}
+
 void density(const usph::Pass& pass) {
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto m = pass.read(USPH_FIELD_MASS);
+  const auto volume = pass.read(USPH_FIELD_VOLUME);
   const auto rho = pass.write(kDensity);
   const auto p = pass.write(kPressure);
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
@@ -45,9 +56,13 @@ void density(const usph::Pass& pass) {
     for (uint32_t i = begin; i < end; ++i) {
       if (weight[i] == 0.0f) continue;
       const usph::Vec3 xi = x[i];
-      // All neighbors count: wall particles carry their Akinci boundary mass.
-      float sum = m[i] * w0;
-      for (const uint32_t j : pass.neighbors(i)) sum += m[j] * W.value((xi - x[j]).norm());
+      float fluid = w0, solid = 0.0f;  // kernel sums over fluid neighbors and V-weighted solids
+      for (const uint32_t j : pass.neighbors(i)) {
+        const float wij = W.value((xi - x[j]).norm());
+        if (weight[j] > 0.0f) fluid += wij;
+        else solid += volume[j] * wij;
+      }
+      const float sum = m[i] * fluid + rho0[i] * solid;
       rho[i] = sum;
       p[i] = tait_pressure(sum, rho0[i], c[i], gamma[i]);
     }
@@ -59,8 +74,8 @@ void density(const usph::Pass& pass) {
 // Views and per-batch constants of the force pass, taken once per batch.
 struct ForceInput {
   usph::Vec3ReadView x, v;
-  usph::ReadView<float> m, rho, p;
-  usph::PropertyView<float> weight, nu, alpha, c;
+  usph::ReadView<float> m, volume, rho, p;
+  usph::PropertyView<float> weight, rho0, nu, alpha, c;
   float h;             // support radius
   float eta2;          // 0.01 h^2: keeps the viscous terms finite as r -> 0
   float laminar_factor;  // 2 (d + 2), Morris et al. 1997
@@ -69,7 +84,7 @@ struct ForceInput {
 // Per-particle quantities of i that every pair term uses.
 struct Own {
   usph::Vec3 x, v;
-  float rho, p_over_rho2, nu, alpha, c;
+  float rho, rho0, p_over_rho2, nu, alpha, c;
 };
 
 // Fluid-fluid pair: pressure, laminar and artificial viscosity. Returns the acceleration of i.
@@ -100,7 +115,7 @@ template <class Kernel>
 usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, const Kernel& W,
                               uint32_t i) {
   const float inv_rho = safe_inverse(in.rho[i]);
-  const Own own{in.x[i], in.v[i], in.rho[i], in.p[i] * inv_rho * inv_rho,
+  const Own own{in.x[i], in.v[i], in.rho[i], in.rho0[i], in.p[i] * inv_rho * inv_rho,
                 in.nu[i], in.alpha[i], in.c[i]};
   usph::Vec3 a;
   for (const uint32_t j : pass.neighbors(i)) {
@@ -109,8 +124,8 @@ usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, cons
     const usph::Vec3 grad = W.gradient_factor(std::sqrt(r2)) * xij;
     if (in.weight[j] > 0.0f)
       a += fluid_pair(in, own, j, xij, r2, grad);
-    else  // solid (Akinci): m_j = Psi_j = rho0 V_j; free slip, so no viscosity
-      a -= (in.m[j] * own.p_over_rho2) * grad;
+    else  // solid (Akinci): Psi_j = rho0_i V_j; free slip, so no viscosity
+      a -= (own.rho0 * in.volume[j] * own.p_over_rho2) * grad;
   }
   return a;
 }
@@ -118,8 +133,9 @@ usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, cons
 void pressure_viscosity(const usph::Pass& pass) {
   const float h = pass.support_radius();
   const ForceInput in{pass.read_vec3(USPH_FIELD_POSITION), pass.read_vec3(USPH_FIELD_VELOCITY),
-                      pass.read(USPH_FIELD_MASS), pass.read(kDensity), pass.read(kPressure),
-                      pass.weights(), pass.scalar_property(USPH_PROP_VISCOSITY),
+                      pass.read(USPH_FIELD_MASS), pass.read(USPH_FIELD_VOLUME), pass.read(kDensity),
+                      pass.read(kPressure), pass.weights(), pass.scalar_property(USPH_PROP_REST_DENSITY),
+                      pass.scalar_property(USPH_PROP_VISCOSITY),
                       pass.scalar_property("artificial_viscosity"),
                       pass.scalar_property(USPH_PROP_SPEED_OF_SOUND),
                       h, 0.01f * h * h, 2.0f * (float(pass.dimension()) + 2.0f)};
@@ -166,7 +182,7 @@ double time_step(const usph::Pass& pass) {
 // ---- declaration -----------------------------------------------------------------------------
 
 usph::Behavior declare() {
-  usph::Behavior b("fluid", "1.0.0", "Weakly compressible SPH fluid (Tait equation of state).");
+  usph::Behavior b("fluid", "1.1.0", "Weakly compressible SPH fluid (Tait equation of state).");
   b.scalar(USPH_PROP_REST_DENSITY, 1000).range(1, 1e5).unit("kg/m^3")
       .doc("Density of the fluid at rest.");
   b.scalar(USPH_PROP_SPEED_OF_SOUND, 30).range(0.1, 1e4).unit("m/s")
@@ -181,12 +197,18 @@ usph::Behavior declare() {
   b.field(kDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3", "SPH density by summation.");
   b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "Tait pressure, clamped at 0.");
 
+  b.pass("mass", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
+      .reads(USPH_FIELD_VOLUME)
+      .writes(USPH_FIELD_MASS)
+      .doc("mass = rest_density * volume, so a keyed rest density changes the mass.")
+      .run<mass>();
   b.pass("density", USPH_PASS_NEIGHBOR, USPH_STAGE_STATE)
       .reads_neighbors(USPH_FIELD_POSITION)
-      .reads_neighbors(USPH_FIELD_MASS)
+      .reads(USPH_FIELD_MASS)
+      .reads_neighbors(USPH_FIELD_VOLUME)
       .writes(kDensity)
       .writes(kPressure)
-      .doc("Density by summation over all neighbors, then pressure by the Tait equation.")
+      .doc("Density m_i sum W over fluid neighbors plus rho0_i V_j W over solids; Tait pressure.")
       .run<density>();
   b.pass("pressure_viscosity", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
       .antisymmetric()
@@ -194,6 +216,7 @@ usph::Behavior declare() {
       .reads_neighbors(USPH_FIELD_POSITION)
       .reads_neighbors(USPH_FIELD_VELOCITY)
       .reads_neighbors(USPH_FIELD_MASS)
+      .reads_neighbors(USPH_FIELD_VOLUME)
       .reads_neighbors(kDensity)
       .reads_neighbors(kPressure)
       .accumulates(USPH_FIELD_ACCELERATION)
@@ -205,4 +228,4 @@ usph::Behavior declare() {
 
 }  // namespace
 
-USPH_PLUGIN("fluid", "1.0.0", "Weakly compressible SPH fluid.", declare)
+USPH_PLUGIN("fluid", "1.1.0", "Weakly compressible SPH fluid.", declare)

@@ -32,7 +32,7 @@ check "plugins --markdown" "$usph" plugins --markdown
 expect "  markdown has a property table" "| \`rest_density\` |"
 check "refused plugins are listed with the reason" "$usph" plugins --plugin-path "$bad_plugins"
 expect "  ABI mismatch named" "ABI major version 2 (plugin) differs from 1 (engine)"
-expect "  good plugins still listed" "fluid 1.0.0"
+expect "  good plugins still listed" "fluid 1.1.0"
 
 check "validate a good scene" "$usph" validate "$src/scenes/dam_break.json"
 expect "  says ok with counts" "ok: 4088 particles"
@@ -41,7 +41,7 @@ fails_with "validate reports every error" "property 'speed_of_sound' expects a n
 fails_with "missing scene file" "cannot open the scene file" "$usph" validate "$work/nope.json"
 
 check "graph as text" "$usph" graph "$src/scenes/dam_break.json" --time 0.5
-expect "  groups and dependencies" "boundary.volume -> fluid.density  [mass, barrier]"
+expect "  groups and dependencies" "boundary.volume -> fluid.density  [volume, barrier]"
 check "graph as DOT" "$usph" graph "$src/scenes/dam_break.json" --dot
 expect "  is a digraph" "digraph usph_passes"
 

@@ -25,6 +25,7 @@ TEST_CASE("dam break: surge front follows Martin & Moyce; mass kept; nothing lea
   const double a = 0.2, g = 9.81, s = loaded.scene.spacing;
   const double time_scale = std::sqrt(2 * g / a);
   engine::Simulation sim(loaded.scene);
+  sim.step();  // the fluid sets its masses (rest density x volume) in its first STATE pass
   const double mass_before = [&] {
     const auto m = test::sample(sim, "water").mass;
     return std::accumulate(m.begin(), m.end(), 0.0);

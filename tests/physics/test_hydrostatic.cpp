@@ -12,6 +12,7 @@ using namespace usph;
 TEST_CASE("hydrostatic column: pressure follows rho g (H - y)") {
   auto loaded = test::load_scene(test::scene_dir / "hydrostatic.json");
   engine::Simulation sim(loaded.scene);
+  sim.step();  // the fluid sets its masses (rest density x volume) in its first STATE pass
   const auto before = test::sample(sim, "water");
   const double mass_before = std::accumulate(before.mass.begin(), before.mass.end(), 0.0);
   const double s = loaded.scene.spacing, width = 0.2, g = 9.81, rho0 = 1000;

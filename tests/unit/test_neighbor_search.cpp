@@ -109,7 +109,7 @@ void check_ascending(const Lists& lists) {
 }
 
 // Every instruction-set path the machine has; USPH_SIMD caps the one the search uses.
-std::vector<std::string> simd_levels() { return {"portable", "avx2", "avx512"}; }
+std::vector<std::string> simd_levels() { return {"portable", "avx2", "avx512f", "best"}; }
 
 struct SimdLevel {
   explicit SimdLevel(const std::string& level) { setenv("USPH_SIMD", level.c_str(), 1); }

@@ -30,18 +30,20 @@ bool has_edge(const engine::PassGraph& g, const std::string& from, const std::st
 
 }  // namespace
 
-TEST_CASE("dam break graph: boundary volume, then density, then fused forces") {
+TEST_CASE("dam break graph: volumes and masses fused, then density, then fused forces") {
   auto loaded = test::load_scene(test::scene_dir / "dam_break.json");
   engine::Simulation sim(loaded.scene);
   const auto& g = sim.graph();
   INFO(g.text());
   REQUIRE(g.groups().size() == 3);
-  CHECK(group_names(g, 0) == std::vector<std::string>{"boundary.volume"});
+  // fluid.mass reads only its own particle's volume: it runs fused after boundary.volume.
+  CHECK(group_names(g, 0) == std::vector<std::string>{"boundary.volume", "fluid.mass"});
   CHECK(group_names(g, 1) == std::vector<std::string>{"fluid.density"});
   CHECK(group_names(g, 2) == std::vector<std::string>{"gravity.apply", "fluid.pressure_viscosity"});
   CHECK(g.groups()[2].stage == USPH_STAGE_FORCE);
-  // density reads the walls' masses of neighbors: it needs the volume pass done everywhere.
-  CHECK(has_edge(g, "boundary.volume", "fluid.density", "mass", true));
+  // density reads the walls' volumes of neighbors: it needs the volume pass done everywhere.
+  CHECK(has_edge(g, "boundary.volume", "fluid.density", "volume", true));
+  CHECK(has_edge(g, "boundary.volume", "fluid.mass", "volume", false));
   CHECK(has_edge(g, "fluid.density", "fluid.pressure_viscosity", "pressure", true));
   CHECK(g.max_radius_factor() == 1.0f);
   CHECK(g.dot().find("digraph usph_passes") == 0);

@@ -27,12 +27,13 @@ TEST_CASE("the in-tree plugins load with their declarations") {
   CHECK(registry.failures().empty());
   const engine::BehaviorType* fluid = registry.find("fluid");
   REQUIRE(fluid != nullptr);
-  CHECK(fluid->version == "1.0.0");
+  CHECK(fluid->version == "1.1.0");
   CHECK(fluid->find_property("rest_density") >= 0);
   CHECK(fluid->properties[fluid->find_property("rest_density")].unit == "kg/m^3");
-  CHECK(fluid->passes.size() == 2);
-  CHECK(fluid->passes[0].kind == USPH_PASS_NEIGHBOR);
-  CHECK(fluid->passes[0].stage == USPH_STAGE_STATE);
+  REQUIRE(fluid->passes.size() == 3);
+  CHECK(fluid->passes[1].name == "density");
+  CHECK(fluid->passes[1].kind == USPH_PASS_NEIGHBOR);
+  CHECK(fluid->passes[1].stage == USPH_STAGE_STATE);
   REQUIRE(registry.find("gravity") != nullptr);
   REQUIRE(registry.find("boundary") != nullptr);
   CHECK(registry.find("gravity")->plugin->file.filename() == "usph_gravity.so");

@@ -14,19 +14,33 @@
 #define USPH_FIELD_VELOCITY "velocity"         /* vec3, m/s; integrated by the engine */
 #define USPH_FIELD_ACCELERATION "acceleration" /* vec3, m/s^2; zeroed every step, forces add to it */
 #define USPH_FIELD_MASS "mass"                 /* float, kg */
+#define USPH_FIELD_VOLUME "volume"             /* float, m^3 (m^2 in 2D); rest volume, spacing^d at start */
 #define USPH_FIELD_ID "id"                     /* int, stable particle id (particles are reordered) */
 #define USPH_FIELD_SET "set"                   /* int, index of the particle set it came from */
 #define USPH_FIELD_FIXED "fixed"               /* int, 1: the engine does not integrate it */
 
-/* Shared property names: name, type, unit. */
-#define USPH_PROP_REST_DENSITY "rest_density"     /* scalar, kg/m^3 */
-#define USPH_PROP_VISCOSITY "viscosity"           /* scalar, m^2/s (kinematic) */
-#define USPH_PROP_SPEED_OF_SOUND "speed_of_sound" /* scalar, m/s */
-#define USPH_PROP_STIFFNESS "stiffness"           /* scalar, Pa */
-#define USPH_PROP_SURFACE_TENSION "surface_tension" /* scalar, N/m */
-#define USPH_PROP_YOUNGS_MODULUS "youngs_modulus" /* scalar, Pa */
-#define USPH_PROP_POISSON_RATIO "poisson_ratio"   /* scalar, 1 */
-#define USPH_PROP_FRICTION "friction"             /* scalar, 1 */
-#define USPH_PROP_DAMPING "damping"               /* scalar, 1/s */
+/* Shared property names; each must be declared with the type and unit listed below. */
+#define USPH_PROP_REST_DENSITY "rest_density"
+#define USPH_PROP_VISCOSITY "viscosity" /* kinematic */
+#define USPH_PROP_SPEED_OF_SOUND "speed_of_sound"
+#define USPH_PROP_STIFFNESS "stiffness"
+#define USPH_PROP_SURFACE_TENSION "surface_tension"
+#define USPH_PROP_YOUNGS_MODULUS "youngs_modulus"
+#define USPH_PROP_POISSON_RATIO "poisson_ratio"
+#define USPH_PROP_FRICTION "friction"
+#define USPH_PROP_DAMPING "damping"
+
+/* The same names with their type (a usph_property_type of usph/abi.h) and SI unit, as one list:
+ * USPH_STANDARD_PROPERTIES(X) expands X(name, type, unit) once per name. */
+#define USPH_STANDARD_PROPERTIES(X)                  \
+  X(USPH_PROP_REST_DENSITY, USPH_PROP_SCALAR, "kg/m^3") \
+  X(USPH_PROP_VISCOSITY, USPH_PROP_SCALAR, "m^2/s")     \
+  X(USPH_PROP_SPEED_OF_SOUND, USPH_PROP_SCALAR, "m/s")  \
+  X(USPH_PROP_STIFFNESS, USPH_PROP_SCALAR, "Pa")        \
+  X(USPH_PROP_SURFACE_TENSION, USPH_PROP_SCALAR, "N/m") \
+  X(USPH_PROP_YOUNGS_MODULUS, USPH_PROP_SCALAR, "Pa")   \
+  X(USPH_PROP_POISSON_RATIO, USPH_PROP_SCALAR, "1")     \
+  X(USPH_PROP_FRICTION, USPH_PROP_SCALAR, "1")          \
+  X(USPH_PROP_DAMPING, USPH_PROP_SCALAR, "1/s")
 
 #endif /* USPH_STANDARD_NAMES_H */
