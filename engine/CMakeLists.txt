@@ -15,6 +15,7 @@ add_library(usph_engine STATIC
   core/plugin_report.cpp
   core/scene.cpp
   core/spawn.cpp
+  core/timeline.cpp
   core/blending.cpp
   core/pass_graph.cpp
   core/simulation.cpp

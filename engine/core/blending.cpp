@@ -1,17 +1,33 @@
 #include "blending.hpp"
 
+#include <usph/standard_names.h>
+
+#include <fmt/format.h>
+
 #include <algorithm>
+#include <stdexcept>
 #include <limits>
+#include <set>
+#include <string_view>
 
 namespace usph::engine {
 namespace {
 
+constexpr std::size_t kMaxContributors = 64;  // instances blending one property name
+
 bool is_float_type(usph_property_type t) { return t == USPH_PROP_SCALAR || t == USPH_PROP_VEC3; }
 int components(usph_property_type t) { return t == USPH_PROP_VEC3 ? 3 : 1; }
 
-// Blends one component over the instances active on a particle.
+bool is_shared_name(std::string_view name) {
+#define USPH_SHARED_NAME(n, type, unit) n,
+  static const std::set<std::string_view> shared = {USPH_STANDARD_PROPERTIES(USPH_SHARED_NAME)};
+#undef USPH_SHARED_NAME
+  return shared.count(name) > 0;
+}
+
+// Blends one component over the contributors active on a particle (weights[k] > 0).
 double blend(usph_blend_rule rule, const double* values, const float* weights, std::size_t count) {
-  double sum = 0, weight_sum = 0, best_weight = -1, result = 0;
+  double sum = 0, weight_sum = 0, best_weight = -1, dominant = values[0];
   double lo = std::numeric_limits<double>::max(), hi = std::numeric_limits<double>::lowest();
   for (std::size_t k = 0; k < count; ++k) {
     if (weights[k] <= 0) continue;
@@ -19,115 +35,215 @@ double blend(usph_blend_rule rule, const double* values, const float* weights, s
     weight_sum += weights[k];
     lo = std::min(lo, values[k]);
     hi = std::max(hi, values[k]);
-    if (weights[k] > best_weight) best_weight = weights[k], result = values[k];
+    if (weights[k] > best_weight) best_weight = weights[k], dominant = values[k];
   }
-  if (weight_sum == 0) return values[0];  // no instance here: the value is never used
+  if (weight_sum == 0) return values[0];  // no contributor here: the type is not on it either
   switch (rule) {
     case USPH_BLEND_MEAN: return sum / weight_sum;
     case USPH_BLEND_SUM: return sum;
     case USPH_BLEND_MIN: return lo;
     case USPH_BLEND_MAX: return hi;
-    case USPH_BLEND_DOMINANT: return result;
+    case USPH_BLEND_DOMINANT: return dominant;
   }
-  return result;
+  return dominant;
 }
 
 }  // namespace
 
-BehaviorSlot::BehaviorSlot(const BehaviorType& type, std::vector<const BehaviorInstanceDesc*> instances, int set_count)
-    : type_(&type), instances_(std::move(instances)) {
-  for (const auto* instance : instances_) {
-    std::vector<float> per_set(set_count, 0.0f);
-    for (int s : instance->sets) per_set[s] = 1.0f;
-    instance_set_weight_.push_back(std::move(per_set));
+Blender::Blender(const SceneDesc& scene, ParticleStore& particles) : scene_(&scene) {
+  set_field_ = particles.find(USPH_FIELD_SET);
+  position_field_ = particles.find(USPH_FIELD_POSITION);
+  for (const auto& b : scene.behaviors) {
+    auto it = std::find_if(types_.begin(), types_.end(), [&](const TypeSlot& t) { return t.type == b.type; });
+    if (it == types_.end()) {
+      types_.push_back(TypeSlot{b.type, {}, {}, 0, true, false, {}, {}});
+      it = types_.end() - 1;
+    }
+    Instance instance{&b, static_cast<int>(it - types_.begin()), -1};
+    FieldInfo weight{"weight_" + b.name, USPH_FIELD_FLOAT, 0.0, "1", "Weight of behavior instance '" + b.name + "'.", "engine"};
+    instance.weight_field = particles.add_field(weight);
+    instance.per_set = std::all_of(b.tracks.begin(), b.tracks.end(), [](const Track& t) { return t.per_set(); });
+    for (const Track& t : b.tracks) {
+      instance.over_field.push_back(t.over_time() ? -1 : particles.find(t.over));
+      instance.where_field.push_back(t.where_field.empty() ? -1 : particles.find(t.where_field));
+    }
+    it->instances.push_back(static_cast<int>(instances_.size()));
+    instances_.push_back(std::move(instance));
   }
-  blended_.resize(type.properties.size());
-  views_.resize(type.properties.size());
-  for (std::size_t p = 0; p < type.properties.size(); ++p) {
-    views_[p] = usph_property_view{};
-    views_[p].struct_size = sizeof(usph_property_view);
-    views_[p].type = type.properties[p].type;
-    views_[p].name = type.properties[p].name.c_str();
-    decide_uniform(p);
+  // Contributors of each property: the type's instances, and for shared names every instance
+  // declaring the name with the same type.
+  for (TypeSlot& slot : types_) {
+    slot.blended.resize(slot.type->properties.size());
+    slot.views.resize(slot.type->properties.size());
+    for (std::size_t p = 0; p < slot.type->properties.size(); ++p) {
+      const PropertyDecl& decl = slot.type->properties[p];
+      for (std::size_t k = 0; k < instances_.size(); ++k) {
+        const BehaviorType& other = *types_[instances_[k].type].type;
+        const int q = other.find_property(decl.name);
+        const bool own = &other == slot.type;
+        if (q >= 0 && (own || (is_shared_name(decl.name) && other.properties[q].type == decl.type)))
+          slot.blended[p].contributors.push_back({static_cast<int>(k), q});
+      }
+      if (slot.blended[p].contributors.size() > kMaxContributors)
+        throw std::invalid_argument(fmt::format("{}: more than {} behavior instances declare property '{}'",
+                                                scene.file.string(), kMaxContributors, decl.name));
+      slot.blended[p].values.resize(slot.blended[p].contributors.size());
+      usph_property_view& view = slot.views[p];
+      view = usph_property_view{};
+      view.struct_size = sizeof(usph_property_view);
+      view.type = decl.type;
+      view.name = decl.name.c_str();
+    }
   }
 }
 
-// A property is uniform when every instance has the same value: then the view points at one
-// value and per-particle blending is skipped entirely.
-void BehaviorSlot::decide_uniform(std::size_t p) {
-  const PropertyDecl& decl = type_->properties[p];
-  Blended& b = blended_[p];
-  const PropertyValue& first = instances_.front()->values[p];
-  b.uniform = std::all_of(instances_.begin(), instances_.end(), [&](const BehaviorInstanceDesc* i) {
-    const PropertyValue& v = i->values[p];
-    return std::equal(v.number, v.number + 3, first.number) && v.text == first.text;
-  });
-  for (int c = 0; c < 3; ++c) b.uniform_float[c] = static_cast<float>(first.number[c]);
-  b.uniform_int = static_cast<int32_t>(first.number[0]);
-  b.uniform_string = first.text.c_str();
-  if (!b.uniform) return;
-  usph_property_view& view = views_[p];
-  view.stride = 0;
-  if (is_float_type(decl.type)) view.data = b.uniform_float;
-  else if (decl.type == USPH_PROP_STRING) view.data = &b.uniform_string;
-  else view.data = &b.uniform_int;
+const float* Blender::weight_data(int t) const {
+  return types_[t].weight_uniform ? &types_[t].uniform_weight : types_[t].weights.data();
 }
 
-void BehaviorSlot::evaluate(const ParticleStore& particles, int set_field) {
+void Blender::evaluate(double time, ParticleStore& particles) {
+  for (Instance& instance : instances_) evaluate_instance(instance, time, particles);
+  for (TypeSlot& slot : types_) {
+    evaluate_type_weight(slot, particles);
+    for (std::size_t p = 0; p < slot.blended.size(); ++p) blend_property(slot, p, time, particles);
+  }
+}
+
+void Blender::evaluate_instance(Instance& instance, double time, ParticleStore& particles) {
   const uint32_t n = particles.size();
-  const int32_t* set = particles.ints(set_field);
-  const int set_count = instance_set_weight_.empty() ? 0 : static_cast<int>(instance_set_weight_[0].size());
-
-  // The type's weight per set; uniform when it is the same on every set that has particles.
-  std::vector<float>& set_weight = scratch_set_weight_;
-  set_weight.assign(set_count, 0.0f);
-  for (const auto& per_set : instance_set_weight_)
-    for (int s = 0; s < set_count; ++s) set_weight[s] = std::min(1.0f, set_weight[s] + per_set[s]);
-  active_ = std::any_of(set_weight.begin(), set_weight.end(), [](float w) { return w > 0; });
-  const bool uniform = std::all_of(set_weight.begin(), set_weight.end(), [&](float w) { return w == set_weight[0]; });
-  if (uniform) {
-    weight_stride_ = 0;
-    uniform_weight_ = set_count ? set_weight[0] : 0.0f;
-  } else {
-    weight_stride_ = 1;
-    weights_.resize(n);
-    for (uint32_t i = 0; i < n; ++i) weights_[i] = set_weight[set[i]];
+  const int32_t* set = particles.ints(set_field_);
+  float* w = particles.floats(instance.weight_field);
+  const auto& tracks = instance.desc->tracks;
+  if (instance.per_set) {
+    // Weight by set: product over the tracks selecting the set, 0 where none does.
+    const std::size_t sets = scene_->sets.size();
+    instance.set_weight.assign(sets, 0.0f);
+    for (std::size_t s = 0; s < sets; ++s) {
+      bool selected = false;
+      double weight = 1;
+      for (const Track& t : tracks)
+        if (t.sets.empty() || t.sets[s]) selected = true, weight *= t.weight.scalar_at(time);
+      instance.set_weight[s] = selected ? static_cast<float>(weight) : 0.0f;
+    }
+    const auto& sw = instance.set_weight;
+    instance.uniform = std::all_of(sw.begin(), sw.end(), [&](float x) { return x == sw[0]; });
+    instance.value = sw.empty() ? 0.0f : sw[0];
+    for (uint32_t i = 0; i < n; ++i) w[i] = sw[set[i]];
+    return;
   }
-  for (std::size_t p = 0; p < blended_.size(); ++p)
-    if (!blended_[p].uniform) blend_per_particle(p, set, n);
+  const float* x[3] = {particles.floats(position_field_, 0), particles.floats(position_field_, 1),
+                       particles.floats(position_field_, 2)};
+  const int dims = scene_->dimension;
+  std::fill(w, w + n, 1.0f);
+  std::vector<uint8_t>& selected_any = selected_scratch_;  // reused: no allocation per step
+  selected_any.assign(n, 0);
+  for (std::size_t k = 0; k < tracks.size(); ++k) {
+    const Track& t = tracks[k];
+    const float* over = instance.over_field[k] >= 0 ? particles.floats(instance.over_field[k]) : nullptr;
+    const float* where = instance.where_field[k] >= 0 ? particles.floats(instance.where_field[k]) : nullptr;
+    const float time_weight = static_cast<float>(t.weight.scalar_at(time));
+    for (uint32_t i = 0; i < n; ++i) {
+      if (!t.sets.empty() && !t.sets[set[i]]) continue;
+      if (where && (where[i] < t.where_min || where[i] > t.where_max)) continue;
+      if (t.has_region) {
+        bool inside = true;
+        for (int c = 0; c < dims; ++c) inside = inside && x[c][i] >= t.region_min[c] && x[c][i] <= t.region_max[c];
+        if (!inside) continue;
+      }
+      selected_any[i] = 1;
+      w[i] *= over ? static_cast<float>(t.weight.scalar_at(over[i])) : time_weight;
+    }
+  }
+  for (uint32_t i = 0; i < n; ++i)
+    if (!selected_any[i]) w[i] = 0.0f;
+  instance.uniform = false;
 }
 
-void BehaviorSlot::blend_per_particle(std::size_t p, const int32_t* set, uint32_t n) {
-  const PropertyDecl& decl = type_->properties[p];
-  Blended& b = blended_[p];
-  usph_property_view& view = views_[p];
-  const std::size_t count = instances_.size();
-  std::vector<float>& w = scratch_weights_;
-  std::vector<double>& values = scratch_values_;
-  w.resize(count);
-  values.resize(count);
+void Blender::evaluate_type_weight(TypeSlot& slot, const ParticleStore& particles) {
+  const uint32_t n = particles.size();
+  slot.weight_uniform = std::all_of(slot.instances.begin(), slot.instances.end(),
+                                    [&](int k) { return instances_[k].uniform; });
+  if (slot.weight_uniform) {
+    float sum = 0;
+    for (int k : slot.instances) sum += instances_[k].value;
+    slot.uniform_weight = std::min(1.0f, sum);
+    slot.active = slot.uniform_weight > 0 && n > 0;
+    return;
+  }
+  slot.weights.resize(n);
+  std::fill(slot.weights.begin(), slot.weights.end(), 0.0f);
+  for (int k : slot.instances) {
+    const float* w = particles.floats(instances_[k].weight_field);
+    for (uint32_t i = 0; i < n; ++i) slot.weights[i] += w[i];
+  }
+  float peak = 0;
+  for (uint32_t i = 0; i < n; ++i) {
+    slot.weights[i] = std::min(1.0f, slot.weights[i]);
+    peak = std::max(peak, slot.weights[i]);
+  }
+  slot.active = peak > 0;
+}
+
+void Blender::blend_property(TypeSlot& slot, std::size_t p, double time, const ParticleStore& particles) {
+  const uint32_t n = particles.size();
+  const PropertyDecl& decl = slot.type->properties[p];
+  Blended& b = slot.blended[p];
+  usph_property_view& view = slot.views[p];
+  const std::size_t count = b.contributors.size();
+  auto value_of = [&](const Contributor& c) -> const PropertyValue& { return instances_[c.instance].desc->values[c.property]; };
+  for (std::size_t k = 0; k < count; ++k) b.values[k] = value_of(b.contributors[k]).curve.at(time);
+
+  // One value for all particles when every contributor agrees, or only one has weight.
+  std::size_t first_weighted = count;
+  bool all_equal = true, weights_uniform = true;
+  for (std::size_t k = 0; k < count; ++k) {
+    const Instance& inst = instances_[b.contributors[k].instance];
+    weights_uniform = weights_uniform && inst.uniform;
+    if (inst.uniform && inst.value == 0) continue;  // contributes nowhere this step
+    if (first_weighted == count) first_weighted = k;
+    all_equal = all_equal && b.values[k] == b.values[first_weighted] &&
+                value_of(b.contributors[k]).text == value_of(b.contributors[first_weighted]).text;
+  }
+  if (first_weighted == count) first_weighted = 0;
+  if (all_equal || (weights_uniform && decl.type == USPH_PROP_STRING)) {
+    const std::array<double, 3>& v = b.values[first_weighted];
+    for (int c = 0; c < 3; ++c) b.uniform_float[c] = static_cast<float>(v[c]);
+    b.uniform_int = static_cast<int32_t>(v[0]);
+    b.uniform_string = value_of(b.contributors[first_weighted]).text.c_str();
+    view.stride = 0;
+    view.data = is_float_type(decl.type) ? static_cast<const void*>(b.uniform_float)
+              : decl.type == USPH_PROP_STRING ? static_cast<const void*>(&b.uniform_string)
+                                              : static_cast<const void*>(&b.uniform_int);
+    return;
+  }
+
+  // Per particle: the contributors' weights on it, then the rule per component.
   const int nc = components(decl.type);
   if (is_float_type(decl.type)) b.floats.resize(std::size_t(n) * nc);
   else if (decl.type == USPH_PROP_STRING) b.strings.resize(n);
   else b.ints.resize(n);
+  std::array<const float*, kMaxContributors> weight_of{};
+  for (std::size_t k = 0; k < count; ++k) weight_of[k] = particles.floats(instances_[b.contributors[k].instance].weight_field);
+  std::array<float, kMaxContributors> w{};
+  std::array<double, kMaxContributors> v{};
   for (uint32_t i = 0; i < n; ++i) {
-    for (std::size_t k = 0; k < count; ++k) w[k] = instance_set_weight_[k][set[i]];
+    for (std::size_t k = 0; k < count; ++k) w[k] = weight_of[k][i];
     if (decl.type == USPH_PROP_STRING) {
-      const std::size_t best = std::max_element(w.begin(), w.end()) - w.begin();
-      b.strings[i] = instances_[best]->values[p].text.c_str();
+      const std::size_t best = std::max_element(w.begin(), w.begin() + count) - w.begin();
+      b.strings[i] = value_of(b.contributors[best]).text.c_str();
       continue;
     }
     for (int c = 0; c < nc; ++c) {
-      for (std::size_t k = 0; k < count; ++k) values[k] = instances_[k]->values[p].number[c];
-      const double v = blend(decl.blend, values.data(), w.data(), count);
-      if (is_float_type(decl.type)) b.floats[std::size_t(i) * nc + c] = static_cast<float>(v);
-      else b.ints[i] = static_cast<int32_t>(v);
+      for (std::size_t k = 0; k < count; ++k) v[k] = b.values[k][c];
+      const double x = blend(decl.blend, v.data(), w.data(), count);
+      if (is_float_type(decl.type)) b.floats[std::size_t(i) * nc + c] = static_cast<float>(x);
+      else b.ints[i] = static_cast<int32_t>(x);
     }
   }
   view.stride = 1;
-  if (is_float_type(decl.type)) view.data = b.floats.data();
-  else if (decl.type == USPH_PROP_STRING) view.data = b.strings.data();
-  else view.data = b.ints.data();
+  view.data = is_float_type(decl.type) ? static_cast<const void*>(b.floats.data())
+            : decl.type == USPH_PROP_STRING ? static_cast<const void*>(b.strings.data())
+                                            : static_cast<const void*>(b.ints.data());
 }
 
 }  // namespace usph::engine

@@ -1,10 +1,17 @@
-// Weights and blended properties, per behavior type.
+// Weights and blended properties.
 //
-// Instances of one behavior type (water and honey are two instances of `fluid`) share one
-// computation: the type's weight on a particle is the sum of its instances' weights (at most 1),
-// and each property is blended over the instances active on the particle by the property's
-// rule. When a value is the same for every particle (one instance, or all instances agree and
-// cover the same particles) the view has stride 0 and nothing is stored per particle.
+// Every step, at time t:
+//  1. each behavior instance's weight on each particle, from its tracks, is stored in the
+//     particle field `weight_<instance>` (so frames show it);
+//  2. each behavior type's weight is the sum of its instances' weights, at most 1: instances of
+//     one type (water and honey are two instances of `fluid`) run one computation;
+//  3. each property of a type is blended per particle over the instances that declare it — the
+//     type's own, and for the shared physical names of usph/standard_names.h the instances of
+//     every type declaring the name — by the property's rule (mean, max, min, sum, dominant).
+// Values that are the same on every particle are handed over with stride 0: nothing is stored
+// or computed per particle for them. Dense per-instance weights cost 4 bytes per particle per
+// instance and are written in one sequential sweep; blending touches only the instances that
+// declare a property, so the per-particle cost follows the instances a property involves.
 #pragma once
 
 #include "particles.hpp"
@@ -12,51 +19,75 @@
 
 #include <usph/abi.h>
 
+#include <array>
 #include <vector>
 
 namespace usph::engine {
 
-class BehaviorSlot {
+class Blender {
  public:
-  BehaviorSlot(const BehaviorType& type, std::vector<const BehaviorInstanceDesc*> instances, int set_count);
+  // Adds a `weight_<instance>` field per instance of the (resolved) scene.
+  Blender(const SceneDesc& scene, ParticleStore& particles);
 
-  const BehaviorType& type() const { return *type_; }
-  const std::vector<const BehaviorInstanceDesc*>& instances() const { return instances_; }
+  // Recomputes everything for the particles as they are ordered now. No allocation once the
+  // buffers have grown to the particle count.
+  void evaluate(double time, ParticleStore& particles);
 
-  // Recomputes weights and blended properties for the particles as they are now ordered.
-  // Allocation only when the particle count grows.
-  void evaluate(const ParticleStore& particles, int set_field);
-
-  bool active() const { return active_; }  // weight > 0 on some particle
-  const float* weight_data() const { return weight_stride_ ? weights_.data() : &uniform_weight_; }
-  uint32_t weight_stride() const { return weight_stride_; }
-  const std::vector<usph_property_view>& property_views() const { return views_; }
+  int type_count() const { return static_cast<int>(types_.size()); }
+  const BehaviorType& type(int t) const { return *types_[t].type; }
+  bool active(int t) const { return types_[t].active; }
+  const float* weight_data(int t) const;
+  uint32_t weight_stride(int t) const { return types_[t].weight_uniform ? 0u : 1u; }
+  const std::vector<usph_property_view>& property_views(int t) const { return types_[t].views; }
+  // Index of the weight field of instance k (scene order).
+  int weight_field(int instance) const { return instances_[instance].weight_field; }
 
  private:
+  struct Instance {
+    const BehaviorInstanceDesc* desc;
+    int type;              // index into types_
+    int weight_field;
+    bool uniform = false;  // same weight on every particle this step
+    float value = 0;       // that weight
+    bool per_set = false;  // every track depends on set and time only
+    std::vector<float> set_weight;
+    std::vector<int> over_field;   // per track: field index, or -1 for time
+    std::vector<int> where_field;  // per track: field index, or -1
+  };
+  struct Contributor {
+    int instance;
+    int property;  // index in that instance's type's properties
+  };
   struct Blended {
-    std::vector<float> floats;          // scalar: 1 per particle, vec3: 3 per particle
+    std::vector<Contributor> contributors;
+    std::vector<float> floats;  // per particle (1 or 3 per particle) when not uniform
     std::vector<int32_t> ints;
     std::vector<const char*> strings;
     float uniform_float[3] = {0, 0, 0};
     int32_t uniform_int = 0;
     const char* uniform_string = "";
-    bool uniform = true;
+    std::vector<std::array<double, 3>> values;  // contributors' values at this step's time
   };
-  void decide_uniform(std::size_t property);
-  void blend_per_particle(std::size_t property, const int32_t* set, uint32_t n);
+  struct TypeSlot {
+    const BehaviorType* type;
+    std::vector<int> instances;
+    std::vector<float> weights;
+    float uniform_weight = 0;
+    bool weight_uniform = true;
+    bool active = false;
+    std::vector<Blended> blended;
+    std::vector<usph_property_view> views;
+  };
 
-  const BehaviorType* type_;
-  std::vector<const BehaviorInstanceDesc*> instances_;
-  std::vector<std::vector<float>> instance_set_weight_;  // [instance][set] in [0, 1]
-  std::vector<float> weights_;
-  float uniform_weight_ = 0;
-  uint32_t weight_stride_ = 0;
-  bool active_ = false;
-  std::vector<Blended> blended_;
-  std::vector<usph_property_view> views_;
-  std::vector<float> scratch_set_weight_;  // reused every step: no allocation in a step
-  std::vector<float> scratch_weights_;
-  std::vector<double> scratch_values_;
+  void evaluate_instance(Instance& instance, double time, ParticleStore& particles);
+  void evaluate_type_weight(TypeSlot& slot, const ParticleStore& particles);
+  void blend_property(TypeSlot& slot, std::size_t p, double time, const ParticleStore& particles);
+
+  const SceneDesc* scene_;
+  std::vector<Instance> instances_;
+  std::vector<TypeSlot> types_;
+  int set_field_ = -1, position_field_ = -1;
+  std::vector<uint8_t> selected_scratch_;
 };
 
 }  // namespace usph::engine

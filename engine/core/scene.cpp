@@ -3,9 +3,11 @@
 #include <fmt/format.h>
 
 #include <algorithm>
+#include <cctype>
 #include <cmath>
 #include <fstream>
 #include <limits>
+#include <optional>
 #include <set>
 #include <sstream>
 
@@ -248,6 +250,123 @@ std::vector<std::string> set_names(const SceneDesc& scene) {
   return names;
 }
 
+std::optional<Interpolation> interpolation_named(const std::string& name) {
+  if (name == "linear") return Interpolation::linear;
+  if (name == "step") return Interpolation::step;
+  if (name == "smooth") return Interpolation::smooth;
+  return std::nullopt;
+}
+
+// Keys [[x, value], ...] with x strictly increasing; `components` numbers per value (1, or the
+// scene dimension for vectors); each value component within [lo, hi].
+std::optional<Curve> read_keys(const json& keys, const std::string& pointer, int components, double lo, double hi,
+                               Interpolation interpolation, SceneErrors& errors) {
+  if (!keys.is_array() || keys.empty()) {
+    errors.add(pointer, "expected a non-empty array of keys [x, value]");
+    return std::nullopt;
+  }
+  std::vector<double> xs;
+  std::vector<std::array<double, 3>> values;
+  const std::size_t errors_before = errors.size();
+  for (std::size_t k = 0; k < keys.size(); ++k) {
+    const std::string where = fmt::format("{}/{}", pointer, k);
+    const json& key = keys[k];
+    const bool vector_value = components > 1;
+    const bool shaped = key.is_array() && key.size() == 2 && key[0].is_number() &&
+                        (vector_value ? key[1].is_array() && key[1].size() == std::size_t(components) &&
+                                            std::all_of(key[1].begin(), key[1].end(), [](const json& v) { return v.is_number(); })
+                                      : key[1].is_number());
+    if (!shaped) {
+      errors.add(where, vector_value ? fmt::format("expected a key [x, [{} numbers]]", components) : "expected a key [x, value]");
+      continue;
+    }
+    const double x = key[0].get<double>();
+    if (!xs.empty() && !(x > xs.back()))
+      errors.add(where + "/0", fmt::format("key at {} is not after the previous key at {}; keys must be in increasing order", x, xs.back()));
+    std::array<double, 3> value{0, 0, 0};
+    for (int c = 0; c < components; ++c) {
+      value[c] = vector_value ? key[1][c].get<double>() : key[1].get<double>();
+      if (value[c] < lo || value[c] > hi)
+        errors.add(where + "/1", fmt::format("value {} is outside [{}, {}]", value[c], lo, hi));
+    }
+    xs.push_back(x);
+    values.push_back(value);
+  }
+  if (errors.size() != errors_before) return std::nullopt;
+  return Curve(std::move(xs), std::move(values), interpolation);
+}
+
+void read_set_list(const json& sets, const std::string& pointer, const SceneDesc& scene, Track& track, SceneErrors& errors) {
+  if (!sets.is_array() || sets.empty()) {
+    errors.add(pointer, "expected a non-empty array of particle set names");
+    return;
+  }
+  const auto names = set_names(scene);
+  track.sets.assign(names.size(), false);
+  for (std::size_t s = 0; s < sets.size(); ++s) {
+    const std::string where = fmt::format("{}/{}", pointer, s);
+    if (!sets[s].is_string()) {
+      errors.add(where, "expected a particle set name");
+      continue;
+    }
+    const std::string name = sets[s].get<std::string>();
+    const auto it = std::find(names.begin(), names.end(), name);
+    if (it == names.end()) errors.add(where, fmt::format("unknown particle set '{}'{}", name, suggest(name, names)));
+    else track.sets[it - names.begin()] = true;
+  }
+}
+
+void read_tracks(const json& list, const std::string& pointer, const SceneDesc& scene, BehaviorInstanceDesc& instance,
+                 SceneErrors& errors) {
+  if (!list.is_array() || list.empty()) {
+    errors.add(pointer, "expected a non-empty array of tracks");
+    return;
+  }
+  for (std::size_t k = 0; k < list.size(); ++k) {
+    ObjectReader t(list[k], fmt::format("{}/{}", pointer, k), errors);
+    if (!t.valid()) continue;
+    Track track;
+    track.pointer = t.pointer();
+    if (t.has("particles")) read_set_list(t.at("particles"), t.at_pointer("particles"), scene, track, errors);
+    if (t.has("region")) {
+      ObjectReader region(t.at("region"), t.at_pointer("region"), errors);
+      if (region.valid()) {
+        track.has_region = true;
+        track.region_min = region.vec("min", {0, 0, 0}, scene.dimension, true);
+        track.region_max = region.vec("max", {0, 0, 0}, scene.dimension, true);
+        region.reject_unknown_keys();
+      }
+    }
+    if (t.has("where")) {
+      ObjectReader where(t.at("where"), t.at_pointer("where"), errors);
+      if (where.valid()) {
+        track.where_field = where.text("field", "", true);
+        track.where_min = where.number("min", -1e300, -1e300, 1e300);
+        track.where_max = where.number("max", 1e300, -1e300, 1e300);
+        if (!track.where_field.empty()) instance.fields_named.emplace_back(track.where_field, where.at_pointer("field"));
+        where.reject_unknown_keys();
+      }
+    }
+    track.over = t.text("over", "time");
+    if (!track.over_time()) instance.fields_named.emplace_back(track.over, t.at_pointer("over"));
+    const std::string interpolation_name = t.text("interpolation", "linear");
+    const auto interpolation = interpolation_named(interpolation_name);
+    if (!interpolation)
+      errors.add(t.at_pointer("interpolation"), fmt::format("unknown interpolation '{}'{}", interpolation_name,
+                                                             suggest(interpolation_name, {"linear", "step", "smooth"})));
+    const bool keys = t.has("keys"), constant = t.has("weight");
+    if (keys && constant) t.error(t.pointer(), "give either 'keys' or a constant 'weight', not both");
+    if (keys) {
+      if (auto curve = read_keys(t.at("keys"), t.at_pointer("keys"), 1, 0.0, 1.0, interpolation.value_or(Interpolation::linear), errors))
+        track.weight = *curve;
+    } else {
+      track.weight = Curve::constant({t.number("weight", 1.0, 0.0, 1.0), 0, 0});
+    }
+    t.reject_unknown_keys();
+    instance.tracks.push_back(std::move(track));
+  }
+}
+
 void read_behaviors(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
   if (!scene.has("behaviors")) {
     scene.error("/", "missing required key 'behaviors'");
@@ -266,28 +385,21 @@ void read_behaviors(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
     d.pointer = b.pointer();
     d.type_id = b.text("type", "", true);
     d.name = b.text("name", d.type_id);
+    if (!std::all_of(d.name.begin(), d.name.end(), [](char c) { return std::isalnum(static_cast<unsigned char>(c)) || c == '_'; }))
+      b.error(b.at_pointer("name"), fmt::format("instance name '{}' may hold only letters, digits and '_' (it names the field weight_{})", d.name, d.name));
     for (const auto& other : out.behaviors)
       if (other.name == d.name && !d.name.empty())
         b.error(b.pointer(), fmt::format("duplicate behavior instance name '{}'; give each a distinct 'name'", d.name));
-    if (!b.has("particles")) {
-      b.error(b.pointer(), "missing required key 'particles' (the particle sets it applies to)");
+    const bool shorthand = b.has("particles"), tracks = b.has("tracks");
+    if (shorthand == tracks) {
+      b.error(b.pointer(), "give either 'particles' (the sets it applies to, at weight 1) or 'tracks'");
+    } else if (shorthand) {
+      Track track;
+      track.pointer = b.at_pointer("particles");
+      read_set_list(b.at("particles"), track.pointer, out, track, errors);
+      d.tracks.push_back(std::move(track));
     } else {
-      const json& sets = b.at("particles");
-      if (!sets.is_array() || sets.empty()) b.error(b.at_pointer("particles"), "expected a non-empty array of particle set names");
-      else
-        for (std::size_t s = 0; s < sets.size(); ++s) {
-          const std::string where = fmt::format("{}/{}", b.at_pointer("particles"), s);
-          if (!sets[s].is_string()) {
-            errors.add(where, "expected a particle set name");
-            continue;
-          }
-          const auto names = set_names(out);
-          const auto it = std::find(names.begin(), names.end(), sets[s].get<std::string>());
-          if (it == names.end())
-            errors.add(where, fmt::format("unknown particle set '{}'{}", sets[s].get<std::string>(), suggest(sets[s].get<std::string>(), names)));
-          else
-            d.sets.push_back(static_cast<int>(it - names.begin()));
-        }
+      read_tracks(b.at("tracks"), b.at_pointer("tracks"), out, d, errors);
     }
     if (b.has("properties")) {
       d.properties = b.at("properties");
@@ -354,6 +466,49 @@ void read_property_value(const PropertyDecl& decl, const json& v, const std::str
       return;
     }
   }
+}
+
+// A property keyed over time: {"over": "time", "interpolation": ..., "keys": [[t, value], ...]}.
+void read_keyed_property(const PropertyDecl& decl, const json& v, const std::string& where, int dimension,
+                         PropertyValue& out, SceneErrors& errors) {
+  if (decl.type != USPH_PROP_SCALAR && decl.type != USPH_PROP_VEC3) {
+    errors.add(where, fmt::format("property '{}' is a {}; only scalar and vec3 properties can be keyed", decl.name, to_string(decl.type)));
+    return;
+  }
+  ObjectReader keyed(v, where, errors);
+  const std::string over = keyed.text("over", "time");
+  if (over != "time") keyed.error(keyed.at_pointer("over"), fmt::format("properties are keyed over 'time' only, not '{}'", over));
+  const std::string interpolation_name = keyed.text("interpolation", "linear");
+  const auto interpolation = interpolation_named(interpolation_name);
+  if (!interpolation)
+    errors.add(keyed.at_pointer("interpolation"), fmt::format("unknown interpolation '{}'{}", interpolation_name,
+                                                               suggest(interpolation_name, {"linear", "step", "smooth"})));
+  if (!keyed.has("keys")) {
+    keyed.error(where, "missing required key 'keys'");
+  } else if (auto curve = read_keys(keyed.at("keys"), keyed.at_pointer("keys"), decl.type == USPH_PROP_VEC3 ? dimension : 1,
+                                    decl.min_value, decl.max_value, interpolation.value_or(Interpolation::linear), errors)) {
+    out.curve = *curve;
+    out.keyed = true;
+  }
+  keyed.reject_unknown_keys();
+}
+
+// Fields that tracks weigh over or select by must exist (standard, or declared by a behavior
+// of the scene) and be float fields.
+void check_named_fields(const SceneDesc& scene, SceneErrors& errors) {
+  std::vector<FieldInfo> fields = standard_fields();
+  for (const auto& b : scene.behaviors)
+    if (b.type) fields.insert(fields.end(), b.type->fields.begin(), b.type->fields.end());
+  std::vector<std::string> names;
+  for (const auto& f : fields) names.push_back(f.name);
+  for (const auto& b : scene.behaviors)
+    for (const auto& [name, where] : b.fields_named) {
+      const auto it = std::find_if(fields.begin(), fields.end(), [&](const FieldInfo& f) { return f.name == name; });
+      if (it == fields.end())
+        errors.add(where, fmt::format("unknown field '{}'{}", name, suggest(name, names)));
+      else if (it->type != USPH_FIELD_FLOAT)
+        errors.add(where, fmt::format("field '{}' is a {} field; tracks need a float field", name, to_string(it->type)));
+    }
 }
 
 }  // namespace
@@ -452,9 +607,13 @@ void resolve_behaviors(SceneDesc& scene, const Registry& registry, SceneErrors& 
                                       names.empty() ? "; it has no properties" : suggest(name, names)));
         continue;
       }
-      read_property_value(b.type->properties[k], value, where, scene.dimension, b.values[k], errors);
+      if (value.is_object()) read_keyed_property(b.type->properties[k], value, where, scene.dimension, b.values[k], errors);
+      else read_property_value(b.type->properties[k], value, where, scene.dimension, b.values[k], errors);
     }
+    for (auto& v : b.values)
+      if (!v.keyed) v.curve = Curve::constant({v.number[0], v.number[1], v.number[2]});
   }
+  check_named_fields(scene, errors);
 }
 
 }  // namespace usph::engine

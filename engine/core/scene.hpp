@@ -4,6 +4,7 @@
 #pragma once
 
 #include "registry.hpp"
+#include "timeline.hpp"
 
 #include <nlohmann/json.hpp>
 
@@ -49,10 +50,13 @@ struct ParticleSetDesc {
   std::vector<std::pair<std::string, double>> field_values;  // initial values of named fields
 };
 
-// One property value of an instance: numbers (scalar, int, bool, enum index, vec3) or a string.
+// One property value of an instance: numbers (scalar, int, bool, enum index, vec3) or a string;
+// scalar and vec3 values may be keyed over time (`curve`; constant when not keyed).
 struct PropertyValue {
   double number[3] = {0, 0, 0};
   std::string text;
+  Curve curve;
+  bool keyed = false;
 };
 
 struct BehaviorInstanceDesc {
@@ -60,9 +64,10 @@ struct BehaviorInstanceDesc {
   std::string type_id;
   std::string pointer;
   const BehaviorType* type = nullptr;  // resolved against the registry
-  std::vector<int> sets;               // indices into SceneDesc::sets
+  std::vector<Track> tracks;           // where and how strongly it acts
   std::vector<PropertyValue> values;   // one per property of the type, defaults filled in
   nlohmann::json properties;           // as written, checked by resolve_behaviors()
+  std::vector<std::pair<std::string, std::string>> fields_named;  // (field, JSON pointer) tracks use
 };
 
 struct SceneDesc {

@@ -50,21 +50,9 @@ Simulation::Simulation(const SceneDesc& scene) : scene_(scene) {
   fixed_ = particles_.find(USPH_FIELD_FIXED);
   set_ = particles_.find(USPH_FIELD_SET);
   engine::spawn_particles(scene_, particles_);
-  build_slots();
+  blender_ = std::make_unique<Blender>(scene_, particles_);
   step_durations_.reserve(1 << 16);
   prepare();
-}
-
-void Simulation::build_slots() {
-  std::vector<const BehaviorType*> types;
-  for (const auto& b : scene_.behaviors)
-    if (std::find(types.begin(), types.end(), b.type) == types.end()) types.push_back(b.type);
-  for (const BehaviorType* type : types) {
-    std::vector<const BehaviorInstanceDesc*> instances;
-    for (const auto& b : scene_.behaviors)
-      if (b.type == type) instances.push_back(&b);
-    slots_.emplace_back(*type, std::move(instances), static_cast<int>(scene_.sets.size()));
-  }
 }
 
 void Simulation::prepare() {
@@ -78,21 +66,23 @@ void Simulation::prepare() {
 }
 
 void Simulation::evaluate_behaviors() {
-  std::vector<int> active;
-  for (std::size_t s = 0; s < slots_.size(); ++s) {
-    slots_[s].evaluate(particles_, set_);
-    if (slots_[s].active()) active.push_back(static_cast<int>(s));
-  }
-  if (active == scheduled_slots_ && !contexts_.empty()) return;
+  blender_->evaluate(time_, particles_);
+  std::vector<int>& active = active_scratch_;
+  active.clear();
+  for (int t = 0; t < blender_->type_count(); ++t)
+    if (blender_->active(t)) active.push_back(t);
+  if (graph_built_ && active == scheduled_types_) return;
   // The active set changed: rebuild the graph (rare; allocation is fine here).
   std::vector<const BehaviorType*> types;
-  for (int s : active) types.push_back(&slots_[s].type());
+  for (int t : active) types.push_back(&blender_->type(t));
   try {
     graph_ = PassGraph::build(types, particles_);
   } catch (const std::invalid_argument& e) {
     throw std::invalid_argument(fmt::format("{}:/behaviors: {}", scene_.file.string(), e.what()));
   }
-  scheduled_slots_ = active;
+  scheduled_types_ = active;
+  graph_built_ = true;
+  ++graph_builds_;
   accumulated_ = graph_.accumulated_fields();
   if (std::find(accumulated_.begin(), accumulated_.end(), acceleration_) == accumulated_.end())
     accumulated_.push_back(acceleration_);
@@ -136,7 +126,7 @@ void Simulation::sort_and_search() {
 void Simulation::prepare_contexts(double dt) {
   for (std::size_t n = 0; n < contexts_.size(); ++n) {
     const GraphNode& node = graph_.nodes()[n];
-    const BehaviorSlot& slot = slots_[scheduled_slots_[node.slot]];
+    const int type = scheduled_types_[node.slot];
     for (std::size_t k = 0; k < node.field_ids.size(); ++k)
       for (int c = 0; c < 3; ++c)
         field_views_[n][k].data[c] =
@@ -150,14 +140,14 @@ void Simulation::prepare_contexts(double dt) {
     ctx.dt = dt;
     ctx.support_radius = static_cast<float>(scene_.support_radius());
     ctx.particle_spacing = static_cast<float>(scene_.spacing);
-    ctx.behavior_id = slot.type().id.c_str();
+    ctx.behavior_id = blender_->type(type).id.c_str();
     ctx.pass_name = node.pass->name.c_str();
     ctx.fields = field_views_[n].data();
     ctx.field_count = static_cast<uint32_t>(field_views_[n].size());
-    ctx.properties = slot.property_views().data();
-    ctx.property_count = static_cast<uint32_t>(slot.property_views().size());
-    ctx.weight = slot.weight_data();
-    ctx.weight_stride = slot.weight_stride();
+    ctx.properties = blender_->property_views(type).data();
+    ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
+    ctx.weight = blender_->weight_data(type);
+    ctx.weight_stride = blender_->weight_stride(type);
   }
 }
 
@@ -167,9 +157,9 @@ double Simulation::choose_time_step() {
   const double spacing = scene_.spacing;
   if (max_speed_ > 0) dt = std::min(dt, scene_.cfl * spacing / max_speed_);
   if (max_acceleration_ > 0) dt = std::min(dt, scene_.cfl * std::sqrt(spacing / max_acceleration_));
-  for (int s : scheduled_slots_) {
-    const BehaviorSlot& slot = slots_[s];
-    if (!slot.type().time_step_bound) continue;
+  for (int type : scheduled_types_) {
+    const BehaviorType& behavior = blender_->type(type);
+    if (!behavior.time_step_bound) continue;
     usph_pass_context ctx{};
     ctx.struct_size = sizeof(usph_pass_context);
     ctx.dimension = static_cast<uint32_t>(scene_.dimension);
@@ -178,13 +168,13 @@ double Simulation::choose_time_step() {
     ctx.time = time_;
     ctx.support_radius = static_cast<float>(scene_.support_radius());
     ctx.particle_spacing = static_cast<float>(spacing);
-    ctx.behavior_id = slot.type().id.c_str();
+    ctx.behavior_id = behavior.id.c_str();
     ctx.pass_name = "time_step_bound";
-    ctx.properties = slot.property_views().data();
-    ctx.property_count = static_cast<uint32_t>(slot.property_views().size());
-    ctx.weight = slot.weight_data();
-    ctx.weight_stride = slot.weight_stride();
-    const double bound = slot.type().time_step_bound(&ctx);
+    ctx.properties = blender_->property_views(type).data();
+    ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
+    ctx.weight = blender_->weight_data(type);
+    ctx.weight_stride = blender_->weight_stride(type);
+    const double bound = behavior.time_step_bound(&ctx);
     if (bound > 0) dt = std::min(dt, bound);
   }
   if (step_limit_time_ > time_) {

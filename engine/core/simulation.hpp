@@ -52,6 +52,9 @@ class Simulation {
   ParticleStore& particles() { return particles_; }
   const PassGraph& graph() const { return graph_; }
   const NeighborSearch& neighbors() const { return search_; }
+  // How often the pass graph was built: once, plus once per change of the active set.
+  uint64_t graph_builds() const { return graph_builds_; }
+  const Blender& blender() const { return *blender_; }
   // Everything a step needs before its passes: particles sorted by cell, neighbor lists,
   // weights and blended properties at the current time, the graph of the active behaviors.
   // step() calls it; call it directly to inspect the state (usph graph).
@@ -66,7 +69,6 @@ class Simulation {
   const std::vector<double>& step_durations() const { return step_durations_; }
 
  private:
-  void build_slots();
   void spawn_particles();
   void sort_and_search();
   void evaluate_behaviors();
@@ -81,8 +83,11 @@ class Simulation {
   SceneDesc scene_;
   ParticleStore particles_;
   NeighborSearch search_;
-  std::vector<BehaviorSlot> slots_;
-  std::vector<int> scheduled_slots_;  // slots in the graph, by the graph's slot index
+  std::unique_ptr<Blender> blender_;
+  std::vector<int> scheduled_types_;  // blender type indices, by the graph's slot index
+  std::vector<int> active_scratch_;
+  bool graph_built_ = false;
+  uint64_t graph_builds_ = 0;
   PassGraph graph_;
   std::vector<int> accumulated_;
 

@@ -1,0 +1,53 @@
+// The timeline: keyframed curves, and tracks that say where and how strongly a behavior
+// instance acts.
+//
+// A track selects particles (particle sets, a box region, a range of a field's values; all
+// given must hold, none given selects every particle) and weighs them with a keyframed curve
+// over time or over a per-particle dimension (a float field such as temperature). An
+// instance's weight on a particle is the product of the weights of its tracks that select the
+// particle, and 0 where none does.
+#pragma once
+
+#include <array>
+#include <string>
+#include <vector>
+
+namespace usph::engine {
+
+enum class Interpolation { linear, step, smooth };
+
+// A piecewise curve through (x, value) keys, x strictly increasing. Before the first key it
+// holds the first value, after the last the last value. `step` holds each value until the next
+// key; `smooth` eases between keys with smoothstep.
+class Curve {
+ public:
+  Curve() = default;
+  Curve(std::vector<double> x, std::vector<std::array<double, 3>> values, Interpolation interpolation);
+  static Curve constant(std::array<double, 3> value);
+
+  std::array<double, 3> at(double x) const;
+  double scalar_at(double x) const { return at(x)[0]; }
+  bool is_constant() const { return x_.size() <= 1; }
+
+ private:
+  std::vector<double> x_;
+  std::vector<std::array<double, 3>> values_;
+  Interpolation interpolation_ = Interpolation::linear;
+};
+
+struct Track {
+  std::vector<bool> sets;         // selected particle sets (empty: no restriction)
+  bool has_region = false;        // box region on current positions
+  std::array<double, 3> region_min{0, 0, 0}, region_max{0, 0, 0};
+  std::string where_field;        // range of a field's values (empty: no restriction)
+  double where_min = -1e300, where_max = 1e300;
+  std::string over = "time";      // "time" or a float field name
+  Curve weight = Curve::constant({1, 0, 0});
+  std::string pointer;            // JSON pointer, for messages
+
+  bool over_time() const { return over == "time"; }
+  // True when the weight depends only on the particle's set and the time.
+  bool per_set() const { return !has_region && where_field.empty() && over_time(); }
+};
+
+}  // namespace usph::engine
