@@ -3,3 +3,4 @@
 add_subdirectory(gravity)
 add_subdirectory(fluid)
 add_subdirectory(boundary)
+add_subdirectory(heat_source)

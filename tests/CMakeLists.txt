@@ -10,6 +10,7 @@ add_executable(usph_unit_tests
   unit/test_registry.cpp
   unit/test_bad_scenes.cpp
   unit/test_pass_graph.cpp
+  unit/test_timeline.cpp
 )
 target_link_libraries(usph_unit_tests PRIVATE usph_engine doctest::doctest)
 
@@ -27,13 +28,17 @@ add_test(NAME unit COMMAND usph_unit_tests)
 
 # Physics checks against analytic and experimental results; one CTest entry per case so
 # they run in parallel.
-add_executable(usph_physics_tests physics/main.cpp physics/test_hydrostatic.cpp physics/test_dam_break.cpp)
+add_executable(usph_physics_tests physics/main.cpp physics/test_hydrostatic.cpp physics/test_dam_break.cpp
+  physics/test_timeline_scenes.cpp)
 target_link_libraries(usph_physics_tests PRIVATE usph_engine doctest::doctest)
 target_compile_definitions(usph_physics_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 target_include_directories(usph_physics_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-add_dependencies(usph_physics_tests gravity fluid boundary)
+add_dependencies(usph_physics_tests gravity fluid boundary heat_source)
 add_test(NAME physics_hydrostatic COMMAND usph_physics_tests "--test-case=hydrostatic column*")
 add_test(NAME physics_dam_break COMMAND usph_physics_tests "--test-case=dam break*")
+add_test(NAME scene_densities COMMAND usph_physics_tests "--test-case=densities*")
+add_test(NAME scene_water_to_honey COMMAND usph_physics_tests "--test-case=water to honey*")
+add_test(NAME scene_temperature_fade COMMAND usph_physics_tests "--test-case=temperature fade*")
 
 # Plugins the tests load: ones made to be refused, and test-only behaviors.
 add_subdirectory(bad_plugins)

@@ -1,3 +1,14 @@
+// Neighbor search on a uniform grid of cells of the search radius.
+//
+// compute_sort_order: bounds (parallel reduce) -> Morton key of each particle's cell -> stable
+// LSD radix sort of (key, index).
+// build, on storage in key order: occupied cells = runs of equal keys -> per cell, the particle
+// ranges of its 3^d neighbor cells in ascending order (pass A) -> per cell, candidates gathered
+// contiguously and one bit per (particle, candidate) within the radius, counts per particle
+// (pass 1) -> prefix sum into the CSR offsets -> set bits turned into indices (pass 2). Passes
+// run in parallel over cells, without locks, and the vector kernels exist for AVX-512, AVX2 and
+// portable C++ (chosen at run time).
+
 #include "neighbor_search.hpp"
 
 #include <tbb/blocked_range.h>
@@ -83,7 +94,8 @@ class NeighborOrder {
     unsigned position[3];
     for (unsigned a = 0; a < 3; ++a) {
       const bool even = (center[a] & 1) == 0;
-      const auto level = static_cast<unsigned>(even ? std::countr_zero(center[a]) : std::countr_one(center[a]));
+      const auto level =
+          static_cast<unsigned>(even ? std::countr_zero(center[a]) : std::countr_one(center[a]));
       position[a] = 3 * level + a;
     }
     for (unsigned a = 0; a < 3; ++a) {
@@ -92,10 +104,13 @@ class NeighborOrder {
       const bool even = (center[a] & 1) == 0;
       static constexpr unsigned kCoarse[2][3] = {{0, 0, 1}, {0, 1, 1}};  // [even][offset + 1]
       static constexpr unsigned kFine[2][3] = {{0, 1, 0}, {0, 0, 1}};
-      for (unsigned d = 0; d < 3; ++d) part_[a][d] = static_cast<uint8_t>(kCoarse[even][d] << slot | kFine[even][d] << a);
+      for (unsigned d = 0; d < 3; ++d)
+        part_[a][d] = static_cast<uint8_t>(kCoarse[even][d] << slot | kFine[even][d] << a);
     }
   }
-  unsigned rank(int dx, int dy, int dz) const { return part_[0][dx + 1] | part_[1][dy + 1] | part_[2][dz + 1]; }
+  unsigned rank(int dx, int dy, int dz) const {
+    return part_[0][dx + 1] | part_[1][dy + 1] | part_[2][dz + 1];
+  }
 
  private:
   uint8_t part_[3][3];
@@ -127,8 +142,8 @@ void extent_portable(const float* values, uint32_t begin, uint32_t end, float& l
 
 #ifdef USPH_NSEARCH_X86
 // min/max return their second operand when one is NaN, so NaN is skipped here as well.
-__attribute__((target("avx512f"))) void extent_avx512(const float* values, uint32_t begin, uint32_t end, float& lo,
-                                                      float& hi) {
+__attribute__((target("avx512f"))) void extent_avx512(const float* values, uint32_t begin, uint32_t end,
+                                                      float& lo, float& hi) {
   __m512 low = _mm512_set1_ps(lo), high = _mm512_set1_ps(hi);
   uint32_t i = begin;
   for (; i + 16 <= end; i += 16) {
@@ -157,7 +172,10 @@ Bounds compute_bounds(const PositionArrays& p, unsigned dimension) {
     return b;
   };
   return tbb::parallel_reduce(tbb::blocked_range<uint32_t>(0, p.count, kParticleGrain), Bounds{}, add_range,
-                              [](Bounds a, const Bounds& b) { a.merge(b); return a; });
+                              [](Bounds a, const Bounds& b) {
+                                a.merge(b);
+                                return a;
+                              });
 }
 
 }  // namespace
@@ -184,7 +202,9 @@ struct detail::CellGrid {
     return 3 * static_cast<unsigned>(std::bit_width(widest));
   }
   uint64_t dense_size() const { return uint64_t{cells[0]} * cells[1] * cells[2]; }
-  uint64_t dense_index(const uint32_t c[3]) const { return (uint64_t{c[2]} * cells[1] + c[1]) * cells[0] + c[0]; }
+  uint64_t dense_index(const uint32_t c[3]) const {
+    return (uint64_t{c[2]} * cells[1] + c[1]) * cells[0] + c[0];
+  }
 };
 
 namespace {
@@ -192,7 +212,8 @@ namespace {
 using detail::CellGrid;
 
 CellGrid make_cell_grid(const PositionArrays& p, float radius, unsigned dimension) {
-  if (dimension != 2 && dimension != 3) throw std::invalid_argument("neighbor search: dimension must be 2 or 3");
+  if (dimension != 2 && dimension != 3)
+    throw std::invalid_argument("neighbor search: dimension must be 2 or 3");
   if (!(radius > 0.0f) || !std::isfinite(radius))
     throw std::invalid_argument("neighbor search: radius must be positive and finite");
   CellGrid grid;
@@ -269,7 +290,8 @@ void copy_run(const float* array, uint32_t array_size, uint32_t begin, uint32_t 
     std::copy_n(array + begin, n, dst);
     return;
   }
-  for (uint32_t k = 0; k < n; k += kCopyChunk) std::memcpy(dst + k, array + begin + k, kCopyChunk * sizeof(float));
+  for (uint32_t k = 0; k < n; k += kCopyChunk)
+    std::memcpy(dst + k, array + begin + k, kCopyChunk * sizeof(float));
 }
 
 // ---- SIMD kernels ------------------------------------------------------------------------------
@@ -286,9 +308,9 @@ struct CellJob {
   PositionArrays positions;  // z is null in 2D
   const IndexRange* ranges;  // ascending, disjoint
   uint32_t range_count;
-  uint32_t candidates;       // particles in the ranges
-  uint32_t first, count;     // the cell's own particles
-  uint64_t* masks;           // count x mask_words(candidates)
+  uint32_t candidates;    // particles in the ranges
+  uint32_t first, count;  // the cell's own particles
+  uint64_t* masks;        // count x mask_words(candidates)
 };
 
 // Per-thread buffers, each with room for round_up(candidates, 64) + kSimdWidth, 64-byte aligned.
@@ -318,7 +340,8 @@ uint32_t self_position(const CellJob& job) {
 
 // Stores mask word `base / 64` without the particle itself (candidate `self`) and returns its
 // neighbor count; in registers, as reading the stored words back stalls on store forwarding.
-[[gnu::always_inline]] inline uint32_t store_mask_word(uint64_t* mask, uint32_t base, uint64_t word, uint32_t self) {
+[[gnu::always_inline]] inline uint32_t store_mask_word(uint64_t* mask, uint32_t base, uint64_t word,
+                                                       uint32_t self) {
   const uint64_t self_bit = base / 64 == self / 64 ? uint64_t{1} << (self % 64) : 0;
   word &= ~self_bit;
   mask[base / 64] = word;
@@ -327,7 +350,8 @@ uint32_t self_position(const CellJob& job) {
 
 // -- portable
 
-void keys_portable(const CellGrid& grid, const PositionArrays& p, uint32_t begin, uint32_t end, uint64_t* keys) {
+void keys_portable(const CellGrid& grid, const PositionArrays& p, uint32_t begin, uint32_t end,
+                   uint64_t* keys) {
   for (uint32_t i = begin; i < end; ++i) keys[i] = grid.key(p, i);
 }
 
@@ -375,7 +399,8 @@ void cell_masks_portable(const CellJob& job, const CandidateBuffers& b, float r2
   }
 }
 
-void decode_portable(const CellJob& job, const CandidateBuffers& b, const uint32_t* offsets, uint32_t* indices) {
+void decode_portable(const CellJob& job, const CandidateBuffers& b, const uint32_t* offsets,
+                     uint32_t* indices) {
   uint32_t* index = b.index;
   for (uint32_t r = 0; r < job.range_count; ++r)
     for (uint32_t j = job.ranges[r].begin; j < job.ranges[r].end; ++j) *index++ = j;
@@ -435,13 +460,14 @@ __attribute__((target("avx512f"))) inline __m512i spread_bits_avx512(__m512i x) 
   x = _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 16)), _mm512_set1_epi64(0x1f0000ff0000ffll));
   x = _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 8)), _mm512_set1_epi64(0x100f00f00f00f00fll));
   x = _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 4)), _mm512_set1_epi64(0x10c30c30c30c30c3ll));
-  return _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 2)), _mm512_set1_epi64(0x1249249249249249ll));
+  return _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 2)),
+                          _mm512_set1_epi64(0x1249249249249249ll));
 }
 
 // 8 keys at a time; the same arithmetic as CellGrid::coord (max/min return their second operand
 // for NaN, so NaN lands in cell 0 as there).
-__attribute__((target("avx512f"))) void keys_avx512(const CellGrid& grid, const PositionArrays& p, uint32_t begin,
-                                                    uint32_t end, uint64_t* keys) {
+__attribute__((target("avx512f"))) void keys_avx512(const CellGrid& grid, const PositionArrays& p,
+                                                    uint32_t begin, uint32_t end, uint64_t* keys) {
   const float* axes[3] = {p.x, p.y, p.z};
   const __m512d inverse = _mm512_set1_pd(grid.inverse_cell_size);
   const __m512d top = _mm512_set1_pd(kMaxCoord);
@@ -453,7 +479,8 @@ __attribute__((target("avx512f"))) void keys_avx512(const CellGrid& grid, const 
       __m512d q = _mm512_mul_pd(_mm512_sub_pd(x, _mm512_set1_pd(grid.origin[a])), inverse);
       q = _mm512_min_pd(_mm512_max_pd(q, _mm512_setzero_pd()), top);
       const __m512i coord = _mm512_cvtepu32_epi64(_mm512_cvttpd_epu32(q));
-      key = _mm512_or_si512(key, _mm512_sll_epi64(spread_bits_avx512(coord), _mm_cvtsi32_si128(static_cast<int>(a))));
+      key = _mm512_or_si512(
+          key, _mm512_sll_epi64(spread_bits_avx512(coord), _mm_cvtsi32_si128(static_cast<int>(a))));
     }
     _mm512_storeu_si512(keys + i, key);
   }
@@ -486,9 +513,26 @@ __attribute__((target("avx512f"))) void gather_avx512(const CellJob& job, const 
   if (p.z) _mm512_storeu_ps(b.z + k, infinity);
 }
 
+// Candidates k .. k + 15 closer than the radius to the query (qx, qy, qz).
 template <unsigned Dim>
-__attribute__((target("avx512f,popcnt"))) void cell_masks_avx512(const CellJob& job, const CandidateBuffers& b,
-                                                                 float r2, uint32_t* counts) {
+__attribute__((target("avx512f"))) inline __mmask16 inside_avx512(const CandidateBuffers& b, uint32_t k,
+                                                                  __m512 qx, __m512 qy, __m512 qz,
+                                                                  __m512 limit) {
+  const __m512 dx = _mm512_sub_ps(_mm512_load_ps(b.x + k), qx);
+  const __m512 dy = _mm512_sub_ps(_mm512_load_ps(b.y + k), qy);
+  __m512 d2 = _mm512_fmadd_ps(dy, dy, _mm512_mul_ps(dx, dx));
+  if constexpr (Dim == 3) {
+    const __m512 dz = _mm512_sub_ps(_mm512_load_ps(b.z + k), qz);
+    d2 = _mm512_fmadd_ps(dz, dz, d2);
+  }
+  return _mm512_cmp_ps_mask(d2, limit, _CMP_LT_OQ);
+}
+
+// Whole mask words from four chunk masks joined in mask registers (no shifts and ors per chunk).
+template <unsigned Dim>
+__attribute__((target("avx512f,avx512bw,popcnt"))) void cell_masks_avx512(const CellJob& job,
+                                                                          const CandidateBuffers& b, float r2,
+                                                                          uint32_t* counts) {
   gather_avx512(job, b);
   const uint32_t padded = round_up(job.candidates, kSimdWidth), words = mask_words(job.candidates);
   const PositionArrays& p = job.positions;
@@ -498,20 +542,19 @@ __attribute__((target("avx512f,popcnt"))) void cell_masks_avx512(const CellJob& 
     const uint32_t q = job.first + i;
     const __m512 qx = _mm512_set1_ps(p.x[q]), qy = _mm512_set1_ps(p.y[q]);
     const __m512 qz = _mm512_set1_ps(Dim == 3 ? p.z[q] : 0.0f);
-    uint32_t count = 0;
-    for (uint32_t base = 0; base < padded; base += 64) {
+    uint32_t count = 0, base = 0;
+    for (; base + 64 <= padded; base += 64) {
+      const __mmask16 m0 = inside_avx512<Dim>(b, base, qx, qy, qz, limit);
+      const __mmask16 m1 = inside_avx512<Dim>(b, base + 16, qx, qy, qz, limit);
+      const __mmask16 m2 = inside_avx512<Dim>(b, base + 32, qx, qy, qz, limit);
+      const __mmask16 m3 = inside_avx512<Dim>(b, base + 48, qx, qy, qz, limit);
+      const __mmask64 word = _mm512_kunpackd(_mm512_kunpackw(m3, m2), _mm512_kunpackw(m1, m0));
+      count += store_mask_word(masks, base, _cvtmask64_u64(word), self);
+    }
+    if (base < padded) {
       uint64_t word = 0;
-      for (uint32_t k = base, end = std::min(padded, base + 64); k < end; k += 16) {
-        const __m512 dx = _mm512_sub_ps(_mm512_loadu_ps(b.x + k), qx);
-        const __m512 dy = _mm512_sub_ps(_mm512_loadu_ps(b.y + k), qy);
-        __m512 d2 = _mm512_fmadd_ps(dy, dy, _mm512_mul_ps(dx, dx));
-        if constexpr (Dim == 3) {
-          const __m512 dz = _mm512_sub_ps(_mm512_loadu_ps(b.z + k), qz);
-          d2 = _mm512_fmadd_ps(dz, dz, d2);
-        }
-        const uint64_t inside = _mm512_cmp_ps_mask(d2, limit, _CMP_LT_OQ);
-        word |= inside << (k - base);
-      }
+      for (uint32_t k = base; k < padded; k += 16)
+        word |= uint64_t{inside_avx512<Dim>(b, k, qx, qy, qz, limit)} << (k - base);
       count += store_mask_word(masks, base, word, self);
     }
     counts[i] = count;
@@ -528,7 +571,8 @@ __attribute__((target("avx512f,popcnt"))) void decode_avx512(const CellJob& job,
   for (uint32_t r = 0; r < job.range_count; ++r) {
     const uint32_t begin = job.ranges[r].begin, n = job.ranges[r].end - begin;
     for (uint32_t t = 0; t < n; t += 16)
-      _mm512_storeu_si512(b.index + k + t, _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(begin + t)), lane));
+      _mm512_storeu_si512(b.index + k + t,
+                          _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(begin + t)), lane));
     k += n;
   }
   const uint32_t padded = round_up(job.candidates, kSimdWidth), words = mask_words(job.candidates);
@@ -553,15 +597,16 @@ __attribute__((target("avx512f,popcnt"))) void decode_avx512(const CellJob& job,
 // table permutes turn up to 16 of them into particle indices. Rows of more than 16 neighbors
 // in one word are rare and take the extra rounds.
 __attribute__((target("avx512f,avx512bw,avx512vbmi2,popcnt"))) void decode_vbmi2(const CellJob& job,
-                                                                                const CandidateBuffers& b,
-                                                                                const uint32_t* offsets,
-                                                                                uint32_t* indices) {
+                                                                                 const CandidateBuffers& b,
+                                                                                 const uint32_t* offsets,
+                                                                                 uint32_t* indices) {
   const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   uint32_t k = 0;
   for (uint32_t r = 0; r < job.range_count; ++r) {
     const uint32_t begin = job.ranges[r].begin, n = job.ranges[r].end - begin;
     for (uint32_t t = 0; t < n; t += 16)
-      _mm512_storeu_si512(b.index + k + t, _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(begin + t)), lane));
+      _mm512_storeu_si512(b.index + k + t,
+                          _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(begin + t)), lane));
     k += n;
   }
   static constexpr auto kByteLanes = [] {
@@ -580,7 +625,7 @@ __attribute__((target("avx512f,avx512bw,avx512vbmi2,popcnt"))) void decode_vbmi2
       const uint64_t bits = masks[w];
       const auto n = static_cast<uint32_t>(__builtin_popcountll(bits));
       __m512i positions = _mm512_maskz_compress_epi8(bits, bit_positions);  // kept in registers:
-      const uint32_t* table = b.index + 64 * w;                            // a store and reload stalls
+      const uint32_t* table = b.index + 64 * w;                             // a store and reload stalls
       const __m512i t0 = _mm512_loadu_si512(table), t1 = _mm512_loadu_si512(table + 16);
       const __m512i t2 = _mm512_loadu_si512(table + 32), t3 = _mm512_loadu_si512(table + 48);
       uint32_t done = 0;
@@ -624,7 +669,7 @@ unsigned simd_cap() {
 bool has_avx512() {
 #ifdef USPH_NSEARCH_X86
   __builtin_cpu_init();
-  return simd_cap() >= 2 && __builtin_cpu_supports("avx512f");
+  return simd_cap() >= 2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512bw");
 #else
   return false;
 #endif
@@ -652,7 +697,8 @@ Kernels select_kernels(unsigned dimension) {
   const bool three = dimension == 3;
 #ifdef USPH_NSEARCH_X86
   if (has_avx512())
-    return {keys_avx512, three ? cell_masks_avx512<3> : cell_masks_avx512<2>, has_vbmi2() ? decode_vbmi2 : decode_avx512};
+    return {keys_avx512, three ? cell_masks_avx512<3> : cell_masks_avx512<2>,
+            has_vbmi2() ? decode_vbmi2 : decode_avx512};
   if (has_avx2()) return {keys_portable, three ? cell_masks_avx2<3> : cell_masks_avx2<2>, decode_portable};
 #endif
   return {keys_portable, three ? cell_masks_portable<3> : cell_masks_portable<2>, decode_portable};
@@ -711,10 +757,10 @@ std::size_t NeighborSearch::bytes() const {
   const auto capacity = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
   return capacity(order_) + capacity(keys_) + capacity(offsets_) + capacity(indices_) + capacity(sort_keys_) +
          capacity(sort_values_) + capacity(histogram_) + capacity(cell_keys_) + capacity(cell_start_) +
-         capacity(cell_lookup_) + capacity(cell_ranges_) + capacity(cell_range_count_) + capacity(cell_candidates_) +
-         capacity(mask_offset_) + capacity(masks_) + capacity(input_order_) + capacity(sorted_x_) +
-         capacity(sorted_y_) + capacity(sorted_z_) + capacity(remap_offsets_) + capacity(remap_indices_) +
-         capacity(scratch_positions_) + capacity(scratch_indices_);
+         capacity(cell_lookup_) + capacity(cell_ranges_) + capacity(cell_range_count_) +
+         capacity(cell_candidates_) + capacity(mask_offset_) + capacity(masks_) + capacity(input_order_) +
+         capacity(sorted_x_) + capacity(sorted_y_) + capacity(sorted_z_) + capacity(remap_offsets_) +
+         capacity(remap_indices_) + capacity(scratch_positions_) + capacity(scratch_indices_);
 }
 
 // ---- keys and sorting -------------------------------------------------------------------------
@@ -735,7 +781,8 @@ bool NeighborSearch::compute_keys(const PositionArrays& p, const Grid& grid) {
 
 // Sorts keys ascending and sets order to the permutation that does it; LSD radix passes are
 // stable, so equal keys keep ascending indices.
-void NeighborSearch::sort_by_key(std::vector<uint64_t>& keys, std::vector<uint32_t>& order, unsigned key_bits) {
+void NeighborSearch::sort_by_key(std::vector<uint64_t>& keys, std::vector<uint32_t>& order,
+                                 unsigned key_bits) {
   const auto n = static_cast<uint32_t>(keys.size());
   order.resize(n);
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, n, kParticleGrain), [&](const auto& r) {
@@ -745,7 +792,8 @@ void NeighborSearch::sort_by_key(std::vector<uint64_t>& keys, std::vector<uint32
   sort_values_.resize(n);
   const unsigned digit_bits = digit_bits_for(n, key_bits);
   for (unsigned shift = 0; shift < key_bits; shift += digit_bits) {
-    radix_pass(keys.data(), order.data(), sort_keys_.data(), sort_values_.data(), n, shift, digit_bits, histogram_);
+    radix_pass(keys.data(), order.data(), sort_keys_.data(), sort_values_.data(), n, shift, digit_bits,
+               histogram_);
     keys.swap(sort_keys_);
     order.swap(sort_values_);
   }
@@ -778,7 +826,8 @@ void NeighborSearch::build_unsorted(const PositionArrays& p, const Grid& grid, f
       if (three) sorted_z_[s] = p.z[i];
     }
   });
-  build_sorted({sorted_x_.data(), sorted_y_.data(), three ? sorted_z_.data() : nullptr, p.count}, grid, radius);
+  build_sorted({sorted_x_.data(), sorted_y_.data(), three ? sorted_z_.data() : nullptr, p.count}, grid,
+               radius);
   remap_to_input_order(p.count);
 }
 
@@ -931,7 +980,8 @@ template <class F>
 void NeighborSearch::for_each_cell(const PositionArrays& p, F&& f) {
   const auto cells = static_cast<uint32_t>(cell_keys_.size());
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, cells, kCellGrain), [&](const auto& r) {
-    const auto slot = static_cast<std::size_t>(tbb::this_task_arena::current_thread_index()) * scratch_stride_;
+    const auto slot =
+        static_cast<std::size_t>(tbb::this_task_arena::current_thread_index()) * scratch_stride_;
     float* positions = align_to_vector(scratch_positions_.data()) + 3 * slot;
     const CandidateBuffers buffers{positions, positions + scratch_stride_, positions + 2 * scratch_stride_,
                                    align_to_vector(scratch_indices_.data()) + slot};

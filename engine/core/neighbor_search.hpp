@@ -31,9 +31,10 @@ class NeighborSearch {
 
   // Builds the neighbor lists of all particles: j is a neighbor of i (i != j) when
   // |x_i - x_j| < radius. Parallel (oneTBB). Each list is in ascending index order.
-  // Fastest on storage permuted by sort_order(): at that radius, or at any radius when the
-  // sort used a radius r with radius / r a power of two, or r >= radius (cells of r * 2^k are
-  // used). Any other order is handled by sorting a private copy (much slower).
+  // Fast on storage permuted by sort_order() of the same positions, sorted at any radius r: it
+  // searches cells of the radius when radius = r * 2^k (k >= 0), else the smallest such cells
+  // larger than the radius (more candidates). Any other order works too, by sorting a private copy
+  // and sorting every list (several times slower).
   void build(const PositionArrays& p, float radius, unsigned dimension);
 
   // CSR: neighbors of i are indices()[offsets()[i] .. offsets()[i + 1]).
@@ -77,8 +78,8 @@ class NeighborSearch {
   // Grid of the last build: sorted cell keys and the start of each occupied cell.
   std::vector<uint64_t> cell_keys_;
   std::vector<uint32_t> cell_start_;
-  std::vector<uint32_t> cell_lookup_;   // dense grid -> occupied cell (compact domains)
-  std::vector<Range> cell_ranges_;      // kMaxRanges per cell: neighbor particle ranges, ascending
+  std::vector<uint32_t> cell_lookup_;  // dense grid -> occupied cell (compact domains)
+  std::vector<Range> cell_ranges_;     // kMaxRanges per cell: neighbor particle ranges, ascending
   std::vector<uint8_t> cell_range_count_;
   std::vector<uint32_t> cell_candidates_;  // candidates per cell
   std::vector<std::size_t> mask_offset_;   // per cell: first mask word of its particles

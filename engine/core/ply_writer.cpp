@@ -1,9 +1,8 @@
 #include "ply_writer.hpp"
 
-#include <usph/standard_names.h>
-
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
+#include <usph/standard_names.h>
 
 #include <algorithm>
 #include <bit>
@@ -38,7 +37,8 @@ std::vector<Column> columns_of(const ParticleStore& particles) {
     }
     const bool position = info.name == USPH_FIELD_POSITION;
     for (int c = 0; c < 3; ++c)
-      columns.push_back({position ? std::string(kAxes[c]) : info.name + "_" + kAxes[c], particles.data(f, c), false});
+      columns.push_back(
+          {position ? std::string(kAxes[c]) : info.name + "_" + kAxes[c], particles.data(f, c), false});
   }
   return columns;
 }
@@ -46,7 +46,8 @@ std::vector<Column> columns_of(const ParticleStore& particles) {
 std::string header_of(const std::vector<Column>& columns, uint32_t count) {
   std::string header = "ply\nformat binary_little_endian 1.0\ncomment usph frame\n";
   header += "element vertex " + std::to_string(count) + "\n";
-  for (const Column& column : columns) header += std::string("property ") + (column.is_int ? "int " : "float ") + column.name + "\n";
+  for (const Column& column : columns)
+    header += std::string("property ") + (column.is_int ? "int " : "float ") + column.name + "\n";
   return header + "end_header\n";
 }
 
@@ -105,7 +106,8 @@ std::vector<char> file_of(const std::string& header, const std::vector<Column>& 
 }
 
 // One write call for the whole file; on any failure the partial file is removed.
-void write_file(const std::filesystem::path& file, const std::filesystem::path& target, const std::vector<char>& bytes) {
+void write_file(const std::filesystem::path& file, const std::filesystem::path& target,
+                const std::vector<char>& bytes) {
   std::FILE* out = std::fopen(file.string().c_str(), "wb");
   if (out == nullptr) fail(target, std::strerror(errno));
   const bool written = std::fwrite(bytes.data(), 1, bytes.size(), out) == bytes.size();
@@ -121,9 +123,11 @@ void write_file(const std::filesystem::path& file, const std::filesystem::path& 
 }  // namespace
 
 void write_ply(const std::filesystem::path& file, const ParticleStore& particles) {
-  static_assert(sizeof(float) == 4 && std::numeric_limits<float>::is_iec559, "PLY floats are IEEE 754 binary32");
+  static_assert(sizeof(float) == 4 && std::numeric_limits<float>::is_iec559,
+                "PLY floats are IEEE 754 binary32");
   const std::vector<Column> columns = columns_of(particles);
-  const std::vector<char> bytes = file_of(header_of(columns, particles.size()), columns, order_by_id(particles));
+  const std::vector<char> bytes =
+      file_of(header_of(columns, particles.size()), columns, order_by_id(particles));
   std::filesystem::path temporary = file;
   temporary += ".tmp";
   write_file(temporary, file, bytes);

@@ -5,7 +5,8 @@
 // meet without spurious interface pressure), Tait equation of state, symmetric pressure force,
 // Morris laminar viscosity and Monaghan artificial viscosity. Solid neighbors (particles the
 // fluid is not on: walls, rigid bodies) act through Akinci et al. 2012 boundary handling: they
-// weigh rho0_i V_j in the density sum and push back with the fluid particle's own pressure.
+// weigh rho0_i V_j in the density sum, push back with the fluid particle's own pressure, and
+// hold it back by its own laminar viscosity.
 #include <usph/kernels.hpp>
 #include <usph/sdk.hpp>
 
@@ -111,6 +112,18 @@ inline usph::Vec3 fluid_pair(const ForceInput& in, const Own& i, uint32_t j, usp
   return s * grad;
 }
 
+// Fluid-solid pair (Akinci 2012): pressure with Psi_j = rho0_i V_j, and the fluid's own laminar
+// viscosity against the solid's velocity — no slip in proportion to viscosity, so water slides
+// along walls and honey is held back by them.
+inline usph::Vec3 solid_pair(const ForceInput& in, const Own& i, uint32_t j, usph::Vec3 xij, float r2,
+                             usph::Vec3 grad) {
+  const float psi = i.rho0 * in.volume[j];
+  float s = -psi * i.p_over_rho2;
+  const float mu = (i.v - in.v[j]).dot(xij) / (r2 + in.eta2);
+  s += in.laminar_factor * i.nu * psi * safe_inverse(i.rho) * mu;
+  return s * grad;
+}
+
 template <class Kernel>
 usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, const Kernel& W,
                               uint32_t i) {
@@ -124,8 +137,8 @@ usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, cons
     const usph::Vec3 grad = W.gradient_factor(std::sqrt(r2)) * xij;
     if (in.weight[j] > 0.0f)
       a += fluid_pair(in, own, j, xij, r2, grad);
-    else  // solid (Akinci): Psi_j = rho0_i V_j; free slip, so no viscosity
-      a -= (own.rho0 * in.volume[j] * own.p_over_rho2) * grad;
+    else
+      a += solid_pair(in, own, j, xij, r2, grad);
   }
   return a;
 }
@@ -220,7 +233,7 @@ usph::Behavior declare() {
       .reads_neighbors(kDensity)
       .reads_neighbors(kPressure)
       .accumulates(USPH_FIELD_ACCELERATION)
-      .doc("Pressure force, laminar and artificial viscosity; Akinci pressure from solids.")
+      .doc("Pressure force, laminar and artificial viscosity; Akinci pressure and laminar friction from solids.")
       .run<pressure_viscosity>();
   b.time_step_bound<time_step>();
   return b;

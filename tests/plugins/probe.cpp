@@ -7,10 +7,24 @@
 
 namespace {
 
+// Writes the weight and every blended property into fields the tests read back.
 void record_weight(const usph::Pass& pass) {
   const auto weight = pass.weights();
   const auto value = pass.write("probe_value");
-  for (uint32_t i = pass.begin(); i < pass.end(); ++i) value[i] = weight[i];
+  const auto scale = pass.scalar_property("scale"), peak = pass.scalar_property("peak");
+  const auto total = pass.scalar_property("total"), rest_density = pass.scalar_property(USPH_PROP_REST_DENSITY);
+  const auto mode = pass.int_property("mode");
+  const auto out_scale = pass.write("probe_scale"), out_peak = pass.write("probe_peak");
+  const auto out_total = pass.write("probe_total"), out_rest_density = pass.write("probe_rest_density");
+  const auto out_mode = pass.write_int("probe_mode");
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+    value[i] = weight[i];
+    out_scale[i] = scale[i];
+    out_peak[i] = peak[i];
+    out_total[i] = total[i];
+    out_rest_density[i] = rest_density[i];
+    out_mode[i] = mode[i];
+  }
 }
 
 void cluster_mean(const usph::Pass& pass) {
@@ -26,13 +40,27 @@ void cluster_mean(const usph::Pass& pass) {
 
 usph::Behavior declare() {
   usph::Behavior b("probe", "1.0.0", "Test behavior: records weights and cluster means.");
-  b.scalar("scale", 1.0).range(0, 10).unit("1").doc("Unused; a property for tests to set.");
-  b.field("probe_value", USPH_FIELD_FLOAT, 0.0, "1", "Weight of the probe behavior.");
+  b.scalar("scale", 1.0).range(0, 10).unit("1").doc("Blended by weighted mean.");
+  b.scalar("peak", 0.0).range(0, 10).unit("1").blend(USPH_BLEND_MAX).doc("Blended by max.");
+  b.scalar("total", 0.0).range(0, 10).unit("1").blend(USPH_BLEND_SUM).doc("Blended by weighted sum.");
+  b.scalar(USPH_PROP_REST_DENSITY, 1000).range(1, 1e5).unit("kg/m^3").doc("A shared name: blends with other behaviors'.");
+  b.enumeration("mode", {"first", "second", "third"}, 0).doc("Blended by dominant weight.");
+  b.field("probe_value", USPH_FIELD_FLOAT, -1.0, "1", "Weight of the probe behavior (-1: never written).");
+  b.field("probe_scale", USPH_FIELD_FLOAT, -1.0, "1", "Blended scale.");
+  b.field("probe_peak", USPH_FIELD_FLOAT, -1.0, "1", "Blended peak.");
+  b.field("probe_total", USPH_FIELD_FLOAT, -1.0, "1", "Blended total.");
+  b.field("probe_rest_density", USPH_FIELD_FLOAT, -1.0, "kg/m^3", "Blended rest density.");
+  b.field("probe_mode", USPH_FIELD_INT, -1.0, "1", "Blended mode index.");
   b.field("cluster", USPH_FIELD_INT, -1.0, "1", "Cluster id (>= 0), -1 for no cluster.");
   b.field("cluster_center", USPH_FIELD_VEC3, 0.0, "m", "Mean position of the cluster.");
   b.pass("record_weight", USPH_PASS_PARTICLE, USPH_STAGE_UPDATE)
       .writes("probe_value")
-      .doc("probe_value = weight.")
+      .writes("probe_scale")
+      .writes("probe_peak")
+      .writes("probe_total")
+      .writes("probe_rest_density")
+      .writes("probe_mode")
+      .doc("probe_value = weight; probe_<property> = the blended property.")
       .run<record_weight>();
   b.pass("cluster_mean", USPH_PASS_CLUSTER, USPH_STAGE_UPDATE)
       .cluster_field("cluster")

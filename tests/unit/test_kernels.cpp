@@ -1,11 +1,10 @@
-#include <usph/kernels.hpp>
-
 #include <doctest/doctest.h>
 
 #include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <string>
+#include <usph/kernels.hpp>
 
 using usph::CubicSplineKernel;
 using usph::WendlandC2Kernel;

@@ -1,5 +1,3 @@
-#include "neighbor_search.hpp"
-
 #include <doctest/doctest.h>
 
 #include <algorithm>
@@ -8,11 +6,13 @@
 #include <limits>
 #include <numeric>
 #include <random>
-#include <stdexcept>
 #include <span>
+#include <stdexcept>
 #include <string>
 #include <tuple>
 #include <vector>
+
+#include "neighbor_search.hpp"
 
 using usph::engine::NeighborSearch;
 using usph::engine::PositionArrays;
@@ -88,7 +88,8 @@ struct SortedResult {
 SortedResult sort_then_build(const Cloud& c, float radius, unsigned dimension) {
   NeighborSearch search;
   search.compute_sort_order(c.view(dimension), radius, dimension);
-  SortedResult result{{search.sort_order().begin(), search.sort_order().end()}, c.permuted(search.sort_order()), {}};
+  SortedResult result{
+      {search.sort_order().begin(), search.sort_order().end()}, c.permuted(search.sort_order()), {}};
   search.build(result.sorted.view(dimension), radius, dimension);
   result.lists = lists_of(search, c.size());
   return result;
@@ -105,7 +106,8 @@ Lists to_original(const Lists& lists, const std::vector<uint32_t>& order) {
 }
 
 void check_ascending(const Lists& lists) {
-  for (const auto& list : lists) CHECK(std::adjacent_find(list.begin(), list.end(), std::greater_equal<>()) == list.end());
+  for (const auto& list : lists)
+    CHECK(std::adjacent_find(list.begin(), list.end(), std::greater_equal<>()) == list.end());
 }
 
 // Every instruction-set path the machine has; USPH_SIMD caps the one the search uses.
@@ -171,7 +173,8 @@ TEST_CASE("coincident points are all neighbors of each other") {
     search.compute_sort_order(same.view(dimension), 0.1f, dimension);
     std::vector<uint32_t> identity(same.size());
     std::iota(identity.begin(), identity.end(), 0u);
-    CHECK(std::vector<uint32_t>(search.sort_order().begin(), search.sort_order().end()) == identity);  // ties by index
+    CHECK(std::vector<uint32_t>(search.sort_order().begin(), search.sort_order().end()) ==
+          identity);  // ties by index
     search.build(same.view(dimension), 0.1f, dimension);
     CHECK(search.pair_count() == 70u * 69u);
     CHECK(search.mean_neighbors() == doctest::Approx(69.0));
@@ -242,10 +245,13 @@ TEST_CASE("sort order groups cells and is a deterministic permutation") {
   std::iota(identity.begin(), identity.end(), 0u);
   CHECK(sorted == identity);
   // Each cell is one contiguous run, and inside it the input indices ascend.
-  const float lo[3] = {*std::min_element(cloud.x.begin(), cloud.x.end()), *std::min_element(cloud.y.begin(), cloud.y.end()),
+  const float lo[3] = {*std::min_element(cloud.x.begin(), cloud.x.end()),
+                       *std::min_element(cloud.y.begin(), cloud.y.end()),
                        *std::min_element(cloud.z.begin(), cloud.z.end())};
   const auto cell = [&](uint32_t i) {
-    const auto c = [&](float v, float l) { return static_cast<long>(std::floor((double(v) - l) * (1.0 / double(0.3f)))); };
+    const auto c = [&](float v, float l) {
+      return static_cast<long>(std::floor((double(v) - l) * (1.0 / double(0.3f))));
+    };
     return std::tuple(c(cloud.x[i], lo[0]), c(cloud.y[i], lo[1]), c(cloud.z[i], lo[2]));
   };
   std::vector<decltype(cell(0))> seen;
@@ -324,6 +330,7 @@ TEST_CASE("invalid arguments are refused") {
   NeighborSearch search;
   CHECK_THROWS_AS(search.build(cloud.view(3), 0.0f, 3), std::invalid_argument);
   CHECK_THROWS_AS(search.build(cloud.view(3), -1.0f, 3), std::invalid_argument);
-  CHECK_THROWS_AS(search.build(cloud.view(3), std::numeric_limits<float>::quiet_NaN(), 3), std::invalid_argument);
+  CHECK_THROWS_AS(search.build(cloud.view(3), std::numeric_limits<float>::quiet_NaN(), 3),
+                  std::invalid_argument);
   CHECK_THROWS_AS(search.compute_sort_order(cloud.view(3), 0.5f, 4), std::invalid_argument);
 }

@@ -1,10 +1,10 @@
-#include "particles.hpp"
-
 #include <doctest/doctest.h>
 
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "particles.hpp"
 
 using usph::engine::FieldInfo;
 using usph::engine::ParticleStore;

@@ -1,5 +1,3 @@
-#include "ply_writer.hpp"
-
 #include <doctest/doctest.h>
 
 #include <cstring>
@@ -11,6 +9,8 @@
 #include <stdexcept>
 #include <string>
 #include <vector>
+
+#include "ply_writer.hpp"
 
 using usph::engine::FieldInfo;
 using usph::engine::ParticleStore;
@@ -61,8 +61,10 @@ Ply read_ply(const fs::path& file) {
 // Little-endian 4-byte value at row r, property p of rows with `properties` properties.
 template <class T>
 T value_at(const Ply& ply, std::size_t properties, std::size_t row, std::size_t property) {
-  const auto* at = reinterpret_cast<const unsigned char*>(ply.body.data()) + 4 * (row * properties + property);
-  const uint32_t bits = uint32_t{at[0]} | uint32_t{at[1]} << 8 | uint32_t{at[2]} << 16 | uint32_t{at[3]} << 24;
+  const auto* at =
+      reinterpret_cast<const unsigned char*>(ply.body.data()) + 4 * (row * properties + property);
+  const uint32_t bits =
+      uint32_t{at[0]} | uint32_t{at[1]} << 8 | uint32_t{at[2]} << 16 | uint32_t{at[3]} << 24;
   T value;
   std::memcpy(&value, &bits, 4);
   return value;
@@ -95,11 +97,20 @@ TEST_CASE("PLY frame: header, values and id order") {
   write_ply(file, store);
 
   const Ply ply = read_ply(file);
-  const std::vector<std::string> expected_header = {
-      "ply", "format binary_little_endian 1.0", "comment usph frame", "element vertex 9",
-      "property float x", "property float y", "property float z", "property float density", "property int id",
-      "property float velocity_x", "property float velocity_y", "property float velocity_z", "property int set",
-      "end_header"};
+  const std::vector<std::string> expected_header = {"ply",
+                                                    "format binary_little_endian 1.0",
+                                                    "comment usph frame",
+                                                    "element vertex 9",
+                                                    "property float x",
+                                                    "property float y",
+                                                    "property float z",
+                                                    "property float density",
+                                                    "property int id",
+                                                    "property float velocity_x",
+                                                    "property float velocity_y",
+                                                    "property float velocity_z",
+                                                    "property int set",
+                                                    "end_header"};
   CHECK(ply.header == expected_header);
   const std::size_t properties = 9;
   REQUIRE(ply.body.size() == 4 * properties * n);
@@ -150,7 +161,8 @@ TEST_CASE("PLY frame: sparse ids, no id field, no particles") {
   for (uint32_t i = 0; i < 3; ++i) plain.floats(value)[i] = 10.0f - float(i);
   write_ply(dir.path / "plain.ply", plain);
   const Ply storage_order = read_ply(dir.path / "plain.ply");
-  for (uint32_t row = 0; row < 3; ++row) CHECK(value_at<float>(storage_order, 1, row, 0) == 10.0f - float(row));
+  for (uint32_t row = 0; row < 3; ++row)
+    CHECK(value_at<float>(storage_order, 1, row, 0) == 10.0f - float(row));
 
   plain.resize(0);
   write_ply(dir.path / "empty.ply", plain);

@@ -64,7 +64,7 @@ TEST_CASE("a behavior id provided twice: the first folder wins, the second is re
   engine::Registry registry;
   registry.load_directories({test::plugin_dir, test::plugin_dir});
   CHECK(registry.find("fluid")->plugin->file.parent_path() == test::plugin_dir);
-  REQUIRE(registry.failures().size() == 3);
+  REQUIRE(registry.failures().size() == 4);  // every plugin of the second folder
   CHECK(registry.failures()[0].reason.find("already provided by") != std::string::npos);
 }
 

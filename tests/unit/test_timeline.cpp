@@ -1,0 +1,157 @@
+// Keyframed curves, tracks and blending: the timeline as a scene author writes it.
+#include "support.hpp"
+
+#include <doctest/doctest.h>
+
+using namespace usph;
+using engine::Curve;
+using engine::Interpolation;
+
+namespace {
+
+Curve scalar_curve(std::vector<double> x, std::vector<double> v, Interpolation i) {
+  std::vector<std::array<double, 3>> values;
+  for (double y : v) values.push_back({y, 0, 0});
+  return Curve(std::move(x), std::move(values), i);
+}
+
+// A 2D scene of two boxes `a` (4 particles) and `b` (4 particles) with the given behaviors.
+std::string two_sets(const std::string& behaviors) {
+  return R"({ "dimension": 2, "spacing": 0.1,
+    "particle_sets": [ { "name": "a", "box": { "min": [0, 0], "max": [0.2, 0.2] } },
+                       { "name": "b", "box": { "min": [1, 0], "max": [1.2, 0.2] } } ],
+    "behaviors": [ )" + behaviors + "] }";
+}
+
+float field_of_set(const engine::Simulation& sim, const char* field, int set) {
+  const auto& p = sim.particles();
+  const int f = p.find(field), s = p.find("set");
+  REQUIRE(f >= 0);
+  for (uint32_t i = 0; i < p.size(); ++i)
+    if (p.ints(s)[i] == set) return p.info(f).type == USPH_FIELD_INT ? float(p.ints(f)[i]) : p.floats(f)[i];
+  FAIL("no particle in set");
+  return 0;
+}
+
+}  // namespace
+
+TEST_CASE("curves: linear, step and smooth; before the first and after the last key") {
+  const Curve linear = scalar_curve({1, 3}, {0, 1}, Interpolation::linear);
+  CHECK(linear.scalar_at(0) == 0);
+  CHECK(linear.scalar_at(1) == 0);
+  CHECK(linear.scalar_at(2) == doctest::Approx(0.5));
+  CHECK(linear.scalar_at(2.5) == doctest::Approx(0.75));
+  CHECK(linear.scalar_at(3) == 1);
+  CHECK(linear.scalar_at(10) == 1);
+  const Curve step = scalar_curve({1, 3}, {0.2, 0.8}, Interpolation::step);
+  CHECK(step.scalar_at(2.99) == doctest::Approx(0.2));
+  CHECK(step.scalar_at(3) == doctest::Approx(0.8));
+  const Curve smooth = scalar_curve({0, 1}, {0, 1}, Interpolation::smooth);
+  CHECK(smooth.scalar_at(0.25) == doctest::Approx(0.15625));  // 3u^2 - 2u^3
+  CHECK(smooth.scalar_at(0.5) == doctest::Approx(0.5));
+  const Curve single = scalar_curve({5}, {0.3}, Interpolation::linear);
+  CHECK(single.scalar_at(-100) == doctest::Approx(0.3));
+  CHECK(single.scalar_at(100) == doctest::Approx(0.3));
+  const Curve three = scalar_curve({0, 1, 2}, {0, 1, 0}, Interpolation::linear);
+  CHECK(three.scalar_at(1.5) == doctest::Approx(0.5));
+}
+
+TEST_CASE("tracks: weights over time, per set, and as the product of several tracks") {
+  auto loaded = test::load_scene(test::write_temp("tracks.json", two_sets(R"(
+    { "name": "p", "type": "probe", "tracks": [
+        { "particles": ["a"], "keys": [[0, 0.2], [1, 1]] },
+        { "particles": ["a", "b"], "weight": 0.5 } ] })")));
+  engine::Simulation sim(loaded.scene);
+  sim.prepare_at(0.5);
+  CHECK(field_of_set(sim, "weight_p", 0) == doctest::Approx(0.6 * 0.5));  // both tracks select a
+  CHECK(field_of_set(sim, "weight_p", 1) == doctest::Approx(0.5));        // only the second
+}
+
+TEST_CASE("tracks: keys over a particle field, a region, a field range") {
+  auto loaded = test::load_scene(test::write_temp("dimension.json", two_sets(R"(
+    { "name": "hot", "type": "probe", "tracks": [ { "over": "probe_scale", "keys": [[0, 0], [10, 1]] } ] },
+    { "name": "left", "type": "gravity", "tracks": [ { "region": { "min": [-1, -1], "max": [0.5, 1] } } ] },
+    { "name": "ranged", "type": "boundary", "tracks": [ { "where": { "field": "probe_scale", "min": 2, "max": 3 } } ] })")));
+  engine::Simulation sim(loaded.scene);
+  auto& p = sim.particles();
+  const int scale = p.find("probe_scale"), set = p.find("set");
+  for (uint32_t i = 0; i < p.size(); ++i) p.floats(scale)[i] = p.ints(set)[i] == 0 ? 2.5f : 7.5f;
+  sim.prepare();
+  CHECK(field_of_set(sim, "weight_hot", 0) == doctest::Approx(0.25));
+  CHECK(field_of_set(sim, "weight_hot", 1) == doctest::Approx(0.75));
+  CHECK(field_of_set(sim, "weight_left", 0) == 1.0f);
+  CHECK(field_of_set(sim, "weight_left", 1) == 0.0f);
+  CHECK(field_of_set(sim, "weight_ranged", 0) == 1.0f);
+  CHECK(field_of_set(sim, "weight_ranged", 1) == 0.0f);
+}
+
+TEST_CASE("blending: weighted mean, max, sum, dominant; one active instance; weights below 1") {
+  auto loaded = test::load_scene(test::write_temp("blend.json", two_sets(R"(
+    { "name": "one", "type": "probe", "tracks": [ { "particles": ["a", "b"], "weight": 0.2 } ],
+      "properties": { "scale": 1, "peak": 1, "total": 1, "mode": "first" } },
+    { "name": "two", "type": "probe", "tracks": [ { "particles": ["a"], "weight": 0.6 } ],
+      "properties": { "scale": 5, "peak": 4, "total": 2, "mode": "third" } })")));
+  engine::Simulation sim(loaded.scene);
+  sim.step();
+  // Set a: both instances, weights 0.2 and 0.6; the type's weight is their sum.
+  CHECK(field_of_set(sim, "probe_value", 0) == doctest::Approx(0.8));
+  CHECK(field_of_set(sim, "probe_scale", 0) == doctest::Approx((0.2 * 1 + 0.6 * 5) / 0.8));
+  CHECK(field_of_set(sim, "probe_peak", 0) == doctest::Approx(4));
+  CHECK(field_of_set(sim, "probe_total", 0) == doctest::Approx(0.2 * 1 + 0.6 * 2));
+  CHECK(field_of_set(sim, "probe_mode", 0) == 2);
+  // Set b: only `one` is on it: its values exactly, at its weight 0.2 (the rest is no behavior).
+  CHECK(field_of_set(sim, "probe_value", 1) == doctest::Approx(0.2));
+  CHECK(field_of_set(sim, "probe_scale", 1) == doctest::Approx(1));
+  CHECK(field_of_set(sim, "probe_peak", 1) == doctest::Approx(1));
+  CHECK(field_of_set(sim, "probe_mode", 1) == 0);
+}
+
+TEST_CASE("blending: a shared property name blends across behavior types") {
+  auto loaded = test::load_scene(test::write_temp("shared.json", two_sets(R"(
+    { "name": "liquid", "type": "fluid", "tracks": [ { "particles": ["a"], "weight": 0.25 } ],
+      "properties": { "rest_density": 800 } },
+    { "name": "p", "type": "probe", "tracks": [ { "particles": ["a", "b"], "weight": 0.75 } ],
+      "properties": { "rest_density": 1200 } })")));
+  engine::Simulation sim(loaded.scene);
+  sim.step();
+  CHECK(field_of_set(sim, "probe_rest_density", 0) == doctest::Approx((0.25 * 800 + 0.75 * 1200) / 1.0));
+  CHECK(field_of_set(sim, "probe_rest_density", 1) == doctest::Approx(1200));
+  // The fluid's mass follows its blended rest density on set a: 1100 x volume.
+  CHECK(field_of_set(sim, "mass", 0) == doctest::Approx(1100 * 0.01));
+}
+
+TEST_CASE("a property keyed over time") {
+  auto loaded = test::load_scene(test::write_temp("keyed.json", two_sets(R"(
+    { "name": "p", "type": "probe", "particles": ["a"],
+      "properties": { "scale": { "over": "time", "interpolation": "linear", "keys": [[0, 2], [1, 4]] } } })")));
+  engine::Simulation sim(loaded.scene);
+  sim.prepare_at(0.25);
+  sim.step();
+  CHECK(field_of_set(sim, "probe_scale", 0) == doctest::Approx(2.5));
+}
+
+TEST_CASE("scheduling: an instance at weight 0 everywhere has no pass and is never called") {
+  auto loaded = test::load_scene(test::write_temp("inactive.json", two_sets(R"(
+    { "type": "gravity", "particles": ["a", "b"] },
+    { "name": "late", "type": "probe", "tracks": [ { "particles": ["b"], "interpolation": "step",
+        "keys": [[0, 0], [0.05, 1], [0.1, 0]] } ] })")));
+  loaded.scene.fixed_step = 0.01;
+  engine::Simulation sim(loaded.scene);
+  auto probe_passes = [&] {
+    int n = 0;
+    for (const auto& node : sim.graph().nodes()) n += node.type->id == "probe";
+    return n;
+  };
+  CHECK(probe_passes() == 0);
+  CHECK(sim.graph_builds() == 1);
+  for (int k = 0; k < 4; ++k) sim.step();  // t < 0.05: inactive
+  CHECK(field_of_set(sim, "probe_value", 1) == -1.0f);  // never written: never called
+  CHECK(sim.graph_builds() == 1);
+  while (sim.time() < 0.075) sim.step();
+  CHECK(probe_passes() == 2);  // the key made it active: the graph was rebuilt once
+  CHECK(sim.graph_builds() == 2);
+  CHECK(field_of_set(sim, "probe_value", 1) == 1.0f);
+  while (sim.time() < 0.15) sim.step();
+  CHECK(probe_passes() == 0);
+  CHECK(sim.graph_builds() == 3);
+}
