@@ -3,6 +3,9 @@
 #include <usph/standard_names.h>
 
 #include <fmt/format.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/parallel_reduce.h>
 
 #include <algorithm>
 #include <stdexcept>
@@ -14,6 +17,13 @@ namespace usph::engine {
 namespace {
 
 constexpr std::size_t kMaxContributors = 64;  // instances blending one property name
+constexpr uint32_t kBlock = 4096;             // particles per parallel task
+
+template <class F>
+void for_blocks(uint32_t n, F&& f) {
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, n, kBlock),
+                    [&](const tbb::blocked_range<uint32_t>& r) { f(r.begin(), r.end()); });
+}
 
 bool is_float_type(usph_property_type t) { return t == USPH_PROP_SCALAR || t == USPH_PROP_VEC3; }
 int components(usph_property_type t) { return t == USPH_PROP_VEC3 ? 3 : 1; }
@@ -128,34 +138,41 @@ void Blender::evaluate_instance(Instance& instance, double time, ParticleStore& 
     const auto& sw = instance.set_weight;
     instance.uniform = std::all_of(sw.begin(), sw.end(), [&](float x) { return x == sw[0]; });
     instance.value = sw.empty() ? 0.0f : sw[0];
-    for (uint32_t i = 0; i < n; ++i) w[i] = sw[set[i]];
+    for_blocks(n, [&](uint32_t begin, uint32_t end) {
+      for (uint32_t i = begin; i < end; ++i) w[i] = sw[set[i]];
+    });
     return;
   }
   const float* x[3] = {particles.floats(position_field_, 0), particles.floats(position_field_, 1),
                        particles.floats(position_field_, 2)};
   const int dims = scene_->dimension;
-  std::fill(w, w + n, 1.0f);
-  std::vector<uint8_t>& selected_any = selected_scratch_;  // reused: no allocation per step
-  selected_any.assign(n, 0);
-  for (std::size_t k = 0; k < tracks.size(); ++k) {
-    const Track& t = tracks[k];
-    const float* over = instance.over_field[k] >= 0 ? particles.floats(instance.over_field[k]) : nullptr;
-    const float* where = instance.where_field[k] >= 0 ? particles.floats(instance.where_field[k]) : nullptr;
-    const float time_weight = static_cast<float>(t.weight.scalar_at(time));
-    for (uint32_t i = 0; i < n; ++i) {
-      if (!t.sets.empty() && !t.sets[set[i]]) continue;
-      if (where && (where[i] < t.where_min || where[i] > t.where_max)) continue;
-      if (t.has_region) {
-        bool inside = true;
-        for (int c = 0; c < dims; ++c) inside = inside && x[c][i] >= t.region_min[c] && x[c][i] <= t.region_max[c];
-        if (!inside) continue;
+  std::vector<double>& time_weights = instance.time_weights;  // each track's curve at this time
+  time_weights.resize(tracks.size());
+  for (std::size_t k = 0; k < tracks.size(); ++k) time_weights[k] = tracks[k].weight.scalar_at(time);
+  // Per particle: the product over the tracks that select it, 0 where none does.
+  for_blocks(n, [&](uint32_t begin, uint32_t end) {
+    for (uint32_t i = begin; i < end; ++i) {
+      bool selected = false;
+      float weight = 1.0f;
+      for (std::size_t k = 0; k < tracks.size(); ++k) {
+        const Track& t = tracks[k];
+        if (!t.sets.empty() && !t.sets[set[i]]) continue;
+        if (const int f = instance.where_field[k]; f >= 0) {
+          const float value = particles.floats(f)[i];
+          if (value < t.where_min || value > t.where_max) continue;
+        }
+        if (t.has_region) {
+          bool inside = true;
+          for (int c = 0; c < dims; ++c) inside = inside && x[c][i] >= t.region_min[c] && x[c][i] <= t.region_max[c];
+          if (!inside) continue;
+        }
+        selected = true;
+        const int over = instance.over_field[k];
+        weight *= static_cast<float>(over >= 0 ? t.weight.scalar_at(particles.floats(over)[i]) : time_weights[k]);
       }
-      selected_any[i] = 1;
-      w[i] *= over ? static_cast<float>(t.weight.scalar_at(over[i])) : time_weight;
+      w[i] = selected ? weight : 0.0f;
     }
-  }
-  for (uint32_t i = 0; i < n; ++i)
-    if (!selected_any[i]) w[i] = 0.0f;
+  });
   instance.uniform = false;
 }
 
@@ -171,16 +188,22 @@ void Blender::evaluate_type_weight(TypeSlot& slot, const ParticleStore& particle
     return;
   }
   slot.weights.resize(n);
-  std::fill(slot.weights.begin(), slot.weights.end(), 0.0f);
-  for (int k : slot.instances) {
-    const float* w = particles.floats(instances_[k].weight_field);
-    for (uint32_t i = 0; i < n; ++i) slot.weights[i] += w[i];
-  }
-  float peak = 0;
-  for (uint32_t i = 0; i < n; ++i) {
-    slot.weights[i] = std::min(1.0f, slot.weights[i]);
-    peak = std::max(peak, slot.weights[i]);
-  }
+  float* weights = slot.weights.data();
+  const float peak = tbb::parallel_reduce(
+      tbb::blocked_range<uint32_t>(0, n, kBlock), 0.0f,
+      [&](const tbb::blocked_range<uint32_t>& r, float best) {
+        std::fill(weights + r.begin(), weights + r.end(), 0.0f);
+        for (int k : slot.instances) {
+          const float* w = particles.floats(instances_[k].weight_field);
+          for (uint32_t i = r.begin(); i < r.end(); ++i) weights[i] += w[i];
+        }
+        for (uint32_t i = r.begin(); i < r.end(); ++i) {
+          weights[i] = std::min(1.0f, weights[i]);
+          best = std::max(best, weights[i]);
+        }
+        return best;
+      },
+      [](float a, float b) { return std::max(a, b); });
   slot.active = peak > 0;
 }
 
@@ -224,22 +247,24 @@ void Blender::blend_property(TypeSlot& slot, std::size_t p, double time, const P
   else b.ints.resize(n);
   std::array<const float*, kMaxContributors> weight_of{};
   for (std::size_t k = 0; k < count; ++k) weight_of[k] = particles.floats(instances_[b.contributors[k].instance].weight_field);
-  std::array<float, kMaxContributors> w{};
-  std::array<double, kMaxContributors> v{};
-  for (uint32_t i = 0; i < n; ++i) {
-    for (std::size_t k = 0; k < count; ++k) w[k] = weight_of[k][i];
-    if (decl.type == USPH_PROP_STRING) {
-      const std::size_t best = std::max_element(w.begin(), w.begin() + count) - w.begin();
-      b.strings[i] = value_of(b.contributors[best]).text.c_str();
-      continue;
+  for_blocks(n, [&](uint32_t begin, uint32_t end) {
+    std::array<float, kMaxContributors> w{};
+    std::array<double, kMaxContributors> v{};
+    for (uint32_t i = begin; i < end; ++i) {
+      for (std::size_t k = 0; k < count; ++k) w[k] = weight_of[k][i];
+      if (decl.type == USPH_PROP_STRING) {
+        const std::size_t best = std::max_element(w.begin(), w.begin() + count) - w.begin();
+        b.strings[i] = value_of(b.contributors[best]).text.c_str();
+        continue;
+      }
+      for (int c = 0; c < nc; ++c) {
+        for (std::size_t k = 0; k < count; ++k) v[k] = b.values[k][c];
+        const double x = blend(decl.blend, v.data(), w.data(), count);
+        if (is_float_type(decl.type)) b.floats[std::size_t(i) * nc + c] = static_cast<float>(x);
+        else b.ints[i] = static_cast<int32_t>(x);
+      }
     }
-    for (int c = 0; c < nc; ++c) {
-      for (std::size_t k = 0; k < count; ++k) v[k] = b.values[k][c];
-      const double x = blend(decl.blend, v.data(), w.data(), count);
-      if (is_float_type(decl.type)) b.floats[std::size_t(i) * nc + c] = static_cast<float>(x);
-      else b.ints[i] = static_cast<int32_t>(x);
-    }
-  }
+  });
   view.stride = 1;
   view.data = is_float_type(decl.type) ? static_cast<const void*>(b.floats.data())
             : decl.type == USPH_PROP_STRING ? static_cast<const void*>(b.strings.data())

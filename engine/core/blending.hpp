@@ -53,6 +53,7 @@ class Blender {
     std::vector<float> set_weight;
     std::vector<int> over_field;   // per track: field index, or -1 for time
     std::vector<int> where_field;  // per track: field index, or -1
+    std::vector<double> time_weights;  // per track: its curve at this step's time
   };
   struct Contributor {
     int instance;
@@ -87,7 +88,6 @@ class Blender {
   std::vector<Instance> instances_;
   std::vector<TypeSlot> types_;
   int set_field_ = -1, position_field_ = -1;
-  std::vector<uint8_t> selected_scratch_;
 };
 
 }  // namespace usph::engine
