@@ -9,6 +9,9 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 option(USPH_BUILD_TESTS "Build the test suite" ON)
+option(USPH_FUZZ "Build the scene-loader fuzz target (clang and libFuzzer; see tests/fuzz/)" OFF)
+# USPH_SANITIZE=address,undefined | thread: checked builds (README, "Checked builds").
+include(cmake/Sanitizers.cmake)
 
 include(GNUInstallDirs)
 # The build tree mirrors the install tree, so `build/bin/usph` finds `build/lib/usph/plugins`
@@ -24,5 +27,9 @@ if(USPH_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
 endif()
+if(USPH_FUZZ)
+  add_subdirectory(tests/fuzz)
+endif()
+usph_sanitize_finish()
 
 install(DIRECTORY scenes/ DESTINATION ${CMAKE_INSTALL_DATADIR}/usph/scenes)

@@ -20,8 +20,11 @@ add_library(usph_engine STATIC
   core/pass_graph.cpp
   core/simulation.cpp
   core/runner.cpp
+  core/checkpoint.cpp
+  conform/blocks.cpp
+  conform/conform.cpp
 )
-target_include_directories(usph_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core)
+target_include_directories(usph_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core ${CMAKE_CURRENT_SOURCE_DIR}/conform)
 target_link_libraries(usph_engine PUBLIC usph::sdk TBB::tbb Boost::filesystem spdlog::spdlog
   fmt::fmt nlohmann_json::nlohmann_json Eigen3::Eigen ${CMAKE_DL_LIBS})
 target_compile_definitions(usph_engine PUBLIC USPH_VERSION="${PROJECT_VERSION}"

@@ -13,6 +13,8 @@ include(${PROJECT_SOURCE_DIR}/cmake/UsphPlugin.cmake)
 include(CMakePackageConfigHelpers)
 set(USPH_CMAKE_DIR "${CMAKE_INSTALL_LIBDIR}/cmake/usph")
 install(DIRECTORY include/usph DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+# The plugin template third parties copy (sdk/template/README.md).
+install(DIRECTORY template/ DESTINATION ${CMAKE_INSTALL_DATADIR}/usph/template)
 install(TARGETS usph_sdk EXPORT usphTargets)
 install(EXPORT usphTargets NAMESPACE usph:: DESTINATION ${USPH_CMAKE_DIR})
 configure_package_config_file(${PROJECT_SOURCE_DIR}/cmake/usphConfig.cmake.in

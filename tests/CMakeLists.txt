@@ -23,7 +23,7 @@ set(USPH_TEST_DEFINITIONS
   USPH_TEST_BAD_SCENE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/bad_scenes")
 target_compile_definitions(usph_unit_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 target_include_directories(usph_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-add_dependencies(usph_unit_tests gravity fluid boundary probe thrower)
+add_dependencies(usph_unit_tests gravity fluid boundary heat_source probe thrower nan_source)
 add_test(NAME unit COMMAND usph_unit_tests)
 
 # Physics checks against analytic and experimental results; one CTest entry per case so
@@ -49,3 +49,35 @@ add_test(NAME cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.sh $<TAR
   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/bad_plugins ${CMAKE_CURRENT_BINARY_DIR}/cli_work)
 add_test(NAME install COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/test_install.sh ${CMAKE_BINARY_DIR}
   ${CMAKE_CURRENT_BINARY_DIR}/install_work)
+
+# The conformance kit: faulty plugins (one fault each) it must catch, its unit tests, and
+# `usph conform` on every in-tree plugin and on the plugin guide's worked examples.
+add_subdirectory(conform_plugins)
+target_sources(usph_unit_tests PRIVATE unit/test_conform.cpp)
+target_compile_definitions(usph_unit_tests PRIVATE
+  USPH_TEST_CONFORM_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/conform_plugins")
+add_dependencies(usph_unit_tests ${USPH_FAULTY_PLUGIN_TARGETS} cohesion hold_centre template_drag)
+get_property(usph_plugin_folders DIRECTORY ${PROJECT_SOURCE_DIR}/plugins PROPERTY SUBDIRECTORIES)
+foreach(folder ${usph_plugin_folders})
+  get_property(usph_folder_targets DIRECTORY ${folder} PROPERTY BUILDSYSTEM_TARGETS)
+  foreach(plugin ${usph_folder_targets})
+    add_test(NAME conform_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
+  endforeach()
+endforeach()
+foreach(plugin cohesion hold_centre template_drag)
+  add_test(NAME conform_example_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
+endforeach()
+
+# docs/behaviors.md is what `usph plugins --markdown` prints, and the plugin guide's code is
+# the examples' code.
+add_test(NAME docs COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/docs/check_docs.sh $<TARGET_FILE:usph>
+  ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/docs_work)
+
+# A third party's whole path: install, copy the template, build it against the installed
+# package, list it, conform it, run its scene.
+add_test(NAME install_template COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/test_template.sh ${CMAKE_BINARY_DIR}
+  ${CMAKE_CURRENT_BINARY_DIR}/template_work ${CMAKE_COMMAND} ${CMAKE_GENERATOR} ${CMAKE_CXX_COMPILER})
+add_test(NAME conform_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_conform_cli.sh $<TARGET_FILE:usph>
+  ${USPH_PLUGIN_OUTPUT_DIR} ${CMAKE_CURRENT_BINARY_DIR}/conform_plugins ${CMAKE_CURRENT_BINARY_DIR}/conform_cli_work)
+add_test(NAME resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_resume.sh $<TARGET_FILE:usph>
+  ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/resume_work)

@@ -1,9 +1,11 @@
-// usph — the command line: plugins, run, graph, validate.
+// usph — the command line: plugins, run, graph, validate, conform.
+#include "conform.hpp"
 #include "plugin_report.hpp"
 #include "registry.hpp"
 #include "runner.hpp"
 #include "scene.hpp"
 #include "simulation.hpp"
+#include "spawn.hpp"
 
 #include <CLI/CLI.hpp>
 #include <fmt/format.h>
@@ -11,6 +13,7 @@
 #include <tbb/global_control.h>
 #include <tbb/info.h>
 
+#include <csignal>
 #include <cstdio>
 #include <iostream>
 #include <memory>
@@ -21,8 +24,9 @@ using namespace usph::engine;
 
 namespace {
 
-// Exit codes: 0 success, 1 bad input or a failed run, 2 bad command line (CLI11).
+// Exit codes: 0 success, 1 bad input or a failed run, 2 bad command line (CLI11), 130 stopped.
 constexpr int kFailure = 1;
+constexpr int kInterrupted = 130;  // stopped by SIGINT or SIGTERM, with a checkpoint
 
 void print_error(const std::string& message) { fmt::print(stderr, "usph: error: {}\n", message); }
 
@@ -57,6 +61,22 @@ std::unique_ptr<Simulation> make_simulation(const LoadedScene& loaded) {
   return nullptr;
 }
 
+// Refuses a scene whose particles would not fit in the memory available, before allocating.
+bool fits_in_memory(const SceneDesc& scene, bool force) {
+  const double particles = approximate_particle_count(scene);
+  const double needed = particles * estimated_bytes_per_particle(scene);
+  const double available = available_memory_bytes();
+  if (available <= 0 || needed < 0.9 * available) return true;
+  const std::string message = fmt::format("{}: the scene holds about {:.3g} particles needing about {:.1f} GiB; {:.1f} GiB are available",
+                                          scene.file.string(), particles, needed / (1 << 30), available / (1 << 30));
+  if (force) {
+    spdlog::warn("{} (--force: running anyway)", message);
+    return true;
+  }
+  print_error(message + " (--force runs it anyway)");
+  return false;
+}
+
 int command_plugins(const std::vector<fs::path>& plugin_path, bool json, bool markdown) {
   Registry registry;
   const auto folders = plugin_search_path(plugin_path, {});
@@ -70,6 +90,7 @@ int command_plugins(const std::vector<fs::path>& plugin_path, bool json, bool ma
 int command_validate(const fs::path& file, const std::vector<fs::path>& plugin_path) {
   auto loaded = load_scene(file, plugin_path);
   if (!loaded) return kFailure;
+  if (!fits_in_memory(loaded->scene, false)) return kFailure;
   auto simulation = make_simulation(*loaded);
   if (!simulation) return kFailure;
   fmt::print("{}: ok: {} particles in {} sets, {} behavior instances, {} passes in {} groups\n", file.string(),
@@ -96,21 +117,33 @@ struct RunArguments {
   int threads = 0;
   fs::path stats;
   bool quiet = false;
+  std::optional<uint64_t> checkpoint_every;
+  bool resume = false;
+  bool debug = false;
+  bool force = false;
 };
+
+extern "C" void on_stop_signal(int) { request_stop(); }
 
 int command_run(const RunArguments& args, const std::vector<fs::path>& plugin_path) {
   auto loaded = load_scene(args.scene, plugin_path);
   if (!loaded) return kFailure;
+  if (!fits_in_memory(loaded->scene, args.force)) return kFailure;
   const int threads = args.threads > 0 ? args.threads : tbb::info::default_concurrency();
   tbb::global_control parallelism(tbb::global_control::max_allowed_parallelism, std::size_t(threads));
   auto simulation = make_simulation(*loaded);
   if (!simulation) return kFailure;
+  simulation->set_debug(args.debug);
   RunOptions options;
   options.output_folder = args.out.empty() ? loaded->scene.output_folder : args.out;
   options.end_time = args.end_time.value_or(loaded->scene.end_time);
   options.progress = !args.quiet;
+  options.checkpoint_every = args.checkpoint_every.value_or(loaded->scene.checkpoint_every);
+  options.resume = args.resume;
   spdlog::info("{}: {} particles, {} threads, until t = {} s, frames to {}", args.scene.string(),
                simulation->particles().size(), threads, options.end_time, options.output_folder.string());
+  std::signal(SIGINT, on_stop_signal);
+  std::signal(SIGTERM, on_stop_signal);
   RunSummary summary;
   int status = 0;
   try {
@@ -127,11 +160,40 @@ int command_run(const RunArguments& args, const std::vector<fs::path>& plugin_pa
       status = kFailure;
     }
   }
+  if (summary.interrupted) {
+    fmt::print(stderr, "usph: stopped at t = {:.6g} s after {} frames; checkpoint {}; continue with: usph run {} --out {} --resume\n",
+               simulation->time(), summary.frames, summary.last_checkpoint.string(), args.scene.string(),
+               options.output_folder.string());
+    return kInterrupted;
+  }
   if (status == 0)
     spdlog::info("done: {} steps, {} frames, {:.2f} s wall, {:.3f} ms per step", simulation->step_count(),
                  summary.frames, summary.wall_seconds,
                  1e3 * simulation->step_times().total / std::max<double>(1, double(simulation->step_count())));
   return status;
+}
+
+struct ConformArguments {
+  fs::path plugin;
+  std::string behavior;
+  bool json = false;
+  int threads = 2;
+};
+
+// Exit 0 only when every check held.
+int command_conform(const ConformArguments& args) {
+  conform::Options options;
+  options.behavior = args.behavior;
+  options.threads = args.threads;
+  try {
+    const conform::Report report = conform::check_plugin(args.plugin, options);
+    if (args.json) fmt::print("{}\n", report.json().dump(2));
+    else fmt::print("{}", report.text());
+    return report.passed() ? 0 : kFailure;
+  } catch (const std::invalid_argument& e) {
+    print_error(e.what());
+    return kFailure;
+  }
 }
 
 }  // namespace
@@ -159,6 +221,10 @@ int main(int argc, char** argv) {
   run_command->add_option("--threads", run.threads, "Worker threads (default: all cores)")->check(CLI::Range(1, 1024));
   run_command->add_option("--stats", run.stats, "Write run statistics as JSON to this file");
   run_command->add_flag("-q,--quiet", run.quiet, "No progress lines");
+  run_command->add_option("--checkpoint-every", run.checkpoint_every, "Frames between checkpoints (default: the scene's output.checkpoint_every; 0 none)");
+  run_command->add_flag("--resume", run.resume, "Continue from the newest valid checkpoint in the output folder");
+  run_command->add_flag("--debug", run.debug, "Check every pass's output for NaN and Inf, naming the first bad pass");
+  run_command->add_flag("--force", run.force, "Run even when the memory estimate exceeds the memory available");
   run_command->add_option("--plugin-path", plugin_path, "Folder to load plugins from (repeatable)");
 
   fs::path scene;
@@ -174,6 +240,14 @@ int main(int argc, char** argv) {
   validate->add_option("scene", scene, "Scene file")->required();
   validate->add_option("--plugin-path", plugin_path, "Folder to load plugins from (repeatable)");
 
+  ConformArguments conform_args;
+  auto* conform_command = app.add_subcommand("conform", "Check a plugin file against the SDK contract, check by check");
+  conform_command->add_option("plugin", conform_args.plugin, "Plugin library (.so)")->required();
+  conform_command->add_option("--behavior", conform_args.behavior, "Check only this behavior id");
+  conform_command->add_flag("--json", conform_args.json, "Print the report as JSON");
+  conform_command->add_option("--threads", conform_args.threads, "N of the 1-thread vs N-thread check (default 2)")
+      ->check(CLI::Range(2, 1024));
+
   CLI11_PARSE(app, argc, argv);
   spdlog::set_pattern("[%H:%M:%S] %^%l%$ %v");
   spdlog::set_level(verbose ? spdlog::level::debug : spdlog::level::info);
@@ -182,5 +256,6 @@ int main(int argc, char** argv) {
   if (*run_command) return command_run(run, plugin_path);
   if (*graph) return command_graph(scene, plugin_path, time, dot);
   if (*validate) return command_validate(scene, plugin_path);
+  if (*conform_command) return command_conform(conform_args);
   return kFailure;
 }

@@ -724,12 +724,15 @@ void NeighborSearch::compute_sort_order(const PositionArrays& p, float radius, u
   compute_keys(p, grid);
   sort_by_key(keys_, order_, grid.key_bits());
   sort_cell_size_ = radius;
+  lists_valid_ = cells_valid_ = false;
 }
 
 void NeighborSearch::build(const PositionArrays& p, float radius, unsigned dimension) {
   const Grid grid = make_cell_grid(p, radius, dimension);
   offsets_.resize(std::size_t{p.count} + 1);
   offsets_[0] = 0;
+  lists_valid_ = true;
+  cells_valid_ = false;  // the cell arrays are rebuilt for the lists' grid
   if (p.count == 0) {
     indices_.clear();
     return;
@@ -749,18 +752,26 @@ void NeighborSearch::build(const PositionArrays& p, float radius, unsigned dimen
 }
 
 double NeighborSearch::mean_neighbors() const {
+  if (!lists_valid_ && cells_valid_) {
+    const uint32_t count = cell_positions_.count;
+    return count == 0 ? 0.0 : static_cast<double>(count_cell_pairs(cell_positions_, cell_radius_)) / count;
+  }
   const std::size_t count = offsets_.empty() ? 0 : offsets_.size() - 1;
   return count == 0 ? 0.0 : static_cast<double>(pair_count()) / static_cast<double>(count);
 }
 
 std::size_t NeighborSearch::bytes() const {
   const auto capacity = [](const auto& v) { return v.capacity() * sizeof(v[0]); };
+  std::size_t pack_bytes = 0;
+  for (const PackBuffer& b : pack_buffers_)
+    pack_bytes += capacity(b.words) + capacity(b.slot_begin) + capacity(b.columns);
   return capacity(order_) + capacity(keys_) + capacity(offsets_) + capacity(indices_) + capacity(sort_keys_) +
          capacity(sort_values_) + capacity(histogram_) + capacity(cell_keys_) + capacity(cell_start_) +
          capacity(cell_lookup_) + capacity(cell_ranges_) + capacity(cell_range_count_) +
          capacity(cell_candidates_) + capacity(mask_offset_) + capacity(masks_) + capacity(input_order_) +
          capacity(sorted_x_) + capacity(sorted_y_) + capacity(sorted_z_) + capacity(remap_offsets_) +
-         capacity(remap_indices_) + capacity(scratch_positions_) + capacity(scratch_indices_);
+         capacity(remap_indices_) + capacity(scratch_positions_) + capacity(scratch_indices_) +
+         capacity(prune_masks_) + capacity(prune_offset_) + capacity(cell_pruned_) + pack_bytes;
 }
 
 // ---- keys and sorting -------------------------------------------------------------------------
@@ -805,6 +816,7 @@ void NeighborSearch::build_sorted(const PositionArrays& p, const Grid& grid, flo
   find_cells(p.count);
   build_cell_lookup(grid);
   find_candidate_ranges(grid);
+  size_neighbor_masks();
   compute_neighbor_masks(p, radius, grid.dimension);
   sum_neighbor_counts(p.count);
   fill_neighbor_indices(p, grid.dimension);
@@ -874,6 +886,11 @@ void NeighborSearch::find_candidate_ranges(const Grid& grid) {
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, cells, kCellGrain), [&](const auto& r) {
     for (uint32_t c = r.begin(); c < r.end(); ++c) collect_neighbor_ranges(grid, c);
   });
+}
+
+// Lists: per particle, one bit per candidate of its cell.
+void NeighborSearch::size_neighbor_masks() {
+  const auto cells = static_cast<uint32_t>(cell_keys_.size());
   mask_offset_.resize(std::size_t{cells} + 1);
   std::size_t words = 0;
   uint32_t most_candidates = 0;
@@ -1010,6 +1027,291 @@ void NeighborSearch::remap_to_input_order(uint32_t count) {
   });
   offsets_.swap(remap_offsets_);
   indices_.swap(remap_indices_);
+}
+
+}  // namespace usph::engine
+
+// ---- cells for cell batches -------------------------------------------------------------------
+//
+// build_cells: the cells and candidate ranges as for the lists, then per cell the bounding box
+// of its particles and, per 16 candidates of each range, a 16-bit mask of those within the
+// radius of that box. pack: per cell, the masked candidates of each range compressed into
+// contiguous slots, one column per source array, then padding to whole vectors.
+
+namespace usph::engine {
+namespace {
+
+struct Box {
+  float lo[3], hi[3];
+};
+
+Box cell_box(const PositionArrays& p, uint32_t begin, uint32_t end) {
+  Box b{{kInfinity, kInfinity, kInfinity}, {-kInfinity, -kInfinity, -kInfinity}};
+  const float* axes[3] = {p.x, p.y, p.z};
+  for (int a = 0; a < (p.z ? 3 : 2); ++a)
+    for (uint32_t i = begin; i < end; ++i) {
+      b.lo[a] = std::min(b.lo[a], axes[a][i]);
+      b.hi[a] = std::max(b.hi[a], axes[a][i]);
+    }
+  if (!p.z) b.lo[2] = b.hi[2] = 0.0f;
+  return b;
+}
+
+// Squared distance from x to [lo, hi] along one axis, as max(lo - x, x - hi, 0)^2.
+inline float axis_gap(float x, float lo, float hi) {
+  const float g = std::max(std::max(lo - x, x - hi), 0.0f);
+  return g * g;
+}
+
+// Masks of one cell's ranges: bit k of word t of a range: candidate begin + 16 t + k is within
+// the radius of the box. Returns the number of set bits.
+using PruneKernel = uint32_t (*)(const PositionArrays& p, const IndexRange* ranges, uint32_t range_count,
+                                 const Box& box, float r2, uint16_t* masks);
+using PackKernel = void (*)(const IndexRange* ranges, uint32_t range_count, const uint16_t* masks,
+                            const NeighborSearch::PackSource* sources, uint32_t source_count, uint32_t particles,
+                            uint32_t* index, uint32_t* const* columns, uint32_t at);
+
+uint32_t prune_portable(const PositionArrays& p, const IndexRange* ranges, uint32_t range_count, const Box& box,
+                        float r2, uint16_t* masks) {
+  uint32_t kept = 0;
+  for (uint32_t r = 0; r < range_count; ++r) {
+    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
+    for (uint32_t t = 0; t < n; t += 16) {
+      uint32_t bits = 0;
+      for (uint32_t k = 0; k < 16 && t + k < n; ++k) {
+        const uint32_t j = begin + t + k;
+        float d2 = axis_gap(p.x[j], box.lo[0], box.hi[0]) + axis_gap(p.y[j], box.lo[1], box.hi[1]);
+        if (p.z) d2 += axis_gap(p.z[j], box.lo[2], box.hi[2]);
+        bits |= uint32_t{d2 < r2} << k;
+      }
+      *masks++ = static_cast<uint16_t>(bits);
+      kept += static_cast<uint32_t>(std::popcount(bits));
+    }
+  }
+  return kept;
+}
+
+void pack_portable(const IndexRange* ranges, uint32_t range_count, const uint16_t* masks,
+                   const NeighborSearch::PackSource* sources, uint32_t source_count, uint32_t /*particles*/,
+                   uint32_t* index, uint32_t* const* columns, uint32_t at) {
+  for (uint32_t r = 0; r < range_count; ++r) {
+    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
+    for (uint32_t t = 0; t < n; t += 16) {
+      for (uint32_t bits = *masks++; bits != 0; bits &= bits - 1) {
+        const uint32_t j = begin + t + static_cast<uint32_t>(std::countr_zero(bits));
+        index[at] = j;
+        for (uint32_t s = 0; s < source_count; ++s)
+          columns[s][at] = sources[s].data ? static_cast<const uint32_t*>(sources[s].data)[j] : sources[s].value;
+        ++at;
+      }
+    }
+  }
+}
+
+#ifdef USPH_NSEARCH_X86
+__attribute__((target("avx512f"))) inline __m512 gap2_avx512(__m512 x, float lo, float hi) {
+  const __m512 g = _mm512_max_ps(_mm512_max_ps(_mm512_sub_ps(_mm512_set1_ps(lo), x), _mm512_sub_ps(x, _mm512_set1_ps(hi))),
+                                 _mm512_setzero_ps());
+  return _mm512_mul_ps(g, g);
+}
+
+__attribute__((target("avx512f,popcnt"))) uint32_t prune_avx512(const PositionArrays& p, const IndexRange* ranges,
+                                                                uint32_t range_count, const Box& box, float r2,
+                                                                uint16_t* masks) {
+  uint32_t kept = 0;
+  const __m512 limit = _mm512_set1_ps(r2);
+  for (uint32_t r = 0; r < range_count; ++r) {
+    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
+    for (uint32_t t = 0; t < n; t += 16) {
+      const __mmask16 lanes = first_lanes_avx512(n - t);
+      const __m512 x = _mm512_maskz_loadu_ps(lanes, p.x + begin + t);
+      const __m512 y = _mm512_maskz_loadu_ps(lanes, p.y + begin + t);
+      __m512 d2 = _mm512_add_ps(gap2_avx512(x, box.lo[0], box.hi[0]), gap2_avx512(y, box.lo[1], box.hi[1]));
+      if (p.z) d2 = _mm512_add_ps(d2, gap2_avx512(_mm512_maskz_loadu_ps(lanes, p.z + begin + t), box.lo[2], box.hi[2]));
+      const __mmask16 bits = _mm512_mask_cmp_ps_mask(lanes, d2, limit, _CMP_LT_OQ);
+      *masks++ = static_cast<uint16_t>(bits);
+      kept += static_cast<uint32_t>(__builtin_popcount(bits));
+    }
+  }
+  return kept;
+}
+
+// Register compress, then a full-width store: the memory form of compress is slow on some
+// cores. Stores may run up to 15 slots past the cell's last candidate (inside the buffer).
+// One source at a time over the cell's ranges, so each loop is a plain stream.
+__attribute__((target("avx512f,popcnt"))) void pack_avx512(const IndexRange* ranges, uint32_t range_count,
+                                                           const uint16_t* masks,
+                                                           const NeighborSearch::PackSource* sources,
+                                                           uint32_t source_count, uint32_t particles,
+                                                           uint32_t* index, uint32_t* const* columns, uint32_t at) {
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  {
+    uint32_t out = at;
+    const uint16_t* m = masks;
+    for (uint32_t r = 0; r < range_count; ++r) {
+      const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
+      for (uint32_t t = 0; t < n; t += 16) {
+        const __mmask16 bits = *m++;
+        _mm512_storeu_si512(index + out, _mm512_maskz_compress_epi32(
+                                             bits, _mm512_add_epi32(_mm512_set1_epi32(int(begin + t)), lane)));
+        out += static_cast<uint32_t>(__builtin_popcount(bits));
+      }
+    }
+  }
+  for (uint32_t s = 0; s < source_count; ++s) {
+    uint32_t* const column = columns[s];
+    const auto* data = static_cast<const uint32_t*>(sources[s].data);
+    uint32_t out = at;
+    const uint16_t* m = masks;
+    if (!data) {
+      const __m512i v = _mm512_set1_epi32(int(sources[s].value));
+      for (uint32_t r = 0; r < range_count; ++r)
+        for (uint32_t t = 0, n = ranges[r].end - ranges[r].begin; t < n; t += 16) {
+          _mm512_storeu_si512(column + out, v);
+          out += static_cast<uint32_t>(__builtin_popcount(*m++));
+        }
+      continue;
+    }
+    for (uint32_t r = 0; r < range_count; ++r) {
+      const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
+      for (uint32_t t = 0; t < n; t += 16) {
+        const __mmask16 bits = *m++;
+        const uint32_t j = begin + t;
+        const __m512i v = j + 16 <= particles ? _mm512_loadu_si512(data + j) : _mm512_maskz_loadu_epi32(bits, data + j);
+        _mm512_storeu_si512(column + out, _mm512_maskz_compress_epi32(bits, v));
+        out += static_cast<uint32_t>(__builtin_popcount(bits));
+      }
+    }
+  }
+}
+#endif
+
+PruneKernel select_prune() {
+#ifdef USPH_NSEARCH_X86
+  if (has_avx512()) return prune_avx512;
+#endif
+  return prune_portable;
+}
+
+PackKernel select_pack() {
+#ifdef USPH_NSEARCH_X86
+  if (has_avx512()) return pack_avx512;
+#endif
+  return pack_portable;
+}
+
+}  // namespace
+
+void NeighborSearch::build_cells(const PositionArrays& p, float radius, unsigned dimension) {
+  const Grid grid = make_cell_grid(p, radius, dimension);
+  cells_valid_ = true;
+  cell_positions_ = {p.x, p.y, dimension == 3 ? p.z : nullptr, p.count};
+  cell_radius_ = radius;
+  if (p.count == 0) {
+    cell_keys_.clear();
+    cell_start_.assign(1, 0);
+    cell_pruned_.clear();
+    candidate_slots_ = 0;
+    return;
+  }
+  if (!compute_keys(p, grid)) {
+    cells_valid_ = false;
+    throw std::logic_error("neighbor search: build_cells needs storage sorted by cells of the radius");
+  }
+  find_cells(p.count);
+  build_cell_lookup(grid);
+  find_candidate_ranges(grid);
+  compute_prune_masks(cell_positions_, radius, dimension);
+  const auto threads = static_cast<std::size_t>(tbb::this_task_arena::max_concurrency());
+  if (pack_buffers_.size() < threads) pack_buffers_.resize(threads);
+}
+
+void NeighborSearch::compute_prune_masks(const PositionArrays& p, float radius, unsigned /*dimension*/) {
+  const auto cells = static_cast<uint32_t>(cell_keys_.size());
+  prune_offset_.resize(std::size_t{cells} + 1);
+  uint32_t words = 0;
+  for (uint32_t c = 0; c < cells; ++c) {
+    prune_offset_[c] = words;
+    const Range* ranges = &cell_ranges_[std::size_t{c} * kMaxRanges];
+    for (uint32_t r = 0; r < cell_range_count_[c]; ++r) words += (ranges[r].end - ranges[r].begin + 15) / 16;
+  }
+  prune_offset_[cells] = words;
+  prune_masks_.resize(words);
+  cell_pruned_.resize(cells);
+  const PruneKernel prune = select_prune();
+  const float r2 = radius * radius;
+  candidate_slots_ = tbb::parallel_reduce(
+      tbb::blocked_range<uint32_t>(0, cells, kCellGrain), uint64_t{0},
+      [&](const tbb::blocked_range<uint32_t>& r, uint64_t slots) {
+        for (uint32_t c = r.begin(); c < r.end(); ++c) {
+          const Box box = cell_box(p, cell_start_[c], cell_start_[c + 1]);
+          cell_pruned_[c] = prune(p, &cell_ranges_[std::size_t{c} * kMaxRanges], cell_range_count_[c], box, r2,
+                                  &prune_masks_[prune_offset_[c]]);
+          slots += padded_candidate_count(c);
+        }
+        return slots;
+      },
+      std::plus<uint64_t>());
+}
+
+NeighborSearch::PackedCells NeighborSearch::pack(uint32_t first, uint32_t last, const PackSource* sources,
+                                                 uint32_t source_count) const {
+  const auto thread = static_cast<std::size_t>(tbb::this_task_arena::current_thread_index());
+  if (pack_buffers_.size() <= thread)
+    throw std::logic_error("neighbor search: pack called from a thread outside the arena of build_cells");
+  PackBuffer& buffer = pack_buffers_[thread];
+  buffer.slot_begin.resize(std::size_t{last - first} + 1);
+  uint32_t slots = 0;
+  for (uint32_t c = first; c < last; ++c) {
+    buffer.slot_begin[c - first] = slots;
+    slots += padded_candidate_count(c);
+  }
+  buffer.slot_begin[last - first] = slots;
+  // Columns of slots + one vector of slack each, the index column first, 64-byte aligned.
+  const std::size_t stride = std::size_t{slots} + kCandidatePadding;
+  const std::size_t needed = stride * (source_count + 1) + kCandidatePadding;
+  if (buffer.words.size() < needed) buffer.words.resize(needed + needed / 4);
+  uint32_t* base = align_to_vector(buffer.words.data());
+  buffer.columns.resize(source_count);
+  for (uint32_t s = 0; s < source_count; ++s) buffer.columns[s] = base + stride * (s + 1);
+  uint32_t* index = base;
+  const PackKernel kernel = select_pack();
+  const uint32_t particles = cell_positions_.count;
+  for (uint32_t c = first; c < last; ++c) {
+    const uint32_t at = buffer.slot_begin[c - first], end = buffer.slot_begin[c - first + 1];
+    kernel(&cell_ranges_[std::size_t{c} * kMaxRanges], cell_range_count_[c], &prune_masks_[prune_offset_[c]], sources,
+           source_count, particles, index, buffer.columns.data(), at);
+    const uint32_t filled = at + cell_pruned_[c];
+    if (filled == end) continue;
+    for (uint32_t k = filled; k < end; ++k) index[k] = index[filled - 1];
+    for (uint32_t s = 0; s < source_count; ++s) {
+      uint32_t* column = buffer.columns[s];
+      const uint32_t pad = sources[s].pad_with_value ? sources[s].pad : column[filled - 1];
+      for (uint32_t k = filled; k < end; ++k) column[k] = pad;
+    }
+  }
+  return {buffer.slot_begin.data(), index, buffer.columns.data(), slots};
+}
+
+// Pairs (i, j), i != j, closer than the radius, over the cells' candidates.
+uint64_t NeighborSearch::count_cell_pairs(const PositionArrays& p, float radius) const {
+  const auto cells = static_cast<uint32_t>(cell_keys_.size());
+  const float r2 = radius * radius;
+  return tbb::parallel_reduce(
+      tbb::blocked_range<uint32_t>(0, cells, kCellGrain), uint64_t{0},
+      [&](const tbb::blocked_range<uint32_t>& r, uint64_t pairs) {
+        for (uint32_t c = r.begin(); c < r.end(); ++c) {
+          const Range* ranges = &cell_ranges_[std::size_t{c} * kMaxRanges];
+          for (uint32_t i = cell_start_[c]; i < cell_start_[c + 1]; ++i)
+            for (uint32_t q = 0; q < cell_range_count_[c]; ++q)
+              for (uint32_t j = ranges[q].begin; j < ranges[q].end; ++j) {
+                const float dx = p.x[j] - p.x[i], dy = p.y[j] - p.y[i], dz = p.z ? p.z[j] - p.z[i] : 0.0f;
+                pairs += (j != i && dx * dx + dy * dy + dz * dz < r2) ? 1 : 0;
+              }
+        }
+        return pairs;
+      },
+      std::plus<uint64_t>());
 }
 
 }  // namespace usph::engine

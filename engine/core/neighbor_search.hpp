@@ -41,8 +41,47 @@ class NeighborSearch {
   const uint32_t* offsets() const { return offsets_.data(); }
   const uint32_t* indices() const { return indices_.data(); }
   uint64_t pair_count() const { return offsets_.empty() ? 0 : offsets_.back(); }
+  // Mean count of neighbors within the radius per particle: of the lists when build() made
+  // them, else counted on the cells of build_cells() with the positions as they are now.
   double mean_neighbors() const;
   std::size_t bytes() const;
+
+  // Cells for cell batches, without neighbor lists. The storage must be sorted by
+  // compute_sort_order() at this radius (std::logic_error otherwise). Cell c holds particles
+  // [cell_starts()[c], cell_starts()[c + 1]); its candidates are the particles of its 3^d
+  // neighbor cells that lie within the radius of the bounding box of the cell's particles
+  // (a superset of every member's neighbors, the members themselves included), ascending.
+  void build_cells(const PositionArrays& p, float radius, unsigned dimension);
+  bool has_cells() const { return cells_valid_; }
+  uint32_t cell_count() const { return cells_valid_ ? static_cast<uint32_t>(cell_keys_.size()) : 0; }
+  const uint32_t* cell_starts() const { return cell_start_.data(); }
+  uint32_t candidate_count(uint32_t cell) const { return cell_pruned_[cell]; }
+  // Slots of a cell's packed candidates: the count rounded up to kCandidatePadding.
+  static constexpr uint32_t kCandidatePadding = 16;
+  uint32_t padded_candidate_count(uint32_t cell) const {
+    return (cell_pruned_[cell] + kCandidatePadding - 1) / kCandidatePadding * kCandidatePadding;
+  }
+  uint64_t candidate_slot_count() const { return candidate_slots_; }  // all cells, padded
+
+  // One array of 32-bit values (float or int32) to pack per candidate.
+  struct PackSource {
+    const void* data = nullptr;  // indexed by particle; nullptr: `value` for every candidate
+    uint32_t value = 0;          // bits of that value
+    bool pad_with_value = false; // padding slots get `pad` rather than the last candidate's value
+    uint32_t pad = 0;
+  };
+  // The candidates of cells [first, last), packed in the calling thread's buffers (valid until
+  // that thread packs again): cell first + c has slots [slot_begin[c], slot_begin[c + 1]),
+  // each a multiple of kCandidatePadding, 64-byte aligned; index[k] is the particle of slot k,
+  // columns[s][k] the value of source s. Padding repeats the last candidate (index and values)
+  // unless the source says otherwise. Safe to call from several threads at once.
+  struct PackedCells {
+    const uint32_t* slot_begin;
+    const uint32_t* index;
+    uint32_t* const* columns;
+    uint32_t slots;
+  };
+  PackedCells pack(uint32_t first, uint32_t last, const PackSource* sources, uint32_t source_count) const;
 
  private:
   using Grid = detail::CellGrid;
@@ -57,6 +96,9 @@ class NeighborSearch {
   void build_cell_lookup(const Grid& grid);
   uint32_t find_cell_by_key(const uint32_t coords[3]) const;
   void find_candidate_ranges(const Grid& grid);
+  void size_neighbor_masks();
+  void compute_prune_masks(const PositionArrays& p, float radius, unsigned dimension);
+  uint64_t count_cell_pairs(const PositionArrays& p, float radius) const;
   void collect_neighbor_ranges(const Grid& grid, uint32_t cell);
   void size_scratch(uint32_t most_candidates);
   void compute_neighbor_masks(const PositionArrays& p, float radius, unsigned dimension);
@@ -93,6 +135,24 @@ class NeighborSearch {
   std::vector<float> scratch_positions_;
   std::vector<uint32_t> scratch_indices_;
   uint32_t scratch_stride_ = 0;
+  // Validity: lists of the last build(), cells of the last build_cells() (both end at a sort).
+  bool lists_valid_ = false;
+  bool cells_valid_ = false;
+  // Cells for cell batches: per cell, one 16-bit mask per 16 candidates of each range (bit set:
+  // within the radius of the cell's box), where its masks start, and how many bits are set.
+  std::vector<uint16_t> prune_masks_;
+  std::vector<uint32_t> prune_offset_;
+  std::vector<uint32_t> cell_pruned_;
+  uint64_t candidate_slots_ = 0;
+  PositionArrays cell_positions_{};  // of the last build_cells, for mean_neighbors()
+  float cell_radius_ = 0.0f;
+  // Per-thread pack buffers (one per arena slot), grown on demand.
+  struct PackBuffer {
+    std::vector<uint32_t> words;
+    std::vector<uint32_t> slot_begin;
+    std::vector<uint32_t*> columns;
+  };
+  mutable std::vector<PackBuffer> pack_buffers_;
 };
 
 }  // namespace usph::engine

@@ -1,5 +1,8 @@
 #include "particles.hpp"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <stdexcept>
 
@@ -61,19 +64,26 @@ const void* ParticleStore::data(int field, int c) const {
   return const_cast<ParticleStore*>(this)->data(field, c);
 }
 
+// Each column is gathered into the scratch buffer in parallel, then swapped with it: no copy
+// back, so the column's storage (and its data pointer) changes.
 void ParticleStore::permute(std::span<const uint32_t> order) {
   scratch_f_.resize(size_);
   scratch_i_.resize(size_);
+  constexpr uint32_t kGrain = 8192;
+  const auto gather = [&](const auto& source, auto& target) {
+    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, size_, kGrain), [&](const tbb::blocked_range<uint32_t>& r) {
+      for (uint32_t k = r.begin(); k < r.end(); ++k) target[k] = source[order[k]];
+    });
+  };
   for (Column& column : fields_) {
     if (column.info.type == USPH_FIELD_INT) {
-      for (uint32_t k = 0; k < size_; ++k) scratch_i_[k] = column.i[order[k]];
-      std::copy(scratch_i_.begin(), scratch_i_.begin() + size_, column.i.begin());
+      gather(column.i, scratch_i_);
+      column.i.swap(scratch_i_);
       continue;
     }
     for (int c = 0; c < components(column.info.type); ++c) {
-      std::vector<float>& values = column.f[c];
-      for (uint32_t k = 0; k < size_; ++k) scratch_f_[k] = values[order[k]];
-      std::copy(scratch_f_.begin(), scratch_f_.begin() + size_, values.begin());
+      gather(column.f[c], scratch_f_);
+      column.f[c].swap(scratch_f_);
     }
   }
 }
@@ -83,7 +93,7 @@ std::size_t ParticleStore::bytes() const {
   for (const Column& column : fields_)
     total += column.i.capacity() * sizeof(int32_t) +
              (column.f[0].capacity() + column.f[1].capacity() + column.f[2].capacity()) * sizeof(float);
-  return total;
+  return total + scratch_f_.capacity() * sizeof(float) + scratch_i_.capacity() * sizeof(int32_t);
 }
 
 }  // namespace usph::engine

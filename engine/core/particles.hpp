@@ -44,7 +44,8 @@ class ParticleStore {
   const int32_t* ints(int field) const { return static_cast<const int32_t*>(data(field)); }
 
   // Reorders all particles: particle i becomes the old particle order[i]. No allocation once
-  // the scratch buffers have grown to the particle count.
+  // the scratch buffers have grown to the particle count. Parallel; the data pointers of the
+  // fields change (take them again after a permute).
   void permute(std::span<const uint32_t> order);
 
   // Bytes held by particle data (for the stats).

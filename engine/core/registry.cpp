@@ -129,7 +129,10 @@ PassDecl read_pass(const usph_pass_decl& p, const std::string& where) {
   if (p.kind < USPH_PASS_PARTICLE || p.kind > USPH_PASS_CLUSTER) refuse(LoadRule::types, "{}: unknown pass kind {}", at, p.kind);
   if (p.stage < USPH_STAGE_STATE || p.stage > USPH_STAGE_UPDATE) refuse(LoadRule::types, "{}: unknown stage {}", at, p.stage);
   if (!p.run) refuse(LoadRule::types, "{}: no run function", at);
-  if (p.flags & ~(USPH_PASS_ANTISYMMETRIC | USPH_PASS_WEIGHT_LINEAR)) refuse(LoadRule::types, "{}: unknown pass flags {:#x}", at, p.flags);
+  if (p.flags & ~(USPH_PASS_ANTISYMMETRIC | USPH_PASS_WEIGHT_LINEAR | USPH_PASS_CELL_BATCHES))
+    refuse(LoadRule::types, "{}: unknown pass flags {:#x}", at, p.flags);
+  if ((p.flags & USPH_PASS_CELL_BATCHES) && p.kind != USPH_PASS_NEIGHBOR)
+    refuse(LoadRule::types, "{}: only neighbor passes take cell batches", at);
   d.kind = static_cast<usph_pass_kind>(p.kind);
   d.stage = static_cast<usph_stage>(p.stage);
   d.flags = p.flags;

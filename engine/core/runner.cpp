@@ -1,11 +1,13 @@
 #include "runner.hpp"
 
+#include "checkpoint.hpp"
 #include "ply_writer.hpp"
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <cmath>
 #include <fstream>
@@ -51,19 +53,61 @@ void write_file_atomically(const std::filesystem::path& file, const std::string&
   if (ec) throw std::runtime_error(fmt::format("cannot write '{}': {}", file.string(), ec.message()));
 }
 
+namespace {
+
+std::atomic<bool> g_stop_requested{false};
+
+// Restores the newest checkpoint that is valid for this scene; says why others were skipped.
+std::filesystem::path resume_newest(Simulation& simulation, const std::filesystem::path& folder, uint64_t& frames) {
+  std::vector<std::string> skipped;
+  for (const auto& file : list_checkpoints(folder)) {
+    try {
+      frames = read_checkpoint(file, simulation);
+      for (const auto& why : skipped) spdlog::warn("{}", why);
+      return file;
+    } catch (const CheckpointError& e) {
+      skipped.push_back(e.what());
+    }
+  }
+  throw std::runtime_error(fmt::format("no valid checkpoint to resume in '{}'{}{}", folder.string(),
+                                       skipped.empty() ? "" : ": ", fmt::join(skipped, "; ")));
+}
+
+void keep_newest_checkpoints(const std::filesystem::path& folder, std::size_t keep) {
+  const auto files = list_checkpoints(folder);
+  std::error_code ec;
+  for (std::size_t k = keep; k < files.size(); ++k) std::filesystem::remove(files[k], ec);
+}
+
+}  // namespace
+
+void request_stop() { g_stop_requested.store(true); }
+bool stop_requested() { return g_stop_requested.load(); }
+
 RunSummary run_to_end(Simulation& simulation, const RunOptions& options) {
   RunSummary summary;
   const auto start = std::chrono::steady_clock::now();
-  if (options.write_frames) require_writable_folder(options.output_folder);
+  if (options.write_frames || options.resume || options.checkpoint_every) require_writable_folder(options.output_folder);
   const double frame_interval = 1.0 / simulation.scene().frame_rate;
+  auto checkpoint = [&] {
+    summary.last_checkpoint = checkpoint_path(options.output_folder, summary.frames);
+    write_checkpoint(summary.last_checkpoint, simulation, summary.frames);
+    keep_newest_checkpoints(options.output_folder, 2);
+  };
   auto write_frame = [&] {
     if (options.write_frames) write_ply(frame_path(options.output_folder, summary.frames), simulation.particles());
     if (options.progress)
       spdlog::info("frame {:5d}  t = {:.4f} s  steps {}  dt {:.3g} s", summary.frames, simulation.time(),
                    simulation.step_count(), simulation.last_dt());
     ++summary.frames;
+    if (options.checkpoint_every && summary.frames % options.checkpoint_every == 0) checkpoint();
   };
-  write_frame();
+  if (options.resume) {
+    summary.resumed_from = resume_newest(simulation, options.output_folder, summary.frames);
+    spdlog::info("resumed from {} at t = {:.6g} s, frame {}", summary.resumed_from.string(), simulation.time(), summary.frames);
+  } else {
+    write_frame();
+  }
   // Frame k is due at k * interval; tolerance for round-off in the sum of steps.
   const double epsilon = 1e-9 * std::max(1.0, options.end_time);
   while (simulation.time() < options.end_time - epsilon) {
@@ -71,6 +115,11 @@ RunSummary run_to_end(Simulation& simulation, const RunOptions& options) {
     simulation.limit_next_step_to(next_frame);
     simulation.step();
     if (simulation.time() >= next_frame - epsilon) write_frame();
+    if (stop_requested()) {
+      checkpoint();
+      summary.interrupted = true;
+      break;
+    }
   }
   summary.wall_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return summary;

@@ -11,21 +11,33 @@
 namespace usph::engine {
 
 struct RunOptions {
-  std::filesystem::path output_folder;  // frames go here as frame_NNNNN.ply
+  std::filesystem::path output_folder;  // frames go here as frame_NNNNN.ply, checkpoints beside them
   double end_time = 1.0;
   bool write_frames = true;
   bool progress = true;                 // log a line per frame
+  uint64_t checkpoint_every = 0;        // frames between checkpoints; 0: none (but on a stop request)
+  bool resume = false;                  // continue from the newest valid checkpoint in output_folder
 };
 
 struct RunSummary {
-  uint64_t frames = 0;
+  uint64_t frames = 0;                  // frames written, counting those before a resume
   double wall_seconds = 0;
+  bool interrupted = false;             // stopped by request_stop(); a checkpoint was written
+  std::filesystem::path resumed_from;
+  std::filesystem::path last_checkpoint;
 };
 
-// Steps until end_time, writing frame 0 at the start and one frame per 1/frame_rate.
-// Throws std::runtime_error when the output folder cannot be written (before any step) and
-// SimulationError when a pass fails.
+// Steps until end_time, writing frame 0 at the start and one frame per 1/frame_rate, and a
+// checkpoint every `checkpoint_every` frames (the two newest are kept). Throws
+// std::runtime_error when the output folder cannot be written (before any step) or no valid
+// checkpoint is found to resume, and SimulationError when a pass fails; what was written
+// before stays on disk.
 RunSummary run_to_end(Simulation& simulation, const RunOptions& options);
+
+// Asks a running run_to_end() to stop after the current step, with a checkpoint. Safe to call
+// from a signal handler.
+void request_stop();
+bool stop_requested();
 
 // Per-run statistics: particle count, steps, simulated and wall time, ms per step (mean,
 // median), ms per pass and per group, neighbor search share, mean neighbor count, memory.

@@ -1,5 +1,7 @@
 #include "scene.hpp"
 
+#include "hash.hpp"
+
 #include <fmt/format.h>
 
 #include <algorithm>
@@ -160,6 +162,7 @@ void read_output(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
   if (!output.valid()) return;
   out.output_folder = output.text("folder", out.output_folder.string());
   out.frame_rate = output.number("frame_rate", out.frame_rate, 0, 1e6, true);
+  out.checkpoint_every = static_cast<uint64_t>(output.integer("checkpoint_every", 0, 0, 1000000));
   const std::string format = output.text("format", "ply");
   if (format != "ply") output.error(output.at_pointer("format"), fmt::format("unknown format '{}'; expected 'ply'", format));
   output.reject_unknown_keys();
@@ -532,16 +535,22 @@ std::string suggest(const std::string& name, const std::vector<std::string>& can
 }
 
 SceneDesc read_scene(const std::filesystem::path& file, SceneErrors& errors) {
-  SceneDesc out;
-  out.file = file;
   std::ifstream in(file, std::ios::binary);
   if (!in) {
     errors.add("", "cannot open the scene file");
+    SceneDesc out;
+    out.file = file;
     return out;
   }
   std::stringstream buffer;
   buffer << in.rdbuf();
-  const std::string text = buffer.str();
+  return read_scene_text(buffer.str(), file, errors);
+}
+
+SceneDesc read_scene_text(const std::string& text, const std::filesystem::path& file, SceneErrors& errors) {
+  SceneDesc out;
+  out.file = file;
+  out.source_hash = fnv1a(text.data(), text.size());
   json root;
   try {
     root = json::parse(text);
@@ -598,8 +607,8 @@ void resolve_behaviors(SceneDesc& scene, const Registry& registry, SceneErrors& 
       b.values[k].text = p.default_string;
       names.push_back(p.name);
     }
-    if (!b.properties.is_object()) continue;
-    for (const auto& [name, value] : b.properties.items()) {
+    const nlohmann::json properties = b.properties.is_object() ? b.properties : nlohmann::json::object();
+    for (const auto& [name, value] : properties.items()) {
       const std::string where = b.pointer + "/properties/" + name;
       const int k = b.type->find_property(name);
       if (k < 0) {

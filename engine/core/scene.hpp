@@ -72,6 +72,7 @@ struct BehaviorInstanceDesc {
 
 struct SceneDesc {
   std::filesystem::path file;
+  uint64_t source_hash = 0;  // FNV-1a of the file's bytes: checkpoints must match it
   int dimension = 3;
   double spacing = 0.02;
   usph_kernel_type kernel = USPH_KERNEL_CUBIC_SPLINE;
@@ -82,6 +83,7 @@ struct SceneDesc {
   double max_step = 1e-3;
   double fixed_step = 0;  // > 0: constant time step
   double frame_rate = 30;
+  uint64_t checkpoint_every = 0;  // frames between checkpoints; 0: none
   std::filesystem::path output_folder = "out";
   std::vector<ParticleSetDesc> sets;
   std::vector<BehaviorInstanceDesc> behaviors;
@@ -92,6 +94,8 @@ struct SceneDesc {
 // Reads the file and checks everything that does not depend on plugins. Errors go to `errors`;
 // the description is usable for resolve_behaviors() only when no error was added.
 SceneDesc read_scene(const std::filesystem::path& file, SceneErrors& errors);
+// The same for a scene's text; `file` names it in messages and anchors its plugin_path.
+SceneDesc read_scene_text(const std::string& text, const std::filesystem::path& file, SceneErrors& errors);
 
 // Resolves behavior types and property values against the loaded plugins.
 void resolve_behaviors(SceneDesc& scene, const Registry& registry, SceneErrors& errors);

@@ -9,9 +9,13 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
+#include <tbb/task_arena.h>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
+#include <cstdlib>
+#include <cstring>
 #include <mutex>
 
 namespace usph::engine {
@@ -50,9 +54,31 @@ Simulation::Simulation(const SceneDesc& scene) : scene_(scene) {
   fixed_ = particles_.find(USPH_FIELD_FIXED);
   set_ = particles_.find(USPH_FIELD_SET);
   engine::spawn_particles(scene_, particles_);
+  check_overlaps();
   blender_ = std::make_unique<Blender>(scene_, particles_);
   step_durations_.reserve(1 << 16);
   prepare();
+}
+
+// Two sets sharing space put particles on top of each other, which no SPH force resolves.
+void Simulation::check_overlaps() {
+  const float radius = static_cast<float>(0.5 * scene_.spacing);
+  const unsigned dim = static_cast<unsigned>(scene_.dimension);
+  const PositionArrays p{particles_.floats(position_, 0), particles_.floats(position_, 1), particles_.floats(position_, 2),
+                         particles_.size()};
+  NeighborSearch search;
+  search.compute_sort_order(p, radius, dim);
+  search.build(p, radius, dim);
+  const int32_t* set = particles_.ints(set_);
+  for (uint32_t i = 0; i < particles_.size(); ++i)
+    for (uint32_t k = search.offsets()[i]; k < search.offsets()[i + 1]; ++k) {
+      const uint32_t j = search.indices()[k];
+      if (set[i] == set[j]) continue;
+      const auto& a = scene_.sets[set[i]];
+      const auto& b = scene_.sets[set[j]];
+      throw std::invalid_argument(fmt::format("{}:{}: particle set '{}' overlaps particle set '{}' near ({:.4g}, {:.4g}, {:.4g}); sets must not share space",
+                                              scene_.file.string(), a.pointer, a.name, b.name, p.x[i], p.y[i], p.z[i]));
+    }
 }
 
 void Simulation::prepare() {
@@ -107,19 +133,71 @@ void Simulation::evaluate_behaviors() {
   spdlog::debug("pass graph rebuilt: {} passes in {} groups", nodes, graph_.groups().size());
 }
 
+namespace {
+
+// Neighbor data a graph needs: lists (a neighbor pass without cell batches) and cells.
+struct NeighborNeeds {
+  bool lists = false;
+  bool cells = false;
+};
+
+// USPH_NEIGHBOR_LISTS=1 gives every neighbor pass lists (to compare the two paths).
+bool lists_forced() {
+  static const bool forced = [] {
+    const char* env = std::getenv("USPH_NEIGHBOR_LISTS");
+    return env != nullptr && std::strcmp(env, "0") != 0;
+  }();
+  return forced;
+}
+
+bool takes_cells(const GraphNode& node) {
+  return node.pass->kind == USPH_PASS_NEIGHBOR && (node.pass->flags & USPH_PASS_CELL_BATCHES) != 0 && !lists_forced();
+}
+
+NeighborNeeds neighbor_needs(const PassGraph& graph) {
+  NeighborNeeds needs;
+  for (const GraphNode& node : graph.nodes())
+    if (node.pass->kind == USPH_PASS_NEIGHBOR) (takes_cells(node) ? needs.cells : needs.lists) = true;
+  return needs;
+}
+
+// Builds what is needed and missing on storage sorted at `radius`; lists first, as building
+// them reuses the cell arrays.
+void build_neighbor_data(NeighborSearch& search, ParticleStore& particles, int position, float radius,
+                         unsigned dimension, NeighborNeeds needs, bool& lists_built, bool& cells_built) {
+  const PositionArrays sorted{particles.floats(position, 0), particles.floats(position, 1),
+                              particles.floats(position, 2), particles.size()};
+  if (needs.lists && !lists_built) {
+    search.build(sorted, radius, dimension);
+    lists_built = true;
+    cells_built = false;
+  }
+  if (needs.cells && !cells_built) {
+    search.build_cells(sorted, radius, dimension);
+    cells_built = true;
+  }
+}
+
+// Cell batches: blocks of whole cells of at least this many particles (measured: README).
+constexpr uint32_t kCellBlockParticles = 64;
+
+}  // namespace
+
+// Sorted by cells of the search radius, so the cells of the lists and of cell batches are the
+// sort's own; builds the lists and cells the current graph needs (prepare_contexts builds what
+// a newer graph needs).
 void Simulation::sort_and_search() {
   const auto start = Clock::now();
   const PositionArrays positions{particles_.floats(position_, 0), particles_.floats(position_, 1),
                                  particles_.floats(position_, 2), particles_.size()};
-  const float h = static_cast<float>(scene_.support_radius());
-  const unsigned dim = static_cast<unsigned>(scene_.dimension);
-  search_.compute_sort_order(positions, h, dim);
-  particles_.permute(search_.sort_order());
   const float factor = std::max(1.0f, graph_.max_radius_factor());
+  const float radius = static_cast<float>(scene_.support_radius()) * factor;
+  const unsigned dim = static_cast<unsigned>(scene_.dimension);
+  search_.compute_sort_order(positions, radius, dim);
+  particles_.permute(search_.sort_order());
   searched_radius_factor_ = factor;
-  const PositionArrays sorted{particles_.floats(position_, 0), particles_.floats(position_, 1),
-                              particles_.floats(position_, 2), particles_.size()};
-  search_.build(sorted, h * factor, dim);
+  lists_built_ = cells_built_ = false;
+  build_neighbor_data(search_, particles_, position_, radius, dim, neighbor_needs(graph_), lists_built_, cells_built_);
   times_.neighbor_search += seconds_since(start);
 }
 
@@ -148,6 +226,74 @@ void Simulation::prepare_contexts(double dt) {
     ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
     ctx.weight = blender_->weight_data(type);
     ctx.weight_stride = blender_->weight_stride(type);
+  }
+
+  // The neighbor data of a graph newer than the sort.
+  const NeighborNeeds needs = neighbor_needs(graph_);
+  if ((needs.lists && !lists_built_) || (needs.cells && !cells_built_)) {
+    const auto start = Clock::now();
+    build_neighbor_data(search_, particles_, position_, static_cast<float>(scene_.support_radius()) * searched_radius_factor_,
+                        static_cast<unsigned>(scene_.dimension), needs, lists_built_, cells_built_);
+    times_.neighbor_search += seconds_since(start);
+  }
+  if (!cells_built_) return;
+
+  // Cell batches: per cell-batch pass, the arrays its candidates are packed from — each
+  // component of the fields it reads from neighbors (padding far away for the position), then
+  // its type's weight (0 on padding).
+  const std::size_t nodes = contexts_.size();
+  packing_.resize(nodes);
+  std::size_t most_fields = 0;
+  for (std::size_t n = 0; n < nodes; ++n) {
+    CandidatePacking& packing = packing_[n];
+    packing.sources.clear();
+    packing.columns.clear();
+    const GraphNode& node = graph_.nodes()[n];
+    most_fields = std::max(most_fields, field_views_[n].size());
+    if (!takes_cells(node)) continue;
+    for (std::size_t k = 0; k < node.field_ids.size(); ++k) {
+      if (node.pass->accesses[k].access != USPH_READ_NEIGHBORS) continue;
+      const bool position = node.field_ids[k] == position_;
+      const int components = particles_.info(node.field_ids[k]).type == USPH_FIELD_VEC3 ? 3 : 1;
+      for (int c = 0; c < components; ++c) {
+        NeighborSearch::PackSource source;
+        source.data = field_views_[n][k].data[c];
+        source.pad_with_value = position;
+        source.pad = std::bit_cast<uint32_t>(USPH_PADDING_POSITION);
+        packing.sources.push_back(source);
+        packing.columns.emplace_back(static_cast<uint32_t>(k), static_cast<uint32_t>(c));
+      }
+    }
+    NeighborSearch::PackSource weight;
+    const usph_pass_context& ctx = contexts_[n];
+    weight.data = ctx.weight_stride ? ctx.weight : nullptr;
+    weight.value = std::bit_cast<uint32_t>(ctx.weight[0]);
+    weight.pad_with_value = true;
+    weight.pad = 0;
+    packing.sources.push_back(weight);
+  }
+  const auto threads = static_cast<std::size_t>(tbb::this_task_arena::max_concurrency());
+  if (candidate_views_.size() < threads) candidate_views_.resize(threads);
+  for (auto& views : candidate_views_) views.resize(std::max(views.size(), most_fields));
+
+  // On which cells each scheduled type has weight.
+  const uint32_t cells = search_.cell_count();
+  const uint32_t* start = search_.cell_starts();
+  const std::size_t types = scheduled_types_.size();
+  cell_active_.resize(std::size_t{cells} * types);
+  for (std::size_t slot = 0; slot < types; ++slot) {
+    const float* weight = blender_->weight_data(scheduled_types_[slot]);
+    if (blender_->weight_stride(scheduled_types_[slot]) == 0) {
+      for (uint32_t c = 0; c < cells; ++c) cell_active_[c * types + slot] = weight[0] > 0.0f;
+      continue;
+    }
+    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, cells, 1024), [&](const tbb::blocked_range<uint32_t>& r) {
+      for (uint32_t c = r.begin(); c < r.end(); ++c) {
+        bool any = false;
+        for (uint32_t i = start[c]; i < start[c + 1]; ++i) any |= weight[i] > 0.0f;
+        cell_active_[c * types + slot] = any;
+      }
+    });
   }
 }
 
@@ -198,6 +344,87 @@ void Simulation::run_group(const PassGroup& group, double dt) {
   std::string error;
   int error_node = -1;
   const uint32_t n = particles_.size();
+  if (cells_built_) {
+    // Blocks of whole cells (so cell-batch passes see every cell entire) on which some pass of
+    // the group has weight; each pass is called only on the blocks where its type has weight.
+    const uint32_t cells = search_.cell_count();
+    const uint32_t* start = search_.cell_starts();
+    const std::size_t types = scheduled_types_.size();
+    std::vector<uint8_t> in_group(types, 0);  // tiny: the group's behavior slots
+    for (int node : group.nodes) in_group[graph_.nodes()[node].slot] = 1;
+    blocks_.clear();
+    constexpr uint32_t kNone = ~0u;
+    uint32_t open = kNone;
+    for (uint32_t c = 0; c < cells; ++c) {
+      bool active = false;
+      for (std::size_t slot = 0; slot < types; ++slot) active |= in_group[slot] && cell_active_[c * types + slot];
+      if (!active) {
+        if (open != kNone) blocks_.insert(blocks_.end(), {open, c});
+        open = kNone;
+        continue;
+      }
+      if (open == kNone) open = c;
+      if (start[c + 1] - start[open] >= kCellBlockParticles) {
+        blocks_.insert(blocks_.end(), {open, c + 1});
+        open = kNone;
+      }
+    }
+    if (open != kNone) blocks_.insert(blocks_.end(), {open, cells});
+    const auto block_count = static_cast<uint32_t>(blocks_.size() / 2);
+    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, block_count, 1), [&](const tbb::blocked_range<uint32_t>& r) {
+      std::vector<usph_field_view>& views =
+          candidate_views_[static_cast<std::size_t>(tbb::this_task_arena::current_thread_index())];
+      char text[512] = {0};
+      usph_message message{sizeof(usph_message), sizeof(text), text};
+      for (uint32_t b = r.begin(); b < r.end(); ++b) {
+        const uint32_t first = blocks_[2 * b], last = blocks_[2 * b + 1];
+        for (int node : group.nodes) {
+          const GraphNode& graph_node = graph_.nodes()[node];
+          bool active = false;
+          for (uint32_t c = first; c < last; ++c) active |= cell_active_[c * types + graph_node.slot] != 0;
+          if (!active) continue;
+          const auto pass_start = Clock::now();
+          usph_batch batch{};
+          batch.struct_size = sizeof(usph_batch);
+          batch.begin = start[first];
+          batch.end = start[last];
+          batch.cluster_id = -1;
+          if (takes_cells(graph_node)) {
+            const CandidatePacking& packing = packing_[node];
+            const auto sources = static_cast<uint32_t>(packing.sources.size());
+            const NeighborSearch::PackedCells packed = search_.pack(first, last, packing.sources.data(), sources);
+            const std::size_t fields = field_views_[node].size();
+            for (std::size_t k = 0; k < fields; ++k) {
+              views[k] = field_views_[node][k];
+              views[k].data[0] = views[k].data[1] = views[k].data[2] = nullptr;
+            }
+            for (uint32_t s = 0; s + 1 < sources; ++s)
+              views[packing.columns[s].first].data[packing.columns[s].second] = packed.columns[s];
+            batch.cell_count = last - first;
+            batch.cell_begin = start + first;
+            batch.candidate_begin = packed.slot_begin;
+            batch.candidate_index = packed.index;
+            batch.candidate_fields = views.data();
+            batch.candidate_weight = reinterpret_cast<const float*>(packed.columns[sources - 1]);
+          } else if (lists_built_) {
+            batch.neighbor_offsets = search_.offsets();
+            batch.neighbor_indices = search_.indices();
+          }
+          const uint32_t status = graph_node.pass->run(&contexts_[node], &batch, &message);
+          pass_nanoseconds_[node]->fetch_add(
+              std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - pass_start).count(),
+              std::memory_order_relaxed);
+          if (status != USPH_OK) {
+            std::lock_guard lock(error_mutex);
+            if (error_node < 0) error_node = node, error = text[0] ? text : "unspecified error";
+            return;
+          }
+        }
+      }
+    });
+    if (error_node >= 0) fail_pass(graph_.nodes()[error_node], error);
+    return;
+  }
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, n, kBlockSize), [&](const tbb::blocked_range<uint32_t>& r) {
     usph_batch batch{};
     batch.struct_size = sizeof(usph_batch);
@@ -291,9 +518,8 @@ void Simulation::integrate_velocities(double dt) {
         return x;
       });
   if (extremes.bad >= 0) {
-    const int32_t id = particles_.ints(particles_.find(USPH_FIELD_ID))[extremes.bad];
-    throw SimulationError(fmt::format("step {} at t = {:.6g} s: particle {} (set '{}') has a non-finite velocity or acceleration",
-                                      steps_, time_, id, scene_.sets[particles_.ints(set_)[extremes.bad]].name));
+    throw SimulationError(fmt::format("step {} at t = {:.6g} s: non-finite velocity or acceleration on {} (run with --debug to name the pass)",
+                                      steps_, time_, describe_particle(static_cast<uint32_t>(extremes.bad))));
   }
   max_speed_ = std::sqrt(extremes.speed2);
   max_acceleration_ = std::sqrt(extremes.acceleration2);
@@ -310,6 +536,70 @@ void Simulation::integrate_positions(double dt) {
       for (uint32_t i = r.begin(); i < r.end(); ++i)
         if (!fixed[i]) x[c][i] += h * v[c][i];
   });
+}
+
+// --debug: every pass on its own, and its written fields checked for NaN and Inf after it,
+// so the first pass that produced a bad value is named.
+void Simulation::run_group_checked(const PassGroup& group, double dt) {
+  for (int node : group.nodes) {
+    const PassGroup single{group.stage, group.cluster, {node}};
+    if (group.cluster) run_cluster_group(single, dt);
+    else run_group(single, dt);
+    const GraphNode& n = graph_.nodes()[node];
+    for (std::size_t k = 0; k < n.field_ids.size(); ++k) {
+      const usph_access access = n.pass->accesses[k].access;
+      if (access != USPH_WRITE && access != USPH_ACCUMULATE) continue;
+      const int field = n.field_ids[k];
+      if (particles_.info(field).type == USPH_FIELD_INT) continue;
+      const int components = particles_.info(field).type == USPH_FIELD_VEC3 ? 3 : 1;
+      for (int c = 0; c < components; ++c) {
+        const float* v = particles_.floats(field, c);
+        for (uint32_t i = 0; i < particles_.size(); ++i)
+          if (!std::isfinite(v[i]))
+            throw SimulationError(fmt::format("step {} at t = {:.6g} s: pass '{}' of behavior '{}' (plugin '{}' {}) wrote a non-finite '{}' on {}",
+                                              steps_, time_, n.pass->name, n.type->id, n.type->plugin->name,
+                                              n.type->plugin->version, n.pass->accesses[k].field, describe_particle(i)));
+      }
+    }
+  }
+}
+
+// A step that moves a particle farther than the support radius has lost stability: the
+// neighbor search can no longer see what it collides with.
+void Simulation::check_runaway(double dt) {
+  if (max_speed_ * dt <= scene_.support_radius()) return;
+  const int velocity = velocity_;
+  uint32_t fastest = 0;
+  float best = -1;
+  for (uint32_t i = 0; i < particles_.size(); ++i) {
+    float v2 = 0;
+    for (int c = 0; c < 3; ++c) v2 += particles_.floats(velocity, c)[i] * particles_.floats(velocity, c)[i];
+    if (v2 > best) best = v2, fastest = i;
+  }
+  throw SimulationError(fmt::format("step {} at t = {:.6g} s: runaway velocity {:.4g} m/s moves {} by {:.3g} m in one step, more than the support radius {:.3g} m",
+                                    steps_, time_, max_speed_, describe_particle(fastest), max_speed_ * dt, scene_.support_radius()));
+}
+
+std::string Simulation::describe_particle(uint32_t i) const {
+  const int id = particles_.find(USPH_FIELD_ID);
+  std::vector<std::string> on;
+  for (std::size_t k = 0; k < scene_.behaviors.size(); ++k) {
+    const float w = particles_.floats(blender_->weight_field(static_cast<int>(k)))[i];
+    if (w > 0) on.push_back(fmt::format("{} ({}) at weight {:.3g}", scene_.behaviors[k].name, scene_.behaviors[k].type_id, w));
+  }
+  return fmt::format("particle {} of set '{}' at ({:.4g}, {:.4g}, {:.4g}), behaviors on it: {}", particles_.ints(id)[i],
+                     scene_.sets[particles_.ints(set_)[i]].name, particles_.floats(position_, 0)[i],
+                     particles_.floats(position_, 1)[i], particles_.floats(position_, 2)[i],
+                     on.empty() ? std::string("none") : fmt::format("{}", fmt::join(on, ", ")));
+}
+
+void Simulation::restore(const TimeState& state) {
+  time_ = state.time;
+  last_dt_ = state.last_dt;
+  steps_ = state.steps;
+  max_speed_ = state.max_speed;
+  max_acceleration_ = state.max_acceleration;
+  prepared_ = false;  // the restored particles need sorting, lists and weights
 }
 
 void Simulation::step() {
@@ -338,7 +628,8 @@ void Simulation::step() {
       times_.integration += seconds_since(t);
     }
     const auto group_start = Clock::now();
-    if (group.cluster) run_cluster_group(group, dt);
+    if (debug_) run_group_checked(group, dt);
+    else if (group.cluster) run_cluster_group(group, dt);
     else run_group(group, dt);
     group_seconds_[g] += seconds_since(group_start);
   }
@@ -346,6 +637,7 @@ void Simulation::step() {
   if (!velocities_done) integrate_velocities(dt);
   integrate_positions(dt);
   times_.integration += seconds_since(t);
+  check_runaway(dt);
 
   for (std::size_t k = 0; k < pass_nanoseconds_.size(); ++k)
     pass_seconds_[k] = 1e-9 * double(pass_nanoseconds_[k]->load(std::memory_order_relaxed));

@@ -55,6 +55,22 @@ class Simulation {
   // How often the pass graph was built: once, plus once per change of the active set.
   uint64_t graph_builds() const { return graph_builds_; }
   const Blender& blender() const { return *blender_; }
+  // Runs every pass on its own and checks what it wrote for NaN and Inf (usph run --debug).
+  void set_debug(bool on) { debug_ = on; }
+  // "particle <id> of set '<name>' at (x, y, z), behaviors on it: <instance> (<type>) at weight w, ..."
+  std::string describe_particle(uint32_t index) const;
+
+  // What a checkpoint needs besides the particle fields to continue bit for bit.
+  struct TimeState {
+    double time = 0;
+    double last_dt = 0;
+    uint64_t steps = 0;
+    float max_speed = 0;
+    float max_acceleration = 0;
+  };
+  TimeState time_state() const { return {time_, last_dt_, steps_, max_speed_, max_acceleration_}; }
+  // Restores a checkpoint's time state; the particle fields must have been restored already.
+  void restore(const TimeState& state);
   // Everything a step needs before its passes: particles sorted by cell, neighbor lists,
   // weights and blended properties at the current time, the graph of the active behaviors.
   // step() calls it; call it directly to inspect the state (usph graph).
@@ -79,6 +95,9 @@ class Simulation {
   void integrate_velocities(double dt);
   void integrate_positions(double dt);
   [[noreturn]] void fail_pass(const GraphNode& node, const std::string& message) const;
+  void run_group_checked(const PassGroup& group, double dt);
+  void check_overlaps();
+  void check_runaway(double dt);
 
   SceneDesc scene_;
   ParticleStore particles_;
@@ -98,6 +117,21 @@ class Simulation {
   std::vector<double> group_seconds_;
   std::vector<std::unique_ptr<std::atomic<int64_t>>> pass_nanoseconds_;
 
+  // Cell batches (run_group): what this step's search built, on which cells each scheduled
+  // type has weight (cell * types + slot), the blocks of cells of the group being run, and per
+  // graph node the arrays its candidates are packed from (the type's weight last) with the
+  // field view and component of each.
+  bool lists_built_ = false;
+  bool cells_built_ = false;
+  std::vector<uint8_t> cell_active_;
+  std::vector<uint32_t> blocks_;
+  struct CandidatePacking {
+    std::vector<NeighborSearch::PackSource> sources;
+    std::vector<std::pair<uint32_t, uint32_t>> columns;
+  };
+  std::vector<CandidatePacking> packing_;
+  std::vector<std::vector<usph_field_view>> candidate_views_;  // per arena thread
+
   // Cluster membership, rebuilt per step for each cluster pass: members sorted by cluster.
   std::vector<uint32_t> cluster_members_;
   std::vector<uint32_t> cluster_offsets_;
@@ -108,6 +142,7 @@ class Simulation {
   double last_dt_ = 0;
   double step_limit_time_ = -1;
   bool prepared_ = false;
+  bool debug_ = false;
   float searched_radius_factor_ = 0;
   float max_speed_ = 0;
   float max_acceleration_ = 0;

@@ -5,6 +5,7 @@
 #include <fmt/format.h>
 
 #include <cmath>
+#include <fstream>
 #include <functional>
 #include <stdexcept>
 
@@ -68,10 +69,48 @@ void visit_set(const ParticleSetDesc& set, double s, int dim, const Visit& visit
 
 }  // namespace
 
-uint64_t count_particles(const SceneDesc& scene) {
-  uint64_t count = 0;
-  for (const auto& set : scene.sets) visit_set(set, scene.spacing, scene.dimension, [&](const Vec3d&) { ++count; });
+double approximate_particle_count(const SceneDesc& scene) {
+  const double s = scene.spacing;
+  const int d = scene.dimension;
+  double count = 0;
+  for (const auto& set : scene.sets) {
+    double inner = 1, outer = 1;
+    for (int c = 0; c < d; ++c) {
+      const double extent = (set.max[c] - set.min[c]) / s;
+      inner *= std::max(0.0, extent);
+      outer *= std::max(0.0, extent) + (c == 1 && set.open_top ? 1.0 : 2.0) * set.layers;
+    }
+    switch (set.shape) {
+      case ShapeKind::box: count += inner; break;
+      case ShapeKind::container: count += outer - inner; break;
+      case ShapeKind::sphere: count += (d == 3 ? 4.18879 : 3.14159) * std::pow(set.radius / s, d); break;
+    }
+  }
   return count;
+}
+
+double estimated_bytes_per_particle(const SceneDesc& scene) {
+  double components = 0;
+  auto count = [&](const FieldInfo& f) { components += f.type == USPH_FIELD_VEC3 ? 3 : 1; };
+  for (const FieldInfo& f : standard_fields()) count(f);
+  for (const auto& b : scene.behaviors) {
+    components += 1;  // its weight field
+    if (b.type)
+      for (const FieldInfo& f : b.type->fields) count(f);
+  }
+  const double r = scene.support_factor;  // neighbors within r spacings
+  const double neighbors = scene.dimension == 3 ? 4.18879 * r * r * r : 3.14159 * r * r;
+  return 4.0 * components * 1.25 + 4.0 * neighbors * 1.2 + 48.0;  // fields, lists, sort and blend buffers
+}
+
+double available_memory_bytes() {
+  std::ifstream meminfo("/proc/meminfo");
+  std::string key;
+  double kib = 0;
+  std::string unit;
+  while (meminfo >> key >> kib >> unit)
+    if (key == "MemAvailable:") return kib * 1024.0;
+  return 0;
 }
 
 void spawn_particles(const SceneDesc& scene, ParticleStore& particles) {

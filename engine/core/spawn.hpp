@@ -6,8 +6,15 @@
 
 namespace usph::engine {
 
-// Number of particles the sets will have (for estimates before anything is allocated).
-uint64_t count_particles(const SceneDesc& scene);
+// About how many particles the sets will have, computed from their extents without sampling
+// (for the memory check before anything is allocated).
+double approximate_particle_count(const SceneDesc& scene);
+
+// Bytes a particle will need: its fields (with the reorder scratch) and its neighbor list at
+// the kernel's neighbor count.
+double estimated_bytes_per_particle(const SceneDesc& scene);
+// MemAvailable of /proc/meminfo, or 0 where unknown.
+double available_memory_bytes();
 
 // Appends the particles of every set: positions on the lattice, velocity, mass = density *
 // spacing^dimension, id, set index, fixed flag, and the set's initial field values.

@@ -6,14 +6,69 @@
 // one wall holds fluids of any density.
 #include <usph/kernels.hpp>
 #include <usph/sdk.hpp>
+#include <usph/simd.hpp>
 
 namespace {
+
+// What the vector loop of boundary_cells.inc reads: the batch's cells and packed candidates.
+struct VolumeCells {
+  uint32_t count;
+  const uint32_t *cell_begin, *candidate_begin;
+  const float *x, *y, *z;                // own particles
+  const float *cx, *cy, *cz, *cweight;  // candidates, by slot
+  float* volume;
+  usph::PropertyView<float> weight;
+  usph_kernel_type kernel;
+  float h;
+  unsigned dimension;
+};
+
+namespace scalar_path {
+using S = usph::simd::Scalar;
+#include "boundary_cells.inc"
+}  // namespace scalar_path
+#if USPH_SIMD_X86
+USPH_SIMD_AVX2_BEGIN
+namespace avx2_path {
+using S = usph::simd::Avx2;
+#include "boundary_cells.inc"
+}  // namespace avx2_path
+USPH_SIMD_END
+USPH_SIMD_AVX512_BEGIN
+namespace avx512_path {
+using S = usph::simd::Avx512;
+#include "boundary_cells.inc"
+}  // namespace avx512_path
+USPH_SIMD_END
+#endif
+
+// The widest path the processor runs (USPH_SIMD caps it); chosen once.
+void (*volume_path())(const VolumeCells&) {
+  static void (*const path)(const VolumeCells&) = [] {
+    switch (usph::simd::best_level()) {
+#if USPH_SIMD_X86
+      case usph::simd::Level::avx512: return &avx512_path::volume_cells;
+      case usph::simd::Level::avx2: return &avx2_path::volume_cells;
+#endif
+      default: return &scalar_path::volume_cells;
+    }
+  }();
+  return path;
+}
 
 void volume(const usph::Pass& pass) {
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto volume = pass.write(USPH_FIELD_VOLUME);
   const auto weight = pass.weights();
   const uint32_t begin = pass.begin(), end = pass.end();
+
+  if (pass.cell_count() > 0) {
+    const auto cx = pass.candidates_vec3(USPH_FIELD_POSITION);
+    volume_path()(VolumeCells{pass.cell_count(), pass.batch()->cell_begin, pass.batch()->candidate_begin, x.x, x.y,
+                              x.z, cx.x, cx.y, cx.z, pass.candidate_weights(), volume.data, weight,
+                              pass.kernel_type(), pass.support_radius(), pass.dimension()});
+    return;
+  }
 
   usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
     const float w0 = W.value(0.0f);
@@ -34,6 +89,7 @@ usph::Behavior declare() {
   b.pass("volume", USPH_PASS_NEIGHBOR, USPH_STAGE_STATE)
       .reads_neighbors(USPH_FIELD_POSITION)
       .writes(USPH_FIELD_VOLUME)
+      .cell_batches()
       .doc("Boundary volume V = 1 / sum W over wall neighbors.")
       .run<volume>();
   return b;

@@ -9,6 +9,7 @@
 // hold it back by its own laminar viscosity.
 #include <usph/kernels.hpp>
 #include <usph/sdk.hpp>
+#include <usph/simd.hpp>
 
 #include <algorithm>
 #include <cmath>
@@ -29,6 +30,82 @@ inline float safe_inverse(float x) { return x > 0.0f ? 1.0f / x : 0.0f; }
 inline float tait_pressure(float rho, float rho0, float c, float gamma) {
   const float b = rho0 * c * c / gamma;
   return std::max(0.0f, b * (std::pow(rho / rho0, gamma) - 1.0f));
+}
+
+// ---- cell batches: what the vector loops of fluid_cells.inc read ----------------------------
+
+struct CellView {
+  uint32_t count;
+  const uint32_t* cell_begin;       // count + 1 particle indices
+  const uint32_t* candidate_begin;  // count + 1 slots
+};
+
+CellView cells_of(const usph::Pass& pass) {
+  const usph_batch& b = *pass.batch();
+  return {pass.cell_count(), b.cell_begin, b.candidate_begin};
+}
+
+struct DensityCells {
+  CellView cells;
+  const float *x, *y, *z, *m;                     // own particles
+  const float *cx, *cy, *cz, *cvolume, *cweight;  // candidates, by slot
+  float *rho, *p;
+  usph::PropertyView<float> weight, rho0, c, gamma;
+  usph_kernel_type kernel;
+  float h;
+  unsigned dimension;
+};
+
+struct ForceCells {
+  CellView cells;
+  const float *x, *y, *z, *vx, *vy, *vz, *rho, *p;  // own particles
+  const float *cx, *cy, *cz, *cvx, *cvy, *cvz, *cm, *cvolume, *crho, *cp, *cweight;  // candidates
+  const uint32_t* cindex;
+  float *ax, *ay, *az;
+  usph::PropertyView<float> weight, rho0, nu, alpha, c;
+  bool uniform;     // nu, alpha and c the same on every particle
+  bool artificial;  // alpha > 0 somewhere
+  usph_kernel_type kernel;
+  float h, eta2, laminar_factor;
+  unsigned dimension;
+};
+
+namespace scalar_path {
+using S = usph::simd::Scalar;
+#include "fluid_cells.inc"
+}  // namespace scalar_path
+#if USPH_SIMD_X86
+USPH_SIMD_AVX2_BEGIN
+namespace avx2_path {
+using S = usph::simd::Avx2;
+#include "fluid_cells.inc"
+}  // namespace avx2_path
+USPH_SIMD_END
+USPH_SIMD_AVX512_BEGIN
+namespace avx512_path {
+using S = usph::simd::Avx512;
+#include "fluid_cells.inc"
+}  // namespace avx512_path
+USPH_SIMD_END
+#endif
+
+struct CellPaths {
+  void (*density)(const DensityCells&);
+  void (*force)(const ForceCells&);
+};
+
+// The widest path the processor runs (USPH_SIMD caps it); chosen once.
+const CellPaths& cell_paths() {
+  static const CellPaths paths = [] {
+    switch (usph::simd::best_level()) {
+#if USPH_SIMD_X86
+      case usph::simd::Level::avx512: return CellPaths{avx512_path::density_cells, avx512_path::force_cells};
+      case usph::simd::Level::avx2: return CellPaths{avx2_path::density_cells, avx2_path::force_cells};
+#endif
+      default: return CellPaths{scalar_path::density_cells, scalar_path::force_cells};
+    }
+  }();
+  return paths;
 }
 
 void mass(const usph::Pass& pass) {
@@ -52,6 +129,14 @@ void density(const usph::Pass& pass) {
   const auto weight = pass.weights();
   const uint32_t begin = pass.begin(), end = pass.end();
 
+  if (pass.cell_count() > 0) {
+    const auto cx = pass.candidates_vec3(USPH_FIELD_POSITION);
+    cell_paths().density(DensityCells{cells_of(pass), x.x, x.y, x.z, m.data, cx.x, cx.y, cx.z,
+                                      pass.candidates(USPH_FIELD_VOLUME), pass.candidate_weights(), rho.data,
+                                      p.data, weight, rho0, c, gamma, pass.kernel_type(), pass.support_radius(),
+                                      pass.dimension()});
+    return;
+  }
   usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
     const float w0 = W.value(0.0f);
     for (uint32_t i = begin; i < end; ++i) {
@@ -155,6 +240,21 @@ void pressure_viscosity(const usph::Pass& pass) {
   const auto acceleration = pass.write_vec3(USPH_FIELD_ACCELERATION);
   const uint32_t begin = pass.begin(), end = pass.end();
 
+  if (pass.cell_count() > 0) {
+    const auto cx = pass.candidates_vec3(USPH_FIELD_POSITION);
+    const auto cv = pass.candidates_vec3(USPH_FIELD_VELOCITY);
+    const bool uniform = in.nu.uniform() && in.alpha.uniform() && in.c.uniform();
+    bool artificial = in.alpha.uniform() ? in.alpha[0] > 0.0f : true;
+    cell_paths().force(ForceCells{cells_of(pass), in.x.x, in.x.y, in.x.z, in.v.x, in.v.y, in.v.z, in.rho.data,
+                                  in.p.data, cx.x, cx.y, cx.z, cv.x, cv.y, cv.z, pass.candidates(USPH_FIELD_MASS),
+                                  pass.candidates(USPH_FIELD_VOLUME), pass.candidates(kDensity),
+                                  pass.candidates(kPressure), pass.candidate_weights(), pass.candidate_indices(),
+                                  acceleration.x, acceleration.y, acceleration.z, in.weight, in.rho0, in.nu,
+                                  in.alpha, in.c, uniform, artificial, pass.kernel_type(), h, in.eta2,
+                                  in.laminar_factor, pass.dimension()});
+    return;
+  }
+
   usph::with_kernel(pass.kernel_type(), h, pass.dimension(), [&](const auto& W) {
     for (uint32_t i = begin; i < end; ++i) {
       const float w = in.weight[i];
@@ -221,6 +321,7 @@ usph::Behavior declare() {
       .reads_neighbors(USPH_FIELD_VOLUME)
       .writes(kDensity)
       .writes(kPressure)
+      .cell_batches()
       .doc("Density m_i sum W over fluid neighbors plus rho0_i V_j W over solids; Tait pressure.")
       .run<density>();
   b.pass("pressure_viscosity", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
@@ -233,6 +334,7 @@ usph::Behavior declare() {
       .reads_neighbors(kDensity)
       .reads_neighbors(kPressure)
       .accumulates(USPH_FIELD_ACCELERATION)
+      .cell_batches()
       .doc("Pressure force, laminar and artificial viscosity; Akinci pressure and laminar friction from solids.")
       .run<pressure_viscosity>();
   b.time_step_bound<time_step>();

@@ -7,7 +7,8 @@
 
 namespace {
 
-// Writes the weight and every blended property into fields the tests read back.
+// Writes the weight and every blended property into fields the tests read back, on the
+// particles it is on.
 void record_weight(const usph::Pass& pass) {
   const auto weight = pass.weights();
   const auto value = pass.write("probe_value");
@@ -18,6 +19,7 @@ void record_weight(const usph::Pass& pass) {
   const auto out_total = pass.write("probe_total"), out_rest_density = pass.write("probe_rest_density");
   const auto out_mode = pass.write_int("probe_mode");
   for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+    if (weight[i] == 0.0f) continue;  // not on this particle: leaves it untouched
     value[i] = weight[i];
     out_scale[i] = scale[i];
     out_peak[i] = peak[i];
@@ -35,7 +37,8 @@ void cluster_mean(const usph::Pass& pass) {
   usph::Vec3 sum;
   for (const uint32_t k : members) sum += x[k];
   const usph::Vec3 mean = sum * (1.0f / float(members.size()));
-  for (const uint32_t k : members) center.set(k, mean);
+  for (const uint32_t k : members)
+    if (pass.weight(k) > 0.0f) center.set(k, mean);
 }
 
 usph::Behavior declare() {

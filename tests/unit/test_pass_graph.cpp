@@ -68,7 +68,7 @@ TEST_CASE("a behavior acts only on the particle sets it is laid on") {
   REQUIRE(probe >= 0);
   const int32_t* set = sim.particles().ints(sim.particles().find("set"));
   for (uint32_t i = 0; i < sim.particles().size(); ++i)
-    CHECK(sim.particles().floats(probe)[i] == (set[i] == 1 ? 1.0f : 0.0f));
+    CHECK(sim.particles().floats(probe)[i] == (set[i] == 1 ? 1.0f : -1.0f));  // -1: never written
 }
 
 TEST_CASE("a pass that throws is reported with plugin, behavior and pass; nothing crashes") {
@@ -125,4 +125,44 @@ TEST_CASE("results do not depend on the thread count") {
     return state;
   };
   CHECK(run(1) == run(2));
+}
+
+TEST_CASE("a NaN is caught: the step, the particle and its behaviors are named; --debug names the pass") {
+  const auto file = test::write_temp("nan.json", R"({
+    "dimension": 2, "spacing": 0.05,
+    "particle_sets": [ { "name": "a", "box": { "min": [0, 0], "max": [0.5, 0.5] } } ],
+    "behaviors": [ { "type": "gravity", "particles": ["a"] }, { "name": "bad", "type": "nan_source", "particles": ["a"] } ] })");
+  for (const bool debug : {false, true}) {
+    auto loaded = test::load_scene(file);
+    engine::Simulation sim(loaded.scene);
+    sim.set_debug(debug);
+    try {
+      sim.step();
+      FAIL("the step should have failed");
+    } catch (const engine::SimulationError& e) {
+      const std::string message = e.what();
+      CAPTURE(message);
+      CHECK(message.find("step 0 at t = 0 s") != std::string::npos);
+      CHECK(message.find("particle 0 of set 'a'") != std::string::npos);
+      CHECK(message.find("bad (nan_source) at weight 1") != std::string::npos);
+      CHECK((message.find("pass 'poison' of behavior 'nan_source'") != std::string::npos) == debug);
+    }
+  }
+}
+
+TEST_CASE("a runaway velocity stops the run with the particle named") {
+  const auto file = test::write_temp("runaway.json", R"({
+    "dimension": 2, "spacing": 0.05, "time": { "fixed_step": 0.01 },
+    "particle_sets": [ { "name": "a", "box": { "min": [0, 0], "max": [0.5, 0.5] } } ],
+    "behaviors": [ { "type": "gravity", "particles": ["a"], "properties": { "acceleration": [1000, 0] } } ] })");
+  auto loaded = test::load_scene(file);
+  engine::Simulation sim(loaded.scene);
+  std::string message;
+  try {
+    for (int k = 0; k < 100; ++k) sim.step();
+  } catch (const engine::SimulationError& e) {
+    message = e.what();
+  }
+  CHECK(message.find("runaway velocity") != std::string::npos);
+  CHECK(message.find("more than the support radius") != std::string::npos);
 }

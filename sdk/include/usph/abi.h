@@ -13,7 +13,7 @@
  *   - All strings and arrays a plugin hands out live as long as the library stays loaded;
  *     the engine keeps the library loaded while anything made from it exists.
  *   - Nothing crosses per particle or per pair: passes receive batches (ranges of particles,
- *     with neighbor lists or cluster members) and loop themselves.
+ *     with neighbor lists, cells with packed candidates, or cluster members) and loop themselves.
  *
  * Numbers: particle fields are float32 (vec3 fields as three component arrays) or int32.
  * Property defaults and ranges are declared in double; blended values reach passes as float32.
@@ -102,6 +102,18 @@ typedef enum usph_status {
 /* Pass flags. */
 #define USPH_PASS_ANTISYMMETRIC 0x1u /* pair terms are antisymmetric: conserves linear momentum */
 #define USPH_PASS_WEIGHT_LINEAR 0x2u /* what it accumulates is proportional to the particle's weight */
+/* Neighbor passes: takes cell batches (the cell members of usph_batch: every cell's candidates
+ * packed contiguously, for branch-free vector loops) instead of neighbor lists. When no pass of a
+ * step needs neighbor lists, the engine builds none. The pass must still accept a batch with
+ * neighbor lists (cell_count 0, or a batch too small to hold the cell members): engines and
+ * tools that do not make cell batches call it that way. */
+#define USPH_PASS_CELL_BATCHES 0x4u
+
+/* Cell batches: each cell's candidate slots start at a multiple of this count (and at a 64-byte
+ * boundary), and padding fills the last slots up to the next multiple. */
+#define USPH_CANDIDATE_PADDING 16u
+/* Position of padding candidates on every axis, m: farther than any search radius. */
+#define USPH_PADDING_POSITION 1.0e9f
 
 /* ---- declarations: what a plugin says about itself (read once, at load) ---------------------- */
 
@@ -241,6 +253,27 @@ struct usph_batch {
   const uint32_t* members;
   uint32_t member_count;
   int32_t cluster_id;
+
+  /* Cell batches (neighbor passes with USPH_PASS_CELL_BATCHES; members added in ABI 1.0, read
+   * them only when struct_size covers them, and use the neighbor lists when cell_count is 0).
+   * The batch's particles are cut into cell_count cells of consecutive particles: cell c holds
+   * [cell_begin[c], cell_begin[c + 1]), with cell_begin[0] = begin, cell_begin[cell_count] = end.
+   * Its candidates are the slots [candidate_begin[c], candidate_begin[c + 1]): every particle
+   * within radius_factor * support_radius of any particle of the cell — the cell's own
+   * particles included, each particle itself too — in ascending index order, maybe some farther
+   * ones (kernels weigh them 0), then padding up to a multiple of USPH_CANDIDATE_PADDING.
+   * Padding slots repeat the last candidate's index and field values, except that their
+   * position is USPH_PADDING_POSITION on every axis and their weight is 0. A pass writes only
+   * its batch's particles, as with neighbor lists. */
+  uint32_t cell_count;
+  const uint32_t* cell_begin;          /* cell_count + 1 particle indices */
+  const uint32_t* candidate_begin;     /* cell_count + 1 slot offsets, multiples of USPH_CANDIDATE_PADDING */
+  const uint32_t* candidate_index;     /* particle index of each slot */
+  /* Parallel to the context's fields: for fields the pass declares USPH_READ_NEIGHBORS, data[]
+   * holds their values gathered by slot (data[c][k] is the value of particle candidate_index[k]);
+   * other fields have NULL data here (read them through the context, by particle index). */
+  const usph_field_view* candidate_fields;
+  const float* candidate_weight;       /* the behavior's weight on each slot's particle */
 };
 
 struct usph_message {

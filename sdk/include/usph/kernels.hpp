@@ -39,6 +39,10 @@ class CubicSplineKernel {
     return q >= 1.0f ? 0.0f : grad_sigma_ * (q <= 0.5f ? near : far);
   }
   float support_radius() const { return 1.0f / inv_h_; }
+  // The constants, for the vector forms in usph/kernels_simd.inc.
+  float inverse_support() const { return inv_h_; }
+  float sigma() const { return sigma_; }
+  float gradient_sigma() const { return grad_sigma_; }
 
  private:
   float inv_h_;
@@ -68,6 +72,10 @@ class WendlandC2Kernel {
     return q >= 1.0f ? 0.0f : grad_sigma_ * (-20.0f) * a * a * a;  // dw/dq = -20 q (1-q)^3
   }
   float support_radius() const { return 1.0f / inv_h_; }
+  // The constants, for the vector forms in usph/kernels_simd.inc.
+  float inverse_support() const { return inv_h_; }
+  float sigma() const { return sigma_; }
+  float gradient_sigma() const { return grad_sigma_; }
 
  private:
   float inv_h_;

@@ -29,6 +29,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <cstddef>
 #include <cstdint>
 #include <cstring>
 #include <deque>
@@ -106,6 +107,12 @@ struct Vec3PropertyView {
   bool uniform() const { return stride == 0; }
 };
 
+// One cell of a cell batch: its particles and its candidate slots.
+struct Cell {
+  uint32_t begin, end;                      // particles [begin, end)
+  uint32_t candidate_begin, candidate_end;  // slots; the count is a multiple of USPH_CANDIDATE_PADDING
+};
+
 // Thrown by a pass to report a failure; any std::exception works the same way.
 struct PassError : std::runtime_error {
   using std::runtime_error::runtime_error;
@@ -127,6 +134,7 @@ class Pass {
   float particle_spacing() const { return ctx_.particle_spacing; }
   usph_kernel_type kernel_type() const { return static_cast<usph_kernel_type>(ctx_.kernel); }
   const usph_pass_context& context() const { return ctx_; }
+  const usph_batch* batch() const { return batch_; }
 
   float weight(uint32_t i) const { return ctx_.weight[i * ctx_.weight_stride]; }
   PropertyView<float> weights() const { return {ctx_.weight, ctx_.weight_stride}; }
@@ -136,6 +144,33 @@ class Pass {
     const uint32_t* offsets = batch_->neighbor_offsets;
     return {batch_->neighbor_indices + offsets[i], offsets[i + 1] - offsets[i]};
   }
+  // Neighbor passes declared cell_batches(): the batch's cells, or 0 when the batch came with
+  // neighbor lists instead (then use neighbors(i)). See usph_batch in usph/abi.h.
+  uint32_t cell_count() const {
+    return batch_ && batch_->struct_size >= offsetof(usph_batch, candidate_weight) + sizeof(const float*)
+               ? batch_->cell_count
+               : 0;
+  }
+  Cell cell(uint32_t c) const {
+    return {batch_->cell_begin[c], batch_->cell_begin[c + 1], batch_->candidate_begin[c],
+            batch_->candidate_begin[c + 1]};
+  }
+  // Particle index of each candidate slot, and the behavior's weight on it (0 on padding).
+  const uint32_t* candidate_indices() const { return batch_->candidate_index; }
+  const float* candidate_weights() const { return batch_->candidate_weight; }
+  // Values of a field the pass reads from neighbors, packed by candidate slot.
+  const float* candidates(const char* name) const {
+    return static_cast<const float*>(candidate_field(name, USPH_FIELD_FLOAT).data[0]);
+  }
+  const int32_t* candidates_int(const char* name) const {
+    return static_cast<const int32_t*>(candidate_field(name, USPH_FIELD_INT).data[0]);
+  }
+  Vec3ReadView candidates_vec3(const char* name) const {
+    const auto& f = candidate_field(name, USPH_FIELD_VEC3);
+    return {static_cast<const float*>(f.data[0]), static_cast<const float*>(f.data[1]),
+            static_cast<const float*>(f.data[2])};
+  }
+
   // Cluster passes: the members of this batch's cluster.
   std::span<const uint32_t> members() const { return {batch_->members, batch_->member_count}; }
   int32_t cluster_id() const { return batch_->cluster_id; }
@@ -190,6 +225,13 @@ class Pass {
       return f;
     }
     throw PassError(std::string("field '") + name + "' is not declared by this pass");
+  }
+  const usph_field_view& candidate_field(const char* name, uint32_t type) const {
+    const usph_field_view& f = find_field(name, type, false);
+    const usph_field_view& packed = batch_->candidate_fields[&f - ctx_.fields];
+    if (cell_count() == 0 || !packed.data[0])
+      throw PassError(std::string("field '") + name + "' has no packed candidates (declare it read_neighbors, and cell_batches())");
+    return packed;
   }
   float* float_data(const char* name, bool writable) const {
     return static_cast<float*>(find_field(name, USPH_FIELD_FLOAT, writable).data[0]);
@@ -287,6 +329,8 @@ class PassBuilder {
   PassBuilder& antisymmetric() { d_.flags |= USPH_PASS_ANTISYMMETRIC; return *this; }
   // Declares that what the pass accumulates is weight(i) times a weight-free term.
   PassBuilder& weight_linear() { d_.flags |= USPH_PASS_WEIGHT_LINEAR; return *this; }
+  // Neighbor passes: takes cell batches with packed candidates (and still accepts neighbor lists).
+  PassBuilder& cell_batches() { d_.flags |= USPH_PASS_CELL_BATCHES; return *this; }
   PassBuilder& doc(std::string text) { d_.doc = pool_.keep(std::move(text)); return *this; }
   template <void (*Fn)(const Pass&)>
   PassBuilder& run() { d_.run = &detail::pass_trampoline<Fn>; return *this; }

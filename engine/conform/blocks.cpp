@@ -1,0 +1,395 @@
+#include "blocks.hpp"
+
+#include <usph/standard_names.h>
+
+#include <fmt/format.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+#include <tbb/partitioner.h>
+#include <tbb/task_arena.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstring>
+#include <exception>
+#include <mutex>
+#include <optional>
+
+namespace usph::engine::conform {
+namespace {
+
+constexpr float kSpacing = 0.01f;        // m
+constexpr float kSupportFactor = 2.0f;   // support radius = 2 * spacing, the scenes' default
+constexpr float kIsolation = 40.0f;      // isolated particles: 40 spacings = 20 support radii, beyond any search radius
+constexpr float kMaxSpeed = 0.1f;        // m/s, of the blocks' random velocities
+constexpr double kLongestStep = 1e-3;    // s, the scenes' default max_step
+constexpr std::array<float, 3> kOrigin = {0.105f, 0.205f, 0.305f};  // off the axes; z = 0 in 2D
+
+// splitmix64: the same numbers on every platform (std distributions differ between libraries).
+class Random {
+ public:
+  explicit Random(uint64_t seed) : state_(seed) {}
+  float uniform(float lo, float hi) {
+    state_ += 0x9e3779b97f4a7c15ull;
+    uint64_t z = state_;
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ull;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebull;
+    z ^= z >> 31;
+    return lo + (hi - lo) * static_cast<float>(double(z >> 11) * 0x1.0p-53);
+  }
+
+ private:
+  uint64_t state_;
+};
+
+uint64_t seed_of(const std::string& name) {
+  uint64_t hash = 14695981039346656037ull;  // FNV-1a
+  for (const char c : name) hash = (hash ^ static_cast<unsigned char>(c)) * 1099511628211ull;
+  return hash;
+}
+
+Block empty_block(const std::string& kind, unsigned dimension) {
+  Block b;
+  b.name = fmt::format("{}_{}d", kind, dimension);
+  b.dimension = dimension;
+  b.spacing = kSpacing;
+  b.kernel = dimension == 2 ? USPH_KERNEL_CUBIC_SPLINE : USPH_KERNEL_WENDLAND_C2;
+  return b;
+}
+
+// per_side^dimension particles `distance` apart.
+Block grid(const std::string& kind, unsigned dimension, int per_side, float distance) {
+  Block b = empty_block(kind, dimension);
+  const int nz = dimension == 3 ? per_side : 1;
+  for (int k = 0; k < nz; ++k)
+    for (int j = 0; j < per_side; ++j)
+      for (int i = 0; i < per_side; ++i)
+        b.positions.push_back({kOrigin[0] + i * distance, kOrigin[1] + j * distance,
+                               dimension == 3 ? kOrigin[2] + k * distance : 0.0f});
+  return b;
+}
+
+Block random_cloud(unsigned dimension, int per_side) {
+  Block b = empty_block("random_cloud", dimension);
+  Random random(seed_of(b.name));
+  const float extent = per_side * kSpacing;
+  const std::size_t count = static_cast<std::size_t>(std::pow(per_side, dimension));
+  for (std::size_t n = 0; n < count; ++n) {
+    std::array<float, 3> x{};
+    for (unsigned c = 0; c < dimension; ++c) x[c] = kOrigin[c] + random.uniform(0.0f, extent);
+    b.positions.push_back(x);
+  }
+  return b;
+}
+
+// Calls a pass on one batch. Returns the failure: the plugin's error message, or the exception
+// that escaped through the C ABI (the host catches it and goes on).
+std::optional<std::string> call_pass(const PassDecl& pass, const usph_pass_context& context, const usph_batch& batch) {
+  char text[512] = {0};
+  usph_message message{sizeof(usph_message), sizeof(text), text};
+  try {
+    if (pass.run(&context, &batch, &message) == USPH_OK) return std::nullopt;
+    return text[0] ? std::string(text) : std::string("(the pass returned USPH_ERROR without a message)");
+  } catch (const std::exception& e) {
+    return fmt::format("an exception crossed the C ABI: {}", e.what());
+  } catch (...) {
+    return std::string("an exception of unknown type crossed the C ABI");
+  }
+}
+
+}  // namespace
+
+std::vector<Block> standard_blocks() {
+  std::vector<Block> blocks;
+  for (const unsigned dimension : {2u, 3u}) {
+    const int per_side = dimension == 2 ? 12 : 6;  // 144 and 216 particles: several batches each
+    blocks.push_back(grid("lattice", dimension, per_side, kSpacing));
+    blocks.push_back(random_cloud(dimension, per_side));
+    blocks.push_back(grid("isolated", dimension, dimension == 2 ? 3 : 2, kIsolation * kSpacing));
+    blocks.push_back(grid("single", dimension, 1, kSpacing));
+    blocks.push_back(empty_block("empty", dimension));
+  }
+  return blocks;
+}
+
+SceneDesc default_scene(const BehaviorType& type, const Registry& registry) {
+  SceneDesc scene;
+  scene.sets.emplace_back().name = "block";
+  BehaviorInstanceDesc& instance = scene.behaviors.emplace_back();
+  instance.name = instance.type_id = type.id;
+  instance.tracks.emplace_back();                  // every particle, weight 1
+  instance.properties = nlohmann::json::object();  // none given: the defaults
+  SceneErrors errors("(defaults)");
+  resolve_behaviors(scene, registry, errors);
+  return scene;
+}
+
+std::string RunSettings::label() const {
+  const std::string weights = holes ? std::string("weight 0 on every third particle, 1 elsewhere")
+                                    : fmt::format("weight {}", weight);
+  return fmt::format("{}, {} thread{}, batches of at most {}", weights, threads, threads == 1 ? "" : "s", batch_size);
+}
+
+Bench::Bench(const BehaviorType& type, const std::vector<FieldInfo>& fields, const SceneDesc& defaults, const Block& block)
+    : type_(&type), block_(block), scene_(defaults) {
+  scene_.dimension = static_cast<int>(block.dimension);
+  scene_.spacing = block.spacing;
+  scene_.kernel = block.kernel;
+  scene_.support_factor = kSupportFactor;
+  fill(fields);
+  blender_ = std::make_unique<Blender>(scene_, initial_);  // adds the instance's weight field
+  graph_ = PassGraph::build({type_}, initial_);
+  for (const PassDecl& pass : type.passes)
+    if (pass.kind == USPH_PASS_CLUSTER) assign_clusters(initial_.find(pass.cluster_field));
+  sort_and_search();
+  blender_->evaluate(0.0, initial_);
+  schedule();
+  list_columns();
+  particles_ = initial_;
+  prepare_contexts(RunSettings{});
+  const double bound = call_time_step_bound();
+  dt_ = bound > 0 && bound < kLongestStep ? bound : kLongestStep;
+}
+
+// The graph's order, one pass at a time (not fused), so every pass's effect can be recorded.
+void Bench::schedule() {
+  for (const PassGroup& group : graph_.groups())
+    for (const int node : group.nodes) {
+      nodes_.push_back(node);
+      passes_.push_back(graph_.nodes()[node].pass);
+    }
+  accumulated_ = graph_.accumulated_fields();
+  const int acceleration = initial_.find(USPH_FIELD_ACCELERATION);
+  if (std::find(accumulated_.begin(), accumulated_.end(), acceleration) == accumulated_.end())
+    accumulated_.push_back(acceleration);
+}
+
+void Bench::list_columns() {
+  for (int f = 0; f < initial_.field_count(); ++f) {
+    const FieldInfo& info = initial_.info(f);
+    if (info.type != USPH_FIELD_VEC3) {
+      columns_.push_back({f, 0, info.type, info.name});
+      continue;
+    }
+    for (int c = 0; c < 3; ++c) columns_.push_back({f, c, info.type, fmt::format("{}.{}", info.name, "xyz"[c])});
+  }
+}
+
+// Standard fields get what a scene gives them; the plugin's fields their declared initial value.
+void Bench::fill(const std::vector<FieldInfo>& fields) {
+  for (const FieldInfo& f : standard_fields()) initial_.add_field(f);
+  for (const FieldInfo& f : fields) initial_.add_field(f);
+  const uint32_t n = static_cast<uint32_t>(block_.positions.size());
+  initial_.resize(n);
+  const double volume = std::pow(double(block_.spacing), block_.dimension);
+  const int position = initial_.find(USPH_FIELD_POSITION), velocity = initial_.find(USPH_FIELD_VELOCITY);
+  Random random(seed_of(block_.name) + 1);  // not the stream the random cloud's positions came from
+  for (uint32_t i = 0; i < n; ++i)
+    for (int c = 0; c < 3; ++c) {
+      initial_.floats(position, c)[i] = block_.positions[i][c];
+      initial_.floats(velocity, c)[i] = c < int(block_.dimension) ? random.uniform(-kMaxSpeed, kMaxSpeed) : 0.0f;
+    }
+  auto set_float = [&](const char* name, double value) {
+    if (const int f = initial_.find(name); f >= 0) std::fill_n(initial_.floats(f), n, static_cast<float>(value));
+  };
+  set_float(USPH_FIELD_MASS, 1000.0 * volume);
+  set_float(USPH_FIELD_VOLUME, volume);
+  std::fill_n(initial_.ints(initial_.find(USPH_FIELD_SET)), n, 0);
+  std::fill_n(initial_.ints(initial_.find(USPH_FIELD_FIXED)), n, 0);
+  int32_t* id = initial_.ints(initial_.find(USPH_FIELD_ID));
+  for (uint32_t i = 0; i < n; ++i) id[i] = static_cast<int32_t>(i);
+}
+
+// A cluster field no pass writes would hold its initial value (usually -1: no cluster), which
+// would test nothing: the block gives it four spatially contiguous clusters instead, with every
+// seventh particle in none.
+void Bench::assign_clusters(int field) {
+  const std::string& name = initial_.info(field).name;
+  for (const PassDecl& pass : type_->passes)
+    for (const FieldAccess& a : pass.accesses)
+      if (a.field == name && (a.access == USPH_WRITE || a.access == USPH_ACCUMULATE)) return;
+  const uint32_t n = initial_.size();
+  int32_t* cluster = initial_.ints(field);
+  for (uint32_t i = 0; i < n; ++i) cluster[i] = (i % 7 == 6) ? -1 : static_cast<int32_t>(uint64_t(i) * 4 / n);
+}
+
+// As Simulation::sort_and_search: sorted by cell, lists at the largest radius any pass needs.
+void Bench::sort_and_search() {
+  const int position = initial_.find(USPH_FIELD_POSITION);
+  auto positions = [&] {
+    return PositionArrays{initial_.floats(position, 0), initial_.floats(position, 1), initial_.floats(position, 2),
+                          initial_.size()};
+  };
+  const float h = kSupportFactor * block_.spacing;
+  search_.compute_sort_order(positions(), h, block_.dimension);
+  initial_.permute(search_.sort_order());
+  search_.build(positions(), h * std::max(1.0f, graph_.max_radius_factor()), block_.dimension);
+}
+
+void Bench::prepare_contexts(const RunSettings& settings) {
+  const uint32_t n = particles_.size();
+  uniform_weight_ = settings.weight;
+  if (settings.holes) {
+    weights_.resize(n);
+    for (uint32_t i = 0; i < n; ++i) weights_[i] = has_zero_weight(i, settings) ? 0.0f : 1.0f;
+  }
+  contexts_.assign(nodes_.size(), usph_pass_context{});
+  field_views_.assign(nodes_.size(), {});
+  for (std::size_t k = 0; k < nodes_.size(); ++k) {
+    const GraphNode& node = graph_.nodes()[nodes_[k]];
+    for (std::size_t a = 0; a < node.field_ids.size(); ++a) {
+      const int field = node.field_ids[a];
+      usph_field_view view{};
+      view.struct_size = sizeof(usph_field_view);
+      view.type = particles_.info(field).type;
+      view.access = node.pass->accesses[a].access;
+      view.name = node.pass->accesses[a].field.c_str();
+      for (int c = 0; c < 3; ++c)
+        view.data[c] = (c == 0 || view.type == USPH_FIELD_VEC3) ? particles_.data(field, c) : nullptr;
+      field_views_[k].push_back(view);
+    }
+    usph_pass_context& ctx = contexts_[k];
+    ctx.struct_size = sizeof(usph_pass_context);
+    ctx.dimension = block_.dimension;
+    ctx.kernel = block_.kernel;
+    ctx.particle_count = n;
+    ctx.time = 0.0;
+    ctx.dt = dt_;
+    ctx.support_radius = kSupportFactor * block_.spacing;
+    ctx.particle_spacing = block_.spacing;
+    ctx.behavior_id = type_->id.c_str();
+    ctx.pass_name = node.pass->name.c_str();
+    ctx.fields = field_views_[k].data();
+    ctx.field_count = static_cast<uint32_t>(field_views_[k].size());
+    ctx.properties = blender_->property_views(0).data();
+    ctx.property_count = static_cast<uint32_t>(blender_->property_views(0).size());
+    ctx.weight = settings.holes ? weights_.data() : &uniform_weight_;
+    ctx.weight_stride = settings.holes ? 1 : 0;
+  }
+}
+
+// As Simulation::choose_time_step: properties and weights, no fields. NaN when it throws, so
+// passes.finite reports it.
+double Bench::call_time_step_bound() const {
+  if (!type_->time_step_bound) return 0.0;
+  usph_pass_context ctx{};
+  ctx.struct_size = sizeof(usph_pass_context);
+  ctx.dimension = block_.dimension;
+  ctx.kernel = block_.kernel;
+  ctx.particle_count = particles_.size();
+  ctx.support_radius = kSupportFactor * block_.spacing;
+  ctx.particle_spacing = block_.spacing;
+  ctx.behavior_id = type_->id.c_str();
+  ctx.pass_name = "time_step_bound";
+  ctx.properties = blender_->property_views(0).data();
+  ctx.property_count = static_cast<uint32_t>(blender_->property_views(0).size());
+  ctx.weight = contexts_.empty() ? &uniform_weight_ : contexts_[0].weight;
+  ctx.weight_stride = contexts_.empty() ? 0 : contexts_[0].weight_stride;
+  try {
+    return type_->time_step_bound(&ctx);
+  } catch (...) {
+    return std::nan("");
+  }
+}
+
+Trace Bench::run(const RunSettings& settings) {
+  particles_ = initial_;
+  for (const int field : accumulated_)
+    for (int c = 0; c < (particles_.info(field).type == USPH_FIELD_VEC3 ? 3 : 1); ++c)
+      std::fill_n(particles_.floats(field, c), particles_.size(), 0.0f);
+  prepare_contexts(settings);
+  Trace trace;
+  trace.time_step_bound = call_time_step_bound();
+  tbb::task_arena arena(settings.threads);
+  trace.states.push_back(snapshot());
+  for (int k = 0; k < static_cast<int>(passes_.size()); ++k) {
+    arena.execute([&] {
+      if (passes_[k]->kind == USPH_PASS_CLUSTER) run_clusters(k, trace.failures);
+      else run_pass(k, settings, trace.failures);
+    });
+    trace.states.push_back(snapshot());
+  }
+  return trace;
+}
+
+// Fixed batch boundaries (simple partitioner), so a run is reproducible whatever the threads do.
+void Bench::run_pass(int k, const RunSettings& settings, std::vector<PassFailure>& failures) {
+  std::mutex mutex;
+  const PassDecl& pass = *passes_[k];
+  tbb::parallel_for(
+      tbb::blocked_range<uint32_t>(0, particles_.size(), settings.batch_size),
+      [&](const tbb::blocked_range<uint32_t>& r) {
+        usph_batch batch{};
+        batch.struct_size = sizeof(usph_batch);
+        batch.begin = r.begin();
+        batch.end = r.end();
+        if (pass.kind == USPH_PASS_NEIGHBOR) {
+          batch.neighbor_offsets = search_.offsets();
+          batch.neighbor_indices = search_.indices();
+        }
+        batch.cluster_id = -1;
+        if (auto message = call_pass(pass, contexts_[k], batch)) {
+          std::lock_guard lock(mutex);
+          failures.push_back({k, fmt::format("particles [{}, {})", r.begin(), r.end()), *message});
+        }
+      },
+      tbb::simple_partitioner());
+}
+
+// As Simulation::run_cluster_group: one batch per cluster (same non-negative cluster id), the
+// members in ascending index order.
+void Bench::run_clusters(int k, std::vector<PassFailure>& failures) {
+  const PassDecl& pass = *passes_[k];
+  const int32_t* cluster = particles_.ints(particles_.find(pass.cluster_field));
+  const uint32_t n = particles_.size();
+  int32_t max_id = -1;
+  for (uint32_t i = 0; i < n; ++i) max_id = std::max(max_id, cluster[i]);
+  std::vector<std::vector<uint32_t>> members(std::size_t(max_id + 1));
+  for (uint32_t i = 0; i < n; ++i)
+    if (cluster[i] >= 0) members[cluster[i]].push_back(i);
+  std::mutex mutex;
+  tbb::parallel_for(int32_t(0), max_id + 1, [&](int32_t c) {
+    if (members[c].empty()) return;
+    usph_batch batch{};
+    batch.struct_size = sizeof(usph_batch);
+    batch.members = members[c].data();
+    batch.member_count = static_cast<uint32_t>(members[c].size());
+    batch.cluster_id = c;
+    if (auto message = call_pass(pass, contexts_[k], batch)) {
+      std::lock_guard lock(mutex);
+      failures.push_back({k, fmt::format("cluster {}", c), *message});
+    }
+  });
+}
+
+Snapshot Bench::snapshot() const {
+  Snapshot s(columns_.size());
+  const uint32_t n = particles_.size();
+  for (std::size_t c = 0; c < columns_.size(); ++c) {
+    s[c].resize(n);
+    if (n) std::memcpy(s[c].data(), particles_.data(columns_[c].field, columns_[c].component), n * sizeof(uint32_t));
+  }
+  return s;
+}
+
+usph_access Bench::access(int pass, int column) const {
+  const std::string& name = initial_.info(columns_[column].field).name;
+  for (const FieldAccess& a : passes_[pass]->accesses)
+    if (a.field == name) return a.access;
+  return static_cast<usph_access>(0);
+}
+
+int Bench::column(const char* field, int component) const {
+  const int f = initial_.find(field);
+  for (std::size_t c = 0; c < columns_.size(); ++c)
+    if (columns_[c].field == f && columns_[c].component == component) return static_cast<int>(c);
+  return -1;
+}
+
+int32_t Bench::id(uint32_t i) const { return initial_.ints(initial_.find(USPH_FIELD_ID))[i]; }
+
+bool Bench::has_zero_weight(uint32_t i, const RunSettings& settings) const {
+  return settings.holes ? id(i) % 3 == 0 : settings.weight == 0.0f;
+}
+
+}  // namespace usph::engine::conform

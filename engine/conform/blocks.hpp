@@ -1,0 +1,131 @@
+// The conformance kit's test bench: standard particle blocks, and one behavior's passes run on
+// a block exactly as a simulation step would run them — particles sorted by cell, neighbor
+// lists, the engine's pass order, a usph_pass_context and usph_batch per call — with a snapshot
+// of every field after every pass so the checks can compare runs bit for bit.
+#pragma once
+
+#include "blending.hpp"
+#include "neighbor_search.hpp"
+#include "particles.hpp"
+#include "pass_graph.hpp"
+#include "registry.hpp"
+#include "scene.hpp"
+
+#include <usph/abi.h>
+
+#include <array>
+#include <memory>
+#include <string>
+#include <vector>
+
+namespace usph::engine::conform {
+
+struct Block {
+  std::string name;  // "lattice_2d", "random_cloud_3d", ...
+  unsigned dimension = 2;
+  float spacing = 0.01f;  // m; support radius 2 * spacing
+  usph_kernel_type kernel = USPH_KERNEL_CUBIC_SPLINE;
+  std::vector<std::array<float, 3>> positions;
+};
+
+// 2D (cubic spline) and 3D (Wendland C2): a lattice, a random cloud of as many particles in the
+// same box, isolated particles (none within any search radius of another), a single particle,
+// and no particle at all.
+std::vector<Block> standard_blocks();
+
+// A scene of one particle set with one instance of the behavior on every particle, at its
+// default property values, resolved as a scene file's instance is.
+SceneDesc default_scene(const BehaviorType& type, const Registry& registry);
+
+// How the passes are called in one run.
+struct RunSettings {
+  float weight = 1.0f;   // the behavior's weight on every particle (stride 0) ...
+  bool holes = false;    // ... or per particle (stride 1): 0 where id % 3 == 0, 1 elsewhere
+  int threads = 2;
+  uint32_t batch_size = 64;
+  std::string label() const;  // "weight 1, 2 threads, batches of 64"
+};
+
+// A pass call that returned USPH_ERROR or let an exception out.
+struct PassFailure {
+  int pass = 0;        // index in Bench::passes()
+  std::string batch;   // "particles [0, 64)" or "cluster 2"
+  std::string message;
+};
+
+// Every component of every field, bit for bit: [column][particle].
+using Snapshot = std::vector<std::vector<uint32_t>>;
+
+struct Trace {
+  std::vector<Snapshot> states;  // [0]: before the first pass; [k + 1]: after pass k
+  std::vector<PassFailure> failures;
+  double time_step_bound = 0;    // what the behavior's bound returned (0 when it has none)
+};
+
+// One field component of the particle store.
+struct Column {
+  int field = 0;
+  int component = 0;
+  usph_field_type type = USPH_FIELD_FLOAT;
+  std::string label;  // "density", "velocity.y"
+};
+
+class Bench {
+ public:
+  // `fields`: every field the plugin declares; `defaults`: a resolved scene with one particle set
+  // and one instance of the behavior, on every particle, with its default property values.
+  // Throws std::invalid_argument when the passes cannot be scheduled on those fields (a field
+  // nobody declares, a cycle).
+  Bench(const BehaviorType& type, const std::vector<FieldInfo>& fields, const SceneDesc& defaults, const Block& block);
+  Bench(const Bench&) = delete;
+  Bench& operator=(const Bench&) = delete;
+
+  // Resets the particles to the block's state at the start of a step and runs every pass once,
+  // in the engine's order (STATE, FORCE, UPDATE; producers before consumers).
+  Trace run(const RunSettings& settings);
+
+  const Block& block() const { return block_; }
+  const BehaviorType& type() const { return *type_; }
+  uint32_t size() const { return initial_.size(); }
+  const std::vector<const PassDecl*>& passes() const { return passes_; }
+  const std::vector<Column>& columns() const { return columns_; }
+  // How pass k declares the field of column c (0: not at all).
+  usph_access access(int pass, int column) const;
+  int column(const char* field, int component = 0) const;
+  // The stable id of the particle at index i (particles are sorted by cell).
+  int32_t id(uint32_t i) const;
+  bool has_zero_weight(uint32_t i, const RunSettings& settings) const;
+
+ private:
+  void fill(const std::vector<FieldInfo>& fields);
+  void assign_clusters(int field);
+  void schedule();
+  void list_columns();
+  void sort_and_search();
+  void prepare_contexts(const RunSettings& settings);
+  double call_time_step_bound() const;
+  void run_pass(int pass, const RunSettings& settings, std::vector<PassFailure>& failures);
+  void run_clusters(int pass, std::vector<PassFailure>& failures);
+  Snapshot snapshot() const;
+
+  const BehaviorType* type_;
+  Block block_;
+  SceneDesc scene_;
+  std::unique_ptr<Blender> blender_;  // the default property views, blended as in a scene
+  ParticleStore initial_;
+  ParticleStore particles_;
+  NeighborSearch search_;
+  PassGraph graph_;
+  std::vector<const PassDecl*> passes_;
+  std::vector<int> nodes_;  // graph node of each pass, in run order
+  std::vector<Column> columns_;
+  std::vector<int> accumulated_;
+  double dt_ = 1e-3;
+
+  std::vector<float> weights_;
+  float uniform_weight_ = 1.0f;
+  std::vector<usph_pass_context> contexts_;
+  std::vector<std::vector<usph_field_view>> field_views_;
+};
+
+}  // namespace usph::engine::conform

@@ -1,0 +1,619 @@
+#include "conform.hpp"
+
+#include "blocks.hpp"
+#include "registry.hpp"
+#include "scene.hpp"
+
+#include <usph/standard_names.h>
+
+#include <fmt/format.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <memory>
+#include <optional>
+#include <regex>
+#include <stdexcept>
+
+namespace usph::engine::conform {
+namespace {
+
+// Tolerances; docs/plugin-guide.md states them too.
+constexpr double kThreadTolerance = 1e-6;    // of the largest |value| of the field component on the block
+constexpr double kLinearTolerance = 1e-6;    // of the largest |value accumulated at weight 1|
+constexpr double kMomentumTolerance = 1e-5;  // |sum m a| / sum |m a|
+// Batches: ranges halved until at most this long (tbb::simple_partitioner), several per block;
+// the 1-thread run also cuts them elsewhere (144 particles: 36 vs 18, 216: 54 vs 27).
+constexpr uint32_t kBatch = 64;
+constexpr uint32_t kOtherBatch = 24;
+
+const std::vector<CheckInfo> kChecks = {
+    {"loading.entry_point", false, "the file loads as a library and exports usph_plugin_entry"},
+    {"loading.abi", false, "ABI negotiation: the plugin serves this host's ABI major, no newer minor, full struct sizes"},
+    {"loading.identifiers", false, "behavior ids and property, field and pass names are lower_snake_case and unique"},
+    {"loading.version", false, "the plugin and every behavior have a semantic version MAJOR.MINOR.PATCH"},
+    {"declarations.types", false, "every type, kind, stage, access mode, blend rule and flag is valid; every pass has code"},
+    {"declarations.defaults_in_range", false, "every default lies inside its declared range"},
+    {"declarations.units_docs", true, "the behavior, its properties, fields and passes have docs; properties and fields have units"},
+    {"declarations.fields_produced", true, "every field a pass accesses is a standard field or declared by the plugin, and the passes can be ordered"},
+    {"declarations.standard_names", true, "shared property names (usph/standard_names.h) are declared with their standard type and unit"},
+    {"passes.finite", true, "every value a pass writes or accumulates, and the time-step bound, is finite"},
+    {"passes.declared_writes", true, "a pass changes no field it does not declare write or accumulate"},
+    {"passes.hidden_state", true, "a block's results are the same bit for bit before and after running another block"},
+    {"weights.zero_has_no_effect", true, "particles of weight 0 are left unchanged by every pass"},
+    {"weights.linear", true, "USPH_PASS_WEIGHT_LINEAR passes accumulate at weight 0.5 half what they accumulate at weight 1"},
+    {"determinism.repeat", true, "the same input gives the same results bit for bit"},
+    {"determinism.threads", true, "1 thread and N threads (and other batch boundaries) agree within the tolerance"},
+    {"symmetry.momentum", true, "USPH_PASS_ANTISYMMETRIC passes conserve linear momentum to round-off"},
+    {"robustness.errors_reported", true, "no pass reports an error or lets an exception out; any that does is named and the kit goes on"},
+};
+
+int check_index(const std::string& name) {
+  for (std::size_t k = 0; k < kChecks.size(); ++k)
+    if (name == kChecks[k].name) return static_cast<int>(k);
+  throw std::logic_error("unknown check " + name);
+}
+
+// ---- one check judged over many cases -------------------------------------------------------
+
+class Verdict {
+ public:
+  void judged() { ++cases_; }
+  void fail(std::string detail) {
+    if (failures_++ == 0) first_ = std::move(detail);
+  }
+  bool failed() const { return failures_ > 0; }
+  // Fail with the first failure, skip when nothing could be judged, else pass.
+  CheckResult result(const std::string& check, const std::string& behavior, const std::string& pass_detail,
+                     const std::string& skip_reason) const {
+    if (failures_ > 0)
+      return {check, behavior, Status::fail,
+              failures_ > 1 ? fmt::format("{} (and {} more)", first_, failures_ - 1) : first_};
+    if (cases_ == 0) return {check, behavior, Status::skip, skip_reason};
+    return {check, behavior, Status::pass, pass_detail};
+  }
+
+ private:
+  int cases_ = 0;
+  int failures_ = 0;
+  std::string first_;
+};
+
+// ---- loading --------------------------------------------------------------------------------
+
+std::string check_of(LoadRule rule) {
+  switch (rule) {
+    case LoadRule::entry_point: return "loading.entry_point";
+    case LoadRule::abi: return "loading.abi";
+    case LoadRule::identifiers: return "loading.identifiers";
+    case LoadRule::version: return "loading.version";
+    case LoadRule::types: return "declarations.types";
+    case LoadRule::defaults_in_range: return "declarations.defaults_in_range";
+  }
+  return "loading.entry_point";
+}
+
+// The loader stops at the first fault: the checks it got past hold, the rest were not reached.
+void report_refusal(const LoadFailure& failure, Report& report) {
+  const std::string broken = check_of(failure.rule);
+  for (const CheckInfo& c : kChecks) {
+    const std::string name = c.name;
+    if (name == broken) report.results.push_back({name, "", Status::fail, failure.reason});
+    else if (name == "loading.entry_point" || (name == "loading.abi" && broken != "loading.entry_point"))
+      report.results.push_back({name, "", Status::pass, "passed before the loader refused the plugin"});
+    else
+      report.results.push_back({name, "", Status::skip, fmt::format("not reached: the plugin was refused at load ({})", broken)});
+  }
+}
+
+bool is_semantic_version(const std::string& v) {
+  static const std::regex pattern(R"(^(0|[1-9]\d*)\.(0|[1-9]\d*)\.(0|[1-9]\d*)(-[0-9A-Za-z.-]+)?(\+[0-9A-Za-z.-]+)?$)");
+  return std::regex_match(v, pattern);
+}
+
+void check_loaded_plugin(const Registry& registry, Report& report) {
+  const PluginInfo& plugin = *registry.plugins().front();
+  std::vector<std::string> ids = registry.ids();
+  report.results.push_back({"loading.entry_point", "", Status::pass, fmt::format("exports usph_plugin_entry: plugin '{}'", plugin.name)});
+  report.results.push_back({"loading.abi", "", Status::pass,
+                            fmt::format("plugin ABI {}.{}, host ABI {}.{}", plugin.abi_major, plugin.abi_minor, USPH_ABI_MAJOR, USPH_ABI_MINOR)});
+  report.results.push_back({"loading.identifiers", "", Status::pass,
+                            fmt::format("behaviors {}: ids and names lower_snake_case and unique", fmt::join(ids, ", "))});
+  Verdict version;
+  version.judged();
+  if (!is_semantic_version(plugin.version))
+    version.fail(fmt::format("plugin '{}' has version '{}', not MAJOR.MINOR.PATCH", plugin.name, plugin.version));
+  for (const auto& b : registry.behaviors())
+    if (!is_semantic_version(b->version))
+      version.fail(fmt::format("behavior '{}' has version '{}', not MAJOR.MINOR.PATCH", b->id, b->version));
+  report.results.push_back(version.result("loading.version", "", fmt::format("plugin {} {}; every behavior MAJOR.MINOR.PATCH", plugin.name, plugin.version), ""));
+  report.results.push_back({"declarations.types", "", Status::pass, "every type, kind, stage, access mode, blend rule and flag valid"});
+  report.results.push_back({"declarations.defaults_in_range", "", Status::pass, "every default inside its range"});
+}
+
+// ---- declarations of one behavior -----------------------------------------------------------
+
+CheckResult check_units_docs(const BehaviorType& type) {
+  std::vector<std::string> missing;
+  if (type.doc.empty()) missing.push_back("the behavior's doc");
+  for (const PropertyDecl& p : type.properties) {
+    if (p.unit.empty()) missing.push_back(fmt::format("unit of property '{}'", p.name));
+    if (p.doc.empty()) missing.push_back(fmt::format("doc of property '{}'", p.name));
+  }
+  for (const FieldInfo& f : type.fields) {
+    if (f.unit.empty()) missing.push_back(fmt::format("unit of field '{}'", f.name));
+    if (f.doc.empty()) missing.push_back(fmt::format("doc of field '{}'", f.name));
+  }
+  for (const PassDecl& p : type.passes)
+    if (p.doc.empty()) missing.push_back(fmt::format("doc of pass '{}'", p.name));
+  if (!missing.empty())
+    return {"declarations.units_docs", type.id, Status::fail, fmt::format("{}: missing {}", type.id, fmt::join(missing, ", "))};
+  return {"declarations.units_docs", type.id, Status::pass,
+          fmt::format("{}: {} properties, {} fields, {} passes documented", type.id, type.properties.size(),
+                      type.fields.size(), type.passes.size())};
+}
+
+struct StandardProperty {
+  const char* name;
+  usph_property_type type;
+  const char* unit;
+};
+
+const std::vector<StandardProperty>& standard_properties() {
+#define USPH_CONFORM_STANDARD(name, type, unit) StandardProperty{name, type, unit},
+  static const std::vector<StandardProperty> list = {USPH_STANDARD_PROPERTIES(USPH_CONFORM_STANDARD)};
+#undef USPH_CONFORM_STANDARD
+  return list;
+}
+
+CheckResult check_standard_names(const BehaviorType& type) {
+  Verdict verdict;
+  std::vector<std::string> used;
+  for (const PropertyDecl& p : type.properties)
+    for (const StandardProperty& s : standard_properties()) {
+      if (p.name != s.name) continue;
+      verdict.judged();
+      used.push_back(p.name);
+      if (p.type != s.type || p.unit != s.unit)
+        verdict.fail(fmt::format("{}: property '{}' is declared {} in '{}'; the shared name means {} in '{}'", type.id,
+                                 p.name, engine::to_string(p.type), p.unit, engine::to_string(s.type), s.unit));
+    }
+  return verdict.result("declarations.standard_names", type.id,
+                        fmt::format("{}: {} used with the standard type and unit", type.id, fmt::join(used, ", ")),
+                        fmt::format("{}: declares no shared property name", type.id));
+}
+
+// ---- the runs the pass checks judge ---------------------------------------------------------
+
+struct Runs {
+  Trace repeat;       // the 2nd of three runs in a row on the same input ...
+  Trace reference;    // ... and the 3rd: weight 1, N threads (the 1st absorbs state left by earlier calls)
+  Trace after_other;  // the same again, right after a run on another block
+  Trace one_thread;   // 1 thread, other batch boundaries
+  Trace zero_weight;  // weight 0 on every particle
+  Trace holes;        // weight 0 on every third particle
+  Trace half_weight;  // weight 0.5
+  std::string other;  // the block run in between for after_other
+};
+
+struct Settings {
+  RunSettings reference, one_thread, zero_weight, holes, half_weight;
+  explicit Settings(int threads)
+      : reference{1.0f, false, threads, kBatch},
+        one_thread{1.0f, false, 1, kOtherBatch},
+        zero_weight{0.0f, false, threads, kBatch},
+        holes{1.0f, true, threads, kBatch},
+        half_weight{0.5f, false, threads, kBatch} {}
+};
+
+// The second of two runs: the first absorbs whatever state the previous settings left.
+Trace settled_run(Bench& bench, const RunSettings& settings) {
+  bench.run(settings);
+  return bench.run(settings);
+}
+
+// The next block of the same dimension with particles, for the hidden-state check.
+Bench* other_block(std::vector<std::unique_ptr<Bench>>& benches, std::size_t b) {
+  for (std::size_t step = 1; step < benches.size(); ++step) {
+    Bench& candidate = *benches[(b + step) % benches.size()];
+    if (candidate.size() > 0 && candidate.block().dimension == benches[b]->block().dimension) return &candidate;
+  }
+  return nullptr;
+}
+
+Runs run_block(std::vector<std::unique_ptr<Bench>>& benches, std::size_t b, const Settings& s) {
+  Bench& bench = *benches[b];
+  Runs runs;
+  bench.run(s.reference);
+  runs.repeat = bench.run(s.reference);
+  runs.reference = bench.run(s.reference);
+  if (Bench* other = other_block(benches, b); other && other != &bench) {
+    other->run(s.reference);
+    runs.other = other->block().name;
+    runs.after_other = bench.run(s.reference);
+  }
+  runs.one_thread = settled_run(bench, s.one_thread);
+  runs.zero_weight = settled_run(bench, s.zero_weight);
+  runs.holes = settled_run(bench, s.holes);
+  runs.half_weight = settled_run(bench, s.half_weight);
+  return runs;
+}
+
+// ---- comparing runs -------------------------------------------------------------------------
+
+float as_float(uint32_t bits) { return std::bit_cast<float>(bits); }
+bool produces(usph_access a) { return a == USPH_WRITE || a == USPH_ACCUMULATE; }
+
+std::string value_text(const Column& column, uint32_t bits) {
+  return column.type == USPH_FIELD_INT ? fmt::format("{}", std::bit_cast<int32_t>(bits)) : fmt::format("{:g}", as_float(bits));
+}
+
+std::string pass_name(const Bench& bench, int k) { return bench.type().id + "." + bench.passes()[k]->name; }
+
+struct Difference {
+  int pass;
+  int column;
+  uint32_t particle;
+};
+
+// Within the tolerance, relative to the largest finite |value| of the column; 0: bit for bit.
+bool columns_agree(const Column& column, const std::vector<uint32_t>& a, const std::vector<uint32_t>& b,
+                   double tolerance, uint32_t& first) {
+  if (a == b) return true;
+  double scale = 0;
+  if (column.type != USPH_FIELD_INT)
+    for (const uint32_t bits : a)
+      if (std::isfinite(as_float(bits))) scale = std::max(scale, std::abs(double(as_float(bits))));
+  for (uint32_t i = 0; i < a.size(); ++i) {
+    if (a[i] == b[i]) continue;
+    const double x = as_float(a[i]), y = as_float(b[i]);
+    const bool close = column.type != USPH_FIELD_INT && tolerance > 0 && std::isfinite(x) && std::isfinite(y) &&
+                       std::abs(x - y) <= tolerance * scale;
+    if (!close) {
+      first = i;
+      return false;
+    }
+  }
+  return true;
+}
+
+// The first pass after which two runs differ, and where.
+std::optional<Difference> first_difference(const Bench& bench, const Trace& a, const Trace& b, double tolerance) {
+  for (std::size_t k = 0; k + 1 < std::min(a.states.size(), b.states.size()); ++k)
+    for (std::size_t c = 0; c < bench.columns().size(); ++c) {
+      uint32_t particle = 0;
+      if (!columns_agree(bench.columns()[c], a.states[k + 1][c], b.states[k + 1][c], tolerance, particle))
+        return Difference{static_cast<int>(k), static_cast<int>(c), particle};
+    }
+  return std::nullopt;
+}
+
+std::string describe(const Bench& bench, const Trace& a, const Trace& b, const Difference& d) {
+  const Column& column = bench.columns()[d.column];
+  return fmt::format("{} on {}: '{}' of particle id {} is {} in one run and {} in the other", pass_name(bench, d.pass),
+                     bench.block().name, column.label, bench.id(d.particle),
+                     value_text(column, a.states[d.pass + 1][d.column][d.particle]),
+                     value_text(column, b.states[d.pass + 1][d.column][d.particle]));
+}
+
+// ---- checks on single runs ------------------------------------------------------------------
+
+void inspect_finite(const Bench& bench, const Trace& trace, const RunSettings& settings, Verdict& verdict) {
+  verdict.judged();
+  if (!std::isfinite(trace.time_step_bound))
+    verdict.fail(fmt::format("{}.time_step_bound on {} ({}) returned {}", bench.type().id, bench.block().name,
+                             settings.label(), trace.time_step_bound));
+  for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k)
+    for (std::size_t c = 0; c < bench.columns().size(); ++c) {
+      const Column& column = bench.columns()[c];
+      if (column.type == USPH_FIELD_INT || !produces(bench.access(k, int(c)))) continue;
+      const std::vector<uint32_t>& values = trace.states[k + 1][c];
+      for (uint32_t i = 0; i < values.size(); ++i)
+        if (!std::isfinite(as_float(values[i]))) {
+          verdict.fail(fmt::format("{} on {} ({}): '{}' of particle id {} is {}", pass_name(bench, k), bench.block().name,
+                                   settings.label(), column.label, bench.id(i), as_float(values[i])));
+          return;
+        }
+    }
+}
+
+void inspect_declared_writes(const Bench& bench, const Trace& trace, const RunSettings& settings, Verdict& verdict) {
+  verdict.judged();
+  for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k)
+    for (std::size_t c = 0; c < bench.columns().size(); ++c) {
+      if (produces(bench.access(k, int(c)))) continue;
+      const std::vector<uint32_t>&before = trace.states[k][c], &after = trace.states[k + 1][c];
+      if (before == after) continue;
+      const auto i = static_cast<uint32_t>(std::mismatch(before.begin(), before.end(), after.begin()).first - before.begin());
+      verdict.fail(fmt::format("{} on {} ({}): changed '{}' of particle id {} ({} -> {}), a field it does not declare write or accumulate",
+                               pass_name(bench, k), bench.block().name, settings.label(), bench.columns()[c].label,
+                               bench.id(i), value_text(bench.columns()[c], before[i]), value_text(bench.columns()[c], after[i])));
+      return;
+    }
+}
+
+void inspect_errors(const Bench& bench, const Trace& trace, const RunSettings& settings, Verdict& verdict) {
+  verdict.judged();
+  const PluginInfo& plugin = *bench.type().plugin;
+  for (const PassFailure& f : trace.failures)
+    verdict.fail(fmt::format("pass '{}' of behavior '{}' (plugin '{}' {}) failed on {}, {} ({}): {}; reported, and the kit went on",
+                             bench.passes()[f.pass]->name, bench.type().id, plugin.name, plugin.version, bench.block().name,
+                             f.batch, settings.label(), f.message));
+}
+
+// Every particle of weight 0 must come out of every pass as it went in.
+void inspect_zero_weight(const Bench& bench, const Trace& trace, const RunSettings& settings, Verdict& verdict) {
+  verdict.judged();
+  for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k)
+    for (std::size_t c = 0; c < bench.columns().size(); ++c)
+      for (uint32_t i = 0; i < bench.size(); ++i) {
+        const uint32_t before = trace.states[k][c][i], after = trace.states[k + 1][c][i];
+        if (before == after || !bench.has_zero_weight(i, settings)) continue;
+        verdict.fail(fmt::format("{} on {} ({}): changed '{}' of particle id {}, which has weight 0 ({} -> {})",
+                                 pass_name(bench, k), bench.block().name, settings.label(), bench.columns()[c].label,
+                                 bench.id(i), value_text(bench.columns()[c], before), value_text(bench.columns()[c], after)));
+        return;
+      }
+}
+
+// What pass k added to column c, per particle.
+std::vector<double> accumulated(const Trace& trace, int k, std::size_t c) {
+  const auto& before = trace.states[k][c];
+  const auto& after = trace.states[k + 1][c];
+  std::vector<double> delta(before.size());
+  for (std::size_t i = 0; i < delta.size(); ++i) delta[i] = double(as_float(after[i])) - double(as_float(before[i]));
+  return delta;
+}
+
+void inspect_linear(const Bench& bench, const Runs& runs, Verdict& verdict) {
+  for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k) {
+    if (!(bench.passes()[k]->flags & USPH_PASS_WEIGHT_LINEAR)) continue;
+    for (std::size_t c = 0; c < bench.columns().size(); ++c) {
+      if (bench.access(k, int(c)) != USPH_ACCUMULATE || bench.columns()[c].type == USPH_FIELD_INT) continue;
+      const std::vector<double> full = accumulated(runs.reference, k, c), half = accumulated(runs.half_weight, k, c);
+      double scale = 0;
+      for (const double v : full)
+        if (std::isfinite(v)) scale = std::max(scale, std::abs(v));
+      if (scale == 0) continue;
+      verdict.judged();
+      for (std::size_t i = 0; i < full.size(); ++i) {
+        if (!std::isfinite(full[i]) || !std::isfinite(half[i])) continue;  // passes.finite reports those
+        if (std::abs(half[i] - 0.5 * full[i]) <= kLinearTolerance * scale) continue;
+        verdict.fail(fmt::format("{} on {}: '{}' of particle id {} accumulates {:g} at weight 0.5 and {:g} at weight 1, "
+                                 "not half (tolerance {:g} of the largest)",
+                                 pass_name(bench, k), bench.block().name, bench.columns()[c].label, bench.id(uint32_t(i)),
+                                 half[i], full[i], kLinearTolerance));
+        return;
+      }
+    }
+  }
+}
+
+// sum m a over the block, against sum |m a|, for every vec3 field an antisymmetric pass accumulates.
+void inspect_momentum(const Bench& bench, const Trace& trace, Verdict& verdict, double& worst) {
+  const int mass = bench.column(USPH_FIELD_MASS);
+  for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k) {
+    if (!(bench.passes()[k]->flags & USPH_PASS_ANTISYMMETRIC)) continue;
+    for (std::size_t c = 0; c + 2 < bench.columns().size(); ++c) {
+      const Column& column = bench.columns()[c];
+      if (column.type != USPH_FIELD_VEC3 || column.component != 0 || bench.access(k, int(c)) != USPH_ACCUMULATE) continue;
+      const std::vector<double> a[3] = {accumulated(trace, k, c), accumulated(trace, k, c + 1), accumulated(trace, k, c + 2)};
+      double total[3] = {0, 0, 0}, magnitude = 0;
+      for (uint32_t i = 0; i < bench.size(); ++i) {
+        const double m = as_float(trace.states[k][mass][i]);
+        for (int d = 0; d < 3; ++d) total[d] += m * a[d][i];
+        magnitude += m * std::sqrt(a[0][i] * a[0][i] + a[1][i] * a[1][i] + a[2][i] * a[2][i]);
+      }
+      if (!(magnitude > 0) || !std::isfinite(magnitude)) continue;  // nothing to judge here
+      verdict.judged();
+      const double ratio = std::sqrt(total[0] * total[0] + total[1] * total[1] + total[2] * total[2]) / magnitude;
+      worst = std::max(worst, ratio);
+      if (ratio > kMomentumTolerance)
+        verdict.fail(fmt::format("{} on {}: |sum m {}| is {:.3g} of sum |m {}| (tolerance {:g}); it declares "
+                                 "USPH_PASS_ANTISYMMETRIC but does not conserve momentum",
+                                 pass_name(bench, k), bench.block().name, column.label.substr(0, column.label.size() - 2),
+                                 ratio, column.label.substr(0, column.label.size() - 2), kMomentumTolerance));
+    }
+  }
+}
+
+bool any_pass_flagged(const BehaviorType& type, uint32_t flag) {
+  return std::any_of(type.passes.begin(), type.passes.end(), [&](const PassDecl& p) { return (p.flags & flag) != 0; });
+}
+
+// ---- one behavior ---------------------------------------------------------------------------
+
+void skip_pass_checks(const std::string& behavior, const std::string& reason, Report& report) {
+  for (const CheckInfo& c : kChecks)
+    if (c.per_behavior && std::string(c.name).find("declarations.") != 0)
+      report.results.push_back({c.name, behavior, Status::skip, reason});
+}
+
+struct Verdicts {
+  Verdict finite, writes, hidden, zero, linear, repeat, threads, momentum, errors;
+  double worst_momentum = 0;  // largest |sum m a| / sum |m a| seen
+  int blocks_run = 0;         // blocks with particles
+};
+
+void inspect_repeat(const Bench& bench, const Runs& runs, Verdict& verdict) {
+  verdict.judged();
+  if (auto d = first_difference(bench, runs.repeat, runs.reference, 0))
+    verdict.fail(describe(bench, runs.repeat, runs.reference, *d) + " on the same input");
+}
+
+void inspect_hidden_state(const Bench& bench, const Runs& runs, Verdict& verdict) {
+  if (runs.other.empty()) return;
+  verdict.judged();
+  if (auto d = first_difference(bench, runs.reference, runs.after_other, 0))
+    verdict.fail(describe(bench, runs.reference, runs.after_other, *d) +
+                 fmt::format(", the other right after a run on {}: the pass keeps state outside its declared fields", runs.other));
+}
+
+void inspect_threads(const Bench& bench, const Runs& runs, int threads, Verdict& verdict) {
+  verdict.judged();
+  if (auto d = first_difference(bench, runs.one_thread, runs.reference, kThreadTolerance))
+    verdict.fail(describe(bench, runs.one_thread, runs.reference, *d) +
+                 fmt::format(" (1 thread, batches of at most {} / {} threads, batches of at most {}; tolerance {:g} of the largest)",
+                             kOtherBatch, threads, kBatch, kThreadTolerance));
+}
+
+void judge_block(std::vector<std::unique_ptr<Bench>>& benches, std::size_t b, const Settings& s, int threads, Verdicts& v) {
+  const Bench& bench = *benches[b];
+  const Runs runs = run_block(benches, b, s);
+  if (bench.size() == 0) {  // no pass is called (as in the engine); only the time-step bound runs
+    inspect_finite(bench, runs.reference, s.reference, v.finite);
+    return;
+  }
+  ++v.blocks_run;
+  const std::pair<const Trace*, const RunSettings*> every_setting[] = {
+      {&runs.reference, &s.reference}, {&runs.one_thread, &s.one_thread}, {&runs.zero_weight, &s.zero_weight},
+      {&runs.holes, &s.holes}, {&runs.half_weight, &s.half_weight}};
+  for (const auto& [trace, settings] : every_setting) {
+    inspect_finite(bench, *trace, *settings, v.finite);
+    inspect_declared_writes(bench, *trace, *settings, v.writes);
+    inspect_errors(bench, *trace, *settings, v.errors);
+  }
+  inspect_zero_weight(bench, runs.zero_weight, s.zero_weight, v.zero);
+  inspect_zero_weight(bench, runs.holes, s.holes, v.zero);
+  inspect_repeat(bench, runs, v.repeat);
+  inspect_hidden_state(bench, runs, v.hidden);
+  inspect_threads(bench, runs, threads, v.threads);
+  inspect_linear(bench, runs, v.linear);
+  inspect_momentum(bench, runs.reference, v.momentum, v.worst_momentum);
+}
+
+void report_verdicts(const BehaviorType& type, const Verdicts& v, int threads, Report& report) {
+  const std::string& id = type.id;
+  const std::string passes = fmt::format("{} passes on {} blocks", type.passes.size(), v.blocks_run);
+  const std::string no_particles = id + ": no block with particles";
+  // Checks that compare two runs mean nothing when one input already gives two results.
+  auto comparing = [&](const Verdict& verdict, const char* check, const std::string& pass_detail, const std::string& skip) {
+    if (v.repeat.failed())
+      return CheckResult{check, id, Status::skip, "not judged: determinism.repeat failed, so two runs cannot be compared"};
+    return verdict.result(check, id, pass_detail, skip);
+  };
+  const bool has_linear = any_pass_flagged(type, USPH_PASS_WEIGHT_LINEAR);
+  const bool has_antisymmetric = any_pass_flagged(type, USPH_PASS_ANTISYMMETRIC);
+  report.results.push_back(v.finite.result("passes.finite", id, fmt::format("{}: {} x 5 run settings, every value written finite", id, passes), no_particles));
+  report.results.push_back(v.writes.result("passes.declared_writes", id, fmt::format("{}: {}, no undeclared field changed", id, passes), no_particles));
+  report.results.push_back(comparing(v.hidden, "passes.hidden_state", fmt::format("{}: every block bit-identical before and after another block", id), no_particles));
+  report.results.push_back(v.zero.result("weights.zero_has_no_effect", id,
+                                         fmt::format("{}: weight-0 particles unchanged (weight 0 everywhere, and on every third particle)", id),
+                                         no_particles));
+  report.results.push_back(comparing(v.linear, "weights.linear",
+                                     fmt::format("{}: weight 0.5 accumulates half of weight 1 (tolerance {:g})", id, kLinearTolerance),
+                                     has_linear ? id + ": the weight-linear passes accumulated nothing on any block"
+                                                : id + ": no pass declares USPH_PASS_WEIGHT_LINEAR"));
+  report.results.push_back(v.repeat.result("determinism.repeat", id,
+                                           fmt::format("{}: the same input gives bit-identical results on {} blocks", id, v.blocks_run),
+                                           no_particles));
+  report.results.push_back(comparing(v.threads, "determinism.threads",
+                                     fmt::format("{}: 1 thread and {} threads agree within {:g} (other batch boundaries too)", id, threads, kThreadTolerance),
+                                     no_particles));
+  report.results.push_back(v.momentum.result("symmetry.momentum", id,
+                                             fmt::format("{}: |sum m a| / sum |m a| at most {:.2g} (tolerance {:g})", id, v.worst_momentum, kMomentumTolerance),
+                                             has_antisymmetric ? id + ": the antisymmetric passes accumulated nothing on any block"
+                                                               : id + ": no pass declares USPH_PASS_ANTISYMMETRIC"));
+  report.results.push_back(v.errors.result("robustness.errors_reported", id, fmt::format("{}: no pass reported an error or threw", id), no_particles));
+}
+
+void check_behavior(const BehaviorType& type, const std::vector<FieldInfo>& plugin_fields, const Registry& registry,
+                    const Options& options, Report& report) {
+  report.results.push_back(check_units_docs(type));
+  report.results.push_back(check_standard_names(type));
+
+  const SceneDesc scene = default_scene(type, registry);
+  std::vector<std::unique_ptr<Bench>> benches;
+  try {
+    for (const Block& block : standard_blocks())
+      benches.push_back(std::make_unique<Bench>(type, plugin_fields, scene, block));
+  } catch (const std::invalid_argument& e) {
+    report.results.push_back({"declarations.fields_produced", type.id, Status::fail, fmt::format("{}: {}", type.id, e.what())});
+    skip_pass_checks(type.id, "not run: the passes cannot be scheduled (declarations.fields_produced)", report);
+    return;
+  }
+  std::vector<std::string> order;
+  for (const PassDecl* pass : benches.front()->passes()) order.push_back(pass->name);
+  report.results.push_back({"declarations.fields_produced", type.id, Status::pass,
+                            fmt::format("{}: every field accessed exists; passes run {}", type.id, fmt::join(order, " -> "))});
+  const Settings settings(options.threads);
+  Verdicts verdicts;
+  for (std::size_t b = 0; b < benches.size(); ++b) judge_block(benches, b, settings, options.threads, verdicts);
+  report_verdicts(type, verdicts, options.threads, report);
+}
+
+std::vector<FieldInfo> fields_of(const Registry& registry) {
+  std::vector<FieldInfo> fields;
+  for (const auto& b : registry.behaviors()) fields.insert(fields.end(), b->fields.begin(), b->fields.end());
+  return fields;
+}
+
+}  // namespace
+
+const std::vector<CheckInfo>& checks() { return kChecks; }
+
+std::string to_string(Status status) {
+  switch (status) {
+    case Status::pass: return "pass";
+    case Status::fail: return "fail";
+    case Status::skip: return "skip";
+  }
+  return "?";
+}
+
+Report check_plugin(const std::filesystem::path& file, const Options& options) {
+  Report report;
+  report.file = file;
+  Registry registry;
+  if (!registry.load_file(file)) {
+    report_refusal(registry.failures().front(), report);
+    return report;
+  }
+  const PluginInfo& plugin = *registry.plugins().front();
+  report.plugin = plugin.name + " " + plugin.version;
+  if (!options.behavior.empty() && !registry.find(options.behavior))
+    throw std::invalid_argument(fmt::format("plugin '{}' has no behavior '{}'; it has: {}", plugin.name, options.behavior,
+                                            fmt::join(registry.ids(), ", ")));
+  check_loaded_plugin(registry, report);
+  const std::vector<FieldInfo> fields = fields_of(registry);
+  for (const auto& type : registry.behaviors())
+    if (options.behavior.empty() || type->id == options.behavior) check_behavior(*type, fields, registry, options, report);
+  // Report order: by check, then behavior in declaration order.
+  std::stable_sort(report.results.begin(), report.results.end(), [](const CheckResult& a, const CheckResult& b) {
+    return check_index(a.check) < check_index(b.check);
+  });
+  return report;
+}
+
+bool Report::passed() const { return count(Status::fail) == 0; }
+
+int Report::count(Status status) const {
+  return static_cast<int>(std::count_if(results.begin(), results.end(), [&](const CheckResult& r) { return r.status == status; }));
+}
+
+std::string Report::text() const {
+  std::string out = fmt::format("usph conform {}{}\n", file.string(), plugin.empty() ? "" : fmt::format(" (plugin {})", plugin));
+  for (const CheckResult& r : results) {
+    std::string status = to_string(r.status);
+    std::transform(status.begin(), status.end(), status.begin(), [](char c) { return char(c - 'a' + 'A'); });
+    out += fmt::format("{}  {:<31} {}\n", status, r.check, r.detail);
+  }
+  out += fmt::format("{} checks: {} passed, {} failed, {} skipped\n", results.size(), count(Status::pass),
+                     count(Status::fail), count(Status::skip));
+  return out;
+}
+
+nlohmann::json Report::json() const {
+  nlohmann::json checks = nlohmann::json::array();
+  for (const CheckResult& r : results)
+    checks.push_back({{"check", r.check}, {"behavior", r.behavior}, {"status", to_string(r.status)}, {"detail", r.detail},
+                      {"what", kChecks[check_index(r.check)].what}});
+  return {{"file", file.string()},
+          {"plugin", plugin},
+          {"passed", passed()},
+          {"counts", {{"pass", count(Status::pass)}, {"fail", count(Status::fail)}, {"skip", count(Status::skip)}}},
+          {"checks", checks}};
+}
+
+}  // namespace usph::engine::conform

@@ -1,0 +1,55 @@
+// The conformance kit: loads one plugin file the way the engine does and checks, one named
+// check at a time, that it keeps the contract of the SDK — loading, declarations, what its
+// passes do on standard particle blocks, weights, determinism, symmetry and error reporting.
+// `usph conform` prints the report; exit status 0 only when no check failed.
+#pragma once
+
+#include <nlohmann/json.hpp>
+
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace usph::engine::conform {
+
+enum class Status { pass, fail, skip };
+
+struct CheckResult {
+  std::string check;     // stable name, e.g. "passes.finite"
+  std::string behavior;  // empty for the checks of the plugin as a whole
+  Status status = Status::pass;
+  std::string detail;    // one line: what held, or the first failure (behavior, pass, block)
+};
+
+struct Options {
+  std::string behavior;  // check only this behavior id (empty: every behavior of the plugin)
+  int threads = 2;       // the N of "1 thread against N threads"
+};
+
+struct Report {
+  std::filesystem::path file;
+  std::string plugin;    // "name version", when it loaded
+  std::vector<CheckResult> results;
+
+  bool passed() const;   // no check failed
+  int count(Status status) const;
+  std::string text() const;     // one line per check, then a summary line
+  nlohmann::json json() const;
+};
+
+// Every check, in report order, with what it verifies (the kit's documentation and the
+// report's order come from this one list).
+struct CheckInfo {
+  const char* name;
+  bool per_behavior;
+  const char* what;
+};
+const std::vector<CheckInfo>& checks();
+
+// Loads `file` and runs every check. Throws std::invalid_argument when `options.behavior` names
+// no behavior of the plugin.
+Report check_plugin(const std::filesystem::path& file, const Options& options = {});
+
+std::string to_string(Status status);
+
+}  // namespace usph::engine::conform

@@ -1,0 +1,142 @@
+#include "checkpoint.hpp"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+
+namespace usph::engine {
+namespace {
+
+constexpr char kMagic[8] = {'U', 'S', 'P', 'H', 'C', 'K', 'P', '1'};
+
+std::vector<std::string> behavior_versions(const SceneDesc& scene) {
+  std::vector<std::string> out;
+  for (const auto& b : scene.behaviors) out.push_back(fmt::format("{}:{}@{}", b.name, b.type_id, b.type->version));
+  return out;
+}
+
+int components(usph_field_type type) { return type == USPH_FIELD_VEC3 ? 3 : 1; }
+
+template <class T>
+void append(std::string& out, const T& value) {
+  out.append(reinterpret_cast<const char*>(&value), sizeof(T));
+}
+
+[[noreturn]] void refuse(const std::filesystem::path& file, const std::string& why) {
+  throw CheckpointError(fmt::format("checkpoint '{}' refused: {}", file.string(), why));
+}
+
+}  // namespace
+
+std::filesystem::path checkpoint_path(const std::filesystem::path& folder, uint64_t frames) {
+  return folder / fmt::format("checkpoint_{:05d}.usph", frames);
+}
+
+std::vector<std::filesystem::path> list_checkpoints(const std::filesystem::path& folder) {
+  std::vector<std::filesystem::path> files;
+  std::error_code ec;
+  for (const auto& entry : std::filesystem::directory_iterator(folder, ec)) {
+    const std::string name = entry.path().filename().string();
+    if (name.rfind("checkpoint_", 0) == 0 && entry.path().extension() == ".usph") files.push_back(entry.path());
+  }
+  std::sort(files.rbegin(), files.rend());
+  return files;
+}
+
+void write_checkpoint(const std::filesystem::path& file, const Simulation& simulation, uint64_t frames) {
+  const ParticleStore& p = simulation.particles();
+  const auto state = simulation.time_state();
+  nlohmann::json fields = nlohmann::json::array();
+  for (int f = 0; f < p.field_count(); ++f) fields.push_back({{"name", p.info(f).name}, {"type", int(p.info(f).type)}});
+  const nlohmann::json header = {
+      {"scene", simulation.scene().file.string()},
+      {"scene_hash", fmt::format("{:016x}", simulation.scene().source_hash)},
+      {"behaviors", behavior_versions(simulation.scene())},
+      {"frames", frames},
+      {"time", state.time},
+      {"last_dt", state.last_dt},
+      {"steps", state.steps},
+      {"max_speed", state.max_speed},
+      {"max_acceleration", state.max_acceleration},
+      {"particles", p.size()},
+      {"fields", fields}};
+  const std::string header_text = header.dump();
+  std::string out(kMagic, sizeof kMagic);
+  append(out, static_cast<uint32_t>(header_text.size()));
+  out += header_text;
+  for (int f = 0; f < p.field_count(); ++f)
+    for (int c = 0; c < components(p.info(f).type); ++c)
+      out.append(static_cast<const char*>(p.data(f, c)), std::size_t(p.size()) * 4);
+  append(out, fnv1a(out.data(), out.size()));
+
+  const auto temporary = std::filesystem::path(file.string() + ".tmp");
+  std::ofstream stream(temporary, std::ios::binary);
+  stream.write(out.data(), static_cast<std::streamsize>(out.size()));
+  stream.close();
+  std::error_code ec;
+  if (!stream || (std::filesystem::rename(temporary, file, ec), ec))
+    throw std::runtime_error(fmt::format("cannot write checkpoint '{}'", file.string()));
+}
+
+uint64_t read_checkpoint(const std::filesystem::path& file, Simulation& simulation) {
+  std::ifstream in(file, std::ios::binary);
+  if (!in) refuse(file, "cannot open it");
+  std::stringstream buffer;
+  buffer << in.rdbuf();
+  const std::string data = buffer.str();
+  const std::size_t minimum = sizeof kMagic + sizeof(uint32_t) + sizeof(uint64_t);
+  if (data.size() < minimum || std::memcmp(data.data(), kMagic, sizeof kMagic) != 0) refuse(file, "not a usph checkpoint");
+  uint64_t stored_sum = 0;
+  std::memcpy(&stored_sum, data.data() + data.size() - sizeof stored_sum, sizeof stored_sum);
+  if (fnv1a(data.data(), data.size() - sizeof stored_sum) != stored_sum) refuse(file, "checksum mismatch (damaged or truncated)");
+  uint32_t header_size = 0;
+  std::memcpy(&header_size, data.data() + sizeof kMagic, sizeof header_size);
+  const std::size_t body = sizeof kMagic + sizeof header_size + header_size;
+  if (body > data.size() - sizeof stored_sum) refuse(file, "header runs past the end");
+  nlohmann::json header;
+  try {
+    header = nlohmann::json::parse(data.substr(sizeof kMagic + sizeof header_size, header_size));
+  } catch (const std::exception& e) {
+    refuse(file, std::string("unreadable header: ") + e.what());
+  }
+
+  const SceneDesc& scene = simulation.scene();
+  if (header.value("scene_hash", "") != fmt::format("{:016x}", scene.source_hash))
+    refuse(file, fmt::format("it was written for another scene (or another version of '{}')", scene.file.string()));
+  if (header.value("behaviors", std::vector<std::string>{}) != behavior_versions(scene))
+    refuse(file, fmt::format("behavior versions differ: checkpoint has [{}], loaded plugins give [{}]",
+                             fmt::join(header.value("behaviors", std::vector<std::string>{}), ", "),
+                             fmt::join(behavior_versions(scene), ", ")));
+  ParticleStore& p = simulation.particles();
+  const auto& fields = header.at("fields");
+  if (fields.size() != std::size_t(p.field_count())) refuse(file, "its particle fields differ from the scene's");
+  for (int f = 0; f < p.field_count(); ++f)
+    if (fields[f].at("name") != p.info(f).name || fields[f].at("type") != int(p.info(f).type))
+      refuse(file, fmt::format("field {} is '{}' there and '{}' here", f, fields[f].at("name").get<std::string>(), p.info(f).name));
+  const uint32_t count = header.at("particles").get<uint32_t>();
+  std::size_t expected = body;
+  for (int f = 0; f < p.field_count(); ++f) expected += std::size_t(components(p.info(f).type)) * count * 4;
+  if (expected != data.size() - sizeof stored_sum) refuse(file, "size does not match its header");
+
+  p.resize(count);
+  std::size_t offset = body;
+  for (int f = 0; f < p.field_count(); ++f)
+    for (int c = 0; c < components(p.info(f).type); ++c) {
+      std::memcpy(p.data(f, c), data.data() + offset, std::size_t(count) * 4);
+      offset += std::size_t(count) * 4;
+    }
+  Simulation::TimeState state;
+  state.time = header.at("time").get<double>();
+  state.last_dt = header.at("last_dt").get<double>();
+  state.steps = header.at("steps").get<uint64_t>();
+  state.max_speed = header.at("max_speed").get<float>();
+  state.max_acceleration = header.at("max_acceleration").get<float>();
+  simulation.restore(state);
+  return header.at("frames").get<uint64_t>();
+}
+
+}  // namespace usph::engine

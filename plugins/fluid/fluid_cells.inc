@@ -1,0 +1,117 @@
+// The fluid's loops over cell batches, written once for a SIMD backend S (usph/simd.hpp) and
+// included once per backend. Each particle of a cell runs a branch-free loop over the cell's
+// packed candidates, S::width at a time; the candidates hold the particle itself and padding,
+// which the kernels weigh 0, so nothing is tested per pair but through selects.
+
+#include <usph/kernels_simd.inc>
+
+template <class Kernel>
+void density_loop(const DensityCells& a, const Kernel& W) {
+  using F = typename S::F;
+  const F zero = S::zero();
+  for (uint32_t c = 0; c < a.cells.count; ++c) {
+    const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
+    for (uint32_t i = a.cells.cell_begin[c]; i < a.cells.cell_begin[c + 1]; ++i) {
+      if (a.weight[i] == 0.0f) continue;
+      const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
+      F fluid = zero, solid = zero;  // kernel sums over fluid candidates, and V-weighted over solids
+      for (uint32_t k = first; k < last; k += S::width) {
+        const F dx = xi - S::load(a.cx + k), dy = yi - S::load(a.cy + k), dz = zi - S::load(a.cz + k);
+        const F w = W.value(S::fma(dz, dz, S::fma(dy, dy, dx * dx)));
+        const auto is_fluid = S::gt(S::load(a.cweight + k), zero);
+        fluid = fluid + S::select(is_fluid, w, zero);
+        solid = S::fma(S::select(is_fluid, zero, S::load(a.cvolume + k)), w, solid);
+      }
+      const float sum = a.m[i] * S::sum(fluid) + a.rho0[i] * S::sum(solid);
+      a.rho[i] = sum;
+      a.p[i] = tait_pressure(sum, a.rho0[i], a.c[i], a.gamma[i]);
+    }
+  }
+}
+
+// A property's value on the candidates of slots index[0 .. width).
+inline typename S::F candidate_value(usph::PropertyView<float> property, const uint32_t* index) {
+  return property.uniform() ? S::set1(property.data[0]) : S::gather(property.data, index);
+}
+
+// kUniform: viscosity, artificial viscosity and speed of sound are the same on every particle
+// (else the candidates' values are gathered by index); kArtificial: alpha is not 0 somewhere.
+template <bool kUniform, bool kArtificial, class Kernel>
+void force_loop(const ForceCells& a, const Kernel& W) {
+  using F = typename S::F;
+  const F zero = S::zero(), one = S::set1(1.0f), half = S::set1(0.5f);
+  const F eta2 = S::set1(a.eta2), laminar = S::set1(a.laminar_factor), h = S::set1(a.h);
+  for (uint32_t c = 0; c < a.cells.count; ++c) {
+    const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
+    for (uint32_t i = a.cells.cell_begin[c]; i < a.cells.cell_begin[c + 1]; ++i) {
+      const float weight = a.weight[i];
+      if (weight == 0.0f) continue;
+      const float rho_i = a.rho[i];
+      const float inv_rho_i = safe_inverse(rho_i);
+      const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
+      const F vxi = S::set1(a.vx[i]), vyi = S::set1(a.vy[i]), vzi = S::set1(a.vz[i]);
+      const F own_p = S::set1(a.p[i] * inv_rho_i * inv_rho_i), own_rho = S::set1(rho_i);
+      const F own_nu = S::set1(a.nu[i]), own_alpha = S::set1(a.alpha[i]), own_c = S::set1(a.c[i]);
+      // Solid candidates: Psi_j = rho0_i V_j pushes with the own pressure, holds by the own viscosity.
+      const F rho0 = S::set1(a.rho0[i]);
+      const F solid_viscous = S::set1(a.laminar_factor * a.nu[i] * inv_rho_i);
+      F ax = zero, ay = zero, az = zero;
+      for (uint32_t k = first; k < last; k += S::width) {
+        const F dx = xi - S::load(a.cx + k), dy = yi - S::load(a.cy + k), dz = zi - S::load(a.cz + k);
+        const F r2 = S::fma(dz, dz, S::fma(dy, dy, dx * dx));
+        const F gradient = W.gradient_factor(r2);
+        const F dvx = vxi - S::load(a.cvx + k), dvy = vyi - S::load(a.cvy + k), dvz = vzi - S::load(a.cvz + k);
+        const F vx = S::fma(dvz, dz, S::fma(dvy, dy, dvx * dx));
+        const F mu = vx / (r2 + eta2);
+        const F mj = S::load(a.cm + k), rhoj = S::load(a.crho + k);
+        const F inv_rhoj = S::select(S::gt(rhoj, zero), one / rhoj, zero);
+        const F pj = S::load(a.cp + k) * inv_rhoj * inv_rhoj;
+        const F rho_mean = half * (own_rho + rhoj);
+        const F inv_rho_mean = S::select(S::gt(rho_mean, zero), one / rho_mean, zero);
+        F nu_ij = own_nu;
+        if constexpr (!kUniform) nu_ij = half * (own_nu + candidate_value(a.nu, a.cindex + k));
+        // Fluid pair: pressure, Morris laminar viscosity with the mean density, Monaghan.
+        F fluid = S::fma(laminar * nu_ij * inv_rho_mean, mu, -(own_p + pj)) * mj;
+        if constexpr (kArtificial) {
+          F alpha_ij = own_alpha, c_ij = own_c;
+          if constexpr (!kUniform) {
+            alpha_ij = half * (own_alpha + candidate_value(a.alpha, a.cindex + k));
+            c_ij = half * (own_c + candidate_value(a.c, a.cindex + k));
+          }
+          const F pi_ij = alpha_ij * c_ij * h * mu * inv_rho_mean;  // = -Pi_ij
+          fluid = fluid + S::select(S::lt(vx, zero), mj * pi_ij, zero);
+        }
+        const F psi = rho0 * S::load(a.cvolume + k);
+        const F solid = psi * S::fma(solid_viscous, mu, -own_p);
+        const F s = S::select(S::gt(S::load(a.cweight + k), zero), fluid, solid) * gradient;
+        ax = S::fma(s, dx, ax);
+        ay = S::fma(s, dy, ay);
+        az = S::fma(s, dz, az);
+      }
+      a.ax[i] += weight * S::sum(ax);
+      a.ay[i] += weight * S::sum(ay);
+      a.az[i] += weight * S::sum(az);
+    }
+  }
+}
+
+template <class Kernel>
+void force_kernel(const ForceCells& a, const Kernel& W) {
+  if (a.uniform) {
+    if (a.artificial) force_loop<true, true>(a, W);
+    else force_loop<true, false>(a, W);
+  } else {
+    if (a.artificial) force_loop<false, true>(a, W);
+    else force_loop<false, false>(a, W);
+  }
+}
+
+inline void density_cells(const DensityCells& a) {
+  if (a.kernel == USPH_KERNEL_WENDLAND_C2) density_loop(a, simd_kernel(usph::WendlandC2Kernel(a.h, a.dimension)));
+  else density_loop(a, simd_kernel(usph::CubicSplineKernel(a.h, a.dimension)));
+}
+
+inline void force_cells(const ForceCells& a) {
+  if (a.kernel == USPH_KERNEL_WENDLAND_C2) force_kernel(a, simd_kernel(usph::WendlandC2Kernel(a.h, a.dimension)));
+  else force_kernel(a, simd_kernel(usph::CubicSplineKernel(a.h, a.dimension)));
+}

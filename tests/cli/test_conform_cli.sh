@@ -1,0 +1,57 @@
+#!/usr/bin/env bash
+# usph conform as a plugin author drives it: exit status 0 only when every check holds, a FAIL
+# line naming the check for each faulty plugin, --json, --behavior, a bad command line.
+# Usage: test_conform_cli.sh <usph> <in-tree plugin dir> <faulty plugin dir> <work dir>
+set -uo pipefail
+usph=$1; plugins=$2; faulty=$3; work=$4
+rm -rf "$work" && mkdir -p "$work"
+failures=0; passes=0
+expect_status() {  # expect_status <status | nonzero> <description> <command...>
+  local status=$1 what=$2; shift 2
+  "$@" >"$work/last.out" 2>"$work/last.err"
+  local got=$?
+  if [ "$got" = "$status" ] || { [ "$status" = nonzero ] && [ "$got" -ne 0 ]; }; then passes=$((passes + 1)); else
+    failures=$((failures + 1)); echo "FAIL: $what: exit status $got, expected $status"; head -5 "$work/last.out" "$work/last.err"; fi
+}
+expect() {  # expect <description> <text>: the last command's stdout or stderr holds the text
+  if grep -qF -- "$2" "$work/last.out" "$work/last.err"; then passes=$((passes + 1)); else
+    failures=$((failures + 1)); echo "FAIL: $1: output lacks '$2'"; fi
+}
+
+expect_status 0 "a conforming plugin" "$usph" conform "$plugins/usph_fluid.so"
+expect "  the summary line" "18 checks: 18 passed, 0 failed, 0 skipped"
+expect_status 0 "--json" "$usph" conform "$plugins/usph_gravity.so" --json
+expect "  machine-readable verdict" '"passed": true'
+expect "  every check by name" '"check": "symmetry.momentum"'
+expect_status 0 "--behavior" "$usph" conform "$plugins/usph_gravity.so" --behavior gravity
+expect_status 1 "--behavior of no such behavior" "$usph" conform "$plugins/usph_gravity.so" --behavior nope
+expect "  names the behaviors it has" "has no behavior 'nope'; it has: gravity"
+expect_status nonzero "no plugin given" "$usph" conform
+expect "  says so" "plugin is required"
+expect_status nonzero "--threads 1 (no second thread count to compare)" "$usph" conform "$plugins/usph_gravity.so" --threads 1
+expect "  says so" "--threads"
+
+while read -r plugin check; do
+  expect_status 1 "faulty $plugin" "$usph" conform "$faulty/usph_faulty_$plugin.so"
+  expect "  $plugin fails $check" "FAIL  $check "
+done <<'LIST'
+writes_undeclared_field passes.declared_writes
+keeps_hidden_state passes.hidden_state
+nondeterministic determinism.repeat
+depends_on_batches determinism.threads
+produces_nan passes.finite
+throws robustness.errors_reported
+breaks_momentum symmetry.momentum
+default_out_of_range declarations.defaults_in_range
+ignores_weight weights.zero_has_no_effect
+not_weight_linear weights.linear
+bad_version loading.version
+undocumented declarations.units_docs
+reads_unproduced_field declarations.fields_produced
+misused_standard_name declarations.standard_names
+LIST
+expect_status 1 "--json of a faulty plugin" "$usph" conform "$faulty/usph_faulty_throws.so" --json
+expect "  says it did not pass" '"passed": false'
+
+echo "$passes passed, $failures failed"
+[ "$failures" -eq 0 ]

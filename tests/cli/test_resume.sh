@@ -1,0 +1,63 @@
+#!/usr/bin/env bash
+# Nothing written is lost: a run killed partway and resumed from its newest checkpoint writes
+# the same frames, bit for bit, as an uninterrupted run; SIGINT stops with a checkpoint and
+# status 130; damaged or foreign checkpoints are refused with a message.
+# Usage: test_resume.sh <usph> <source dir> <work dir>
+set -uo pipefail
+usph=$1; src=$2; work=$3
+rm -rf "$work" && mkdir -p "$work"
+scene="$src/scenes/dam_break.json"
+run=("$usph" run "$scene" --end-time 0.3 --threads 2 -q --checkpoint-every 2)
+failures=0; passes=0
+ok() { passes=$((passes + 1)); }
+fail() { failures=$((failures + 1)); echo "FAIL: $*"; }
+wait_for() {  # wait_for <file>: up to 120 s
+  for _ in $(seq 1200); do [ -e "$1" ] && return 0; sleep 0.1; done; return 1
+}
+
+"${run[@]}" --out "$work/whole" >/dev/null 2>&1 || fail "uninterrupted run"
+
+# Killed without warning after checkpoint 4 (frames 0-3 written), then resumed.
+"${run[@]}" --out "$work/killed" >/dev/null 2>&1 &
+pid=$!
+wait_for "$work/killed/checkpoint_00004.usph" || fail "no checkpoint appeared"
+kill -9 $pid; wait $pid 2>/dev/null
+if ls "$work/killed" | grep -q '\.tmp$'; then echo "note: a temporary file was left by the kill (never under a final name)"; fi
+"${run[@]}" --out "$work/killed" --resume >"$work/resume.log" 2>&1 || { fail "resume after kill"; cat "$work/resume.log"; }
+for f in "$work"/whole/frame_*.ply; do
+  cmp -s "$f" "$work/killed/$(basename "$f")" && ok || fail "frame $(basename "$f") differs after kill and resume"
+done
+
+# SIGINT: stops after the current step with a checkpoint and status 130; resume completes it.
+"${run[@]}" --out "$work/interrupted" >/dev/null 2>"$work/sigint.err" &
+pid=$!
+wait_for "$work/interrupted/frame_00002.ply" || fail "no frame appeared"
+kill -INT $pid; wait $pid; status=$?
+[ $status -eq 130 ] && ok || fail "SIGINT exit status $status, expected 130"
+grep -q "continue with: usph run" "$work/sigint.err" && ok || fail "SIGINT message: $(cat "$work/sigint.err")"
+"${run[@]}" --out "$work/interrupted" --resume >/dev/null 2>&1 && ok || fail "resume after SIGINT"
+for f in "$work"/whole/frame_*.ply; do
+  cmp -s "$f" "$work/interrupted/$(basename "$f")" && ok || fail "frame $(basename "$f") differs after SIGINT and resume"
+done
+
+# A damaged newest checkpoint is skipped for the older valid one; with none valid, refused.
+mkdir -p "$work/damaged" && cp "$work"/whole/checkpoint_*.usph "$work/damaged/"
+newest=$(ls "$work"/damaged/checkpoint_*.usph | sort | tail -1)
+printf '\x00\x00\x00\x00' | dd of="$newest" bs=1 seek=200 conv=notrunc 2>/dev/null
+"${run[@]}" --out "$work/damaged" --resume >"$work/damaged.log" 2>&1 && ok || fail "resume past a damaged checkpoint"
+grep -q "checksum mismatch" "$work/damaged.log" && ok || fail "damaged checkpoint not reported: $(cat "$work/damaged.log")"
+for f in "$work"/damaged/checkpoint_*.usph; do printf 'XXXX' | dd of="$f" bs=1 seek=0 conv=notrunc 2>/dev/null; done
+"${run[@]}" --out "$work/damaged" --resume >/dev/null 2>"$work/none.err" && fail "resumed from damaged checkpoints" || ok
+grep -q "no valid checkpoint to resume" "$work/none.err" && ok || fail "message: $(cat "$work/none.err")"
+
+# A checkpoint of another scene is refused.
+mkdir -p "$work/foreign" && cp "$work"/whole/checkpoint_*.usph "$work/foreign/"
+"$usph" run "$src/scenes/hydrostatic.json" --out "$work/foreign" --resume -q >/dev/null 2>"$work/foreign.err" && fail "resumed a foreign checkpoint" || ok
+grep -q "written for another scene" "$work/foreign.err" && ok || fail "message: $(cat "$work/foreign.err")"
+
+# A scene too large for memory is refused before anything is allocated.
+"$usph" validate "$src/tests/cli/huge_scene.json" >/dev/null 2>"$work/huge.err" && fail "huge scene accepted" || ok
+grep -q "GiB are available" "$work/huge.err" && ok || fail "message: $(cat "$work/huge.err")"
+
+echo "$passes passed, $failures failed"
+[ "$failures" -eq 0 ]

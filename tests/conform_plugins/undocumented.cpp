@@ -1,0 +1,25 @@
+// Fault: a property and a pass without documentation. Caught by declarations.units_docs.
+#include <usph/sdk.hpp>
+
+namespace {
+
+void apply(const usph::Pass& pass) {
+  const auto weight = pass.weights();
+  const auto g = pass.vec3_property("acceleration");
+  const auto a = pass.write_vec3(USPH_FIELD_ACCELERATION);
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i)
+    if (weight[i] != 0.0f) a.add(i, weight[i] * g[i]);
+}
+
+usph::Behavior declare() {
+  usph::Behavior b("undocumented", "1.0.0", "Faulty on purpose: undocumented declarations.");
+  b.vec3("acceleration", {0, -9.81, 0}).range(-1e3, 1e3).unit("m/s^2");  // the fault: no .doc()
+  b.pass("apply", USPH_PASS_PARTICLE, USPH_STAGE_FORCE)                   // nor here
+      .accumulates(USPH_FIELD_ACCELERATION)
+      .run<apply>();
+  return b;
+}
+
+}  // namespace
+
+USPH_PLUGIN("undocumented", "1.0.0", "Faulty on purpose.", declare)

@@ -1,0 +1,66 @@
+// cohesion: particles of the behavior attract each other at mid range and repel up close, the
+// cohesion kernel of Akinci et al. 2013 — the NEIGHBOR-pass example of docs/plugin-guide.md.
+//
+//   a_i = -weight_i * strength * sum_j (m_j / (rho0 h^d)) C(|x_ij| / h) x_ij / |x_ij|
+//
+// over the neighbors j the behavior is on. m_i a_i is a sum of pair terms that are equal and
+// opposite for (i, j) and (j, i), so the pass conserves linear momentum: it says so with
+// antisymmetric(), and usph conform checks it.
+#include <usph/kernels.hpp>
+#include <usph/sdk.hpp>
+
+#include <cmath>
+
+namespace {
+
+// Akinci's spline in q = r / h, scaled to a peak of 1 at q = 1/2: -1 at q = 0 (repulsion),
+// attraction for q > 0.27, 0 from q = 1.
+inline float cohesion_spline(float q) {
+  if (q >= 1.0f) return 0.0f;
+  const float far = (1.0f - q) * (1.0f - q) * (1.0f - q) * q * q * q;
+  return 64.0f * (q > 0.5f ? far : 2.0f * far - 1.0f / 64.0f);
+}
+
+void attract(const usph::Pass& pass) {
+  const auto weight = pass.weights();
+  const auto strength = pass.scalar_property("strength");
+  const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto m = pass.read(USPH_FIELD_MASS);
+  const auto a = pass.write_vec3(USPH_FIELD_ACCELERATION);
+  const float h = pass.support_radius();
+  const float h_d = pass.dimension() == 3 ? h * h * h : h * h;
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+    if (weight[i] == 0.0f) continue;
+    usph::Vec3 sum;
+    for (const uint32_t j : pass.neighbors(i)) {
+      if (weight[j] == 0.0f) continue;  // only particles of the behavior cohere
+      const usph::Vec3 xij = x[i] - x[j];
+      const float r = xij.norm();
+      if (r == 0.0f) continue;  // coincident: no direction
+      sum += (m[j] * cohesion_spline(r / h) / r) * xij;
+    }
+    a.add(i, (-weight[i] * strength[i] / (rho0[i] * h_d)) * sum);
+  }
+}
+
+usph::Behavior declare() {
+  usph::Behavior b("cohesion", "1.0.0", "Akinci et al. 2013 cohesion between the particles of the behavior.");
+  b.scalar("strength", 10.0).range(0, 1e4).unit("m/s^2")
+      .doc("Cohesion acceleration scale; a particle full of neighbors at h/2 feels about this much.");
+  b.scalar(USPH_PROP_REST_DENSITY, 1000).range(1, 1e5).unit("kg/m^3")
+      .doc("Rest density: m_j / rest_density is the neighbor's volume.");
+  b.pass("attract", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
+      .reads_neighbors(USPH_FIELD_POSITION)
+      .reads_neighbors(USPH_FIELD_MASS)
+      .accumulates(USPH_FIELD_ACCELERATION)
+      .antisymmetric()
+      .weight_linear()
+      .doc("Pairwise cohesion: repulsive below 0.27 h, attractive up to h.")
+      .run<attract>();
+  return b;
+}
+
+}  // namespace
+
+USPH_PLUGIN("cohesion", "1.0.0", "Cohesion (Akinci et al. 2013).", declare)
