@@ -26,6 +26,8 @@ add_subdirectory(plugins)
 if(USPH_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)
+  # Cell batches and the fluid's vector paths (the speed work); to move into tests/CMakeLists.txt.
+  target_sources(usph_unit_tests PRIVATE tests/unit/test_cell_batches.cpp)
 endif()
 if(USPH_FUZZ)
   add_subdirectory(tests/fuzz)

@@ -81,3 +81,22 @@ add_test(NAME conform_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_conf
   ${USPH_PLUGIN_OUTPUT_DIR} ${CMAKE_CURRENT_BINARY_DIR}/conform_plugins ${CMAKE_CURRENT_BINARY_DIR}/conform_cli_work)
 add_test(NAME resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_resume.sh $<TARGET_FILE:usph>
   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/resume_work)
+
+# Checked builds (README, "Checked builds"): `usph_checked` builds what .ci/run runs under the
+# sanitizers — the unit tests, the CLI and every plugin anywhere in the tree (they are loaded
+# by the tests) — but not the physics tests, which are too slow instrumented.
+add_custom_target(usph_checked)
+add_dependencies(usph_checked usph usph_unit_tests)
+set(usph_dirs ${PROJECT_SOURCE_DIR})
+while(usph_dirs)
+  list(POP_FRONT usph_dirs usph_dir)
+  get_property(usph_subdirs DIRECTORY ${usph_dir} PROPERTY SUBDIRECTORIES)
+  list(APPEND usph_dirs ${usph_subdirs})
+  get_property(usph_dir_targets DIRECTORY ${usph_dir} PROPERTY BUILDSYSTEM_TARGETS)
+  foreach(usph_target ${usph_dir_targets})
+    get_target_property(usph_target_type ${usph_target} TYPE)
+    if(usph_target_type STREQUAL "MODULE_LIBRARY")
+      add_dependencies(usph_checked ${usph_target})
+    endif()
+  endforeach()
+endwhile()

@@ -187,6 +187,10 @@ struct detail::CellGrid {
   double origin[3] = {0, 0, 0};
   double inverse_cell_size = 1;
   uint32_t cells[3] = {1, 1, 1};  // occupied extent per axis
+  // Dense keys: the row-major index (z ny + y) nx + x of the cell, used when the grid is
+  // compact; else Morton keys. Row-major order makes a cell's 3^d neighbors 3^(d-1) runs of
+  // three consecutive cells, found by direct lookup.
+  bool dense = false;
 
   uint32_t coord(float x, int axis) const {
     const double q = (static_cast<double>(x) - origin[axis]) * inverse_cell_size;
@@ -195,11 +199,16 @@ struct detail::CellGrid {
   }
   uint64_t key(const PositionArrays& p, uint32_t i) const {
     const uint32_t c[3] = {coord(p.x[i], 0), coord(p.y[i], 1), dimension == 3 ? coord(p.z[i], 2) : 0u};
-    return morton_key(c);
+    return dense ? dense_index(c) : morton_key(c);
   }
   unsigned key_bits() const {
+    if (dense) return std::max(1u, static_cast<unsigned>(std::bit_width(dense_size() - 1)));
     const uint32_t widest = std::max({cells[0], cells[1], cells[2]}) - 1;
     return 3 * static_cast<unsigned>(std::bit_width(widest));
+  }
+  // Dense keys fit 32 bits and the table of cell starts stays a few bytes per particle.
+  bool can_be_dense(uint32_t particles) const {
+    return dense_size() <= 4 * uint64_t{particles} + 65536 && dense_size() < (uint64_t{1} << 31);
   }
   uint64_t dense_size() const { return uint64_t{cells[0]} * cells[1] * cells[2]; }
   uint64_t dense_index(const uint32_t c[3]) const {
@@ -474,13 +483,19 @@ __attribute__((target("avx512f"))) void keys_avx512(const CellGrid& grid, const 
   uint32_t i = begin;
   for (; i + 8 <= end; i += 8) {
     __m512i key = _mm512_setzero_si512();
+    __m512i coords[3] = {key, key, key};
     for (unsigned a = 0; a < grid.dimension; ++a) {
       const __m512d x = _mm512_cvtps_pd(_mm256_loadu_ps(axes[a] + i));
       __m512d q = _mm512_mul_pd(_mm512_sub_pd(x, _mm512_set1_pd(grid.origin[a])), inverse);
       q = _mm512_min_pd(_mm512_max_pd(q, _mm512_setzero_pd()), top);
-      const __m512i coord = _mm512_cvtepu32_epi64(_mm512_cvttpd_epu32(q));
-      key = _mm512_or_si512(
-          key, _mm512_sll_epi64(spread_bits_avx512(coord), _mm_cvtsi32_si128(static_cast<int>(a))));
+      coords[a] = _mm512_cvtepu32_epi64(_mm512_cvttpd_epu32(q));
+      if (!grid.dense)
+        key = _mm512_or_si512(
+            key, _mm512_sll_epi64(spread_bits_avx512(coords[a]), _mm_cvtsi32_si128(static_cast<int>(a))));
+    }
+    if (grid.dense) {  // (z ny + y) nx + x, below 2^31
+      const __m512i row = _mm512_add_epi64(coords[1], _mm512_mul_epu32(coords[2], _mm512_set1_epi64(grid.cells[1])));
+      key = _mm512_add_epi64(coords[0], _mm512_mul_epu32(row, _mm512_set1_epi64(grid.cells[0])));
     }
     _mm512_storeu_si512(keys + i, key);
   }
@@ -720,15 +735,18 @@ void exclusive_scan_counts(uint32_t* counts, uint32_t n) {
 // ---- public -----------------------------------------------------------------------------------
 
 void NeighborSearch::compute_sort_order(const PositionArrays& p, float radius, unsigned dimension) {
-  const Grid grid = make_cell_grid(p, radius, dimension);
+  Grid grid = make_cell_grid(p, radius, dimension);
+  grid.dense = grid.can_be_dense(p.count);
   compute_keys(p, grid);
-  sort_by_key(keys_, order_, grid.key_bits());
+  if (!grid.dense || !counting_sort(keys_, order_, grid.dense_size())) sort_by_key(keys_, order_, grid.key_bits());
   sort_cell_size_ = radius;
+  sort_dense_ = grid.dense;
   lists_valid_ = cells_valid_ = false;
 }
 
 void NeighborSearch::build(const PositionArrays& p, float radius, unsigned dimension) {
-  const Grid grid = make_cell_grid(p, radius, dimension);
+  Grid grid = make_cell_grid(p, radius, dimension);
+  grid.dense = sort_dense_ && radius == sort_cell_size_ && grid.can_be_dense(p.count);
   offsets_.resize(std::size_t{p.count} + 1);
   offsets_[0] = 0;
   lists_valid_ = true;
@@ -767,11 +785,12 @@ std::size_t NeighborSearch::bytes() const {
     pack_bytes += capacity(b.words) + capacity(b.slot_begin) + capacity(b.columns);
   return capacity(order_) + capacity(keys_) + capacity(offsets_) + capacity(indices_) + capacity(sort_keys_) +
          capacity(sort_values_) + capacity(histogram_) + capacity(cell_keys_) + capacity(cell_start_) +
-         capacity(cell_lookup_) + capacity(cell_ranges_) + capacity(cell_range_count_) +
+         capacity(cell_lookup_) + capacity(dense_start_) + capacity(cell_ranges_) + capacity(cell_range_count_) +
          capacity(cell_candidates_) + capacity(mask_offset_) + capacity(masks_) + capacity(input_order_) +
          capacity(sorted_x_) + capacity(sorted_y_) + capacity(sorted_z_) + capacity(remap_offsets_) +
          capacity(remap_indices_) + capacity(scratch_positions_) + capacity(scratch_indices_) +
-         capacity(prune_masks_) + capacity(prune_offset_) + capacity(cell_pruned_) + pack_bytes;
+         capacity(prune_masks_) + capacity(prune_offset_) + capacity(cell_pruned_) + capacity(cell_slot_) +
+         capacity(cell_index_) + pack_bytes;
 }
 
 // ---- keys and sorting -------------------------------------------------------------------------
@@ -810,11 +829,45 @@ void NeighborSearch::sort_by_key(std::vector<uint64_t>& keys, std::vector<uint32
   }
 }
 
+// Stable counting sort by dense keys (< bins) in one pass: fixed blocks count in parallel,
+// then scatter in input order to precomputed slots (so the result is the radix sort's).
+// Declines (false) when the counters of all blocks would outweigh the keys.
+bool NeighborSearch::counting_sort(std::vector<uint64_t>& keys, std::vector<uint32_t>& order, uint64_t bins) {
+  const auto n = static_cast<uint32_t>(keys.size());
+  const auto threads = static_cast<uint32_t>(tbb::this_task_arena::max_concurrency());
+  const uint32_t blocks = std::clamp<uint32_t>(n / 16384, 1, threads);
+  if (uint64_t{blocks} * bins > 8 * uint64_t{n} + 65536) return false;
+  const uint32_t block_size = (n + blocks - 1) / blocks;
+  histogram_.assign(std::size_t{blocks} * bins, 0);  // [bin][block]
+  tbb::parallel_for(0u, blocks, [&](uint32_t b) {
+    for (uint32_t i = b * block_size, end = std::min(n, i + block_size); i < end; ++i)
+      ++histogram_[keys[i] * blocks + b];
+  });
+  uint32_t next = 0;
+  for (uint32_t& entry : histogram_) {
+    const uint32_t count = entry;
+    entry = next;
+    next += count;
+  }
+  order.resize(n);
+  sort_keys_.resize(n);
+  tbb::parallel_for(0u, blocks, [&](uint32_t b) {
+    for (uint32_t i = b * block_size, end = std::min(n, i + block_size); i < end; ++i) {
+      const uint32_t slot = histogram_[keys[i] * blocks + b]++;
+      sort_keys_[slot] = keys[i];
+      order[slot] = i;
+    }
+  });
+  keys.swap(sort_keys_);
+  return true;
+}
+
 // ---- build ------------------------------------------------------------------------------------
 
 void NeighborSearch::build_sorted(const PositionArrays& p, const Grid& grid, float radius) {
   find_cells(p.count);
-  build_cell_lookup(grid);
+  if (grid.dense) build_dense_starts(grid, p.count);
+  else build_cell_lookup(grid);
   find_candidate_ranges(grid);
   size_neighbor_masks();
   compute_neighbor_masks(p, radius, grid.dimension);
@@ -880,12 +933,51 @@ uint32_t NeighborSearch::find_cell_by_key(const uint32_t coords[3]) const {
 
 void NeighborSearch::find_candidate_ranges(const Grid& grid) {
   const auto cells = static_cast<uint32_t>(cell_keys_.size());
-  cell_ranges_.resize(std::size_t{cells} * kMaxRanges);
+  range_stride_ = grid.dense ? kDenseRanges : kMaxRanges;
+  cell_ranges_.resize(std::size_t{cells} * range_stride_);
   cell_range_count_.resize(cells);
   cell_candidates_.resize(cells);
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, cells, kCellGrain), [&](const auto& r) {
-    for (uint32_t c = r.begin(); c < r.end(); ++c) collect_neighbor_ranges(grid, c);
+    if (grid.dense)
+      for (uint32_t c = r.begin(); c < r.end(); ++c) collect_dense_ranges(grid, c);
+    else
+      for (uint32_t c = r.begin(); c < r.end(); ++c) collect_neighbor_ranges(grid, c);
   });
+}
+
+// Dense grid: the first particle of every grid cell (empty cells included), so any run of
+// consecutive cells is one particle range: dense_start_[k] = first particle with key >= k.
+void NeighborSearch::build_dense_starts(const Grid& grid, uint32_t count) {
+  const uint64_t cells = grid.dense_size();
+  dense_start_.resize(cells + 1);
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, count, kParticleGrain), [&](const auto& r) {
+    for (uint32_t i = r.begin(); i < r.end(); ++i) {
+      const uint64_t from = i == 0 ? 0 : keys_[i - 1] + 1;
+      for (uint64_t k = from; k <= keys_[i]; ++k) dense_start_[k] = i;
+    }
+  });
+  for (uint64_t k = keys_[count - 1] + 1; k <= cells; ++k) dense_start_[k] = count;
+}
+
+// Dense grid: the 3^(d-1) rows of three cells around the cell, ascending (touching ones merged).
+void NeighborSearch::collect_dense_ranges(const Grid& grid, uint32_t cell) {
+  const auto key = static_cast<uint32_t>(cell_keys_[cell]);
+  const uint32_t nx = grid.cells[0], ny = grid.cells[1], nz = grid.cells[2];
+  const uint32_t x = key % nx, y = key / nx % ny, z = key / nx / ny;
+  const uint32_t x0 = x > 0 ? x - 1 : x, x1 = x + 1 < nx ? x + 1 : x;
+  Range* out = &cell_ranges_[std::size_t{cell} * range_stride_];
+  uint32_t count = 0, candidates = 0;
+  for (uint32_t zz = z > 0 ? z - 1 : z; zz <= z + 1 && zz < nz; ++zz)
+    for (uint32_t yy = y > 0 ? y - 1 : y; yy <= y + 1 && yy < ny; ++yy) {
+      const uint32_t row = (zz * ny + yy) * nx;
+      const uint32_t begin = dense_start_[row + x0], end = dense_start_[row + x1 + 1];
+      if (begin == end) continue;
+      candidates += end - begin;
+      if (count > 0 && out[count - 1].end == begin) out[count - 1].end = end;
+      else out[count++] = {begin, end};
+    }
+  cell_range_count_[cell] = static_cast<uint8_t>(count);
+  cell_candidates_[cell] = candidates;
 }
 
 // Lists: per particle, one bit per candidate of its cell.
@@ -951,7 +1043,7 @@ void NeighborSearch::collect_neighbor_ranges(const Grid& grid, uint32_t cell) {
   }
   // Merge touching ranges with the current run kept in registers and stores only: reading back
   // the last stored range, or branching on the unpredictable "touching", costs more.
-  Range* out = &cell_ranges_[std::size_t{cell} * kMaxRanges];
+  Range* out = &cell_ranges_[std::size_t{cell} * range_stride_];
   Range run = by_rank[std::countr_zero(present)];  // the cell itself is always present
   uint32_t merged = 0, candidates = run.end - run.begin;
   for (present &= present - 1; present != 0; present &= present - 1) {
@@ -1003,7 +1095,7 @@ void NeighborSearch::for_each_cell(const PositionArrays& p, F&& f) {
     const CandidateBuffers buffers{positions, positions + scratch_stride_, positions + 2 * scratch_stride_,
                                    align_to_vector(scratch_indices_.data()) + slot};
     for (uint32_t c = r.begin(); c < r.end(); ++c)
-      f(CellJob{p, &cell_ranges_[std::size_t{c} * kMaxRanges], cell_range_count_[c], cell_candidates_[c],
+      f(CellJob{p, &cell_ranges_[std::size_t{c} * range_stride_], cell_range_count_[c], cell_candidates_[c],
                 cell_start_[c], cell_start_[c + 1] - cell_start_[c], &masks_[mask_offset_[c]]},
         buffers);
   });
@@ -1066,13 +1158,23 @@ inline float axis_gap(float x, float lo, float hi) {
 // Masks of one cell's ranges: bit k of word t of a range: candidate begin + 16 t + k is within
 // the radius of the box. Returns the number of set bits.
 using PruneKernel = uint32_t (*)(const PositionArrays& p, const IndexRange* ranges, uint32_t range_count,
-                                 const Box& box, float r2, uint16_t* masks);
+                                 uint32_t first, uint32_t end, float r2, uint16_t* masks);
 using PackKernel = void (*)(const IndexRange* ranges, uint32_t range_count, const uint16_t* masks,
                             const NeighborSearch::PackSource* sources, uint32_t source_count, uint32_t particles,
-                            uint32_t* index, uint32_t* const* columns, uint32_t at);
+                            uint32_t* const* columns, uint32_t at);
+// The particle index of each candidate within the radius, in order (exactly, no spill).
+using IndexKernel = void (*)(const IndexRange* ranges, uint32_t range_count, const uint16_t* masks, uint32_t* index);
 
-uint32_t prune_portable(const PositionArrays& p, const IndexRange* ranges, uint32_t range_count, const Box& box,
-                        float r2, uint16_t* masks) {
+void index_portable(const IndexRange* ranges, uint32_t range_count, const uint16_t* masks, uint32_t* index) {
+  for (uint32_t r = 0; r < range_count; ++r)
+    for (uint32_t t = 0, n = ranges[r].end - ranges[r].begin; t < n; t += 16)
+      for (uint32_t bits = *masks++; bits != 0; bits &= bits - 1)
+        *index++ = ranges[r].begin + t + static_cast<uint32_t>(std::countr_zero(bits));
+}
+
+uint32_t prune_portable(const PositionArrays& p, const IndexRange* ranges, uint32_t range_count, uint32_t first,
+                        uint32_t end, float r2, uint16_t* masks) {
+  const Box box = cell_box(p, first, end);
   uint32_t kept = 0;
   for (uint32_t r = 0; r < range_count; ++r) {
     const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
@@ -1093,13 +1195,12 @@ uint32_t prune_portable(const PositionArrays& p, const IndexRange* ranges, uint3
 
 void pack_portable(const IndexRange* ranges, uint32_t range_count, const uint16_t* masks,
                    const NeighborSearch::PackSource* sources, uint32_t source_count, uint32_t /*particles*/,
-                   uint32_t* index, uint32_t* const* columns, uint32_t at) {
+                   uint32_t* const* columns, uint32_t at) {
   for (uint32_t r = 0; r < range_count; ++r) {
     const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
     for (uint32_t t = 0; t < n; t += 16) {
       for (uint32_t bits = *masks++; bits != 0; bits &= bits - 1) {
         const uint32_t j = begin + t + static_cast<uint32_t>(std::countr_zero(bits));
-        index[at] = j;
         for (uint32_t s = 0; s < source_count; ++s)
           columns[s][at] = sources[s].data ? static_cast<const uint32_t*>(sources[s].data)[j] : sources[s].value;
         ++at;
@@ -1115,9 +1216,32 @@ __attribute__((target("avx512f"))) inline __m512 gap2_avx512(__m512 x, float lo,
   return _mm512_mul_ps(g, g);
 }
 
+// The box of the cell's particles, 16 at a time (NaN skipped, as by std::min and max).
+__attribute__((target("avx512f"))) Box cell_box_avx512(const PositionArrays& p, uint32_t first, uint32_t end) {
+  Box b;
+  const float* axes[3] = {p.x, p.y, p.z};
+  for (int a = 0; a < 3; ++a) {
+    if (!axes[a]) {
+      b.lo[a] = b.hi[a] = 0.0f;
+      continue;
+    }
+    __m512 lo = _mm512_set1_ps(kInfinity), hi = _mm512_set1_ps(-kInfinity);
+    for (uint32_t i = first; i < end; i += 16) {
+      const __mmask16 lanes = first_lanes_avx512(end - i);
+      const __m512 v = _mm512_maskz_loadu_ps(lanes, axes[a] + i);
+      lo = _mm512_mask_min_ps(lo, lanes, v, lo);
+      hi = _mm512_mask_max_ps(hi, lanes, v, hi);
+    }
+    b.lo[a] = _mm512_reduce_min_ps(lo);
+    b.hi[a] = _mm512_reduce_max_ps(hi);
+  }
+  return b;
+}
+
 __attribute__((target("avx512f,popcnt"))) uint32_t prune_avx512(const PositionArrays& p, const IndexRange* ranges,
-                                                                uint32_t range_count, const Box& box, float r2,
-                                                                uint16_t* masks) {
+                                                                uint32_t range_count, uint32_t first, uint32_t end,
+                                                                float r2, uint16_t* masks) {
+  const Box box = cell_box_avx512(p, first, end);
   uint32_t kept = 0;
   const __m512 limit = _mm512_set1_ps(r2);
   for (uint32_t r = 0; r < range_count; ++r) {
@@ -1136,55 +1260,83 @@ __attribute__((target("avx512f,popcnt"))) uint32_t prune_avx512(const PositionAr
   return kept;
 }
 
-// Register compress, then a full-width store: the memory form of compress is slow on some
-// cores. Stores may run up to 15 slots past the cell's last candidate (inside the buffer).
-// One source at a time over the cell's ranges, so each loop is a plain stream.
-__attribute__((target("avx512f,popcnt"))) void pack_avx512(const IndexRange* ranges, uint32_t range_count,
-                                                           const uint16_t* masks,
-                                                           const NeighborSearch::PackSource* sources,
-                                                           uint32_t source_count, uint32_t particles,
-                                                           uint32_t* index, uint32_t* const* columns, uint32_t at) {
-  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  {
-    uint32_t out = at;
-    const uint16_t* m = masks;
-    for (uint32_t r = 0; r < range_count; ++r) {
-      const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
-      for (uint32_t t = 0; t < n; t += 16) {
-        const __mmask16 bits = *m++;
-        _mm512_storeu_si512(index + out, _mm512_maskz_compress_epi32(
-                                             bits, _mm512_add_epi32(_mm512_set1_epi32(int(begin + t)), lane)));
-        out += static_cast<uint32_t>(__builtin_popcount(bits));
+#endif
+
+// Up to four sources in one sweep over the cell's chunks: the mask, its count and the loop
+// are shared. Constant sources (no data) are filled by the caller's padding pass instead.
+template <uint32_t kCount>
+__attribute__((target("avx512f,popcnt"))) inline void pack_group_avx512(const IndexRange* ranges,
+                                                                       uint32_t range_count, const uint16_t* masks,
+                                                                       const uint32_t* const* data,
+                                                                       uint32_t* const* out_columns, uint32_t particles,
+                                                                       uint32_t at) {
+  for (uint32_t r = 0; r < range_count; ++r) {
+    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
+    for (uint32_t t = 0; t < n; t += 16) {
+      const __mmask16 bits = *masks++;
+      if (bits == 0) continue;
+      const uint32_t j = begin + t;
+      if (j + 16 <= particles) {
+        for (uint32_t s = 0; s < kCount; ++s)
+          _mm512_storeu_si512(out_columns[s] + at, _mm512_maskz_compress_epi32(bits, _mm512_loadu_si512(data[s] + j)));
+      } else {
+        for (uint32_t s = 0; s < kCount; ++s)
+          _mm512_storeu_si512(out_columns[s] + at,
+                              _mm512_maskz_compress_epi32(bits, _mm512_maskz_loadu_epi32(bits, data[s] + j)));
       }
-    }
-  }
-  for (uint32_t s = 0; s < source_count; ++s) {
-    uint32_t* const column = columns[s];
-    const auto* data = static_cast<const uint32_t*>(sources[s].data);
-    uint32_t out = at;
-    const uint16_t* m = masks;
-    if (!data) {
-      const __m512i v = _mm512_set1_epi32(int(sources[s].value));
-      for (uint32_t r = 0; r < range_count; ++r)
-        for (uint32_t t = 0, n = ranges[r].end - ranges[r].begin; t < n; t += 16) {
-          _mm512_storeu_si512(column + out, v);
-          out += static_cast<uint32_t>(__builtin_popcount(*m++));
-        }
-      continue;
-    }
-    for (uint32_t r = 0; r < range_count; ++r) {
-      const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
-      for (uint32_t t = 0; t < n; t += 16) {
-        const __mmask16 bits = *m++;
-        const uint32_t j = begin + t;
-        const __m512i v = j + 16 <= particles ? _mm512_loadu_si512(data + j) : _mm512_maskz_loadu_epi32(bits, data + j);
-        _mm512_storeu_si512(column + out, _mm512_maskz_compress_epi32(bits, v));
-        out += static_cast<uint32_t>(__builtin_popcount(bits));
-      }
+      at += static_cast<uint32_t>(__builtin_popcount(bits));
     }
   }
 }
-#endif
+
+__attribute__((target("avx512f,popcnt"))) void pack_avx512(const IndexRange* ranges, uint32_t range_count,
+                                                            const uint16_t* masks,
+                                                            const NeighborSearch::PackSource* sources,
+                                                            uint32_t source_count, uint32_t particles,
+                                                            uint32_t* const* columns, uint32_t at) {
+  const uint32_t* data[6];
+  uint32_t* out[6];
+  uint32_t count = 0;
+  const auto flush = [&] {
+    switch (count) {
+      case 1: pack_group_avx512<1>(ranges, range_count, masks, data, out, particles, at); break;
+      case 2: pack_group_avx512<2>(ranges, range_count, masks, data, out, particles, at); break;
+      case 3: pack_group_avx512<3>(ranges, range_count, masks, data, out, particles, at); break;
+      case 4: pack_group_avx512<4>(ranges, range_count, masks, data, out, particles, at); break;
+      case 5: pack_group_avx512<5>(ranges, range_count, masks, data, out, particles, at); break;
+      case 6: pack_group_avx512<6>(ranges, range_count, masks, data, out, particles, at); break;
+      default: break;
+    }
+    count = 0;
+  };
+  constexpr uint32_t group = 6;
+  uint32_t with_data = 0;
+  for (uint32_t s = 0; s < source_count; ++s) with_data += sources[s].data != nullptr;
+  const uint32_t groups = (with_data + group - 1) / group;
+  const uint32_t per_group = groups ? (with_data + groups - 1) / groups : 0;  // balanced: 11 -> 6 + 5
+  for (uint32_t s = 0; s < source_count; ++s) {
+    if (!sources[s].data) continue;
+    data[count] = static_cast<const uint32_t*>(sources[s].data);
+    out[count++] = columns[s];
+    if (count == per_group) flush();
+  }
+  flush();
+}
+
+__attribute__((target("avx512f,popcnt"))) void index_avx512(const IndexRange* ranges, uint32_t range_count,
+                                                             const uint16_t* masks, uint32_t* index) {
+  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
+  for (uint32_t r = 0; r < range_count; ++r) {
+    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
+    for (uint32_t t = 0; t < n; t += 16) {
+      const __mmask16 bits = *masks++;
+      const auto count = static_cast<uint32_t>(__builtin_popcount(bits));
+      const __m512i packed = _mm512_maskz_compress_epi32(bits, _mm512_add_epi32(_mm512_set1_epi32(int(begin + t)), lane));
+      _mm512_mask_storeu_epi32(index, first_lanes_avx512(count), packed);
+      index += count;
+    }
+  }
+}
 
 PruneKernel select_prune() {
 #ifdef USPH_NSEARCH_X86
@@ -1193,17 +1345,20 @@ PruneKernel select_prune() {
   return prune_portable;
 }
 
+// The vector packing kernel, or portable; build_cells decides which (USPH_SIMD is read there).
 PackKernel select_pack() {
 #ifdef USPH_NSEARCH_X86
-  if (has_avx512()) return pack_avx512;
-#endif
+  return pack_avx512;
+#else
   return pack_portable;
+#endif
 }
 
 }  // namespace
 
 void NeighborSearch::build_cells(const PositionArrays& p, float radius, unsigned dimension) {
-  const Grid grid = make_cell_grid(p, radius, dimension);
+  Grid grid = make_cell_grid(p, radius, dimension);
+  grid.dense = sort_dense_ && radius == sort_cell_size_ && grid.can_be_dense(p.count);
   cells_valid_ = true;
   cell_positions_ = {p.x, p.y, dimension == 3 ? p.z : nullptr, p.count};
   cell_radius_ = radius;
@@ -1219,11 +1374,13 @@ void NeighborSearch::build_cells(const PositionArrays& p, float radius, unsigned
     throw std::logic_error("neighbor search: build_cells needs storage sorted by cells of the radius");
   }
   find_cells(p.count);
-  build_cell_lookup(grid);
+  if (grid.dense) build_dense_starts(grid, p.count);
+  else build_cell_lookup(grid);
   find_candidate_ranges(grid);
   compute_prune_masks(cell_positions_, radius, dimension);
   const auto threads = static_cast<std::size_t>(tbb::this_task_arena::max_concurrency());
   if (pack_buffers_.size() < threads) pack_buffers_.resize(threads);
+  pack_vector_ = has_avx512();
 }
 
 void NeighborSearch::compute_prune_masks(const PositionArrays& p, float radius, unsigned /*dimension*/) {
@@ -1232,7 +1389,7 @@ void NeighborSearch::compute_prune_masks(const PositionArrays& p, float radius, 
   uint32_t words = 0;
   for (uint32_t c = 0; c < cells; ++c) {
     prune_offset_[c] = words;
-    const Range* ranges = &cell_ranges_[std::size_t{c} * kMaxRanges];
+    const Range* ranges = &cell_ranges_[std::size_t{c} * range_stride_];
     for (uint32_t r = 0; r < cell_range_count_[c]; ++r) words += (ranges[r].end - ranges[r].begin + 15) / 16;
   }
   prune_offset_[cells] = words;
@@ -1244,18 +1401,44 @@ void NeighborSearch::compute_prune_masks(const PositionArrays& p, float radius, 
       tbb::blocked_range<uint32_t>(0, cells, kCellGrain), uint64_t{0},
       [&](const tbb::blocked_range<uint32_t>& r, uint64_t slots) {
         for (uint32_t c = r.begin(); c < r.end(); ++c) {
-          const Box box = cell_box(p, cell_start_[c], cell_start_[c + 1]);
-          cell_pruned_[c] = prune(p, &cell_ranges_[std::size_t{c} * kMaxRanges], cell_range_count_[c], box, r2,
-                                  &prune_masks_[prune_offset_[c]]);
+          cell_pruned_[c] = prune(p, &cell_ranges_[std::size_t{c} * range_stride_], cell_range_count_[c],
+                                  cell_start_[c], cell_start_[c + 1], r2, &prune_masks_[prune_offset_[c]]);
           slots += padded_candidate_count(c);
         }
         return slots;
       },
       std::plus<uint64_t>());
+  // Every cell's candidate indices, once per build: slots padded as packing pads them.
+  if (candidate_slots_ > std::numeric_limits<uint32_t>::max())
+    throw std::length_error("neighbor search: more than 2^32 candidate slots");
+  cell_slot_.resize(std::size_t{cells} + 1);
+  uint32_t slot = 0;
+  for (uint32_t c = 0; c < cells; ++c) {
+    cell_slot_[c] = slot;
+    slot += padded_candidate_count(c);
+  }
+  cell_slot_[cells] = slot;
+  cell_index_.resize(std::size_t{slot} + 2 * kCandidatePadding);
+  uint32_t* const indices = align_to_vector(cell_index_.data());  // slots start 64-byte aligned
+  cell_index_offset_ = static_cast<uint32_t>(indices - cell_index_.data());
+#ifdef USPH_NSEARCH_X86
+  const IndexKernel index = has_avx512() ? index_avx512 : index_portable;
+#else
+  const IndexKernel index = index_portable;
+#endif
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, cells, kCellGrain), [&](const tbb::blocked_range<uint32_t>& r) {
+    for (uint32_t c = r.begin(); c < r.end(); ++c) {
+      uint32_t* out = indices + cell_slot_[c];
+      index(&cell_ranges_[std::size_t{c} * range_stride_], cell_range_count_[c], &prune_masks_[prune_offset_[c]], out);
+      const uint32_t real = cell_pruned_[c], padded = cell_slot_[c + 1] - cell_slot_[c];
+      for (uint32_t k = real; k < padded; ++k) out[k] = out[real - 1];
+    }
+  });
 }
 
 NeighborSearch::PackedCells NeighborSearch::pack(uint32_t first, uint32_t last, const PackSource* sources,
-                                                 uint32_t source_count) const {
+                                                 uint32_t source_count, const uint8_t* active,
+                                                 std::size_t active_stride) const {
   const auto thread = static_cast<std::size_t>(tbb::this_task_arena::current_thread_index());
   if (pack_buffers_.size() <= thread)
     throw std::logic_error("neighbor search: pack called from a thread outside the arena of build_cells");
@@ -1264,26 +1447,41 @@ NeighborSearch::PackedCells NeighborSearch::pack(uint32_t first, uint32_t last, 
   uint32_t slots = 0;
   for (uint32_t c = first; c < last; ++c) {
     buffer.slot_begin[c - first] = slots;
-    slots += padded_candidate_count(c);
+    if (!active || active[c * active_stride]) slots += padded_candidate_count(c);
   }
   buffer.slot_begin[last - first] = slots;
-  // Columns of slots + one vector of slack each, the index column first, 64-byte aligned.
+  // With cells left out, slots no longer match the build's index list: the indices are copied.
+  bool contiguous = true;
+  if (active)
+    for (uint32_t c = first; c < last; ++c) contiguous &= active[c * active_stride] != 0;
+  // Columns of slots + one vector of slack each, 64-byte aligned; the indices are the build's.
   const std::size_t stride = std::size_t{slots} + kCandidatePadding;
-  const std::size_t needed = stride * (source_count + 1) + kCandidatePadding;
+  const std::size_t needed = stride * (source_count + (contiguous ? 0 : 1)) + kCandidatePadding;
   if (buffer.words.size() < needed) buffer.words.resize(needed + needed / 4);
   uint32_t* base = align_to_vector(buffer.words.data());
   buffer.columns.resize(source_count);
-  for (uint32_t s = 0; s < source_count; ++s) buffer.columns[s] = base + stride * (s + 1);
-  uint32_t* index = base;
-  const PackKernel kernel = select_pack();
+  for (uint32_t s = 0; s < source_count; ++s) buffer.columns[s] = base + stride * s;
+  const uint32_t* const built = cell_index_.data() + cell_index_offset_;
+  const uint32_t* index = built + cell_slot_[first];
+  if (!contiguous) {
+    uint32_t* copy = base + stride * source_count;
+    for (uint32_t c = first; c < last; ++c)
+      std::copy(built + cell_slot_[c], built + cell_slot_[c] + (buffer.slot_begin[c - first + 1] - buffer.slot_begin[c - first]),
+                copy + buffer.slot_begin[c - first]);
+    index = copy;
+  }
+  const PackKernel kernel = pack_vector_ ? select_pack() : pack_portable;
   const uint32_t particles = cell_positions_.count;
   for (uint32_t c = first; c < last; ++c) {
     const uint32_t at = buffer.slot_begin[c - first], end = buffer.slot_begin[c - first + 1];
-    kernel(&cell_ranges_[std::size_t{c} * kMaxRanges], cell_range_count_[c], &prune_masks_[prune_offset_[c]], sources,
-           source_count, particles, index, buffer.columns.data(), at);
+    if (at == end) continue;  // left out (or no candidates)
+    kernel(&cell_ranges_[std::size_t{c} * range_stride_], cell_range_count_[c], &prune_masks_[prune_offset_[c]], sources,
+           source_count, particles, buffer.columns.data(), at);
     const uint32_t filled = at + cell_pruned_[c];
+    for (uint32_t s = 0; s < source_count; ++s)  // constant sources: the value, then the padding
+      if (!sources[s].data)
+        for (uint32_t k = at; k < filled; ++k) buffer.columns[s][k] = sources[s].value;
     if (filled == end) continue;
-    for (uint32_t k = filled; k < end; ++k) index[k] = index[filled - 1];
     for (uint32_t s = 0; s < source_count; ++s) {
       uint32_t* column = buffer.columns[s];
       const uint32_t pad = sources[s].pad_with_value ? sources[s].pad : column[filled - 1];
@@ -1301,7 +1499,7 @@ uint64_t NeighborSearch::count_cell_pairs(const PositionArrays& p, float radius)
       tbb::blocked_range<uint32_t>(0, cells, kCellGrain), uint64_t{0},
       [&](const tbb::blocked_range<uint32_t>& r, uint64_t pairs) {
         for (uint32_t c = r.begin(); c < r.end(); ++c) {
-          const Range* ranges = &cell_ranges_[std::size_t{c} * kMaxRanges];
+          const Range* ranges = &cell_ranges_[std::size_t{c} * range_stride_];
           for (uint32_t i = cell_start_[c]; i < cell_start_[c + 1]; ++i)
             for (uint32_t q = 0; q < cell_range_count_[c]; ++q)
               for (uint32_t j = ranges[q].begin; j < ranges[q].end; ++j) {

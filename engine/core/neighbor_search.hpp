@@ -74,26 +74,32 @@ class NeighborSearch {
   // that thread packs again): cell first + c has slots [slot_begin[c], slot_begin[c + 1]),
   // each a multiple of kCandidatePadding, 64-byte aligned; index[k] is the particle of slot k,
   // columns[s][k] the value of source s. Padding repeats the last candidate (index and values)
-  // unless the source says otherwise. Safe to call from several threads at once.
+  // unless the source says otherwise. With `active`, cells c with active[c * active_stride]
+  // == 0 get no slots. Safe to call from several threads at once.
   struct PackedCells {
     const uint32_t* slot_begin;
     const uint32_t* index;
     uint32_t* const* columns;
     uint32_t slots;
   };
-  PackedCells pack(uint32_t first, uint32_t last, const PackSource* sources, uint32_t source_count) const;
+  PackedCells pack(uint32_t first, uint32_t last, const PackSource* sources, uint32_t source_count,
+                   const uint8_t* active = nullptr, std::size_t active_stride = 0) const;
 
  private:
   using Grid = detail::CellGrid;
   using Range = detail::IndexRange;
-  static constexpr uint32_t kMaxRanges = 27;  // 3^3 neighbor cells
+  static constexpr uint32_t kMaxRanges = 27;   // 3^3 neighbor cells
+  static constexpr uint32_t kDenseRanges = 9;  // dense grid: 3^2 rows of three cells
 
   bool compute_keys(const PositionArrays& p, const Grid& grid);
   void sort_by_key(std::vector<uint64_t>& keys, std::vector<uint32_t>& order, unsigned key_bits);
+  bool counting_sort(std::vector<uint64_t>& keys, std::vector<uint32_t>& order, uint64_t bins);
   void build_sorted(const PositionArrays& p, const Grid& grid, float radius);
   void build_unsorted(const PositionArrays& p, const Grid& grid, float radius);
   void find_cells(uint32_t count);
   void build_cell_lookup(const Grid& grid);
+  void build_dense_starts(const Grid& grid, uint32_t count);
+  void collect_dense_ranges(const Grid& grid, uint32_t cell);
   uint32_t find_cell_by_key(const uint32_t coords[3]) const;
   void find_candidate_ranges(const Grid& grid);
   void size_neighbor_masks();
@@ -110,6 +116,7 @@ class NeighborSearch {
 
   std::vector<uint32_t> order_;
   float sort_cell_size_ = 0.0f;  // radius of the last compute_sort_order
+  bool sort_dense_ = false;      // ... and whether it sorted by dense (row-major) cell keys
   std::vector<uint64_t> keys_;   // Morton cell key per particle
   std::vector<uint32_t> offsets_;
   std::vector<uint32_t> indices_;
@@ -121,7 +128,9 @@ class NeighborSearch {
   std::vector<uint64_t> cell_keys_;
   std::vector<uint32_t> cell_start_;
   std::vector<uint32_t> cell_lookup_;  // dense grid -> occupied cell (compact domains)
-  std::vector<Range> cell_ranges_;     // kMaxRanges per cell: neighbor particle ranges, ascending
+  std::vector<uint32_t> dense_start_;  // dense keys: first particle of each grid cell
+  std::vector<Range> cell_ranges_;     // range_stride_ per cell: neighbor particle ranges, ascending
+  uint32_t range_stride_ = kMaxRanges;
   std::vector<uint8_t> cell_range_count_;
   std::vector<uint32_t> cell_candidates_;  // candidates per cell
   std::vector<std::size_t> mask_offset_;   // per cell: first mask word of its particles
@@ -143,6 +152,9 @@ class NeighborSearch {
   std::vector<uint16_t> prune_masks_;
   std::vector<uint32_t> prune_offset_;
   std::vector<uint32_t> cell_pruned_;
+  std::vector<uint32_t> cell_slot_;   // first candidate slot of each cell (padded counts)
+  std::vector<uint32_t> cell_index_;  // particle index of every cell's candidate slots
+  uint32_t cell_index_offset_ = 0;    // of slot 0 in cell_index_ (64-byte aligned)
   uint64_t candidate_slots_ = 0;
   PositionArrays cell_positions_{};  // of the last build_cells, for mean_neighbors()
   float cell_radius_ = 0.0f;
@@ -153,6 +165,7 @@ class NeighborSearch {
     std::vector<uint32_t*> columns;
   };
   mutable std::vector<PackBuffer> pack_buffers_;
+  bool pack_vector_ = false;  // AVX-512 packing (chosen by build_cells)
 };
 
 }  // namespace usph::engine

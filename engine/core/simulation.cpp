@@ -141,23 +141,21 @@ struct NeighborNeeds {
   bool cells = false;
 };
 
-// USPH_NEIGHBOR_LISTS=1 gives every neighbor pass lists (to compare the two paths).
-bool lists_forced() {
-  static const bool forced = [] {
-    const char* env = std::getenv("USPH_NEIGHBOR_LISTS");
-    return env != nullptr && std::strcmp(env, "0") != 0;
-  }();
-  return forced;
+// USPH_NEIGHBOR_LISTS=1 gives every neighbor pass lists (to compare the two paths); read at
+// each sort.
+bool lists_requested() {
+  const char* env = std::getenv("USPH_NEIGHBOR_LISTS");
+  return env != nullptr && std::strcmp(env, "0") != 0;
 }
 
-bool takes_cells(const GraphNode& node) {
-  return node.pass->kind == USPH_PASS_NEIGHBOR && (node.pass->flags & USPH_PASS_CELL_BATCHES) != 0 && !lists_forced();
+bool takes_cells(const GraphNode& node, bool lists_forced) {
+  return node.pass->kind == USPH_PASS_NEIGHBOR && (node.pass->flags & USPH_PASS_CELL_BATCHES) != 0 && !lists_forced;
 }
 
-NeighborNeeds neighbor_needs(const PassGraph& graph) {
+NeighborNeeds neighbor_needs(const PassGraph& graph, bool lists_forced) {
   NeighborNeeds needs;
   for (const GraphNode& node : graph.nodes())
-    if (node.pass->kind == USPH_PASS_NEIGHBOR) (takes_cells(node) ? needs.cells : needs.lists) = true;
+    if (node.pass->kind == USPH_PASS_NEIGHBOR) (takes_cells(node, lists_forced) ? needs.cells : needs.lists) = true;
   return needs;
 }
 
@@ -178,8 +176,10 @@ void build_neighbor_data(NeighborSearch& search, ParticleStore& particles, int p
   }
 }
 
-// Cell batches: blocks of whole cells of at least this many particles (measured: README).
-constexpr uint32_t kCellBlockParticles = 64;
+// Cell batches: blocks of whole cells with at least this many candidate slots, so a pass's
+// packed candidates (about 50 KB for the fluid's force pass) stay in the core's L2 cache while
+// calls stay few (measured against 32 to 256 particles per block: README).
+constexpr uint32_t kCellBlockSlots = 2048;
 
 }  // namespace
 
@@ -197,7 +197,9 @@ void Simulation::sort_and_search() {
   particles_.permute(search_.sort_order());
   searched_radius_factor_ = factor;
   lists_built_ = cells_built_ = false;
-  build_neighbor_data(search_, particles_, position_, radius, dim, neighbor_needs(graph_), lists_built_, cells_built_);
+  lists_forced_ = lists_requested();
+  build_neighbor_data(search_, particles_, position_, radius, dim, neighbor_needs(graph_, lists_forced_), lists_built_,
+                      cells_built_);
   times_.neighbor_search += seconds_since(start);
 }
 
@@ -229,7 +231,7 @@ void Simulation::prepare_contexts(double dt) {
   }
 
   // The neighbor data of a graph newer than the sort.
-  const NeighborNeeds needs = neighbor_needs(graph_);
+  const NeighborNeeds needs = neighbor_needs(graph_, lists_forced_);
   if ((needs.lists && !lists_built_) || (needs.cells && !cells_built_)) {
     const auto start = Clock::now();
     build_neighbor_data(search_, particles_, position_, static_cast<float>(scene_.support_radius()) * searched_radius_factor_,
@@ -250,7 +252,7 @@ void Simulation::prepare_contexts(double dt) {
     packing.columns.clear();
     const GraphNode& node = graph_.nodes()[n];
     most_fields = std::max(most_fields, field_views_[n].size());
-    if (!takes_cells(node)) continue;
+    if (!takes_cells(node, lists_forced_)) continue;
     for (std::size_t k = 0; k < node.field_ids.size(); ++k) {
       if (node.pass->accesses[k].access != USPH_READ_NEIGHBORS) continue;
       const bool position = node.field_ids[k] == position_;
@@ -346,7 +348,8 @@ void Simulation::run_group(const PassGroup& group, double dt) {
   const uint32_t n = particles_.size();
   if (cells_built_) {
     // Blocks of whole cells (so cell-batch passes see every cell entire) on which some pass of
-    // the group has weight; each pass is called only on the blocks where its type has weight.
+    // the group has weight; each pass is called only on the blocks where its type has weight,
+    // and gets candidates only for the cells where it has.
     const uint32_t cells = search_.cell_count();
     const uint32_t* start = search_.cell_starts();
     const std::size_t types = scheduled_types_.size();
@@ -354,17 +357,20 @@ void Simulation::run_group(const PassGroup& group, double dt) {
     for (int node : group.nodes) in_group[graph_.nodes()[node].slot] = 1;
     blocks_.clear();
     constexpr uint32_t kNone = ~0u;
-    uint32_t open = kNone;
+    uint32_t open = kNone, slots = 0;
     for (uint32_t c = 0; c < cells; ++c) {
       bool active = false;
       for (std::size_t slot = 0; slot < types; ++slot) active |= in_group[slot] && cell_active_[c * types + slot];
       if (!active) {
         if (open != kNone) blocks_.insert(blocks_.end(), {open, c});
         open = kNone;
+        slots = 0;
         continue;
       }
       if (open == kNone) open = c;
-      if (start[c + 1] - start[open] >= kCellBlockParticles) {
+      slots += search_.padded_candidate_count(c);
+      if (slots >= kCellBlockSlots) {
+        slots = 0;
         blocks_.insert(blocks_.end(), {open, c + 1});
         open = kNone;
       }
@@ -389,10 +395,12 @@ void Simulation::run_group(const PassGroup& group, double dt) {
           batch.begin = start[first];
           batch.end = start[last];
           batch.cluster_id = -1;
-          if (takes_cells(graph_node)) {
+          if (takes_cells(graph_node, lists_forced_)) {
             const CandidatePacking& packing = packing_[node];
             const auto sources = static_cast<uint32_t>(packing.sources.size());
-            const NeighborSearch::PackedCells packed = search_.pack(first, last, packing.sources.data(), sources);
+            // Cells where the pass's type has no weight need no candidates (it skips their particles).
+            const NeighborSearch::PackedCells packed = search_.pack(first, last, packing.sources.data(), sources,
+                                                                    &cell_active_[graph_node.slot], types);
             const std::size_t fields = field_views_[node].size();
             for (std::size_t k = 0; k < fields; ++k) {
               views[k] = field_views_[node][k];
@@ -491,24 +499,45 @@ void Simulation::run_cluster_group(const PassGroup& group, double dt) {
   if (!error.empty()) fail_pass(node, error);
 }
 
+// Branch free, eight lanes of extremes at a time, so the compiler vectorizes it; a non-finite
+// value (NaN or Inf, which a product by zero turns into NaN) sends the block to a scalar rescan.
 void Simulation::integrate_velocities(double dt) {
   const float h = static_cast<float>(dt);
   float* v[3] = {particles_.floats(velocity_, 0), particles_.floats(velocity_, 1), particles_.floats(velocity_, 2)};
   const float* a[3] = {particles_.floats(acceleration_, 0), particles_.floats(acceleration_, 1),
                        particles_.floats(acceleration_, 2)};
   const int32_t* fixed = particles_.ints(fixed_);
+  constexpr uint32_t kLanes = 8;
   const Extremes extremes = tbb::parallel_reduce(
       tbb::blocked_range<uint32_t>(0, particles_.size(), 4096), Extremes{},
       [&](const tbb::blocked_range<uint32_t>& r, Extremes e) {
-        for (uint32_t i = r.begin(); i < r.end(); ++i) {
-          if (fixed[i]) continue;
-          const float a2 = a[0][i] * a[0][i] + a[1][i] * a[1][i] + a[2][i] * a[2][i];
-          for (int c = 0; c < 3; ++c) v[c][i] += h * a[c][i];
-          const float v2 = v[0][i] * v[0][i] + v[1][i] * v[1][i] + v[2][i] * v[2][i];
-          if (!std::isfinite(a2 + v2) && e.bad < 0) e.bad = i;
-          e.speed2 = std::max(e.speed2, v2);
-          e.acceleration2 = std::max(e.acceleration2, a2);
+        float speed2[kLanes] = {}, acceleration2[kLanes] = {}, poison[kLanes] = {};
+        const auto update = [&](uint32_t i, uint32_t lane) {
+          const bool moving = fixed[i] == 0;
+          const float ax = moving ? a[0][i] : 0.0f, ay = moving ? a[1][i] : 0.0f, az = moving ? a[2][i] : 0.0f;
+          const float vx = v[0][i] + h * ax, vy = v[1][i] + h * ay, vz = v[2][i] + h * az;
+          v[0][i] = vx, v[1][i] = vy, v[2][i] = vz;
+          const float a2 = ax * ax + ay * ay + az * az;
+          const float v2 = moving ? vx * vx + vy * vy + vz * vz : 0.0f;
+          poison[lane] += (a2 + v2) * 0.0f;
+          speed2[lane] = v2 > speed2[lane] ? v2 : speed2[lane];
+          acceleration2[lane] = a2 > acceleration2[lane] ? a2 : acceleration2[lane];
+        };
+        uint32_t i = r.begin();
+        for (; i + kLanes <= r.end(); i += kLanes)
+          for (uint32_t lane = 0; lane < kLanes; ++lane) update(i + lane, lane);
+        for (; i < r.end(); ++i) update(i, 0);
+        float bad = 0.0f;
+        for (uint32_t lane = 0; lane < kLanes; ++lane) {
+          e.speed2 = std::max(e.speed2, speed2[lane]);
+          e.acceleration2 = std::max(e.acceleration2, acceleration2[lane]);
+          bad += poison[lane];
         }
+        if (bad != 0.0f && e.bad < 0)  // NaN: find the first such particle of the block
+          for (uint32_t k = r.begin(); k < r.end() && e.bad < 0; ++k)
+            if (!fixed[k] && !std::isfinite(a[0][k] * a[0][k] + a[1][k] * a[1][k] + a[2][k] * a[2][k] +
+                                            v[0][k] * v[0][k] + v[1][k] * v[1][k] + v[2][k] * v[2][k]))
+              e.bad = k;
         return e;
       },
       [](Extremes x, const Extremes& y) {
@@ -533,8 +562,7 @@ void Simulation::integrate_positions(double dt) {
   const int dims = scene_.dimension;
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, particles_.size(), 4096), [&](const tbb::blocked_range<uint32_t>& r) {
     for (int c = 0; c < dims; ++c)
-      for (uint32_t i = r.begin(); i < r.end(); ++i)
-        if (!fixed[i]) x[c][i] += h * v[c][i];
+      for (uint32_t i = r.begin(); i < r.end(); ++i) x[c][i] += fixed[i] ? 0.0f : h * v[c][i];
   });
 }
 

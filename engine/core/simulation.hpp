@@ -123,6 +123,7 @@ class Simulation {
   // field view and component of each.
   bool lists_built_ = false;
   bool cells_built_ = false;
+  bool lists_forced_ = false;  // USPH_NEIGHBOR_LISTS: lists for cell-batch passes too
   std::vector<uint8_t> cell_active_;
   std::vector<uint32_t> blocks_;
   struct CandidatePacking {

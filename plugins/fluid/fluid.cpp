@@ -7,6 +7,8 @@
 // fluid is not on: walls, rigid bodies) act through Akinci et al. 2012 boundary handling: they
 // weigh rho0_i V_j in the density sum, push back with the fluid particle's own pressure, and
 // hold it back by its own laminar viscosity.
+#include "fluid_cells.hpp"
+
 #include <usph/kernels.hpp>
 #include <usph/sdk.hpp>
 #include <usph/simd.hpp>
@@ -15,98 +17,25 @@
 #include <cmath>
 
 namespace {
+using namespace usph_fluid;
 
 constexpr const char* kDensity = "density";
 constexpr const char* kPressure = "pressure";
 
-// 1 / x, or 0 for x <= 0: solid neighbors carry no density, and a massless particle must not
-// produce NaNs.
-inline float safe_inverse(float x) { return x > 0.0f ? 1.0f / x : 0.0f; }
-
-// ---- pass "density" --------------------------------------------------------------------------
-
-// Tait: p = B ((rho/rho0)^gamma - 1), B = rho0 c^2 / gamma; clamped at 0 so the free surface
-// does not pull particles together (tensile instability).
-inline float tait_pressure(float rho, float rho0, float c, float gamma) {
-  const float b = rho0 * c * c / gamma;
-  return std::max(0.0f, b * (std::pow(rho / rho0, gamma) - 1.0f));
-}
-
-// ---- cell batches: what the vector loops of fluid_cells.inc read ----------------------------
-
-struct CellView {
-  uint32_t count;
-  const uint32_t* cell_begin;       // count + 1 particle indices
-  const uint32_t* candidate_begin;  // count + 1 slots
-};
+// ---- cell batches (fluid_cells.hpp) ----------------------------------------------------------
 
 CellView cells_of(const usph::Pass& pass) {
   const usph_batch& b = *pass.batch();
   return {pass.cell_count(), b.cell_begin, b.candidate_begin};
 }
 
-struct DensityCells {
-  CellView cells;
-  const float *x, *y, *z, *m;                     // own particles
-  const float *cx, *cy, *cz, *cvolume, *cweight;  // candidates, by slot
-  float *rho, *p;
-  usph::PropertyView<float> weight, rho0, c, gamma;
-  usph_kernel_type kernel;
-  float h;
-  unsigned dimension;
-};
-
-struct ForceCells {
-  CellView cells;
-  const float *x, *y, *z, *vx, *vy, *vz, *rho, *p;  // own particles
-  const float *cx, *cy, *cz, *cvx, *cvy, *cvz, *cm, *cvolume, *crho, *cp, *cweight;  // candidates
-  const uint32_t* cindex;
-  float *ax, *ay, *az;
-  usph::PropertyView<float> weight, rho0, nu, alpha, c;
-  bool uniform;     // nu, alpha and c the same on every particle
-  bool artificial;  // alpha > 0 somewhere
-  usph_kernel_type kernel;
-  float h, eta2, laminar_factor;
-  unsigned dimension;
-};
-
-namespace scalar_path {
-using S = usph::simd::Scalar;
-#include "fluid_cells.inc"
-}  // namespace scalar_path
-#if USPH_SIMD_X86
-USPH_SIMD_AVX2_BEGIN
-namespace avx2_path {
-using S = usph::simd::Avx2;
-#include "fluid_cells.inc"
-}  // namespace avx2_path
-USPH_SIMD_END
-USPH_SIMD_AVX512_BEGIN
-namespace avx512_path {
-using S = usph::simd::Avx512;
-#include "fluid_cells.inc"
-}  // namespace avx512_path
-USPH_SIMD_END
-#endif
-
-struct CellPaths {
-  void (*density)(const DensityCells&);
-  void (*force)(const ForceCells&);
-};
-
 // The widest path the processor runs (USPH_SIMD caps it); chosen once.
 const CellPaths& cell_paths() {
-  static const CellPaths paths = [] {
-    switch (usph::simd::best_level()) {
-#if USPH_SIMD_X86
-      case usph::simd::Level::avx512: return CellPaths{avx512_path::density_cells, avx512_path::force_cells};
-      case usph::simd::Level::avx2: return CellPaths{avx2_path::density_cells, avx2_path::force_cells};
-#endif
-      default: return CellPaths{scalar_path::density_cells, scalar_path::force_cells};
-    }
-  }();
+  static const CellPaths paths = cell_paths_for(usph::simd::best_level());
   return paths;
 }
+
+// ---- passes "mass" and "density" -------------------------------------------------------------
 
 void mass(const usph::Pass& pass) {
   const auto volume = pass.read(USPH_FIELD_VOLUME);

@@ -5,26 +5,64 @@
 
 #include <usph/kernels_simd.inc>
 
+// The kernel sums of one particle over the cell's candidates: over fluid candidates (weight > 0)
+// and V-weighted over solids.
+template <class Kernel>
+[[gnu::always_inline]] inline void density_sums(const DensityCells& a, const Kernel& W, uint32_t i, uint32_t first,
+                                                uint32_t last, typename S::F& fluid, typename S::F& solid) {
+  using F = typename S::F;
+  const F zero = S::zero();
+  const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
+  for (uint32_t k = first; k < last; k += S::width) {
+    const F dx = xi - S::load(a.cx + k), dy = yi - S::load(a.cy + k), dz = zi - S::load(a.cz + k);
+    const F w = W.value(S::fma(dz, dz, S::fma(dy, dy, dx * dx)));
+    const auto is_fluid = S::gt(S::load(a.cweight + k), zero);
+    fluid = fluid + S::select(is_fluid, w, zero);
+    solid = S::fma(S::select(is_fluid, zero, S::load(a.cvolume + k)), w, solid);
+  }
+}
+
+// Two particles per sweep over the candidates when both are on (the candidates are loaded once
+// for both, and the two chains overlap).
 template <class Kernel>
 void density_loop(const DensityCells& a, const Kernel& W) {
   using F = typename S::F;
   const F zero = S::zero();
+  const auto finish = [&](uint32_t i, F fluid, F solid) {
+    const float sum = S::sum(S::fma(S::set1(a.m[i]), fluid, S::set1(a.rho0[i]) * solid));
+    a.rho[i] = sum;
+    a.p[i] = tait_pressure(sum, a.rho0[i], a.c[i], a.gamma[i]);
+  };
   for (uint32_t c = 0; c < a.cells.count; ++c) {
     const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
-    for (uint32_t i = a.cells.cell_begin[c]; i < a.cells.cell_begin[c + 1]; ++i) {
-      if (a.weight[i] == 0.0f) continue;
+    const uint32_t end = a.cells.cell_begin[c + 1];
+    uint32_t i = a.cells.cell_begin[c];
+    for (; i + 1 < end; i += 2) {
+      if (a.weight[i] == 0.0f || a.weight[i + 1] == 0.0f) break;
       const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
-      F fluid = zero, solid = zero;  // kernel sums over fluid candidates, and V-weighted over solids
+      const F xj = S::set1(a.x[i + 1]), yj = S::set1(a.y[i + 1]), zj = S::set1(a.z[i + 1]);
+      F fluid_i = zero, solid_i = zero, fluid_j = zero, solid_j = zero;
       for (uint32_t k = first; k < last; k += S::width) {
-        const F dx = xi - S::load(a.cx + k), dy = yi - S::load(a.cy + k), dz = zi - S::load(a.cz + k);
-        const F w = W.value(S::fma(dz, dz, S::fma(dy, dy, dx * dx)));
+        const F cx = S::load(a.cx + k), cy = S::load(a.cy + k), cz = S::load(a.cz + k);
         const auto is_fluid = S::gt(S::load(a.cweight + k), zero);
-        fluid = fluid + S::select(is_fluid, w, zero);
-        solid = S::fma(S::select(is_fluid, zero, S::load(a.cvolume + k)), w, solid);
+        const F volume = S::select(is_fluid, zero, S::load(a.cvolume + k));
+        const F dxi = xi - cx, dyi = yi - cy, dzi = zi - cz;
+        const F dxj = xj - cx, dyj = yj - cy, dzj = zj - cz;
+        const F wi = W.value(S::fma(dzi, dzi, S::fma(dyi, dyi, dxi * dxi)));
+        const F wj = W.value(S::fma(dzj, dzj, S::fma(dyj, dyj, dxj * dxj)));
+        fluid_i = fluid_i + S::select(is_fluid, wi, zero);
+        fluid_j = fluid_j + S::select(is_fluid, wj, zero);
+        solid_i = S::fma(volume, wi, solid_i);
+        solid_j = S::fma(volume, wj, solid_j);
       }
-      const float sum = a.m[i] * S::sum(fluid) + a.rho0[i] * S::sum(solid);
-      a.rho[i] = sum;
-      a.p[i] = tait_pressure(sum, a.rho0[i], a.c[i], a.gamma[i]);
+      finish(i, fluid_i, solid_i);
+      finish(i + 1, fluid_j, solid_j);
+    }
+    for (; i < end; ++i) {
+      if (a.weight[i] == 0.0f) continue;
+      F fluid = zero, solid = zero;
+      density_sums(a, W, i, first, last, fluid, solid);
+      finish(i, fluid, solid);
     }
   }
 }
@@ -39,7 +77,7 @@ inline typename S::F candidate_value(usph::PropertyView<float> property, const u
 template <bool kUniform, bool kArtificial, class Kernel>
 void force_loop(const ForceCells& a, const Kernel& W) {
   using F = typename S::F;
-  const F zero = S::zero(), one = S::set1(1.0f), half = S::set1(0.5f);
+  const F zero = S::zero(), half = S::set1(0.5f);
   const F eta2 = S::set1(a.eta2), laminar = S::set1(a.laminar_factor), h = S::set1(a.h);
   for (uint32_t c = 0; c < a.cells.count; ++c) {
     const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
@@ -62,12 +100,12 @@ void force_loop(const ForceCells& a, const Kernel& W) {
         const F gradient = W.gradient_factor(r2);
         const F dvx = vxi - S::load(a.cvx + k), dvy = vyi - S::load(a.cvy + k), dvz = vzi - S::load(a.cvz + k);
         const F vx = S::fma(dvz, dz, S::fma(dvy, dy, dvx * dx));
-        const F mu = vx / (r2 + eta2);
+        const F mu = vx * S::rcp(r2 + eta2);
         const F mj = S::load(a.cm + k), rhoj = S::load(a.crho + k);
-        const F inv_rhoj = S::select(S::gt(rhoj, zero), one / rhoj, zero);
+        const F inv_rhoj = S::select(S::gt(rhoj, zero), S::rcp(rhoj), zero);
         const F pj = S::load(a.cp + k) * inv_rhoj * inv_rhoj;
         const F rho_mean = half * (own_rho + rhoj);
-        const F inv_rho_mean = S::select(S::gt(rho_mean, zero), one / rho_mean, zero);
+        const F inv_rho_mean = S::select(S::gt(rho_mean, zero), S::rcp(rho_mean), zero);
         F nu_ij = own_nu;
         if constexpr (!kUniform) nu_ij = half * (own_nu + candidate_value(a.nu, a.cindex + k));
         // Fluid pair: pressure, Morris laminar viscosity with the mean density, Monaghan.

@@ -263,8 +263,9 @@ struct usph_batch {
    * particles included, each particle itself too — in ascending index order, maybe some farther
    * ones (kernels weigh them 0), then padding up to a multiple of USPH_CANDIDATE_PADDING.
    * Padding slots repeat the last candidate's index and field values, except that their
-   * position is USPH_PADDING_POSITION on every axis and their weight is 0. A pass writes only
-   * its batch's particles, as with neighbor lists. */
+   * position is USPH_PADDING_POSITION on every axis and their weight is 0. A cell on none of
+   * whose particles the behavior has weight may come without candidates (the pass skips
+   * particles at weight 0). A pass writes only its batch's particles, as with neighbor lists. */
   uint32_t cell_count;
   const uint32_t* cell_begin;          /* cell_count + 1 particle indices */
   const uint32_t* candidate_begin;     /* cell_count + 1 slot offsets, multiples of USPH_CANDIDATE_PADDING */

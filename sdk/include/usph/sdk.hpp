@@ -218,7 +218,7 @@ class Pass {
   const usph_field_view& find_field(const char* name, uint32_t type, bool writable) const {
     for (uint32_t k = 0; k < ctx_.field_count; ++k) {
       const usph_field_view& f = ctx_.fields[k];
-      if (std::strcmp(f.name, name) != 0) continue;
+      if (f.name[0] != name[0] || std::strcmp(f.name, name) != 0) continue;
       if (f.type != type) throw PassError(std::string("field '") + name + "' has another type");
       if (writable && f.access != USPH_WRITE && f.access != USPH_ACCUMULATE)
         throw PassError(std::string("field '") + name + "' is declared read-only by this pass");
@@ -239,7 +239,7 @@ class Pass {
   const usph_property_view& find_property(const char* name, uint32_t type) const {
     for (uint32_t k = 0; k < ctx_.property_count; ++k) {
       const usph_property_view& p = ctx_.properties[k];
-      if (std::strcmp(p.name, name) != 0) continue;
+      if (p.name[0] != name[0] || std::strcmp(p.name, name) != 0) continue;
       if (type != 0 && p.type != type)
         throw PassError(std::string("property '") + name + "' has another type");
       return p;

@@ -82,6 +82,10 @@ struct Scalar {
   static F zero() { return 0.0f; }
   static F fma(F a, F b, F c) { return a * b + c; }
   static F sqrt(F a) { return std::sqrt(a); }
+  // 1 / a and 1 / sqrt(a): exact here; the vector backends refine the processor's estimate
+  // with one Newton step (within 2 ulp; a must be > 0 and finite).
+  static F rcp(F a) { return 1.0f / a; }
+  static F rsqrt(F a) { return 1.0f / std::sqrt(a); }
   static F min(F a, F b) { return b < a ? b : a; }
   static F max(F a, F b) { return a < b ? b : a; }
   static M lt(F a, F b) { return a < b; }
@@ -114,6 +118,15 @@ struct Avx2 {
   static F zero() { return _mm256_setzero_ps(); }
   static F fma(F a, F b, F c) { return _mm256_fmadd_ps(a, b, c); }
   static F sqrt(F a) { return _mm256_sqrt_ps(a); }
+  static F rcp(F a) {
+    const F y = _mm256_rcp_ps(a);
+    return _mm256_fmadd_ps(y, _mm256_fnmadd_ps(a, y, _mm256_set1_ps(1.0f)), y);
+  }
+  static F rsqrt(F a) {
+    const F y = _mm256_rsqrt_ps(a);
+    const F half_ay = _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(0.5f), a), y);
+    return _mm256_mul_ps(y, _mm256_fnmadd_ps(half_ay, y, _mm256_set1_ps(1.5f)));
+  }
   static F min(F a, F b) { return _mm256_min_ps(a, b); }
   static F max(F a, F b) { return _mm256_max_ps(a, b); }
   static M lt(F a, F b) { return _mm256_cmp_ps(a, b, _CMP_LT_OQ); }
@@ -146,6 +159,15 @@ struct Avx512 {
   static F zero() { return _mm512_setzero_ps(); }
   static F fma(F a, F b, F c) { return _mm512_fmadd_ps(a, b, c); }
   static F sqrt(F a) { return _mm512_sqrt_ps(a); }
+  static F rcp(F a) {
+    const F y = _mm512_rcp14_ps(a);
+    return _mm512_fmadd_ps(y, _mm512_fnmadd_ps(a, y, _mm512_set1_ps(1.0f)), y);
+  }
+  static F rsqrt(F a) {
+    const F y = _mm512_rsqrt14_ps(a);
+    const F half_ay = _mm512_mul_ps(_mm512_mul_ps(_mm512_set1_ps(0.5f), a), y);
+    return _mm512_mul_ps(y, _mm512_fnmadd_ps(half_ay, y, _mm512_set1_ps(1.5f)));
+  }
   static F min(F a, F b) { return _mm512_min_ps(a, b); }
   static F max(F a, F b) { return _mm512_max_ps(a, b); }
   static M lt(F a, F b) { return _mm512_cmp_ps_mask(a, b, _CMP_LT_OQ); }

@@ -1,0 +1,110 @@
+// The fluid's cell-batch loops: what they read (plain structs, filled from a usph::Pass by
+// fluid.cpp), the shared scalar physics, and one compiled path per SIMD backend
+// (fluid_cells.inc included per backend). Header only, internal to the plugin and its tests.
+#pragma once
+
+#include <usph/abi.h>
+#include <usph/kernels.hpp>
+#include <usph/sdk.hpp>
+#include <usph/simd.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+
+namespace usph_fluid {
+namespace {
+
+// 1 / x, or 0 for x <= 0: solid neighbors carry no density, and a massless particle must not
+// produce NaNs.
+inline float safe_inverse(float x) { return x > 0.0f ? 1.0f / x : 0.0f; }
+
+// Tait: p = B ((rho/rho0)^gamma - 1), B = rho0 c^2 / gamma; clamped at 0 so the free surface
+// does not pull particles together (tensile instability).
+// Integer exponents (the usual 7) by multiplication: powf costs as much as a particle's
+// density sum.
+inline float tait_pressure(float rho, float rho0, float c, float gamma) {
+  const float b = rho0 * c * c / gamma;
+  const float x = rho / rho0;
+  float power;
+  if (gamma == 7.0f) {
+    const float x2 = x * x;
+    power = x2 * x2 * x2 * x;
+  } else if (gamma == std::floor(gamma) && gamma >= 1.0f && gamma <= 10.0f) {
+    power = x;
+    for (int k = 1; k < static_cast<int>(gamma); ++k) power *= x;
+  } else {
+    power = std::pow(x, gamma);
+  }
+  return std::max(0.0f, b * (power - 1.0f));
+}
+
+// ---- cell batches: what the vector loops of fluid_cells.inc read ----------------------------
+
+struct CellView {
+  uint32_t count;
+  const uint32_t* cell_begin;       // count + 1 particle indices
+  const uint32_t* candidate_begin;  // count + 1 slots
+};
+
+struct DensityCells {
+  CellView cells;
+  const float *x, *y, *z, *m;                     // own particles
+  const float *cx, *cy, *cz, *cvolume, *cweight;  // candidates, by slot
+  float *rho, *p;
+  usph::PropertyView<float> weight, rho0, c, gamma;
+  usph_kernel_type kernel;
+  float h;
+  unsigned dimension;
+};
+
+struct ForceCells {
+  CellView cells;
+  const float *x, *y, *z, *vx, *vy, *vz, *rho, *p;  // own particles
+  const float *cx, *cy, *cz, *cvx, *cvy, *cvz, *cm, *cvolume, *crho, *cp, *cweight;  // candidates
+  const uint32_t* cindex;
+  float *ax, *ay, *az;
+  usph::PropertyView<float> weight, rho0, nu, alpha, c;
+  bool uniform;     // nu, alpha and c the same on every particle
+  bool artificial;  // alpha > 0 somewhere
+  usph_kernel_type kernel;
+  float h, eta2, laminar_factor;
+  unsigned dimension;
+};
+
+namespace scalar_path {
+using S = usph::simd::Scalar;
+#include "fluid_cells.inc"
+}  // namespace scalar_path
+#if USPH_SIMD_X86
+USPH_SIMD_AVX2_BEGIN
+namespace avx2_path {
+using S = usph::simd::Avx2;
+#include "fluid_cells.inc"
+}  // namespace avx2_path
+USPH_SIMD_END
+USPH_SIMD_AVX512_BEGIN
+namespace avx512_path {
+using S = usph::simd::Avx512;
+#include "fluid_cells.inc"
+}  // namespace avx512_path
+USPH_SIMD_END
+#endif
+
+struct CellPaths {
+  void (*density)(const DensityCells&);
+  void (*force)(const ForceCells&);
+};
+
+inline CellPaths cell_paths_for(usph::simd::Level level) {
+  switch (level) {
+#if USPH_SIMD_X86
+    case usph::simd::Level::avx512: return CellPaths{avx512_path::density_cells, avx512_path::force_cells};
+    case usph::simd::Level::avx2: return CellPaths{avx2_path::density_cells, avx2_path::force_cells};
+#endif
+    default: return CellPaths{scalar_path::density_cells, scalar_path::force_cells};
+  }
+}
+
+}  // namespace
+}  // namespace usph_fluid

@@ -1,0 +1,284 @@
+// Cell batches: the neighbor search's cells and packed candidates against brute force, the
+// engine's cell batches against neighbor lists, and the fluid's vector paths against its
+// scalar path.
+#include "neighbor_search.hpp"
+#include "support.hpp"
+
+#include "../plugins/fluid/fluid_cells.hpp"
+
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <bit>
+#include <cmath>
+#include <cstdlib>
+#include <random>
+#include <string>
+#include <vector>
+
+using namespace usph;
+using engine::NeighborSearch;
+using engine::PositionArrays;
+
+namespace {
+
+struct Cloud {
+  std::vector<float> x, y, z;
+  uint32_t size() const { return static_cast<uint32_t>(x.size()); }
+  PositionArrays view(unsigned dimension) const { return {x.data(), y.data(), dimension == 3 ? z.data() : nullptr, size()}; }
+  Cloud permuted(std::span<const uint32_t> order) const {
+    Cloud c;
+    for (uint32_t i : order) c.x.push_back(x[i]), c.y.push_back(y[i]), c.z.push_back(z[i]);
+    return c;
+  }
+};
+
+// Uniform in [lo, hi)^d; with clumps, every third particle sits on the previous one.
+Cloud random_cloud(uint32_t n, unsigned dimension, float lo, float hi, unsigned seed, bool clumps) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(lo, hi);
+  Cloud c;
+  for (uint32_t i = 0; i < n; ++i) {
+    c.x.push_back(u(rng)), c.y.push_back(u(rng)), c.z.push_back(dimension == 3 ? u(rng) : 0.0f);
+    if (clumps && i % 3 == 2) c.x[i] = c.x[i - 1], c.y[i] = c.y[i - 1], c.z[i] = c.z[i - 1];
+  }
+  return c;
+}
+
+struct SimdLevel {
+  explicit SimdLevel(const std::string& level) { setenv("USPH_SIMD", level.c_str(), 1); }
+  ~SimdLevel() { unsetenv("USPH_SIMD"); }
+};
+
+uint32_t bits(float f) { return std::bit_cast<uint32_t>(f); }
+
+// Sorts, permutes, builds cells, then checks every block of cells: slots, padding, packed
+// values, ascending candidates, and that each member's neighbors (brute force) are among them.
+void check_cells(const Cloud& cloud, unsigned dimension, float radius) {
+  NeighborSearch search;
+  search.compute_sort_order(cloud.view(dimension), radius, dimension);
+  const Cloud sorted = cloud.permuted(search.sort_order());
+  search.build_cells(sorted.view(dimension), radius, dimension);
+  const uint32_t n = sorted.size(), cells = search.cell_count();
+  REQUIRE(search.has_cells());
+  CHECK(search.cell_starts()[0] == 0);
+  CHECK(search.cell_starts()[cells] == n);
+  std::vector<int32_t> ids(n);
+  for (uint32_t i = 0; i < n; ++i) ids[i] = static_cast<int32_t>(3 * i + 1);
+  NeighborSearch::PackSource sources[3];
+  sources[0].data = sorted.x.data();  // like a position: far-away padding
+  sources[0].pad_with_value = true;
+  sources[0].pad = bits(USPH_PADDING_POSITION);
+  sources[1].data = ids.data();  // repeats the last candidate
+  sources[2].value = bits(0.5f);  // a uniform weight: 0 on padding
+  sources[2].pad_with_value = true;
+  const float r2 = radius * radius;
+  uint64_t pairs = 0;
+  for (uint32_t first = 0; first < cells; first += 7) {
+    const uint32_t last = std::min(cells, first + 7);
+    const NeighborSearch::PackedCells packed = search.pack(first, last, sources, 3);
+    CHECK(packed.slot_begin[0] == 0);
+    for (uint32_t c = first; c < last; ++c) {
+      const uint32_t begin = packed.slot_begin[c - first], end = packed.slot_begin[c - first + 1];
+      const uint32_t real = search.candidate_count(c);
+      CHECK(begin % USPH_CANDIDATE_PADDING == 0);
+      CHECK(reinterpret_cast<std::uintptr_t>(packed.index + begin) % 64 == 0);
+      CHECK(end - begin == search.padded_candidate_count(c));
+      REQUIRE(real >= 1);
+      const std::vector<uint32_t> candidates(packed.index + begin, packed.index + begin + real);
+      CHECK(std::is_sorted(candidates.begin(), candidates.end()));
+      CHECK(std::adjacent_find(candidates.begin(), candidates.end()) == candidates.end());
+      for (uint32_t k = 0; k < real; ++k) {
+        CHECK(packed.columns[0][begin + k] == bits(sorted.x[candidates[k]]));
+        CHECK(static_cast<int32_t>(packed.columns[1][begin + k]) == ids[candidates[k]]);
+        CHECK(packed.columns[2][begin + k] == bits(0.5f));
+      }
+      for (uint32_t k = begin + real; k < end; ++k) {
+        CHECK(packed.index[k] == candidates.back());
+        CHECK(packed.columns[0][k] == bits(USPH_PADDING_POSITION));
+        CHECK(static_cast<int32_t>(packed.columns[1][k]) == ids[candidates.back()]);
+        CHECK(packed.columns[2][k] == 0u);
+      }
+      for (uint32_t i = search.cell_starts()[c]; i < search.cell_starts()[c + 1]; ++i)
+        for (uint32_t j = 0; j < n; ++j) {
+          const float dx = sorted.x[j] - sorted.x[i], dy = sorted.y[j] - sorted.y[i];
+          const float dz = dimension == 3 ? sorted.z[j] - sorted.z[i] : 0.0f;
+          if (dx * dx + dy * dy + dz * dz >= r2) continue;
+          pairs += i != j;
+          if (!std::binary_search(candidates.begin(), candidates.end(), j)) {
+            FAIL_CHECK("particle " << j << " is a neighbor of " << i << " but no candidate of its cell");
+          }
+        }
+    }
+  }
+  CHECK(search.mean_neighbors() == doctest::Approx(double(pairs) / n));
+}
+
+}  // namespace
+
+TEST_CASE("cell candidates hold every neighbor, packed by slot with padding") {
+  for (const char* level : {"portable", "avx2", "avx512f", "best"}) {
+    const SimdLevel simd(level);
+    INFO("SIMD " << std::string(level));
+    SUBCASE("3D, dense grid") { check_cells(random_cloud(3000, 3, 0.0f, 1.0f, 1, false), 3, 0.1f); }
+    SUBCASE("2D") { check_cells(random_cloud(3000, 2, -1.0f, 1.0f, 2, false), 2, 0.05f); }
+    SUBCASE("coincident points, many per cell") { check_cells(random_cloud(3000, 3, 0.0f, 1.0f, 3, true), 3, 0.3f); }
+    SUBCASE("sparse domain (Morton cells)") { check_cells(random_cloud(500, 3, 0.0f, 100.0f, 4, false), 3, 0.5f); }
+    SUBCASE("one particle") { check_cells(random_cloud(1, 3, 0.0f, 1.0f, 5, false), 3, 0.5f); }
+  }
+}
+
+TEST_CASE("build_cells refuses storage not sorted at its radius") {
+  const Cloud cloud = random_cloud(2000, 3, 0.0f, 1.0f, 6, false);
+  NeighborSearch search;
+  search.compute_sort_order(cloud.view(3), 0.1f, 3);
+  CHECK_THROWS_AS(search.build_cells(cloud.view(3), 0.1f, 3), std::logic_error);
+}
+
+namespace {
+
+// Runs a scene for a few steps, once with cell batches and once with neighbor lists forced.
+std::vector<engine::ParticleStore> run_both_ways(const char* scene, int steps) {
+  std::vector<engine::ParticleStore> out;
+  for (const bool lists : {false, true}) {
+    if (lists) setenv("USPH_NEIGHBOR_LISTS", "1", 1);
+    auto loaded = test::load_scene(test::scene_dir / scene);
+    engine::Simulation sim(loaded.scene);
+    for (int k = 0; k < steps; ++k) sim.step();
+    unsetenv("USPH_NEIGHBOR_LISTS");
+    out.push_back(sim.particles());
+  }
+  return out;
+}
+
+// Largest difference of a float field between two runs, relative to its largest magnitude,
+// matching particles by id.
+double relative_difference(const engine::ParticleStore& a, const engine::ParticleStore& b, const char* field,
+                           int component = 0) {
+  const int fa = a.find(field), fb = b.find(field);
+  const int32_t* ida = a.ints(a.find(USPH_FIELD_ID));
+  const int32_t* idb = b.ints(b.find(USPH_FIELD_ID));
+  std::vector<uint32_t> at(a.size());
+  for (uint32_t i = 0; i < b.size(); ++i) at[idb[i]] = i;
+  double scale = 0, diff = 0;
+  for (uint32_t i = 0; i < a.size(); ++i) {
+    const float va = a.floats(fa, component)[i], vb = b.floats(fb, component)[at[ida[i]]];
+    scale = std::max(scale, double(std::abs(va)));
+    diff = std::max(diff, double(std::abs(va - vb)));
+  }
+  return scale > 0 ? diff / scale : diff;
+}
+
+}  // namespace
+
+TEST_CASE("cell batches give the neighbor lists' results within round-off") {
+  for (const char* scene : {"dam_break.json", "bench/dam_break_25k.json"}) {
+    INFO(scene);
+    const auto runs = run_both_ways(scene, 2);
+    CHECK(relative_difference(runs[0], runs[1], "density") < 1e-5);
+    CHECK(relative_difference(runs[0], runs[1], USPH_FIELD_VOLUME) < 1e-5);
+    for (int c = 0; c < 3; ++c) CHECK(relative_difference(runs[0], runs[1], USPH_FIELD_ACCELERATION, c) < 1e-4);
+  }
+}
+
+TEST_CASE("the fluid's vector paths agree with its scalar path") {
+  // A jittered block of fluid on a floor of solids, sorted and packed by the engine's search.
+  const float s = 0.02f, h = 2 * s;
+  Cloud cloud;
+  std::vector<float> weight, volume, mass, vx, vy, vz;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> jitter(-0.1f * s, 0.1f * s), speed(-0.5f, 0.5f);
+  for (int k = 0; k < 16; ++k)
+    for (int j = -2; j < 16; ++j)
+      for (int i = 0; i < 16; ++i) {
+        const bool solid = j < 0;
+        cloud.x.push_back(i * s + jitter(rng)), cloud.y.push_back(j * s + (solid ? 0.0f : jitter(rng)));
+        cloud.z.push_back(k * s + jitter(rng));
+        weight.push_back(solid ? 0.0f : 1.0f), volume.push_back(s * s * s * (solid ? 0.9f : 1.0f));
+        mass.push_back(1000.0f * s * s * s), vx.push_back(speed(rng)), vy.push_back(speed(rng)), vz.push_back(speed(rng));
+      }
+  NeighborSearch search;
+  search.compute_sort_order(cloud.view(3), h, 3);
+  const auto order = search.sort_order();
+  const auto gather = [&](const std::vector<float>& v) {
+    std::vector<float> out;
+    for (uint32_t i : order) out.push_back(v[i]);
+    return out;
+  };
+  const Cloud p = cloud.permuted(order);
+  const auto w = gather(weight), V = gather(volume), m = gather(mass), u = gather(vx), v = gather(vy), q = gather(vz);
+  search.build_cells(p.view(3), h, 3);
+  const uint32_t n = p.size();
+  const float rho0 = 1000, c = 20, gamma = 7, nu = 1e-3f, alpha = 0.05f;
+  const usph::PropertyView<float> weights{w.data(), 1}, rest{&rho0, 0}, sound{&c, 0}, exponent{&gamma, 0},
+      viscosity{&nu, 0}, artificial{&alpha, 0};
+
+  struct Result {
+    std::vector<float> rho, pressure, ax, ay, az;
+  };
+  const auto run = [&](usph::simd::Level level) {
+    const usph_fluid::CellPaths paths = usph_fluid::cell_paths_for(level);
+    Result r{std::vector<float>(n, 0), std::vector<float>(n, 0), std::vector<float>(n, 0), std::vector<float>(n, 0),
+             std::vector<float>(n, 0)};
+    const auto pos = [&](const float* data, bool position) {
+      NeighborSearch::PackSource src;
+      src.data = data;
+      src.pad_with_value = position;
+      src.pad = bits(USPH_PADDING_POSITION);
+      return src;
+    };
+    for (uint32_t first = 0; first < search.cell_count(); first += 8) {
+      const uint32_t last = std::min(search.cell_count(), first + 8);
+      NeighborSearch::PackSource weight_source = pos(w.data(), true);
+      weight_source.pad = 0;
+      const NeighborSearch::PackSource density_sources[] = {pos(p.x.data(), true), pos(p.y.data(), true),
+                                                            pos(p.z.data(), true), pos(V.data(), false), weight_source};
+      auto k = search.pack(first, last, density_sources, 5);
+      const auto col = [&](int s) { return reinterpret_cast<const float*>(k.columns[s]); };
+      const usph_fluid::CellView cells{last - first, search.cell_starts() + first, k.slot_begin};
+      paths.density(usph_fluid::DensityCells{cells, p.x.data(), p.y.data(), p.z.data(), m.data(), col(0), col(1), col(2),
+                                             col(3), col(4), r.rho.data(), r.pressure.data(), weights, rest, sound,
+                                             exponent, USPH_KERNEL_CUBIC_SPLINE, h, 3});
+    }
+    for (uint32_t first = 0; first < search.cell_count(); first += 8) {
+      const uint32_t last = std::min(search.cell_count(), first + 8);
+      NeighborSearch::PackSource weight_source = pos(w.data(), true);
+      weight_source.pad = 0;
+      const NeighborSearch::PackSource force_sources[] = {
+          pos(p.x.data(), true), pos(p.y.data(), true), pos(p.z.data(), true), pos(u.data(), false),
+          pos(v.data(), false),  pos(q.data(), false),  pos(m.data(), false),  pos(V.data(), false),
+          pos(r.rho.data(), false), pos(r.pressure.data(), false), weight_source};
+      auto k = search.pack(first, last, force_sources, 11);
+      const auto col = [&](int s) { return reinterpret_cast<const float*>(k.columns[s]); };
+      const usph_fluid::CellView cells{last - first, search.cell_starts() + first, k.slot_begin};
+      paths.force(usph_fluid::ForceCells{cells, p.x.data(), p.y.data(), p.z.data(), u.data(), v.data(), q.data(),
+                                         r.rho.data(), r.pressure.data(), col(0), col(1), col(2), col(3), col(4), col(5),
+                                         col(6), col(7), col(8), col(9), col(10), k.index, r.ax.data(), r.ay.data(),
+                                         r.az.data(), weights, rest, viscosity, artificial, sound, true, true,
+                                         USPH_KERNEL_CUBIC_SPLINE, h, 0.01f * h * h, 10.0f, 3});
+    }
+    return r;
+  };
+  const auto max_relative = [](const std::vector<float>& a, const std::vector<float>& b) {
+    double scale = 0, diff = 0;
+    for (std::size_t i = 0; i < a.size(); ++i) {
+      scale = std::max(scale, double(std::abs(a[i])));
+      diff = std::max(diff, double(std::abs(a[i] - b[i])));
+    }
+    return diff / std::max(scale, 1e-30);
+  };
+  const Result reference = run(usph::simd::Level::portable);
+  CHECK(*std::max_element(reference.rho.begin(), reference.rho.end()) > 500.0f);  // the loops did run
+  unsetenv("USPH_SIMD");
+  const usph::simd::Level best = usph::simd::best_level();
+  for (usph::simd::Level level : {usph::simd::Level::avx2, usph::simd::Level::avx512}) {
+    if (static_cast<int>(level) > static_cast<int>(best)) continue;
+    INFO("path " << usph::simd::level_name(level));
+    const Result r = run(level);
+    CHECK(max_relative(reference.rho, r.rho) < 2e-6);
+    CHECK(max_relative(reference.pressure, r.pressure) < 5e-5);
+    CHECK(max_relative(reference.ax, r.ax) < 1e-4);
+    CHECK(max_relative(reference.ay, r.ay) < 1e-4);
+    CHECK(max_relative(reference.az, r.az) < 1e-4);
+  }
+}
