@@ -1,13 +1,19 @@
 // Neighbor search on a uniform grid of cells of the search radius.
 //
-// compute_sort_order: bounds (parallel reduce) -> Morton key of each particle's cell -> stable
-// LSD radix sort of (key, index).
-// build, on storage in key order: occupied cells = runs of equal keys -> per cell, the particle
-// ranges of its 3^d neighbor cells in ascending order (pass A) -> per cell, candidates gathered
-// contiguously and one bit per (particle, candidate) within the radius, counts per particle
-// (pass 1) -> prefix sum into the CSR offsets -> set bits turned into indices (pass 2). Passes
-// run in parallel over cells, without locks, and the vector kernels exist for AVX-512, AVX2 and
-// portable C++ (chosen at run time).
+// compute_sort_order: bounds (parallel reduce) -> the key of each particle's cell: its
+// row-major index when the grid is compact (dense keys), else its Morton code -> a stable sort
+// of (key, index): one-pass parallel counting sort for dense keys, LSD radix sort otherwise.
+// Cells = runs of equal keys; a cell's 3^d neighbor cells are 3^(d-1) rows of three consecutive
+// cells for dense keys (read off the table of cell starts), else found by Morton order.
+// build, on storage in key order: per cell, the particle ranges of its neighbor cells in
+// ascending order (pass A) -> per cell, candidates gathered contiguously and one bit per
+// (particle, candidate) within the radius, counts per particle (pass 1) -> prefix sum into the
+// CSR offsets -> set bits turned into indices (pass 2).
+// build_cells, for cell batches: pass A, then per cell a 16-bit mask per 16 candidates of those
+// within the radius of the bounding box of its particles, and their index list; pack() copies
+// the masked candidates of each source array into the thread's buffers.
+// Passes run in parallel over cells, without locks, and the vector kernels exist for AVX-512,
+// AVX2 and portable C++ (chosen at run time, capped by USPH_SIMD).
 
 #include "neighbor_search.hpp"
 
@@ -591,19 +597,20 @@ __attribute__((target("avx512f,popcnt"))) void decode_avx512(const CellJob& job,
     k += n;
   }
   const uint32_t padded = round_up(job.candidates, kSimdWidth), words = mask_words(job.candidates);
-  const uint32_t* const cell_end = indices + offsets[job.count];
+  // Positions, not pointers: `indices` is null when no particle has a neighbor.
+  const uint32_t cell_end = offsets[job.count];
   const uint64_t* masks = job.masks;
   for (uint32_t i = 0; i < job.count; ++i, masks += words) {
-    uint32_t* out = indices + offsets[i];
+    uint32_t at = offsets[i];
     for (uint32_t t = 0; t < padded; t += 16) {
       const auto bits = static_cast<__mmask16>(masks[t / 64] >> (t % 64));
       const __m512i packed = _mm512_maskz_compress_epi32(bits, _mm512_loadu_si512(b.index + t));
       const auto n = static_cast<uint32_t>(__builtin_popcount(bits));
-      if (out + 16 <= cell_end)
-        _mm512_storeu_si512(out, packed);
+      if (at + 16 <= cell_end)
+        _mm512_storeu_si512(indices + at, packed);
       else
-        _mm512_mask_storeu_epi32(out, first_lanes_avx512(n), packed);
-      out += n;
+        _mm512_mask_storeu_epi32(indices + at, first_lanes_avx512(n), packed);
+      at += n;
     }
   }
 }
@@ -632,10 +639,10 @@ __attribute__((target("avx512f,avx512bw,avx512vbmi2,popcnt"))) void decode_vbmi2
   const __m512i bit_positions = _mm512_loadu_si512(kByteLanes.data());
   const __m512i upper_half = _mm512_set1_epi32(32);
   const uint32_t words = mask_words(job.candidates);
-  const uint32_t* const cell_end = indices + offsets[job.count];
+  const uint32_t cell_end = offsets[job.count];  // positions: `indices` may be null (no pairs)
   const uint64_t* masks = job.masks;
   for (uint32_t i = 0; i < job.count; ++i, masks += words) {
-    uint32_t* out = indices + offsets[i];
+    uint32_t slot = offsets[i];
     for (uint32_t w = 0; w < words; ++w) {
       const uint64_t bits = masks[w];
       const auto n = static_cast<uint32_t>(__builtin_popcountll(bits));
@@ -651,11 +658,11 @@ __attribute__((target("avx512f,avx512bw,avx512vbmi2,popcnt"))) void decode_vbmi2
         const __m512i high = _mm512_permutex2var_epi32(t2, at, t3);
         const __m512i index = _mm512_mask_blend_epi32(_mm512_test_epi32_mask(at, upper_half), low, high);
         const uint32_t stored = std::min(n - done, 16u);
-        if (out + 16 <= cell_end)
-          _mm512_storeu_si512(out, index);
+        if (slot + 16 <= cell_end)
+          _mm512_storeu_si512(indices + slot, index);
         else
-          _mm512_mask_storeu_epi32(out, first_lanes_avx512(stored), index);
-        out += stored;
+          _mm512_mask_storeu_epi32(indices + slot, first_lanes_avx512(stored), index);
+        slot += stored;
         done += 16;
       } while (done < n);
     }
@@ -790,7 +797,7 @@ std::size_t NeighborSearch::bytes() const {
          capacity(sorted_x_) + capacity(sorted_y_) + capacity(sorted_z_) + capacity(remap_offsets_) +
          capacity(remap_indices_) + capacity(scratch_positions_) + capacity(scratch_indices_) +
          capacity(prune_masks_) + capacity(prune_offset_) + capacity(cell_pruned_) + capacity(cell_slot_) +
-         capacity(cell_index_) + pack_bytes;
+         capacity(cell_index_) + capacity(chunk_totals_) + pack_bytes;
 }
 
 // ---- keys and sorting -------------------------------------------------------------------------
@@ -838,24 +845,43 @@ bool NeighborSearch::counting_sort(std::vector<uint64_t>& keys, std::vector<uint
   const uint32_t blocks = std::clamp<uint32_t>(n / 16384, 1, threads);
   if (uint64_t{blocks} * bins > 8 * uint64_t{n} + 65536) return false;
   const uint32_t block_size = (n + blocks - 1) / blocks;
-  histogram_.assign(std::size_t{blocks} * bins, 0);  // [bin][block]
+  histogram_.resize(std::size_t{blocks} * bins);  // [block][bin]: each block zeroes and counts its row
   tbb::parallel_for(0u, blocks, [&](uint32_t b) {
-    for (uint32_t i = b * block_size, end = std::min(n, i + block_size); i < end; ++i)
-      ++histogram_[keys[i] * blocks + b];
+    uint32_t* count = &histogram_[std::size_t{b} * bins];
+    std::fill(count, count + bins, 0u);
+    for (uint32_t i = b * block_size, end = std::min(n, i + block_size); i < end; ++i) ++count[keys[i]];
   });
-  uint32_t next = 0;
-  for (uint32_t& entry : histogram_) {
-    const uint32_t count = entry;
-    entry = next;
-    next += count;
-  }
+  // Slots in (bin, block) order, scanned in parallel over chunks of bins: chunk totals, their
+  // exclusive scan, then each chunk's own scan from its start.
+  constexpr uint64_t kChunk = 4096;
+  const auto chunks = static_cast<uint32_t>((bins + kChunk - 1) / kChunk);
+  chunk_totals_.resize(std::size_t{chunks} + 1);
+  tbb::parallel_for(0u, chunks, [&](uint32_t k) {
+    uint32_t total = 0;
+    for (uint64_t bin = k * kChunk, end = std::min(bins, bin + kChunk); bin < end; ++bin)
+      for (uint32_t b = 0; b < blocks; ++b) total += histogram_[b * bins + bin];
+    chunk_totals_[k + 1] = total;
+  });
+  chunk_totals_[0] = 0;
+  for (uint32_t k = 0; k < chunks; ++k) chunk_totals_[k + 1] += chunk_totals_[k];
+  tbb::parallel_for(0u, chunks, [&](uint32_t k) {
+    uint32_t next = chunk_totals_[k];
+    for (uint64_t bin = k * kChunk, end = std::min(bins, bin + kChunk); bin < end; ++bin)
+      for (uint32_t b = 0; b < blocks; ++b) {
+        uint32_t& entry = histogram_[b * bins + bin];
+        const uint32_t count = entry;
+        entry = next;
+        next += count;
+      }
+  });
   order.resize(n);
   sort_keys_.resize(n);
   tbb::parallel_for(0u, blocks, [&](uint32_t b) {
+    uint32_t* slot = &histogram_[std::size_t{b} * bins];
     for (uint32_t i = b * block_size, end = std::min(n, i + block_size); i < end; ++i) {
-      const uint32_t slot = histogram_[keys[i] * blocks + b]++;
-      sort_keys_[slot] = keys[i];
-      order[slot] = i;
+      const uint32_t s = slot[keys[i]]++;
+      sort_keys_[s] = keys[i];
+      order[s] = i;
     }
   });
   keys.swap(sort_keys_);
@@ -1338,20 +1364,148 @@ __attribute__((target("avx512f,popcnt"))) void index_avx512(const IndexRange* ra
   }
 }
 
-PruneKernel select_prune() {
 #ifdef USPH_NSEARCH_X86
-  if (has_avx512()) return prune_avx512;
-#endif
-  return prune_portable;
+// -- AVX2: 8 lanes; compress by a permutation per 8-bit mask (the positions of its set bits,
+// 3 bits each).
+constexpr auto kCompress8 = [] {
+  std::array<uint32_t, 256> table{};
+  for (uint32_t m = 0; m < 256; ++m) {
+    uint32_t packed = 0, k = 0;
+    for (uint32_t b = 0; b < 8; ++b)
+      if (m >> b & 1) packed |= b << (4 * k++);
+    table[m] = packed;
+  }
+  return table;
+}();
+
+__attribute__((target("avx2"))) inline __m256i compress_permutation(uint32_t m) {
+  const __m256i shifts = _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28);
+  return _mm256_and_si256(_mm256_srlv_epi32(_mm256_set1_epi32(int(kCompress8[m])), shifts), _mm256_set1_epi32(7));
 }
 
-// The vector packing kernel, or portable; build_cells decides which (USPH_SIMD is read there).
-PackKernel select_pack() {
-#ifdef USPH_NSEARCH_X86
-  return pack_avx512;
-#else
-  return pack_portable;
+__attribute__((target("avx2"))) inline __m256i first_lanes_avx2(uint32_t n) {
+  return _mm256_cmpgt_epi32(_mm256_set1_epi32(int(std::min(n, 8u))), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+}
+
+__attribute__((target("avx2"))) inline __m256 gap2_avx2(__m256 x, float lo, float hi) {
+  const __m256 g = _mm256_max_ps(_mm256_max_ps(_mm256_sub_ps(_mm256_set1_ps(lo), x), _mm256_sub_ps(x, _mm256_set1_ps(hi))),
+                                 _mm256_setzero_ps());
+  return _mm256_mul_ps(g, g);
+}
+
+__attribute__((target("avx2,popcnt"))) uint32_t prune_avx2(const PositionArrays& p, const IndexRange* ranges,
+                                                          uint32_t range_count, uint32_t first, uint32_t end, float r2,
+                                                          uint16_t* masks) {
+  const Box box = cell_box(p, first, end);
+  const __m256 limit = _mm256_set1_ps(r2);
+  uint32_t kept = 0;
+  for (uint32_t r = 0; r < range_count; ++r) {
+    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
+    for (uint32_t t = 0; t < n; t += 16) {
+      uint32_t bits = 0;
+      for (uint32_t half = 0; half < 16 && t + half < n; half += 8) {
+        const uint32_t j = begin + t + half;
+        const __m256i lanes = first_lanes_avx2(n - t - half);
+        const __m256 x = _mm256_maskload_ps(p.x + j, lanes), y = _mm256_maskload_ps(p.y + j, lanes);
+        __m256 d2 = _mm256_add_ps(gap2_avx2(x, box.lo[0], box.hi[0]), gap2_avx2(y, box.lo[1], box.hi[1]));
+        if (p.z) d2 = _mm256_add_ps(d2, gap2_avx2(_mm256_maskload_ps(p.z + j, lanes), box.lo[2], box.hi[2]));
+        const __m256 inside = _mm256_and_ps(_mm256_cmp_ps(d2, limit, _CMP_LT_OQ), _mm256_castsi256_ps(lanes));
+        bits |= static_cast<uint32_t>(_mm256_movemask_ps(inside)) << half;
+      }
+      *masks++ = static_cast<uint16_t>(bits);
+      kept += static_cast<uint32_t>(__builtin_popcount(bits));
+    }
+  }
+  return kept;
+}
+
+__attribute__((target("avx2,popcnt"))) void index_avx2(const IndexRange* ranges, uint32_t range_count,
+                                                      const uint16_t* masks, uint32_t* index) {
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  for (uint32_t r = 0; r < range_count; ++r) {
+    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
+    for (uint32_t t = 0; t < n; t += 16) {
+      const uint32_t bits = *masks++;
+      for (uint32_t half = 0; half < 16; half += 8) {
+        const uint32_t m = bits >> half & 0xff;
+        const auto count = static_cast<uint32_t>(__builtin_popcount(m));
+        const __m256i indices = _mm256_add_epi32(_mm256_set1_epi32(int(begin + t + half)), lane);
+        _mm256_maskstore_epi32(reinterpret_cast<int*>(index), first_lanes_avx2(count),
+                               _mm256_permutevar8x32_epi32(indices, compress_permutation(m)));
+        index += count;
+      }
+    }
+  }
+}
+
+template <uint32_t kCount>
+__attribute__((target("avx2,popcnt"))) inline void pack_group_avx2(const IndexRange* ranges, uint32_t range_count,
+                                                                  const uint16_t* masks, const uint32_t* const* data,
+                                                                  uint32_t* const* out_columns, uint32_t particles,
+                                                                  uint32_t at) {
+  for (uint32_t r = 0; r < range_count; ++r) {
+    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
+    for (uint32_t t = 0; t < n; t += 16) {
+      const uint32_t bits = *masks++;
+      if (bits == 0) continue;
+      for (uint32_t half = 0; half < 16; half += 8) {
+        const uint32_t m = bits >> half & 0xff;
+        if (m == 0) continue;
+        const uint32_t j = begin + t + half;
+        const __m256i permutation = compress_permutation(m);
+        const bool inside = j + 8 <= particles;
+        const __m256i lanes = inside ? _mm256_set1_epi32(-1) : first_lanes_avx2(particles - j);
+        for (uint32_t s = 0; s < kCount; ++s) {
+          const __m256i v = inside ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(data[s] + j))
+                                   : _mm256_maskload_epi32(reinterpret_cast<const int*>(data[s] + j), lanes);
+          _mm256_storeu_si256(reinterpret_cast<__m256i*>(out_columns[s] + at), _mm256_permutevar8x32_epi32(v, permutation));
+        }
+        at += static_cast<uint32_t>(__builtin_popcount(m));
+      }
+    }
+  }
+}
+
+__attribute__((target("avx2,popcnt"))) void pack_avx2(const IndexRange* ranges, uint32_t range_count,
+                                                     const uint16_t* masks, const NeighborSearch::PackSource* sources,
+                                                     uint32_t source_count, uint32_t particles,
+                                                     uint32_t* const* columns, uint32_t at) {
+  const uint32_t* data[4];
+  uint32_t* out[4];
+  uint32_t count = 0;
+  const auto flush = [&] {
+    switch (count) {
+      case 1: pack_group_avx2<1>(ranges, range_count, masks, data, out, particles, at); break;
+      case 2: pack_group_avx2<2>(ranges, range_count, masks, data, out, particles, at); break;
+      case 3: pack_group_avx2<3>(ranges, range_count, masks, data, out, particles, at); break;
+      case 4: pack_group_avx2<4>(ranges, range_count, masks, data, out, particles, at); break;
+      default: break;
+    }
+    count = 0;
+  };
+  for (uint32_t s = 0; s < source_count; ++s) {
+    if (!sources[s].data) continue;
+    data[count] = static_cast<const uint32_t*>(sources[s].data);
+    out[count++] = columns[s];
+    if (count == 4) flush();
+  }
+  flush();
+}
 #endif
+
+// The cells' kernels for the instruction set USPH_SIMD and the processor allow.
+struct CellKernels {
+  PruneKernel prune;
+  IndexKernel index;
+  PackKernel pack;
+};
+
+CellKernels select_cell_kernels() {
+#ifdef USPH_NSEARCH_X86
+  if (has_avx512()) return {prune_avx512, index_avx512, pack_avx512};
+  if (has_avx2()) return {prune_avx2, index_avx2, pack_avx2};
+#endif
+  return {prune_portable, index_portable, pack_portable};
 }
 
 }  // namespace
@@ -1380,7 +1534,11 @@ void NeighborSearch::build_cells(const PositionArrays& p, float radius, unsigned
   compute_prune_masks(cell_positions_, radius, dimension);
   const auto threads = static_cast<std::size_t>(tbb::this_task_arena::max_concurrency());
   if (pack_buffers_.size() < threads) pack_buffers_.resize(threads);
-  pack_vector_ = has_avx512();
+  pack_level_ = static_cast<uint8_t>(
+#ifdef USPH_NSEARCH_X86
+      has_avx512() ? 2 : has_avx2() ? 1 :
+#endif
+                                     0);
 }
 
 void NeighborSearch::compute_prune_masks(const PositionArrays& p, float radius, unsigned /*dimension*/) {
@@ -1395,7 +1553,7 @@ void NeighborSearch::compute_prune_masks(const PositionArrays& p, float radius, 
   prune_offset_[cells] = words;
   prune_masks_.resize(words);
   cell_pruned_.resize(cells);
-  const PruneKernel prune = select_prune();
+  const PruneKernel prune = select_cell_kernels().prune;
   const float r2 = radius * radius;
   candidate_slots_ = tbb::parallel_reduce(
       tbb::blocked_range<uint32_t>(0, cells, kCellGrain), uint64_t{0},
@@ -1422,7 +1580,7 @@ void NeighborSearch::compute_prune_masks(const PositionArrays& p, float radius, 
   uint32_t* const indices = align_to_vector(cell_index_.data());  // slots start 64-byte aligned
   cell_index_offset_ = static_cast<uint32_t>(indices - cell_index_.data());
 #ifdef USPH_NSEARCH_X86
-  const IndexKernel index = has_avx512() ? index_avx512 : index_portable;
+  const IndexKernel index = select_cell_kernels().index;
 #else
   const IndexKernel index = index_portable;
 #endif
@@ -1470,7 +1628,11 @@ NeighborSearch::PackedCells NeighborSearch::pack(uint32_t first, uint32_t last, 
                 copy + buffer.slot_begin[c - first]);
     index = copy;
   }
-  const PackKernel kernel = pack_vector_ ? select_pack() : pack_portable;
+#ifdef USPH_NSEARCH_X86
+  const PackKernel kernel = pack_level_ == 2 ? pack_avx512 : pack_level_ == 1 ? pack_avx2 : pack_portable;
+#else
+  const PackKernel kernel = pack_portable;
+#endif
   const uint32_t particles = cell_positions_.count;
   for (uint32_t c = first; c < last; ++c) {
     const uint32_t at = buffer.slot_begin[c - first], end = buffer.slot_begin[c - first + 1];

@@ -1,5 +1,6 @@
-// Uniform-grid neighbor search: particles sorted by cell (radix sort on a Z-order cell key),
-// then compact neighbor lists (CSR) of every pair closer than the search radius.
+// Uniform-grid neighbor search: particles sorted by cell (dense row-major or Z-order cell keys),
+// then compact neighbor lists (CSR) of every pair closer than the search radius, or cells with
+// their candidates packed for cell batches (see build_cells).
 #pragma once
 
 #include <cstdint>
@@ -31,10 +32,11 @@ class NeighborSearch {
 
   // Builds the neighbor lists of all particles: j is a neighbor of i (i != j) when
   // |x_i - x_j| < radius. Parallel (oneTBB). Each list is in ascending index order.
-  // Fast on storage permuted by sort_order() of the same positions, sorted at any radius r: it
-  // searches cells of the radius when radius = r * 2^k (k >= 0), else the smallest such cells
-  // larger than the radius (more candidates). Any other order works too, by sorting a private copy
-  // and sorting every list (several times slower).
+  // Fast on storage permuted by sort_order() of the same positions at this radius; with Morton
+  // keys (sparse domains) also at any sort radius r: it searches cells of the radius when
+  // radius = r * 2^k (k >= 0), else the smallest such cells larger than the radius (more
+  // candidates). Any other order works too, by sorting a private copy and sorting every list
+  // (several times slower).
   void build(const PositionArrays& p, float radius, unsigned dimension);
 
   // CSR: neighbors of i are indices()[offsets()[i] .. offsets()[i + 1]).
@@ -124,6 +126,7 @@ class NeighborSearch {
   std::vector<uint64_t> sort_keys_;
   std::vector<uint32_t> sort_values_;
   std::vector<uint32_t> histogram_;
+  std::vector<uint32_t> chunk_totals_;  // counting sort: parallel scan of the histogram
   // Grid of the last build: sorted cell keys and the start of each occupied cell.
   std::vector<uint64_t> cell_keys_;
   std::vector<uint32_t> cell_start_;
@@ -165,7 +168,7 @@ class NeighborSearch {
     std::vector<uint32_t*> columns;
   };
   mutable std::vector<PackBuffer> pack_buffers_;
-  bool pack_vector_ = false;  // AVX-512 packing (chosen by build_cells)
+  uint8_t pack_level_ = 0;  // packing kernel: portable, AVX2, AVX-512 (chosen by build_cells)
 };
 
 }  // namespace usph::engine

@@ -177,7 +177,7 @@ void build_neighbor_data(NeighborSearch& search, ParticleStore& particles, int p
 }
 
 // Cell batches: blocks of whole cells with at least this many candidate slots, so a pass's
-// packed candidates (about 50 KB for the fluid's force pass) stay in the core's L2 cache while
+// packed candidates (about 90 KB for the fluid's force pass) stay in the core's L2 cache while
 // calls stay few (measured against 32 to 256 particles per block: README).
 constexpr uint32_t kCellBlockSlots = 2048;
 
@@ -377,7 +377,7 @@ void Simulation::run_group(const PassGroup& group, double dt) {
     }
     if (open != kNone) blocks_.insert(blocks_.end(), {open, cells});
     const auto block_count = static_cast<uint32_t>(blocks_.size() / 2);
-    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, block_count, 1), [&](const tbb::blocked_range<uint32_t>& r) {
+    const auto body = [&](const tbb::blocked_range<uint32_t>& r) {
       std::vector<usph_field_view>& views =
           candidate_views_[static_cast<std::size_t>(tbb::this_task_arena::current_thread_index())];
       char text[512] = {0};
@@ -429,7 +429,9 @@ void Simulation::run_group(const PassGroup& group, double dt) {
           }
         }
       }
-    });
+    };
+    // The auto partitioner: measured as fast as simple and affinity, static slower (README).
+    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, block_count, 1), body);
     if (error_node >= 0) fail_pass(graph_.nodes()[error_node], error);
     return;
   }

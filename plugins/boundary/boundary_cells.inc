@@ -15,7 +15,9 @@ void volume_loop(const VolumeCells& a, const Kernel& W) {
       F sum = zero;
       for (uint32_t k = first; k < last; k += S::width) {
         const F dx = xi - S::load(a.cx + k), dy = yi - S::load(a.cy + k), dz = zi - S::load(a.cz + k);
-        const F w = W.value(S::fma(dz, dz, S::fma(dy, dy, dx * dx)));
+        const F r2 = S::fma(dz, dz, S::fma(dy, dy, dx * dx));
+        if (S::beyond(r2, a.h * a.h)) continue;  // scalar only: far candidates add exactly 0
+        const F w = W.value(r2);
         sum = sum + S::select(S::gt(S::load(a.cweight + k), zero), w, zero);
       }
       a.volume[i] = 1.0f / S::sum(sum);  // the particle itself: sum >= W(0) > 0

@@ -13,9 +13,12 @@ template <class Kernel>
   using F = typename S::F;
   const F zero = S::zero();
   const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
+  [[maybe_unused]] const float h2 = a.h * a.h;
   for (uint32_t k = first; k < last; k += S::width) {
     const F dx = xi - S::load(a.cx + k), dy = yi - S::load(a.cy + k), dz = zi - S::load(a.cz + k);
-    const F w = W.value(S::fma(dz, dz, S::fma(dy, dy, dx * dx)));
+    const F r2 = S::fma(dz, dz, S::fma(dy, dy, dx * dx));
+    if (S::beyond(r2, h2)) continue;  // scalar only: far candidates add exactly 0
+    const F w = W.value(r2);
     const auto is_fluid = S::gt(S::load(a.cweight + k), zero);
     fluid = fluid + S::select(is_fluid, w, zero);
     solid = S::fma(S::select(is_fluid, zero, S::load(a.cvolume + k)), w, solid);
@@ -37,7 +40,7 @@ void density_loop(const DensityCells& a, const Kernel& W) {
     const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
     const uint32_t end = a.cells.cell_begin[c + 1];
     uint32_t i = a.cells.cell_begin[c];
-    for (; i + 1 < end; i += 2) {
+    for (; S::width > 1 && i + 1 < end; i += 2) {
       if (a.weight[i] == 0.0f || a.weight[i + 1] == 0.0f) break;
       const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
       const F xj = S::set1(a.x[i + 1]), yj = S::set1(a.y[i + 1]), zj = S::set1(a.z[i + 1]);
@@ -79,6 +82,7 @@ void force_loop(const ForceCells& a, const Kernel& W) {
   using F = typename S::F;
   const F zero = S::zero(), half = S::set1(0.5f);
   const F eta2 = S::set1(a.eta2), laminar = S::set1(a.laminar_factor), h = S::set1(a.h);
+  [[maybe_unused]] const float h2 = a.h * a.h;
   for (uint32_t c = 0; c < a.cells.count; ++c) {
     const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
     for (uint32_t i = a.cells.cell_begin[c]; i < a.cells.cell_begin[c + 1]; ++i) {
@@ -97,6 +101,7 @@ void force_loop(const ForceCells& a, const Kernel& W) {
       for (uint32_t k = first; k < last; k += S::width) {
         const F dx = xi - S::load(a.cx + k), dy = yi - S::load(a.cy + k), dz = zi - S::load(a.cz + k);
         const F r2 = S::fma(dz, dz, S::fma(dy, dy, dx * dx));
+        if (S::beyond(r2, h2)) continue;  // scalar only: far candidates add exactly 0
         const F gradient = W.gradient_factor(r2);
         const F dvx = vxi - S::load(a.cvx + k), dvy = vyi - S::load(a.cvy + k), dvz = vzi - S::load(a.cvz + k);
         const F vx = S::fma(dvz, dz, S::fma(dvy, dy, dvx * dx));

@@ -95,6 +95,9 @@ struct Scalar {
   static F select(M m, F a, F b) { return m ? a : b; }
   static float sum(F a) { return a; }
   static F gather(const float* base, const uint32_t* index) { return base[*index]; }
+  // true when a candidate at squared distance r2 lies beyond `limit`: the scalar path may skip
+  // it (what a far candidate adds is exactly 0); vector paths never skip (always false).
+  static bool beyond(F r2, float limit) { return !(r2 < limit); }
 };
 
 }  // namespace usph::simd
@@ -142,6 +145,7 @@ struct Avx2 {
   static F gather(const float* base, const uint32_t* index) {
     return _mm256_i32gather_ps(base, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(index)), 4);
   }
+  static constexpr bool beyond(F, float) { return false; }
 };
 }  // namespace usph::simd
 USPH_SIMD_END
@@ -179,6 +183,7 @@ struct Avx512 {
   static F gather(const float* base, const uint32_t* index) {
     return _mm512_i32gather_ps(_mm512_loadu_si512(index), base, 4);
   }
+  static constexpr bool beyond(F, float) { return false; }
 };
 }  // namespace usph::simd
 USPH_SIMD_END
