@@ -145,6 +145,37 @@ std::string line_and_column(const std::string& text, std::size_t byte) {
   return fmt::format("line {}, column {}", line, column);
 }
 
+// Where the SAX parser stops: nlohmann's out_of_range errors (a number that overflows a
+// double) carry no position of their own.
+struct ErrorPosition : json::json_sax_t {
+  std::size_t byte = 0;
+  bool null() override { return true; }
+  bool boolean(bool) override { return true; }
+  bool number_integer(number_integer_t) override { return true; }
+  bool number_unsigned(number_unsigned_t) override { return true; }
+  bool number_float(number_float_t, const string_t&) override { return true; }
+  bool string(string_t&) override { return true; }
+  bool binary(binary_t&) override { return true; }
+  bool start_object(std::size_t) override { return true; }
+  bool key(string_t&) override { return true; }
+  bool end_object() override { return true; }
+  bool start_array(std::size_t) override { return true; }
+  bool end_array() override { return true; }
+  bool parse_error(std::size_t position, const std::string& token, const json::exception&) override {
+    byte = position >= token.size() ? position - token.size() : 0;  // the token's first byte
+    return false;
+  }
+};
+
+// nlohmann's message without its "[json.exception.KIND.N] " prefix and its own position.
+std::string json_error_text(const json::exception& e) {
+  std::string what = e.what();
+  if (auto p = what.find("] "); what.starts_with("[json.exception.") && p != std::string::npos) what = what.substr(p + 2);
+  if (auto p = what.find("parse error at "); p != std::string::npos)
+    if (auto colon = what.find(": ", p); colon != std::string::npos) what = what.substr(colon + 2);
+  return what;
+}
+
 void read_time(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
   if (!scene.has("time")) return;
   ObjectReader time(scene.at("time"), scene.at_pointer("time"), errors);
@@ -555,10 +586,12 @@ SceneDesc read_scene_text(const std::string& text, const std::filesystem::path& 
   try {
     root = json::parse(text);
   } catch (const json::parse_error& e) {
-    std::string what = e.what();
-    if (auto p = what.find("parse error at "); p != std::string::npos)  // drop nlohmann's own position
-      if (auto colon = what.find(": ", p); colon != std::string::npos) what = what.substr(colon + 2);
-    errors.add(line_and_column(text, e.byte == 0 ? 0 : e.byte - 1), "malformed JSON: " + what);
+    errors.add(line_and_column(text, e.byte == 0 ? 0 : e.byte - 1), "malformed JSON: " + json_error_text(e));
+    return out;
+  } catch (const json::exception& e) {  // out_of_range: a number too large for a double
+    ErrorPosition position;
+    json::sax_parse(text, &position);
+    errors.add(line_and_column(text, position.byte), "malformed JSON: " + json_error_text(e));
     return out;
   }
   ObjectReader scene(root, "", errors);
