@@ -18,6 +18,7 @@ add_library(usph_engine STATIC
   core/timeline.cpp
   core/blending.cpp
   core/pass_graph.cpp
+  core/cell_batches.cpp
   core/simulation.cpp
   core/runner.cpp
   core/checkpoint.cpp

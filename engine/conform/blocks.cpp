@@ -127,7 +127,9 @@ SceneDesc default_scene(const BehaviorType& type, const Registry& registry) {
 std::string RunSettings::label() const {
   const std::string weights = holes ? std::string("weight 0 on every third particle, 1 elsewhere")
                                     : fmt::format("weight {}", weight);
-  return fmt::format("{}, {} thread{}, batches of at most {}", weights, threads, threads == 1 ? "" : "s", batch_size);
+  const std::string batches = cells ? fmt::format("cell batches of at least {} candidate slots", cell_block_slots)
+                                    : fmt::format("batches of at most {}", batch_size);
+  return fmt::format("{}, {} thread{}, {}", weights, threads, threads == 1 ? "" : "s", batches);
 }
 
 Bench::Bench(const BehaviorType& type, const std::vector<FieldInfo>& fields, const SceneDesc& defaults, const Block& block)
@@ -213,17 +215,43 @@ void Bench::assign_clusters(int field) {
   for (uint32_t i = 0; i < n; ++i) cluster[i] = (i % 7 == 6) ? -1 : static_cast<int32_t>(uint64_t(i) * 4 / n);
 }
 
-// As Simulation::sort_and_search: sorted by cell, lists at the largest radius any pass needs.
+// As Simulation::sort_and_search: sorted by cells of the largest radius any pass needs, lists
+// at that radius (cells too, for the cell-batch runs: build_cells).
 void Bench::sort_and_search() {
-  const int position = initial_.find(USPH_FIELD_POSITION);
-  auto positions = [&] {
-    return PositionArrays{initial_.floats(position, 0), initial_.floats(position, 1), initial_.floats(position, 2),
-                          initial_.size()};
-  };
-  const float h = kSupportFactor * block_.spacing;
-  search_.compute_sort_order(positions(), h, block_.dimension);
+  search_.compute_sort_order(sorted_positions(), search_radius(), block_.dimension);
   initial_.permute(search_.sort_order());
-  search_.build(positions(), h * std::max(1.0f, graph_.max_radius_factor()), block_.dimension);
+  search_.build(sorted_positions(), search_radius(), block_.dimension);
+}
+
+float Bench::search_radius() const {
+  return kSupportFactor * block_.spacing * std::max(1.0f, graph_.max_radius_factor());
+}
+
+PositionArrays Bench::sorted_positions() const {
+  const int position = initial_.find(USPH_FIELD_POSITION);
+  return {initial_.floats(position, 0), initial_.floats(position, 1), initial_.floats(position, 2), initial_.size()};
+}
+
+// Cells of the lists' radius on the sorted block, built in the run's arena: packing uses one
+// buffer per thread of the arena that built the cells.
+void Bench::build_cells() { search_.build_cells(sorted_positions(), search_radius(), block_.dimension); }
+
+// As Simulation::prepare_contexts: each cell-batch pass's packing, and the cells the behavior
+// has weight on. The second slot of each cell stands for another behavior of a fused group
+// that is on every cell, so blocks span cells the behavior is not on, which then come without
+// candidates — as in a step where the fluid's and the walls' passes run fused.
+void Bench::prepare_cells(const RunSettings& settings) {
+  cell_block_slots_ = settings.cell_block_slots;
+  packing_.assign(passes_.size(), {});
+  for (int k = 0; k < static_cast<int>(passes_.size()); ++k)
+    if (takes_cells(k)) plan_candidate_packing(graph_.nodes()[nodes_[k]], field_views_[k], particles_, contexts_[k], packing_[k]);
+  cell_active_.assign(std::size_t{search_.cell_count()} * 2, 1);
+  mark_active_cells(search_, settings.holes ? weights_.data() : &uniform_weight_, settings.holes ? 1 : 0,
+                    cell_active_.data(), 2);
+}
+
+bool Bench::takes_cells(int pass) const {
+  return passes_[pass]->kind == USPH_PASS_NEIGHBOR && (passes_[pass]->flags & USPH_PASS_CELL_BATCHES) != 0;
 }
 
 void Bench::prepare_contexts(const RunSettings& settings) {
@@ -301,10 +329,15 @@ Trace Bench::run(const RunSettings& settings) {
   Trace trace;
   trace.time_step_bound = call_time_step_bound();
   tbb::task_arena arena(settings.threads);
+  if (settings.cells && size() > 0) {  // no particle, no pass called: nothing to pack
+    arena.execute([&] { build_cells(); });
+    prepare_cells(settings);
+  }
   trace.states.push_back(snapshot());
   for (int k = 0; k < static_cast<int>(passes_.size()); ++k) {
     arena.execute([&] {
       if (passes_[k]->kind == USPH_PASS_CLUSTER) run_clusters(k, trace.failures);
+      else if (settings.cells && takes_cells(k)) run_cell_pass(k, trace.failures);
       else run_pass(k, settings, trace.failures);
     });
     trace.states.push_back(snapshot());
@@ -331,6 +364,31 @@ void Bench::run_pass(int k, const RunSettings& settings, std::vector<PassFailure
         if (auto message = call_pass(pass, contexts_[k], batch)) {
           std::lock_guard lock(mutex);
           failures.push_back({k, fmt::format("particles [{}, {})", r.begin(), r.end()), *message});
+        }
+      },
+      tbb::simple_partitioner());
+}
+
+// As Simulation::run_group for a cell-batch pass: blocks of whole cells, each with the
+// candidates of the cells the behavior is on packed; fixed blocks (simple partitioner).
+void Bench::run_cell_pass(int k, std::vector<PassFailure>& failures) {
+  const uint8_t in_group[2] = {1, 1};
+  split_cell_blocks(search_, cell_active_.data(), 2, in_group, cell_block_slots_, cell_blocks_);
+  std::mutex mutex;
+  const auto blocks = static_cast<uint32_t>(cell_blocks_.size() / 2);
+  tbb::parallel_for(
+      tbb::blocked_range<uint32_t>(0, blocks, 1),
+      [&](const tbb::blocked_range<uint32_t>& r) {
+        std::vector<usph_field_view> views(field_views_[k].size());  // per block: the kit may allocate
+        for (uint32_t b = r.begin(); b < r.end(); ++b) {
+          const uint32_t first = cell_blocks_[2 * b], last = cell_blocks_[2 * b + 1];
+          if (!any_cell_active(cell_active_.data(), 2, first, last)) continue;  // as the engine: no call
+          const usph_batch batch =
+              cell_batch(search_, first, last, packing_[k], field_views_[k], views.data(), cell_active_.data(), 2);
+          if (auto message = call_pass(*passes_[k], contexts_[k], batch)) {
+            std::lock_guard lock(mutex);
+            failures.push_back({k, fmt::format("cells [{}, {}) (particles [{}, {}))", first, last, batch.begin, batch.end), *message});
+          }
         }
       },
       tbb::simple_partitioner());

@@ -1,10 +1,12 @@
 // The conformance kit's test bench: standard particle blocks, and one behavior's passes run on
 // a block exactly as a simulation step would run them — particles sorted by cell, neighbor
-// lists, the engine's pass order, a usph_pass_context and usph_batch per call — with a snapshot
-// of every field after every pass so the checks can compare runs bit for bit.
+// lists or (for passes declared USPH_PASS_CELL_BATCHES) cell batches, the engine's pass order, a
+// usph_pass_context and usph_batch per call — with a snapshot of every field after every pass
+// so the checks can compare runs bit for bit.
 #pragma once
 
 #include "blending.hpp"
+#include "cell_batches.hpp"
 #include "neighbor_search.hpp"
 #include "particles.hpp"
 #include "pass_graph.hpp"
@@ -43,13 +45,17 @@ struct RunSettings {
   bool holes = false;    // ... or per particle (stride 1): 0 where id % 3 == 0, 1 elsewhere
   int threads = 2;
   uint32_t batch_size = 64;
-  std::string label() const;  // "weight 1, 2 threads, batches of 64"
+  // Cell-batch passes get cell batches (blocks of at least this many candidate slots) instead
+  // of neighbor lists; every other pass runs as without.
+  bool cells = false;
+  uint32_t cell_block_slots = kCellBlockSlots;
+  std::string label() const;  // "weight 1, 2 threads, batches of at most 64"
 };
 
 // A pass call that returned USPH_ERROR or let an exception out.
 struct PassFailure {
   int pass = 0;        // index in Bench::passes()
-  std::string batch;   // "particles [0, 64)" or "cluster 2"
+  std::string batch;   // "particles [0, 64)", "cells [0, 9) (particles [0, 36))" or "cluster 2"
   std::string message;
 };
 
@@ -95,6 +101,8 @@ class Bench {
   // The stable id of the particle at index i (particles are sorted by cell).
   int32_t id(uint32_t i) const;
   bool has_zero_weight(uint32_t i, const RunSettings& settings) const;
+  // Whether pass k takes cell batches when a run asks for them.
+  bool takes_cells(int pass) const;
 
  private:
   void fill(const std::vector<FieldInfo>& fields);
@@ -102,9 +110,14 @@ class Bench {
   void schedule();
   void list_columns();
   void sort_and_search();
+  float search_radius() const;
+  PositionArrays sorted_positions() const;
+  void build_cells();
+  void prepare_cells(const RunSettings& settings);
   void prepare_contexts(const RunSettings& settings);
   double call_time_step_bound() const;
   void run_pass(int pass, const RunSettings& settings, std::vector<PassFailure>& failures);
+  void run_cell_pass(int pass, std::vector<PassFailure>& failures);
   void run_clusters(int pass, std::vector<PassFailure>& failures);
   Snapshot snapshot() const;
 
@@ -126,6 +139,14 @@ class Bench {
   float uniform_weight_ = 1.0f;
   std::vector<usph_pass_context> contexts_;
   std::vector<std::vector<usph_field_view>> field_views_;
+
+  // Cell batches (runs with `cells`): what each cell-batch pass's candidates are packed from,
+  // per cell whether the behavior has weight on it and (always) whether another behavior of a
+  // fused group has, and the blocks of cells of the run.
+  std::vector<CandidatePacking> packing_;
+  std::vector<uint8_t> cell_active_;
+  std::vector<uint32_t> cell_blocks_;
+  uint32_t cell_block_slots_ = kCellBlockSlots;
 };
 
 }  // namespace usph::engine::conform

@@ -14,6 +14,7 @@
 #include <memory>
 #include <optional>
 #include <regex>
+#include <tuple>
 #include <stdexcept>
 
 namespace usph::engine::conform {
@@ -27,6 +28,20 @@ constexpr double kMomentumTolerance = 1e-5;  // |sum m a| / sum |m a|
 // the 1-thread run also cuts them elsewhere (144 particles: 36 vs 18, 216: 54 vs 27).
 constexpr uint32_t kBatch = 64;
 constexpr uint32_t kOtherBatch = 24;
+// Cell batches: the engine's blocks (kCellBlockSlots: one or two blocks per standard block), and
+// for the 1-thread run blocks of one to three cells.
+constexpr uint32_t kOtherCellBlockSlots = 48;
+// Cell batches against neighbor lists, of the field's largest |value| on the block. The two
+// paths sum the same pair terms in another order (slots against ascending lists), the cell path
+// in vector lanes with FMA and kernels of r^2 where the list path uses the scalar kernels of r:
+// float round-off, a few ulp per term (kernel sums such as the fluid's density and the walls'
+// volume agree within 3e-7). What a pass computes from such a sum can amplify it: the fluid's
+// Tait pressure near rest density, p = B ((rho / rho0)^7 - 1), by about rho0 c^2 / p, which
+// makes the 2D lattice (at rest density) differ by up to 4.3e-4 of the largest pressure and
+// force (AVX2; 3e-4 AVX-512, 1.6e-4 scalar). 2e-3 leaves five times that for other compilers
+// and processors, while a wrong cell path — the particle itself left out, weight-0 candidates
+// counted — is off by 10% and more.
+constexpr double kCellTolerance = 2e-3;
 
 const std::vector<CheckInfo> kChecks = {
     {"loading.entry_point", false, "the file loads as a library and exports usph_plugin_entry"},
@@ -41,6 +56,7 @@ const std::vector<CheckInfo> kChecks = {
     {"passes.finite", true, "every value a pass writes or accumulates, and the time-step bound, is finite"},
     {"passes.declared_writes", true, "a pass changes no field it does not declare write or accumulate"},
     {"passes.hidden_state", true, "a block's results are the same bit for bit before and after running another block"},
+    {"passes.cell_batches_agree", true, "USPH_PASS_CELL_BATCHES passes give with cell batches what they give with neighbor lists, within round-off"},
     {"weights.zero_has_no_effect", true, "particles of weight 0 are left unchanged by every pass"},
     {"weights.linear", true, "USPH_PASS_WEIGHT_LINEAR passes accumulate at weight 0.5 half what they accumulate at weight 1"},
     {"determinism.repeat", true, "the same input gives the same results bit for bit"},
@@ -186,25 +202,37 @@ CheckResult check_standard_names(const BehaviorType& type) {
 
 // ---- the runs the pass checks judge ---------------------------------------------------------
 
-struct Runs {
+// One way of handing neighbors to the passes: lists, or cell batches to the cell-batch passes.
+struct PathSettings {
+  RunSettings reference, one_thread, zero_weight, holes, half_weight;
+  PathSettings(int threads, bool cells, uint32_t cell_slots, uint32_t other_cell_slots)
+      : reference{1.0f, false, threads, kBatch, cells, cell_slots},
+        one_thread{1.0f, false, 1, kOtherBatch, cells, other_cell_slots},
+        zero_weight{0.0f, false, threads, kBatch, cells, cell_slots},
+        holes{1.0f, true, threads, kBatch, cells, cell_slots},
+        half_weight{0.5f, false, threads, kBatch, cells, cell_slots} {}
+};
+
+struct Settings {
+  PathSettings lists, cells;
+  explicit Settings(int threads)
+      : lists(threads, false, kCellBlockSlots, kCellBlockSlots), cells(threads, true, kCellBlockSlots, kOtherCellBlockSlots) {}
+};
+
+struct PathRuns {
   Trace repeat;       // the 2nd of three runs in a row on the same input ...
   Trace reference;    // ... and the 3rd: weight 1, N threads (the 1st absorbs state left by earlier calls)
-  Trace after_other;  // the same again, right after a run on another block
   Trace one_thread;   // 1 thread, other batch boundaries
   Trace zero_weight;  // weight 0 on every particle
   Trace holes;        // weight 0 on every third particle
   Trace half_weight;  // weight 0.5
-  std::string other;  // the block run in between for after_other
 };
 
-struct Settings {
-  RunSettings reference, one_thread, zero_weight, holes, half_weight;
-  explicit Settings(int threads)
-      : reference{1.0f, false, threads, kBatch},
-        one_thread{1.0f, false, 1, kOtherBatch},
-        zero_weight{0.0f, false, threads, kBatch},
-        holes{1.0f, true, threads, kBatch},
-        half_weight{0.5f, false, threads, kBatch} {}
+struct Runs {
+  PathRuns lists;
+  std::optional<PathRuns> cells;  // when a pass takes cell batches
+  Trace after_other;  // the lists' reference again, right after a run on another block
+  std::string other;  // the block run in between for after_other
 };
 
 // The second of two runs: the first absorbs whatever state the previous settings left.
@@ -222,21 +250,34 @@ Bench* other_block(std::vector<std::unique_ptr<Bench>>& benches, std::size_t b) 
   return nullptr;
 }
 
-Runs run_block(std::vector<std::unique_ptr<Bench>>& benches, std::size_t b, const Settings& s) {
-  Bench& bench = *benches[b];
-  Runs runs;
+PathRuns run_path(Bench& bench, const PathSettings& s) {
+  PathRuns runs;
   bench.run(s.reference);
   runs.repeat = bench.run(s.reference);
   runs.reference = bench.run(s.reference);
-  if (Bench* other = other_block(benches, b); other && other != &bench) {
-    other->run(s.reference);
-    runs.other = other->block().name;
-    runs.after_other = bench.run(s.reference);
-  }
   runs.one_thread = settled_run(bench, s.one_thread);
   runs.zero_weight = settled_run(bench, s.zero_weight);
   runs.holes = settled_run(bench, s.holes);
   runs.half_weight = settled_run(bench, s.half_weight);
+  return runs;
+}
+
+bool takes_cells(const Bench& bench) {
+  for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k)
+    if (bench.takes_cells(k)) return true;
+  return false;
+}
+
+Runs run_block(std::vector<std::unique_ptr<Bench>>& benches, std::size_t b, const Settings& s) {
+  Bench& bench = *benches[b];
+  Runs runs;
+  runs.lists = run_path(bench, s.lists);
+  if (Bench* other = other_block(benches, b); other && other != &bench) {
+    other->run(s.lists.reference);
+    runs.other = other->block().name;
+    runs.after_other = bench.run(s.lists.reference);
+  }
+  if (takes_cells(bench)) runs.cells = run_path(bench, s.cells);
   return runs;
 }
 
@@ -366,7 +407,7 @@ std::vector<double> accumulated(const Trace& trace, int k, std::size_t c) {
   return delta;
 }
 
-void inspect_linear(const Bench& bench, const Runs& runs, Verdict& verdict) {
+void inspect_linear(const Bench& bench, const PathRuns& runs, Verdict& verdict) {
   for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k) {
     if (!(bench.passes()[k]->flags & USPH_PASS_WEIGHT_LINEAR)) continue;
     for (std::size_t c = 0; c < bench.columns().size(); ++c) {
@@ -431,12 +472,13 @@ void skip_pass_checks(const std::string& behavior, const std::string& reason, Re
 }
 
 struct Verdicts {
-  Verdict finite, writes, hidden, zero, linear, repeat, threads, momentum, errors;
+  Verdict finite, writes, hidden, cells, zero, linear, repeat, threads, momentum, errors;
   double worst_momentum = 0;  // largest |sum m a| / sum |m a| seen
+  double worst_cells = 0;     // largest |cells - lists| / largest |lists| of a field seen
   int blocks_run = 0;         // blocks with particles
 };
 
-void inspect_repeat(const Bench& bench, const Runs& runs, Verdict& verdict) {
+void inspect_repeat(const Bench& bench, const PathRuns& runs, Verdict& verdict) {
   verdict.judged();
   if (auto d = first_difference(bench, runs.repeat, runs.reference, 0))
     verdict.fail(describe(bench, runs.repeat, runs.reference, *d) + " on the same input");
@@ -445,27 +487,59 @@ void inspect_repeat(const Bench& bench, const Runs& runs, Verdict& verdict) {
 void inspect_hidden_state(const Bench& bench, const Runs& runs, Verdict& verdict) {
   if (runs.other.empty()) return;
   verdict.judged();
-  if (auto d = first_difference(bench, runs.reference, runs.after_other, 0))
-    verdict.fail(describe(bench, runs.reference, runs.after_other, *d) +
+  if (auto d = first_difference(bench, runs.lists.reference, runs.after_other, 0))
+    verdict.fail(describe(bench, runs.lists.reference, runs.after_other, *d) +
                  fmt::format(", the other right after a run on {}: the pass keeps state outside its declared fields", runs.other));
 }
 
-void inspect_threads(const Bench& bench, const Runs& runs, int threads, Verdict& verdict) {
+void inspect_threads(const Bench& bench, const PathRuns& runs, const PathSettings& s, Verdict& verdict) {
   verdict.judged();
   if (auto d = first_difference(bench, runs.one_thread, runs.reference, kThreadTolerance))
     verdict.fail(describe(bench, runs.one_thread, runs.reference, *d) +
-                 fmt::format(" (1 thread, batches of at most {} / {} threads, batches of at most {}; tolerance {:g} of the largest)",
-                             kOtherBatch, threads, kBatch, kThreadTolerance));
+                 fmt::format(" ({} / {}; tolerance {:g} of the largest)", s.one_thread.label(), s.reference.label(), kThreadTolerance));
 }
 
-void judge_block(std::vector<std::unique_ptr<Bench>>& benches, std::size_t b, const Settings& s, int threads, Verdicts& v) {
-  const Bench& bench = *benches[b];
-  const Runs runs = run_block(benches, b, s);
-  if (bench.size() == 0) {  // no pass is called (as in the engine); only the time-step bound runs
-    inspect_finite(bench, runs.reference, s.reference, v.finite);
+// Largest |b - a| over a float column, relative to the column's largest finite |a|, after every pass.
+double largest_relative_difference(const Bench& bench, const Trace& a, const Trace& b) {
+  double worst = 0;
+  for (std::size_t k = 1; k < std::min(a.states.size(), b.states.size()); ++k)
+    for (std::size_t c = 0; c < bench.columns().size(); ++c) {
+      if (bench.columns()[c].type == USPH_FIELD_INT || a.states[k][c] == b.states[k][c]) continue;
+      double scale = 0, difference = 0;
+      for (std::size_t i = 0; i < a.states[k][c].size(); ++i) {
+        const double x = as_float(a.states[k][c][i]), y = as_float(b.states[k][c][i]);
+        if (std::isfinite(x)) scale = std::max(scale, std::abs(x));
+        if (std::isfinite(x) && std::isfinite(y)) difference = std::max(difference, std::abs(x - y));
+      }
+      if (scale > 0) worst = std::max(worst, difference / scale);
+    }
+  return worst;
+}
+
+// Cell batches against neighbor lists, at weight 1, with weight-0 particles, and at weight 0.5.
+void inspect_cell_agreement(const Bench& bench, const Runs& runs, const Settings& s, Verdict& verdict, double& worst) {
+  if (!runs.cells) return;
+  const std::tuple<const Trace*, const Trace*, const RunSettings*> pairs[] = {
+      {&runs.lists.reference, &runs.cells->reference, &s.cells.reference},
+      {&runs.lists.holes, &runs.cells->holes, &s.cells.holes},
+      {&runs.lists.half_weight, &runs.cells->half_weight, &s.cells.half_weight}};
+  for (const auto& [lists, cells, settings] : pairs) {
+    verdict.judged();
+    worst = std::max(worst, largest_relative_difference(bench, *lists, *cells));
+    const auto d = first_difference(bench, *lists, *cells, kCellTolerance);
+    if (!d) continue;
+    const Column& column = bench.columns()[d->column];
+    verdict.fail(fmt::format("{} on {} ({}): '{}' of particle id {} is {} with neighbor lists and {} with cell batches "
+                             "(tolerance {:g} of the largest)",
+                             pass_name(bench, d->pass), bench.block().name, settings->label(), column.label, bench.id(d->particle),
+                             value_text(column, lists->states[d->pass + 1][d->column][d->particle]),
+                             value_text(column, cells->states[d->pass + 1][d->column][d->particle]), kCellTolerance));
     return;
   }
-  ++v.blocks_run;
+}
+
+// The checks of single runs and of runs of one path against each other.
+void judge_path(const Bench& bench, const PathRuns& runs, const PathSettings& s, Verdicts& v) {
   const std::pair<const Trace*, const RunSettings*> every_setting[] = {
       {&runs.reference, &s.reference}, {&runs.one_thread, &s.one_thread}, {&runs.zero_weight, &s.zero_weight},
       {&runs.holes, &s.holes}, {&runs.half_weight, &s.half_weight}};
@@ -477,10 +551,23 @@ void judge_block(std::vector<std::unique_ptr<Bench>>& benches, std::size_t b, co
   inspect_zero_weight(bench, runs.zero_weight, s.zero_weight, v.zero);
   inspect_zero_weight(bench, runs.holes, s.holes, v.zero);
   inspect_repeat(bench, runs, v.repeat);
-  inspect_hidden_state(bench, runs, v.hidden);
-  inspect_threads(bench, runs, threads, v.threads);
+  inspect_threads(bench, runs, s, v.threads);
   inspect_linear(bench, runs, v.linear);
   inspect_momentum(bench, runs.reference, v.momentum, v.worst_momentum);
+}
+
+void judge_block(std::vector<std::unique_ptr<Bench>>& benches, std::size_t b, const Settings& s, Verdicts& v) {
+  const Bench& bench = *benches[b];
+  const Runs runs = run_block(benches, b, s);
+  if (bench.size() == 0) {  // no pass is called (as in the engine); only the time-step bound runs
+    inspect_finite(bench, runs.lists.reference, s.lists.reference, v.finite);
+    return;
+  }
+  ++v.blocks_run;
+  judge_path(bench, runs.lists, s.lists, v);
+  if (runs.cells) judge_path(bench, *runs.cells, s.cells, v);
+  inspect_hidden_state(bench, runs, v.hidden);
+  inspect_cell_agreement(bench, runs, s, v.cells, v.worst_cells);
 }
 
 void report_verdicts(const BehaviorType& type, const Verdicts& v, int threads, Report& report) {
@@ -495,9 +582,18 @@ void report_verdicts(const BehaviorType& type, const Verdicts& v, int threads, R
   };
   const bool has_linear = any_pass_flagged(type, USPH_PASS_WEIGHT_LINEAR);
   const bool has_antisymmetric = any_pass_flagged(type, USPH_PASS_ANTISYMMETRIC);
-  report.results.push_back(v.finite.result("passes.finite", id, fmt::format("{}: {} x 5 run settings, every value written finite", id, passes), no_particles));
+  const bool has_cells = std::any_of(type.passes.begin(), type.passes.end(), [](const PassDecl& p) {
+    return p.kind == USPH_PASS_NEIGHBOR && (p.flags & USPH_PASS_CELL_BATCHES) != 0;
+  });
+  const std::string settings = has_cells ? "5 run settings, with neighbor lists and with cell batches" : "5 run settings";
+  report.results.push_back(v.finite.result("passes.finite", id, fmt::format("{}: {} x {}, every value written finite", id, passes, settings), no_particles));
   report.results.push_back(v.writes.result("passes.declared_writes", id, fmt::format("{}: {}, no undeclared field changed", id, passes), no_particles));
   report.results.push_back(comparing(v.hidden, "passes.hidden_state", fmt::format("{}: every block bit-identical before and after another block", id), no_particles));
+  report.results.push_back(comparing(v.cells, "passes.cell_batches_agree",
+                                     fmt::format("{}: cell batches and neighbor lists agree within {:.2g} of the largest (tolerance {:g}); "
+                                                 "weight 1, 0 on every third particle, 0.5",
+                                                 id, v.worst_cells, kCellTolerance),
+                                     has_cells ? no_particles : id + ": no pass declares USPH_PASS_CELL_BATCHES"));
   report.results.push_back(v.zero.result("weights.zero_has_no_effect", id,
                                          fmt::format("{}: weight-0 particles unchanged (weight 0 everywhere, and on every third particle)", id),
                                          no_particles));
@@ -539,7 +635,7 @@ void check_behavior(const BehaviorType& type, const std::vector<FieldInfo>& plug
                             fmt::format("{}: every field accessed exists; passes run {}", type.id, fmt::join(order, " -> "))});
   const Settings settings(options.threads);
   Verdicts verdicts;
-  for (std::size_t b = 0; b < benches.size(); ++b) judge_block(benches, b, settings, options.threads, verdicts);
+  for (std::size_t b = 0; b < benches.size(); ++b) judge_block(benches, b, settings, verdicts);
   report_verdicts(type, verdicts, options.threads, report);
 }
 

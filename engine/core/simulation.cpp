@@ -1,5 +1,6 @@
 #include "simulation.hpp"
 
+#include "cell_batches.hpp"
 #include "spawn.hpp"
 
 #include <usph/standard_names.h>
@@ -176,11 +177,6 @@ void build_neighbor_data(NeighborSearch& search, ParticleStore& particles, int p
   }
 }
 
-// Cell batches: blocks of whole cells with at least this many candidate slots, so a pass's
-// packed candidates (about 90 KB for the fluid's force pass) stay in the core's L2 cache while
-// calls stay few (measured against 32 to 256 particles per block: README).
-constexpr uint32_t kCellBlockSlots = 2048;
-
 }  // namespace
 
 // Sorted by cells of the search radius, so the cells of the lists and of cell batches are the
@@ -240,63 +236,27 @@ void Simulation::prepare_contexts(double dt) {
   }
   if (!cells_built_) return;
 
-  // Cell batches: per cell-batch pass, the arrays its candidates are packed from — each
-  // component of the fields it reads from neighbors (padding far away for the position), then
-  // its type's weight (0 on padding).
+  // Cell batches: per cell-batch pass, the arrays its candidates are packed from.
   const std::size_t nodes = contexts_.size();
   packing_.resize(nodes);
   std::size_t most_fields = 0;
   for (std::size_t n = 0; n < nodes; ++n) {
-    CandidatePacking& packing = packing_[n];
-    packing.sources.clear();
-    packing.columns.clear();
-    const GraphNode& node = graph_.nodes()[n];
+    packing_[n].sources.clear();
+    packing_[n].columns.clear();
     most_fields = std::max(most_fields, field_views_[n].size());
-    if (!takes_cells(node, lists_forced_)) continue;
-    for (std::size_t k = 0; k < node.field_ids.size(); ++k) {
-      if (node.pass->accesses[k].access != USPH_READ_NEIGHBORS) continue;
-      const bool position = node.field_ids[k] == position_;
-      const int components = particles_.info(node.field_ids[k]).type == USPH_FIELD_VEC3 ? 3 : 1;
-      for (int c = 0; c < components; ++c) {
-        NeighborSearch::PackSource source;
-        source.data = field_views_[n][k].data[c];
-        source.pad_with_value = position;
-        source.pad = std::bit_cast<uint32_t>(USPH_PADDING_POSITION);
-        packing.sources.push_back(source);
-        packing.columns.emplace_back(static_cast<uint32_t>(k), static_cast<uint32_t>(c));
-      }
-    }
-    NeighborSearch::PackSource weight;
-    const usph_pass_context& ctx = contexts_[n];
-    weight.data = ctx.weight_stride ? ctx.weight : nullptr;
-    weight.value = std::bit_cast<uint32_t>(ctx.weight[0]);
-    weight.pad_with_value = true;
-    weight.pad = 0;
-    packing.sources.push_back(weight);
+    if (takes_cells(graph_.nodes()[n], lists_forced_))
+      plan_candidate_packing(graph_.nodes()[n], field_views_[n], particles_, contexts_[n], packing_[n]);
   }
   const auto threads = static_cast<std::size_t>(tbb::this_task_arena::max_concurrency());
   if (candidate_views_.size() < threads) candidate_views_.resize(threads);
   for (auto& views : candidate_views_) views.resize(std::max(views.size(), most_fields));
 
   // On which cells each scheduled type has weight.
-  const uint32_t cells = search_.cell_count();
-  const uint32_t* start = search_.cell_starts();
   const std::size_t types = scheduled_types_.size();
-  cell_active_.resize(std::size_t{cells} * types);
-  for (std::size_t slot = 0; slot < types; ++slot) {
-    const float* weight = blender_->weight_data(scheduled_types_[slot]);
-    if (blender_->weight_stride(scheduled_types_[slot]) == 0) {
-      for (uint32_t c = 0; c < cells; ++c) cell_active_[c * types + slot] = weight[0] > 0.0f;
-      continue;
-    }
-    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, cells, 1024), [&](const tbb::blocked_range<uint32_t>& r) {
-      for (uint32_t c = r.begin(); c < r.end(); ++c) {
-        bool any = false;
-        for (uint32_t i = start[c]; i < start[c + 1]; ++i) any |= weight[i] > 0.0f;
-        cell_active_[c * types + slot] = any;
-      }
-    });
-  }
+  cell_active_.resize(std::size_t{search_.cell_count()} * types);
+  for (std::size_t slot = 0; slot < types; ++slot)
+    mark_active_cells(search_, blender_->weight_data(scheduled_types_[slot]),
+                      blender_->weight_stride(scheduled_types_[slot]), &cell_active_[slot], types);
 }
 
 double Simulation::choose_time_step() {
@@ -350,32 +310,11 @@ void Simulation::run_group(const PassGroup& group, double dt) {
     // Blocks of whole cells (so cell-batch passes see every cell entire) on which some pass of
     // the group has weight; each pass is called only on the blocks where its type has weight,
     // and gets candidates only for the cells where it has.
-    const uint32_t cells = search_.cell_count();
-    const uint32_t* start = search_.cell_starts();
     const std::size_t types = scheduled_types_.size();
     std::vector<uint8_t> in_group(types, 0);  // tiny: the group's behavior slots
     for (int node : group.nodes) in_group[graph_.nodes()[node].slot] = 1;
-    blocks_.clear();
-    constexpr uint32_t kNone = ~0u;
-    uint32_t open = kNone, slots = 0;
-    for (uint32_t c = 0; c < cells; ++c) {
-      bool active = false;
-      for (std::size_t slot = 0; slot < types; ++slot) active |= in_group[slot] && cell_active_[c * types + slot];
-      if (!active) {
-        if (open != kNone) blocks_.insert(blocks_.end(), {open, c});
-        open = kNone;
-        slots = 0;
-        continue;
-      }
-      if (open == kNone) open = c;
-      slots += search_.padded_candidate_count(c);
-      if (slots >= kCellBlockSlots) {
-        slots = 0;
-        blocks_.insert(blocks_.end(), {open, c + 1});
-        open = kNone;
-      }
-    }
-    if (open != kNone) blocks_.insert(blocks_.end(), {open, cells});
+    split_cell_blocks(search_, cell_active_.data(), types, in_group.data(), kCellBlockSlots, blocks_);
+    const uint32_t* start = search_.cell_starts();
     const auto block_count = static_cast<uint32_t>(blocks_.size() / 2);
     const auto body = [&](const tbb::blocked_range<uint32_t>& r) {
       std::vector<usph_field_view>& views =
@@ -386,9 +325,7 @@ void Simulation::run_group(const PassGroup& group, double dt) {
         const uint32_t first = blocks_[2 * b], last = blocks_[2 * b + 1];
         for (int node : group.nodes) {
           const GraphNode& graph_node = graph_.nodes()[node];
-          bool active = false;
-          for (uint32_t c = first; c < last; ++c) active |= cell_active_[c * types + graph_node.slot] != 0;
-          if (!active) continue;
+          if (!any_cell_active(&cell_active_[graph_node.slot], types, first, last)) continue;
           const auto pass_start = Clock::now();
           usph_batch batch{};
           batch.struct_size = sizeof(usph_batch);
@@ -396,24 +333,9 @@ void Simulation::run_group(const PassGroup& group, double dt) {
           batch.end = start[last];
           batch.cluster_id = -1;
           if (takes_cells(graph_node, lists_forced_)) {
-            const CandidatePacking& packing = packing_[node];
-            const auto sources = static_cast<uint32_t>(packing.sources.size());
             // Cells where the pass's type has no weight need no candidates (it skips their particles).
-            const NeighborSearch::PackedCells packed = search_.pack(first, last, packing.sources.data(), sources,
-                                                                    &cell_active_[graph_node.slot], types);
-            const std::size_t fields = field_views_[node].size();
-            for (std::size_t k = 0; k < fields; ++k) {
-              views[k] = field_views_[node][k];
-              views[k].data[0] = views[k].data[1] = views[k].data[2] = nullptr;
-            }
-            for (uint32_t s = 0; s + 1 < sources; ++s)
-              views[packing.columns[s].first].data[packing.columns[s].second] = packed.columns[s];
-            batch.cell_count = last - first;
-            batch.cell_begin = start + first;
-            batch.candidate_begin = packed.slot_begin;
-            batch.candidate_index = packed.index;
-            batch.candidate_fields = views.data();
-            batch.candidate_weight = reinterpret_cast<const float*>(packed.columns[sources - 1]);
+            batch = cell_batch(search_, first, last, packing_[node], field_views_[node], views.data(),
+                               &cell_active_[graph_node.slot], types);
           } else if (lists_built_) {
             batch.neighbor_offsets = search_.offsets();
             batch.neighbor_indices = search_.indices();

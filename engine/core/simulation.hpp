@@ -6,6 +6,7 @@
 #pragma once
 
 #include "blending.hpp"
+#include "cell_batches.hpp"
 #include "neighbor_search.hpp"
 #include "pass_graph.hpp"
 #include "particles.hpp"
@@ -126,10 +127,6 @@ class Simulation {
   bool lists_forced_ = false;  // USPH_NEIGHBOR_LISTS: lists for cell-batch passes too
   std::vector<uint8_t> cell_active_;
   std::vector<uint32_t> blocks_;
-  struct CandidatePacking {
-    std::vector<NeighborSearch::PackSource> sources;
-    std::vector<std::pair<uint32_t, uint32_t>> columns;
-  };
   std::vector<CandidatePacking> packing_;
   std::vector<std::vector<usph_field_view>> candidate_views_;  // per arena thread
 

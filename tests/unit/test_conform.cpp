@@ -74,6 +74,8 @@ const std::vector<Fault>& faults() {
        "pass 'buoyancy' of behavior 'reads_unproduced_field' reads field 'density'"},
       {conform_plugin_dir, "faulty_misused_standard_name", "declarations.standard_names",
        "property 'viscosity' is declared scalar in 'Pa s'; the shared name means scalar in 'm^2/s'"},
+      {conform_plugin_dir, "faulty_cell_path_disagrees", "passes.cell_batches_agree",
+       "cell_path_disagrees.crowding on lattice_2d (weight 0 on every third particle"},
       // The loader's refusals (tests/bad_plugins) are reported as their checks.
       {test::bad_plugin_dir, "bad_no_entry", "loading.entry_point", "no exported 'usph_plugin_entry'"},
       {test::bad_plugin_dir, "bad_null_entry", "loading.abi", "returned no plugin"},
@@ -115,7 +117,8 @@ TEST_CASE("every check is the one some faulty plugin fails") {
 TEST_CASE("the in-tree plugins and the guide's examples pass every check") {
   const std::vector<std::pair<std::filesystem::path, std::string>> good = {
       {test::plugin_dir, "gravity"},         {test::plugin_dir, "fluid"},           {test::plugin_dir, "boundary"},
-      {test::test_plugin_dir, "cohesion"},   {test::test_plugin_dir, "hold_centre"}, {test::test_plugin_dir, "template_drag"}};
+      {test::test_plugin_dir, "cohesion"},   {test::test_plugin_dir, "hold_centre"}, {test::test_plugin_dir, "template_drag"},
+      {test::test_plugin_dir, "number_density"}};
   for (const auto& [folder, name] : good) {
     CAPTURE(name);
     const auto report = conform(library(folder, name));
@@ -138,6 +141,11 @@ TEST_CASE("the guide's examples exercise the checks their flags ask for") {
   CHECK(result_of(drag, "declarations.standard_names").status == Status::pass);
   const auto fluid = conform(library(test::plugin_dir, "fluid"));
   CHECK(result_of(fluid, "symmetry.momentum").status == Status::pass);
+  // The cell-batch passes are run both ways, and only those.
+  CHECK(result_of(fluid, "passes.cell_batches_agree").status == Status::pass);
+  CHECK(result_of(conform(library(test::plugin_dir, "boundary")), "passes.cell_batches_agree").status == Status::pass);
+  CHECK(result_of(conform(library(test::test_plugin_dir, "number_density")), "passes.cell_batches_agree").status == Status::pass);
+  CHECK(result_of(drag, "passes.cell_batches_agree").status == Status::skip);
 }
 
 TEST_CASE("thrower: its error is reported with plugin, behavior and pass, and every other check still runs") {
@@ -247,6 +255,24 @@ TEST_CASE("the bench runs a behavior's passes in stage order, on realistic stand
   // density read by pressure_viscosity was produced by the density pass before it ran
   CHECK(fluid.value(trace, 2, "density", 0, centre) == doctest::Approx(1000).epsilon(0.05));
   CHECK(fluid.value(trace, 1, "density", 0, centre) == 0.0f);
+}
+
+TEST_CASE("a cell-batch run hands the pass whole cells with the particle itself among its candidates") {
+  BenchOf density(library(test::test_plugin_dir, "number_density"), "isolated_2d");
+  engine::conform::RunSettings cells;
+  cells.cells = true;
+  cells.holes = true;
+  const auto with_cells = density.bench->run(cells);
+  cells.cells = false;
+  const auto with_lists = density.bench->run(cells);
+  CHECK(with_cells.failures.empty());
+  // Alone within the radius, a particle's number density is W(0) on either path; weight 0: untouched.
+  for (uint32_t i = 0; i < density.bench->size(); ++i) {
+    CAPTURE(density.bench->id(i));
+    const float value = density.value(with_cells, 1, "number_density", 0, i);
+    CHECK(value == doctest::Approx(density.value(with_lists, 1, "number_density", 0, i)));
+    CHECK((value == 0.0f) == density.bench->has_zero_weight(i, cells));
+  }
 }
 
 TEST_CASE("a cluster pass runs once per cluster of the kit's clusters: hold_centre stops every body's centre") {

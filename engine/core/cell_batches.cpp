@@ -1,0 +1,113 @@
+#include "cell_batches.hpp"
+
+#include <usph/standard_names.h>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include <bit>
+
+namespace usph::engine {
+
+void plan_candidate_packing(const GraphNode& node, const std::vector<usph_field_view>& views,
+                            const ParticleStore& particles, const usph_pass_context& context,
+                            CandidatePacking& packing) {
+  packing.sources.clear();
+  packing.columns.clear();
+  const int position = particles.find(USPH_FIELD_POSITION);
+  for (std::size_t k = 0; k < node.field_ids.size(); ++k) {
+    if (node.pass->accesses[k].access != USPH_READ_NEIGHBORS) continue;
+    const bool is_position = node.field_ids[k] == position;
+    const int components = particles.info(node.field_ids[k]).type == USPH_FIELD_VEC3 ? 3 : 1;
+    for (int c = 0; c < components; ++c) {
+      NeighborSearch::PackSource source;
+      source.data = views[k].data[c];
+      source.pad_with_value = is_position;
+      source.pad = std::bit_cast<uint32_t>(USPH_PADDING_POSITION);
+      packing.sources.push_back(source);
+      packing.columns.emplace_back(static_cast<uint32_t>(k), static_cast<uint32_t>(c));
+    }
+  }
+  NeighborSearch::PackSource weight;
+  weight.data = context.weight_stride ? context.weight : nullptr;
+  weight.value = std::bit_cast<uint32_t>(context.weight[0]);
+  weight.pad_with_value = true;
+  weight.pad = 0;
+  packing.sources.push_back(weight);
+}
+
+void mark_active_cells(const NeighborSearch& search, const float* weight, uint32_t weight_stride, uint8_t* active,
+                       std::size_t stride) {
+  const uint32_t cells = search.cell_count();
+  const uint32_t* start = search.cell_starts();
+  if (weight_stride == 0) {
+    for (uint32_t c = 0; c < cells; ++c) active[c * stride] = weight[0] > 0.0f;
+    return;
+  }
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, cells, 1024), [&](const tbb::blocked_range<uint32_t>& r) {
+    for (uint32_t c = r.begin(); c < r.end(); ++c) {
+      bool any = false;
+      for (uint32_t i = start[c]; i < start[c + 1]; ++i) any |= weight[i] > 0.0f;
+      active[c * stride] = any;
+    }
+  });
+}
+
+bool any_cell_active(const uint8_t* active, std::size_t stride, uint32_t first, uint32_t last) {
+  bool any = false;
+  for (uint32_t c = first; c < last; ++c) any |= active[c * stride] != 0;
+  return any;
+}
+
+void split_cell_blocks(const NeighborSearch& search, const uint8_t* active, std::size_t slots, const uint8_t* in_group,
+                       uint32_t block_slots, std::vector<uint32_t>& blocks) {
+  const uint32_t cells = search.cell_count();
+  blocks.clear();
+  constexpr uint32_t kNone = ~0u;
+  uint32_t open = kNone, filled = 0;
+  for (uint32_t c = 0; c < cells; ++c) {
+    bool any = false;
+    for (std::size_t slot = 0; slot < slots; ++slot) any |= in_group[slot] && active[c * slots + slot];
+    if (!any) {
+      if (open != kNone) blocks.insert(blocks.end(), {open, c});
+      open = kNone;
+      filled = 0;
+      continue;
+    }
+    if (open == kNone) open = c;
+    filled += search.padded_candidate_count(c);
+    if (filled >= block_slots) {
+      filled = 0;
+      blocks.insert(blocks.end(), {open, c + 1});
+      open = kNone;
+    }
+  }
+  if (open != kNone) blocks.insert(blocks.end(), {open, cells});
+}
+
+usph_batch cell_batch(const NeighborSearch& search, uint32_t first, uint32_t last, const CandidatePacking& packing,
+                      const std::vector<usph_field_view>& pass_views, usph_field_view* views, const uint8_t* active,
+                      std::size_t stride) {
+  const uint32_t* start = search.cell_starts();
+  const auto sources = static_cast<uint32_t>(packing.sources.size());
+  const NeighborSearch::PackedCells packed = search.pack(first, last, packing.sources.data(), sources, active, stride);
+  for (std::size_t k = 0; k < pass_views.size(); ++k) {
+    views[k] = pass_views[k];
+    views[k].data[0] = views[k].data[1] = views[k].data[2] = nullptr;
+  }
+  for (uint32_t s = 0; s + 1 < sources; ++s) views[packing.columns[s].first].data[packing.columns[s].second] = packed.columns[s];
+  usph_batch batch{};
+  batch.struct_size = sizeof(usph_batch);
+  batch.begin = start[first];
+  batch.end = start[last];
+  batch.cluster_id = -1;
+  batch.cell_count = last - first;
+  batch.cell_begin = start + first;
+  batch.candidate_begin = packed.slot_begin;
+  batch.candidate_index = packed.index;
+  batch.candidate_fields = views;
+  batch.candidate_weight = reinterpret_cast<const float*>(packed.columns[sources - 1]);
+  return batch;
+}
+
+}  // namespace usph::engine

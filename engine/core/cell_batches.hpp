@@ -1,0 +1,60 @@
+// Cell batches as the engine hands them to a NEIGHBOR pass declared USPH_PASS_CELL_BATCHES: the
+// arrays its candidates are packed from, the cells its behavior has weight on, blocks of whole
+// cells, and the usph_batch of one block. Simulation::run_group and the conformance kit both
+// build them here, so the kit checks plugins on exactly what a step gives them.
+#pragma once
+
+#include "neighbor_search.hpp"
+#include "particles.hpp"
+#include "pass_graph.hpp"
+
+#include <usph/abi.h>
+
+#include <cstdint>
+#include <utility>
+#include <vector>
+
+namespace usph::engine {
+
+// Blocks of whole cells with at least this many candidate slots, so a pass's packed candidates
+// (about 90 KB for the fluid's force pass) stay in the core's L2 cache while calls stay few
+// (measured against 32 to 256 particles per block: README).
+constexpr uint32_t kCellBlockSlots = 2048;
+
+// What one pass's candidates are packed from: each component of the fields it reads from
+// neighbors (padding far away for the position), then its type's weight (0 on padding); and
+// the pass's field view and component each source but the last fills.
+struct CandidatePacking {
+  std::vector<NeighborSearch::PackSource> sources;
+  std::vector<std::pair<uint32_t, uint32_t>> columns;
+};
+
+// Fills `packing` for `node`, whose field views (`views`, data set) and context (weights set)
+// are the ones its calls get.
+void plan_candidate_packing(const GraphNode& node, const std::vector<usph_field_view>& views,
+                            const ParticleStore& particles, const usph_pass_context& context,
+                            CandidatePacking& packing);
+
+// active[c * stride] = whether `weight` (one value when weight_stride is 0) is > 0 on some
+// particle of cell c, for every cell of the search's last build_cells.
+void mark_active_cells(const NeighborSearch& search, const float* weight, uint32_t weight_stride, uint8_t* active,
+                       std::size_t stride);
+
+// Whether some cell of [first, last) is active (active[c * stride]).
+bool any_cell_active(const uint8_t* active, std::size_t stride, uint32_t first, uint32_t last);
+
+// Consecutive runs of cells on which some behavior slot with in_group[slot] is active
+// (active[c * slots + slot]), cut after at least `block_slots` candidate slots: block b is
+// cells [blocks[2 b], blocks[2 b + 1]).
+void split_cell_blocks(const NeighborSearch& search, const uint8_t* active, std::size_t slots, const uint8_t* in_group,
+                       uint32_t block_slots, std::vector<uint32_t>& blocks);
+
+// The batch of cells [first, last) for a pass packed by `packing`, with its candidates packed
+// in the calling thread's buffers (valid until it packs again; cells c with active[c * stride]
+// == 0 get none). `views` (one per field of the pass) receives the packed candidate views the
+// batch points to.
+usph_batch cell_batch(const NeighborSearch& search, uint32_t first, uint32_t last, const CandidatePacking& packing,
+                      const std::vector<usph_field_view>& pass_views, usph_field_view* views, const uint8_t* active,
+                      std::size_t stride);
+
+}  // namespace usph::engine
