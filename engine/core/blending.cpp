@@ -121,9 +121,16 @@ void Blender::evaluate(double time, ParticleStore& particles) {
 
 void Blender::evaluate_instance(Instance& instance, double time, ParticleStore& particles) {
   const uint32_t n = particles.size();
-  const int32_t* set = particles.ints(set_field_);
-  float* w = particles.floats(instance.weight_field);
+  const ParticleStore& read = particles;
+  const int32_t* set = read.ints(set_field_);
   const auto& tracks = instance.desc->tracks;
+  // Weight 0 on every particle: the field back at its initial 0 (nothing to write from then on,
+  // and the sort skips it), so an inactive instance costs nothing per step.
+  const auto zero_everywhere = [&] {
+    instance.uniform = true;
+    instance.value = 0.0f;
+    particles.reset_to_initial(instance.weight_field);
+  };
   if (instance.per_set) {
     // Weight by set: product over the tracks selecting the set, 0 where none does.
     const std::size_t sets = scene_->sets.size();
@@ -136,19 +143,26 @@ void Blender::evaluate_instance(Instance& instance, double time, ParticleStore& 
       instance.set_weight[s] = selected ? static_cast<float>(weight) : 0.0f;
     }
     const auto& sw = instance.set_weight;
+    if (std::all_of(sw.begin(), sw.end(), [](float x) { return x == 0.0f; })) return zero_everywhere();
     instance.uniform = std::all_of(sw.begin(), sw.end(), [&](float x) { return x == sw[0]; });
-    instance.value = sw.empty() ? 0.0f : sw[0];
+    instance.value = sw[0];
+    float* w = particles.floats(instance.weight_field);
     for_blocks(n, [&](uint32_t begin, uint32_t end) {
       for (uint32_t i = begin; i < end; ++i) w[i] = sw[set[i]];
     });
     return;
   }
-  const float* x[3] = {particles.floats(position_field_, 0), particles.floats(position_field_, 1),
-                       particles.floats(position_field_, 2)};
+  const float* x[3] = {read.floats(position_field_, 0), read.floats(position_field_, 1), read.floats(position_field_, 2)};
   const int dims = scene_->dimension;
   std::vector<double>& time_weights = instance.time_weights;  // each track's curve at this time
   time_weights.resize(tracks.size());
-  for (std::size_t k = 0; k < tracks.size(); ++k) time_weights[k] = tracks[k].weight.scalar_at(time);
+  bool all_zero = true;  // a particle's weight is a product over the tracks that select it
+  for (std::size_t k = 0; k < tracks.size(); ++k) {
+    time_weights[k] = tracks[k].weight.scalar_at(time);
+    all_zero = all_zero && (instance.over_field[k] < 0 ? time_weights[k] == 0 : tracks[k].weight.is_zero());
+  }
+  if (all_zero) return zero_everywhere();
+  float* w = particles.floats(instance.weight_field);
   // Per particle: the product over the tracks that select it, 0 where none does.
   for_blocks(n, [&](uint32_t begin, uint32_t end) {
     for (uint32_t i = begin; i < end; ++i) {
@@ -158,7 +172,7 @@ void Blender::evaluate_instance(Instance& instance, double time, ParticleStore& 
         const Track& t = tracks[k];
         if (!t.sets.empty() && !t.sets[set[i]]) continue;
         if (const int f = instance.where_field[k]; f >= 0) {
-          const float value = particles.floats(f)[i];
+          const float value = read.floats(f)[i];
           if (value < t.where_min || value > t.where_max) continue;
         }
         if (t.has_region) {
@@ -168,7 +182,7 @@ void Blender::evaluate_instance(Instance& instance, double time, ParticleStore& 
         }
         selected = true;
         const int over = instance.over_field[k];
-        weight *= static_cast<float>(over >= 0 ? t.weight.scalar_at(particles.floats(over)[i]) : time_weights[k]);
+        weight *= static_cast<float>(over >= 0 ? t.weight.scalar_at(read.floats(over)[i]) : time_weights[k]);
       }
       w[i] = selected ? weight : 0.0f;
     }

@@ -56,12 +56,35 @@ void ParticleStore::reserve(uint32_t n) {
 
 void* ParticleStore::data(int field, int c) {
   Column& column = fields_.at(field);
+  column.at_initial = false;
   return column.info.type == USPH_FIELD_INT ? static_cast<void*>(column.i.data())
                                             : static_cast<void*>(column.f[c].data());
 }
 
 const void* ParticleStore::data(int field, int c) const {
-  return const_cast<ParticleStore*>(this)->data(field, c);
+  const Column& column = fields_.at(field);
+  return column.info.type == USPH_FIELD_INT ? static_cast<const void*>(column.i.data())
+                                            : static_cast<const void*>(column.f[c].data());
+}
+
+namespace {
+template <class T>
+void fill_parallel(std::vector<T>& values, T value) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, values.size(), 16384), [&](const tbb::blocked_range<std::size_t>& r) {
+    std::fill(values.begin() + static_cast<std::ptrdiff_t>(r.begin()), values.begin() + static_cast<std::ptrdiff_t>(r.end()), value);
+  });
+}
+}  // namespace
+
+void ParticleStore::reset_to_initial(int field) {
+  Column& column = fields_.at(field);
+  if (column.at_initial) return;
+  if (column.info.type == USPH_FIELD_INT)
+    fill_parallel(column.i, static_cast<int32_t>(column.info.initial_value));
+  else
+    for (int c = 0; c < components(column.info.type); ++c)
+      fill_parallel(column.f[c], static_cast<float>(column.info.initial_value));
+  column.at_initial = true;
 }
 
 // Each column is gathered into the scratch buffer in parallel, then swapped with it: no copy
@@ -76,6 +99,7 @@ void ParticleStore::permute(std::span<const uint32_t> order) {
     });
   };
   for (Column& column : fields_) {
+    if (column.at_initial) continue;  // every value the same: nothing to move
     if (column.info.type == USPH_FIELD_INT) {
       gather(column.i, scratch_i_);
       column.i.swap(scratch_i_);

@@ -36,12 +36,21 @@ class ParticleStore {
   void reserve(uint32_t n);
 
   // Component c (0..2) of a vec3 field, or the data of a float (c = 0) or int field.
+  // The mutable accessors count as a write (see at_initial); read through a const store.
   void* data(int field, int c = 0);
   const void* data(int field, int c = 0) const;
   float* floats(int field, int c = 0) { return static_cast<float*>(data(field, c)); }
   const float* floats(int field, int c = 0) const { return static_cast<const float*>(data(field, c)); }
   int32_t* ints(int field) { return static_cast<int32_t*>(data(field)); }
   const int32_t* ints(int field) const { return static_cast<const int32_t*>(data(field)); }
+
+  // True while no mutable accessor has been called on the field since it was added: every
+  // particle still holds the initial value (what an inactive behavior's fields and the weight
+  // fields of inactive instances do). Such fields are skipped by permute, which is what makes a
+  // loaded but inactive behavior cost nothing per step.
+  bool at_initial(int field) const { return fields_.at(field).at_initial; }
+  // Sets every particle's value of the field back to the initial value (parallel).
+  void reset_to_initial(int field);
 
   // Reorders all particles: particle i becomes the old particle order[i]. No allocation once
   // the scratch buffers have grown to the particle count. Parallel; the data pointers of the
@@ -56,6 +65,7 @@ class ParticleStore {
     FieldInfo info;
     std::vector<float> f[3];
     std::vector<int32_t> i;
+    bool at_initial = true;
   };
   static int components(usph_field_type type) { return type == USPH_FIELD_VEC3 ? 3 : 1; }
   void fill_new(Column& column, uint32_t from, uint32_t to);

@@ -25,4 +25,8 @@ std::array<double, 3> Curve::at(double x) const {
   return {a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1]), a[2] + u * (b[2] - a[2])};
 }
 
+bool Curve::is_zero() const {
+  return std::all_of(values_.begin(), values_.end(), [](const std::array<double, 3>& v) { return v[0] == 0; });
+}
+
 }  // namespace usph::engine

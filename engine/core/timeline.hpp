@@ -28,6 +28,8 @@ class Curve {
   std::array<double, 3> at(double x) const;
   double scalar_at(double x) const { return at(x)[0]; }
   bool is_constant() const { return x_.size() <= 1; }
+  // True when the curve is 0 everywhere (every key's first component is 0).
+  bool is_zero() const;
 
  private:
   std::vector<double> x_;

@@ -129,3 +129,36 @@ TEST_CASE("bytes counts the particle data") {
   store.reserve(4000);
   CHECK(store.bytes() >= 4000 * per_particle);
 }
+
+TEST_CASE("fields never written stay at their initial value through permutes, and reset_to_initial restores that") {
+  ParticleStore store;
+  const int written = store.add_field(field("written", USPH_FIELD_FLOAT));
+  const int untouched = store.add_field(field("untouched", USPH_FIELD_VEC3, 2.5));
+  const int phase = store.add_field(field("phase", USPH_FIELD_INT, 7.0));
+  store.resize(1000);
+  const ParticleStore& read = store;
+  CHECK(read.at_initial(written));
+  (void)read.floats(written);  // reading does not count as a write
+  CHECK(read.at_initial(written));
+  float* w = store.floats(written);
+  for (uint32_t i = 0; i < 1000; ++i) w[i] = static_cast<float>(i);
+  CHECK_FALSE(read.at_initial(written));
+  std::vector<uint32_t> order(1000);
+  for (uint32_t i = 0; i < 1000; ++i) order[i] = 999 - i;
+  store.permute(order);
+  for (uint32_t i = 0; i < 1000; ++i) {
+    REQUIRE(read.floats(written)[i] == static_cast<float>(999 - i));
+    REQUIRE(read.floats(untouched, 2)[i] == 2.5f);
+    REQUIRE(read.ints(phase)[i] == 7);
+  }
+  CHECK(read.at_initial(untouched));
+  CHECK(read.at_initial(phase));
+  store.resize(1200);  // new particles get the initial value: still true
+  CHECK(read.at_initial(untouched));
+  store.reset_to_initial(written);
+  CHECK(read.at_initial(written));
+  for (uint32_t i = 0; i < 1200; ++i) REQUIRE(read.floats(written)[i] == 0.0f);
+  store.ints(phase)[3] = 1;
+  store.reset_to_initial(phase);
+  CHECK(read.ints(phase)[3] == 7);
+}

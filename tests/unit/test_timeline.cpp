@@ -54,6 +54,9 @@ TEST_CASE("curves: linear, step and smooth; before the first and after the last 
   CHECK(single.scalar_at(100) == doctest::Approx(0.3));
   const Curve three = scalar_curve({0, 1, 2}, {0, 1, 0}, Interpolation::linear);
   CHECK(three.scalar_at(1.5) == doctest::Approx(0.5));
+  CHECK_FALSE(three.is_zero());
+  CHECK(scalar_curve({0, 1}, {0, 0}, Interpolation::smooth).is_zero());
+  CHECK_FALSE(single.is_zero());
 }
 
 TEST_CASE("tracks: weights over time, per set, and as the product of several tracks") {
@@ -144,14 +147,23 @@ TEST_CASE("scheduling: an instance at weight 0 everywhere has no pass and is nev
   };
   CHECK(probe_passes() == 0);
   CHECK(sim.graph_builds() == 1);
+  const auto& particles = sim.particles();
+  const int late_weight = particles.find("weight_late"), probe_value = particles.find("probe_value");
   for (int k = 0; k < 4; ++k) sim.step();  // t < 0.05: inactive
   CHECK(field_of_set(sim, "probe_value", 1) == -1.0f);  // never written: never called
   CHECK(sim.graph_builds() == 1);
+  // Nothing of the inactive instance is written or moved by the sort: it costs nothing.
+  CHECK(particles.at_initial(late_weight));
+  CHECK(particles.at_initial(probe_value));
   while (sim.time() < 0.075) sim.step();
   CHECK(probe_passes() == 2);  // the key made it active: the graph was rebuilt once
   CHECK(sim.graph_builds() == 2);
   CHECK(field_of_set(sim, "probe_value", 1) == 1.0f);
+  CHECK_FALSE(particles.at_initial(late_weight));
   while (sim.time() < 0.15) sim.step();
   CHECK(probe_passes() == 0);
   CHECK(sim.graph_builds() == 3);
+  CHECK(particles.at_initial(late_weight));  // back at 0 everywhere: free again
+  CHECK(field_of_set(sim, "weight_late", 1) == 0.0f);
+  CHECK(field_of_set(sim, "probe_value", 1) == 1.0f);  // what the pass wrote stays, sorted along
 }
