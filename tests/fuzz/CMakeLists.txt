@@ -1,11 +1,12 @@
-# The scene-loader fuzz target (libFuzzer). A build of its own, with clang:
-#   CC=clang CXX=clang++ cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+# The scene-loader fuzz target (libFuzzer). A build of its own, with clang 16 (.ci/setup --checked):
+#   CC=clang-16 CXX=clang++-16 cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 #     -DUSPH_FUZZ=ON -DUSPH_BUILD_TESTS=OFF -DUSPH_SANITIZE=address,undefined
 #   cmake --build build-fuzz -j2 --target fuzz_scene
 #   tests/fuzz/run_fuzz.sh build-fuzz 60
-# Only the engine library, the in-tree plugins it loads and the target are built.
+# Only the engine library, the in-tree plugins it loads and the target are built. Inputs that
+# once failed go in regressions/ (run_fuzz.sh runs each first).
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
-  message(FATAL_ERROR "USPH_FUZZ needs clang (libFuzzer): configure with CC=clang CXX=clang++")
+  message(FATAL_ERROR "USPH_FUZZ needs clang (libFuzzer): configure with CC=clang-16 CXX=clang++-16")
 endif()
 if(NOT USPH_SANITIZE MATCHES "address")
   message(WARNING "USPH_FUZZ without USPH_SANITIZE=address,undefined finds crashes only, not memory errors")

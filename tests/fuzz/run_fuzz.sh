@@ -13,12 +13,15 @@ corpus=$build/tests/fuzz/corpus        # new inputs; kept between local runs
 artifacts=$build/tests/fuzz/artifacts
 [ -x "$fuzzer" ] || { echo "run_fuzz.sh: no $fuzzer; build the fuzz_scene target first" >&2; exit 1; }
 mkdir -p "$corpus" "$artifacts"
-export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:strict_string_checks=1:detect_stack_use_after_return=1}
-export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
+symbolizer=$(command -v llvm-symbolizer-16 || command -v llvm-symbolizer || true)
+symbolize=${symbolizer:+:external_symbolizer_path=$symbolizer}
+export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:strict_string_checks=1:detect_stack_use_after_return=1$symbolize}
+export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1$symbolize}
 options=(-timeout=10 -rss_limit_mb=2048 -max_len=8192 -dict="$here/scene.dict" -artifact_prefix="$artifacts/")
 
 shopt -s nullglob
-regressions=("$here"/regressions/*)
+regressions=()
+for f in "$here"/regressions/*; do [[ $f == *.md ]] || regressions+=("$f"); done  # not the README
 if [ ${#regressions[@]} -gt 0 ]; then
   echo "fuzz: ${#regressions[@]} regression inputs"
   "$fuzzer" "${options[@]}" "${regressions[@]}"
