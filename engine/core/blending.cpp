@@ -254,6 +254,8 @@ void Blender::blend_property(TypeSlot& slot, std::size_t p, double time, const P
     return;
   }
 
+  if (decl.type != USPH_PROP_STRING && blend_by_set(slot, b, decl, view, particles)) return;
+
   // Per particle: the contributors' weights on it, then the rule per component.
   const int nc = components(decl.type);
   if (is_float_type(decl.type)) b.floats.resize(std::size_t(n) * nc);
@@ -283,6 +285,65 @@ void Blender::blend_property(TypeSlot& slot, std::size_t p, double time, const P
   view.data = is_float_type(decl.type) ? static_cast<const void*>(b.floats.data())
             : decl.type == USPH_PROP_STRING ? static_cast<const void*>(b.strings.data())
                                             : static_cast<const void*>(b.ints.data());
+}
+
+// When every contributor weighs by set (and time), the blend is one value per set. Sets the
+// type is not on do not count: what a property holds where its type has weight 0 is never
+// used, so a blend that is the same on every set the type is on is handed over uniform (two
+// instances mixed at fixed weights, a fade over time). Otherwise each particle gets its set's
+// value. Returns false when some contributor's weight varies within a set.
+bool Blender::blend_by_set(TypeSlot& slot, Blended& b, const PropertyDecl& decl, usph_property_view& view,
+                           const ParticleStore& particles) {
+  const std::size_t count = b.contributors.size();
+  const auto per_set = [&](const Contributor& c) { return instances_[c.instance].per_set; };
+  if (!std::all_of(b.contributors.begin(), b.contributors.end(), per_set)) return false;
+  const auto own_per_set = [&](int k) { return instances_[k].per_set; };
+  if (!std::all_of(slot.instances.begin(), slot.instances.end(), own_per_set)) return false;
+  const int nc = components(decl.type);
+  const std::size_t sets = scene_->sets.size();
+  b.set_values.resize(sets * nc);
+  std::array<float, kMaxContributors> w{};
+  std::array<double, kMaxContributors> v{};
+  bool uniform = true;
+  std::size_t first_on = sets;  // the first set the type is on
+  for (std::size_t s = 0; s < sets; ++s) {
+    for (std::size_t k = 0; k < count; ++k) w[k] = instances_[b.contributors[k].instance].set_weight[s];
+    float type_weight = 0;
+    for (int k : slot.instances) type_weight += instances_[k].set_weight[s];
+    for (int c = 0; c < nc; ++c) {
+      for (std::size_t k = 0; k < count; ++k) v[k] = b.values[k][c];
+      b.set_values[s * nc + c] = blend(decl.blend, v.data(), w.data(), count);
+    }
+    if (type_weight == 0) continue;
+    if (first_on == sets) first_on = s;
+    for (int c = 0; c < nc; ++c) uniform = uniform && b.set_values[s * nc + c] == b.set_values[first_on * nc + c];
+  }
+  if (uniform) {
+    const std::size_t from = first_on == sets ? 0 : first_on;
+    for (int c = 0; c < nc; ++c) b.uniform_float[c] = static_cast<float>(b.set_values[from * nc + c]);
+    b.uniform_int = static_cast<int32_t>(b.set_values[from * nc]);
+    view.stride = 0;
+    view.data = is_float_type(decl.type) ? static_cast<const void*>(b.uniform_float) : static_cast<const void*>(&b.uniform_int);
+    return true;
+  }
+  const uint32_t n = particles.size();
+  const int32_t* set = particles.ints(set_field_);
+  const double* table = b.set_values.data();
+  if (is_float_type(decl.type)) {
+    b.floats.resize(std::size_t(n) * nc);
+    for_blocks(n, [&](uint32_t begin, uint32_t end) {
+      for (uint32_t i = begin; i < end; ++i)
+        for (int c = 0; c < nc; ++c) b.floats[std::size_t(i) * nc + c] = static_cast<float>(table[std::size_t(set[i]) * nc + c]);
+    });
+  } else {
+    b.ints.resize(n);
+    for_blocks(n, [&](uint32_t begin, uint32_t end) {
+      for (uint32_t i = begin; i < end; ++i) b.ints[i] = static_cast<int32_t>(table[set[i]]);
+    });
+  }
+  view.stride = 1;
+  view.data = is_float_type(decl.type) ? static_cast<const void*>(b.floats.data()) : static_cast<const void*>(b.ints.data());
+  return true;
 }
 
 }  // namespace usph::engine

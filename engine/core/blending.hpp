@@ -68,6 +68,7 @@ class Blender {
     int32_t uniform_int = 0;
     const char* uniform_string = "";
     std::vector<std::array<double, 3>> values;  // contributors' values at this step's time
+    std::vector<double> set_values;             // blended per set (blend_by_set)
   };
   struct TypeSlot {
     const BehaviorType* type;
@@ -83,6 +84,8 @@ class Blender {
   void evaluate_instance(Instance& instance, double time, ParticleStore& particles);
   void evaluate_type_weight(TypeSlot& slot, const ParticleStore& particles);
   void blend_property(TypeSlot& slot, std::size_t p, double time, const ParticleStore& particles);
+  bool blend_by_set(TypeSlot& slot, Blended& b, const PropertyDecl& decl, usph_property_view& view,
+                    const ParticleStore& particles);
 
   const SceneDesc* scene_;
   std::vector<Instance> instances_;

@@ -109,6 +109,49 @@ TEST_CASE("blending: weighted mean, max, sum, dominant; one active instance; wei
   CHECK(field_of_set(sim, "probe_mode", 1) == 0);
 }
 
+TEST_CASE("blending: weights by set give one value per set, uniform when equal on every set the type is on") {
+  auto loaded = test::load_scene(test::write_temp("by_set.json", two_sets(R"(
+    { "name": "water", "type": "probe", "tracks": [ { "particles": ["a"], "weight": 0.5 } ],
+      "properties": { "scale": 1, "peak": 1 } },
+    { "name": "honey", "type": "probe", "tracks": [ { "particles": ["a"], "weight": 0.5 },
+                                                    { "particles": ["b"], "weight": 0.25 } ],
+      "properties": { "scale": 3, "peak": 1 } })")));
+  engine::Simulation sim(loaded.scene);
+  sim.step();
+  const engine::Blender& blender = sim.blender();
+  const auto& views = blender.property_views(0);
+  const auto view = [&](const char* name) {
+    for (const auto& v : views)
+      if (std::string(v.name) == name) return v;
+    FAIL("no property view");
+    return views.front();
+  };
+  // scale: 2 on a (the mean), 3 on b (honey alone): one value per particle, by set.
+  CHECK(view("scale").stride == 1);
+  CHECK(field_of_set(sim, "probe_scale", 0) == doctest::Approx(2));
+  CHECK(field_of_set(sim, "probe_scale", 1) == doctest::Approx(3));
+  // peak: 1 wherever the type is on: handed over as one value, nothing per particle.
+  CHECK(view("peak").stride == 0);
+  CHECK(field_of_set(sim, "probe_peak", 1) == doctest::Approx(1));
+}
+
+TEST_CASE("blending: a set the type is not on does not make a property per particle") {
+  auto loaded = test::load_scene(test::write_temp("off_set.json", two_sets(R"(
+    { "name": "water", "type": "probe", "tracks": [ { "particles": ["a"], "weight": 0.5 } ],
+      "properties": { "scale": 1 } },
+    { "name": "honey", "type": "probe", "tracks": [ { "particles": ["a"], "weight": 0.5 } ],
+      "properties": { "scale": 3 } })")));
+  engine::Simulation sim(loaded.scene);
+  sim.step();
+  for (const auto& v : sim.blender().property_views(0))
+    if (std::string(v.name) == "scale") {
+      CHECK(v.stride == 0);  // 2 on a; b has neither instance, so its value is never used
+      CHECK(static_cast<const float*>(v.data)[0] == doctest::Approx(2));
+    }
+  CHECK(field_of_set(sim, "probe_scale", 0) == doctest::Approx(2));
+  CHECK(field_of_set(sim, "probe_value", 1) == -1.0f);  // the probe never ran on b
+}
+
 TEST_CASE("blending: a shared property name blends across behavior types") {
   auto loaded = test::load_scene(test::write_temp("shared.json", two_sets(R"(
     { "name": "liquid", "type": "fluid", "tracks": [ { "particles": ["a"], "weight": 0.25 } ],
