@@ -169,7 +169,7 @@ int command_run(const RunArguments& args, const std::vector<fs::path>& plugin_pa
   if (status == 0)
     spdlog::info("done: {} steps, {} frames, {:.2f} s wall, {:.3f} ms per step", simulation->step_count(),
                  summary.frames, summary.wall_seconds,
-                 1e3 * simulation->step_times().total / std::max<double>(1, double(simulation->step_count())));
+                 1e3 * simulation->step_times().total / std::max<double>(1, double(simulation->step_durations().size())));
   return status;
 }
 

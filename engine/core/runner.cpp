@@ -110,10 +110,12 @@ RunSummary run_to_end(Simulation& simulation, const RunOptions& options) {
   }
   // Frame k is due at k * interval; tolerance for round-off in the sum of steps.
   const double epsilon = 1e-9 * std::max(1.0, options.end_time);
+  uint64_t steps_run = 0;
   while (simulation.time() < options.end_time - epsilon) {
     const double next_frame = std::min(options.end_time, double(summary.frames) * frame_interval);
     simulation.limit_next_step_to(next_frame);
     simulation.step();
+    if (++steps_run == 1) simulation.reset_timings();  // warm-up: buffers grow in the first step
     if (simulation.time() >= next_frame - epsilon) write_frame();
     if (stop_requested()) {
       checkpoint();
@@ -127,7 +129,7 @@ RunSummary run_to_end(Simulation& simulation, const RunOptions& options) {
 
 nlohmann::json run_statistics(const Simulation& simulation, const RunSummary& summary, int threads) {
   using nlohmann::json;
-  const double steps = std::max<double>(1, double(simulation.step_count()));
+  const double steps = std::max<double>(1, double(simulation.step_durations().size()));  // timed steps
   const auto& times = simulation.step_times();
   const auto& graph = simulation.graph();
   std::vector<double> ms;
@@ -153,18 +155,26 @@ nlohmann::json run_statistics(const Simulation& simulation, const RunSummary& su
                       {"ms_per_step", 1e3 * simulation.group_seconds()[g] / steps}});
   const double particles = std::max<double>(1, simulation.particles().size());
   const double mean_ms = ms.empty() ? 0 : 1e3 * times.total / steps;
+  // Ordered pairs within the search radius at the last step, per second of a median step: the
+  // throughput figure SPH codes compare by.
+  const double mean_neighbors = simulation.neighbors().mean_neighbors();
+  const double pairs = mean_neighbors * double(simulation.particles().size());
+  const double median_ms = median(ms);
   return {{"particles", simulation.particles().size()},
           {"threads", threads},
           {"steps", simulation.step_count()},
+          {"timed_steps", simulation.step_durations().size()},
           {"frames", summary.frames},
           {"simulated_time_s", simulation.time()},
           {"wall_time_s", summary.wall_seconds},
-          {"ms_per_step", {{"mean", mean_ms}, {"median", median(ms)}}},
+          {"ms_per_step", {{"mean", mean_ms}, {"median", median_ms}}},
           {"neighbor_search_ms_per_step", 1e3 * times.neighbor_search / steps},
           {"neighbor_search_share", times.total > 0 ? times.neighbor_search / times.total : 0.0},
           {"blending_ms_per_step", 1e3 * times.blending / steps},
           {"integration_ms_per_step", 1e3 * times.integration / steps},
-          {"mean_neighbors", simulation.neighbors().mean_neighbors()},
+          {"mean_neighbors", mean_neighbors},
+          {"neighbor_pairs", pairs},
+          {"pairs_per_second", median_ms > 0 ? pairs / (1e-3 * median_ms) : 0.0},
           {"bytes_per_particle", double(simulation.particles().bytes() + simulation.neighbors().bytes()) / particles},
           {"passes", passes},
           {"groups", groups}};

@@ -601,4 +601,12 @@ void Simulation::step() {
   step_durations_.push_back(duration);
 }
 
+void Simulation::reset_timings() {
+  times_ = {};
+  step_durations_.clear();
+  std::fill(group_seconds_.begin(), group_seconds_.end(), 0.0);
+  std::fill(pass_seconds_.begin(), pass_seconds_.end(), 0.0);
+  for (auto& nanoseconds : pass_nanoseconds_) nanoseconds->store(0, std::memory_order_relaxed);
+}
+
 }  // namespace usph::engine

@@ -84,6 +84,9 @@ class Simulation {
   const std::vector<double>& group_seconds() const { return group_seconds_; }
   const StepTimes& step_times() const { return times_; }
   const std::vector<double>& step_durations() const { return step_durations_; }
+  // Forgets the timings so far (the steps counted stay): the runner calls it after the first
+  // step, whose buffer growth is not what a step costs.
+  void reset_timings();
 
  private:
   void spawn_particles();
