@@ -8,6 +8,8 @@
 #include <tbb/parallel_reduce.h>
 
 #include <algorithm>
+#include <bit>
+#include <cmath>
 #include <stdexcept>
 #include <limits>
 #include <set>
@@ -18,12 +20,23 @@ namespace {
 
 constexpr std::size_t kMaxContributors = 64;  // instances blending one property name
 constexpr uint32_t kBlock = 4096;             // particles per parallel task
+constexpr uint32_t kChunk = 512;              // particles per sweep of a track (stack buffers)
 
 template <class F>
 void for_blocks(uint32_t n, F&& f) {
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, n, kBlock),
                     [&](const tbb::blocked_range<uint32_t>& r) { f(r.begin(), r.end()); });
 }
+
+// The float comparisons x >= float_at_or_above(lo) and x <= float_at_or_below(hi) are exactly
+// double(x) >= lo and double(x) <= hi, for every float x: bounds rounded inwards.
+float float_at_or_above(double lo) {
+  if (lo > std::numeric_limits<float>::max()) return std::numeric_limits<float>::infinity();
+  if (lo < -std::numeric_limits<float>::max()) return -std::numeric_limits<float>::infinity();
+  const auto f = static_cast<float>(lo);
+  return double(f) < lo ? std::nextafter(f, std::numeric_limits<float>::infinity()) : f;
+}
+float float_at_or_below(double hi) { return -float_at_or_above(-hi); }
 
 bool is_float_type(usph_property_type t) { return t == USPH_PROP_SCALAR || t == USPH_PROP_VEC3; }
 int components(usph_property_type t) { return t == USPH_PROP_VEC3 ? 3 : 1; }
@@ -163,28 +176,22 @@ void Blender::evaluate_instance(Instance& instance, double time, ParticleStore& 
   }
   if (all_zero) return zero_everywhere();
   float* w = particles.floats(instance.weight_field);
-  // Per particle: the product over the tracks that select it, 0 where none does.
+  // Per particle: the product over the tracks that select it, 0 where none does. Track by
+  // track over chunks of particles, so each selection test is a loop without branches.
+  const std::size_t sets = scene_->sets.size();
+  instance.set_selected.resize(tracks.size() * sets);
+  for (std::size_t k = 0; k < tracks.size(); ++k)
+    for (std::size_t s = 0; s < sets; ++s) instance.set_selected[k * sets + s] = tracks[k].sets.empty() || tracks[k].sets[s];
   for_blocks(n, [&](uint32_t begin, uint32_t end) {
-    for (uint32_t i = begin; i < end; ++i) {
-      bool selected = false;
-      float weight = 1.0f;
-      for (std::size_t k = 0; k < tracks.size(); ++k) {
-        const Track& t = tracks[k];
-        if (!t.sets.empty() && !t.sets[set[i]]) continue;
-        if (const int f = instance.where_field[k]; f >= 0) {
-          const float value = read.floats(f)[i];
-          if (value < t.where_min || value > t.where_max) continue;
-        }
-        if (t.has_region) {
-          bool inside = true;
-          for (int c = 0; c < dims; ++c) inside = inside && x[c][i] >= t.region_min[c] && x[c][i] <= t.region_max[c];
-          if (!inside) continue;
-        }
-        selected = true;
-        const int over = instance.over_field[k];
-        weight *= static_cast<float>(over >= 0 ? t.weight.scalar_at(read.floats(over)[i]) : time_weights[k]);
-      }
-      w[i] = selected ? weight : 0.0f;
+    float weight[kChunk];
+    uint32_t selected[kChunk];
+    for (uint32_t from = begin; from < end; from += kChunk) {
+      const uint32_t count = std::min(kChunk, end - from);
+      std::fill(weight, weight + count, 1.0f);
+      std::fill(selected, selected + count, 0u);
+      for (std::size_t k = 0; k < tracks.size(); ++k)
+        apply_track(tracks[k], instance, k, read, set + from, from, count, dims, x, time_weights[k], weight, selected);
+      for (uint32_t i = 0; i < count; ++i) w[from + i] = selected[i] ? weight[i] : 0.0f;
     }
   });
   instance.uniform = false;
@@ -222,7 +229,6 @@ void Blender::evaluate_type_weight(TypeSlot& slot, const ParticleStore& particle
 }
 
 void Blender::blend_property(TypeSlot& slot, std::size_t p, double time, const ParticleStore& particles) {
-  const uint32_t n = particles.size();
   const PropertyDecl& decl = slot.type->properties[p];
   Blended& b = slot.blended[p];
   usph_property_view& view = slot.views[p];
@@ -256,31 +262,64 @@ void Blender::blend_property(TypeSlot& slot, std::size_t p, double time, const P
 
   if (decl.type != USPH_PROP_STRING && blend_by_set(slot, b, decl, view, particles)) return;
 
-  // Per particle: the contributors' weights on it, then the rule per component.
+  blend_per_particle(b, decl, view, particles);
+}
+
+// Per particle: the contributors' weights on it, then the rule per component.
+void Blender::blend_per_particle(Blended& b, const PropertyDecl& decl, usph_property_view& view,
+                                 const ParticleStore& particles) {
+  const uint32_t n = particles.size();
+  const std::size_t count = b.contributors.size();
+  auto value_of = [&](const Contributor& c) -> const PropertyValue& { return instances_[c.instance].desc->values[c.property]; };
   const int nc = components(decl.type);
   if (is_float_type(decl.type)) b.floats.resize(std::size_t(n) * nc);
   else if (decl.type == USPH_PROP_STRING) b.strings.resize(n);
   else b.ints.resize(n);
   std::array<const float*, kMaxContributors> weight_of{};
   for (std::size_t k = 0; k < count; ++k) weight_of[k] = particles.floats(instances_[b.contributors[k].instance].weight_field);
-  for_blocks(n, [&](uint32_t begin, uint32_t end) {
-    std::array<float, kMaxContributors> w{};
-    std::array<double, kMaxContributors> v{};
-    for (uint32_t i = begin; i < end; ++i) {
-      for (std::size_t k = 0; k < count; ++k) w[k] = weight_of[k][i];
-      if (decl.type == USPH_PROP_STRING) {
-        const std::size_t best = std::max_element(w.begin(), w.begin() + count) - w.begin();
-        b.strings[i] = value_of(b.contributors[best]).text.c_str();
-        continue;
+  if (is_float_type(decl.type) && decl.blend == USPH_BLEND_MEAN) {  // the usual rule, contributor by contributor
+    for_blocks(n, [&](uint32_t begin, uint32_t end) {
+      double sum[kChunk], weight_sum[kChunk];
+      for (uint32_t from = begin; from < end; from += kChunk) {
+        const uint32_t chunk = std::min(kChunk, end - from);
+        for (int c = 0; c < nc; ++c) {
+          std::fill(sum, sum + chunk, 0.0);
+          std::fill(weight_sum, weight_sum + chunk, 0.0);
+          for (std::size_t k = 0; k < count; ++k) {
+            const float* w = weight_of[k] + from;
+            const double value = b.values[k][c];
+            for (uint32_t i = 0; i < chunk; ++i) {
+              const double positive = std::max(w[i], 0.0f);  // weights are never negative; 0 adds nothing
+              sum[i] += positive * value;
+              weight_sum[i] += positive;
+            }
+          }
+          const double fallback = b.values[0][c];  // no contributor: the type is not on it either
+          for (uint32_t i = 0; i < chunk; ++i)
+            b.floats[std::size_t(from + i) * nc + c] = static_cast<float>(weight_sum[i] == 0 ? fallback : sum[i] / weight_sum[i]);
+        }
       }
-      for (int c = 0; c < nc; ++c) {
-        for (std::size_t k = 0; k < count; ++k) v[k] = b.values[k][c];
-        const double x = blend(decl.blend, v.data(), w.data(), count);
-        if (is_float_type(decl.type)) b.floats[std::size_t(i) * nc + c] = static_cast<float>(x);
-        else b.ints[i] = static_cast<int32_t>(x);
+    });
+  } else {
+    for_blocks(n, [&](uint32_t begin, uint32_t end) {
+      std::array<float, kMaxContributors> w{};
+      std::array<double, kMaxContributors> v{};
+      for (uint32_t i = begin; i < end; ++i) {
+        for (std::size_t k = 0; k < count; ++k) w[k] = weight_of[k][i];
+        if (decl.type == USPH_PROP_STRING) {
+          const std::size_t best = std::max_element(w.begin(), w.begin() + count) - w.begin();
+          b.strings[i] = value_of(b.contributors[best]).text.c_str();
+          continue;
+        }
+        for (int c = 0; c < nc; ++c) {
+          for (std::size_t k = 0; k < count; ++k) v[k] = b.values[k][c];
+          const double x = blend(decl.blend, v.data(), w.data(), count);
+          if (is_float_type(decl.type)) b.floats[std::size_t(i) * nc + c] = static_cast<float>(x);
+          else b.ints[i] = static_cast<int32_t>(x);
+        }
       }
-    }
-  });
+    });
+  }
   view.stride = 1;
   view.data = is_float_type(decl.type) ? static_cast<const void*>(b.floats.data())
             : decl.type == USPH_PROP_STRING ? static_cast<const void*>(b.strings.data())
@@ -344,6 +383,36 @@ bool Blender::blend_by_set(TypeSlot& slot, Blended& b, const PropertyDecl& decl,
   view.stride = 1;
   view.data = is_float_type(decl.type) ? static_cast<const void*>(b.floats.data()) : static_cast<const void*>(b.ints.data());
   return true;
+}
+
+// One track on `count` particles from `first`: where it selects a particle, multiply the
+// particle's weight by the track's curve (at the time, or at the particle's field value).
+void Blender::apply_track(const Track& t, const Instance& instance, std::size_t k, const ParticleStore& particles,
+                          const int32_t* set, uint32_t first, uint32_t count, int dims, const float* const* x,
+                          double time_weight, float* weight, uint32_t* selected) const {
+  const uint8_t* set_ok = instance.set_selected.data() + k * scene_->sets.size();
+  uint32_t ok[kChunk];  // 32-bit lanes like the floats, so the loops below vectorize
+  for (uint32_t i = 0; i < count; ++i) ok[i] = set_ok[set[i]];
+  const auto keep_inside = [&](const float* value, double lo, double hi) {
+    const float low = float_at_or_above(lo), high = float_at_or_below(hi);
+    for (uint32_t i = 0; i < count; ++i) ok[i] &= static_cast<uint32_t>((value[i] >= low) & (value[i] <= high));
+  };
+  if (const int f = instance.where_field[k]; f >= 0) keep_inside(particles.floats(f) + first, t.where_min, t.where_max);
+  if (t.has_region)
+    for (int c = 0; c < dims; ++c) keep_inside(x[c] + first, t.region_min[c], t.region_max[c]);
+  if (const int over = instance.over_field[k]; over >= 0) {
+    const float* value = particles.floats(over) + first;
+    for (uint32_t i = 0; i < count; ++i)
+      if (ok[i]) weight[i] *= static_cast<float>(t.weight.scalar_at(value[i]));
+  } else {
+    // weight *= ok ? factor : 1, as a bit select (ok is 0 or 1) so that it vectorizes.
+    const auto factor = std::bit_cast<uint32_t>(static_cast<float>(time_weight)), one = std::bit_cast<uint32_t>(1.0f);
+    for (uint32_t i = 0; i < count; ++i) {
+      const uint32_t all = 0u - ok[i];
+      weight[i] *= std::bit_cast<float>((factor & all) | (one & ~all));
+    }
+  }
+  for (uint32_t i = 0; i < count; ++i) selected[i] |= ok[i];
 }
 
 }  // namespace usph::engine

@@ -54,6 +54,7 @@ class Blender {
     std::vector<int> over_field;   // per track: field index, or -1 for time
     std::vector<int> where_field;  // per track: field index, or -1
     std::vector<double> time_weights;  // per track: its curve at this step's time
+    std::vector<uint8_t> set_selected;  // [track][set]: whether the track selects the set
   };
   struct Contributor {
     int instance;
@@ -84,6 +85,10 @@ class Blender {
   void evaluate_instance(Instance& instance, double time, ParticleStore& particles);
   void evaluate_type_weight(TypeSlot& slot, const ParticleStore& particles);
   void blend_property(TypeSlot& slot, std::size_t p, double time, const ParticleStore& particles);
+  void apply_track(const Track& t, const Instance& instance, std::size_t k, const ParticleStore& particles,
+                   const int32_t* set, uint32_t first, uint32_t count, int dims, const float* const* x,
+                   double time_weight, float* weight, uint32_t* selected) const;
+  void blend_per_particle(Blended& b, const PropertyDecl& decl, usph_property_view& view, const ParticleStore& particles);
   bool blend_by_set(TypeSlot& slot, Blended& b, const PropertyDecl& decl, usph_property_view& view,
                     const ParticleStore& particles);
 
