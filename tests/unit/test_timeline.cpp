@@ -2,6 +2,7 @@
 #include "support.hpp"
 
 #include <doctest/doctest.h>
+#include <fmt/format.h>
 
 using namespace usph;
 using engine::Curve;
@@ -68,6 +69,27 @@ TEST_CASE("tracks: weights over time, per set, and as the product of several tra
   sim.prepare_at(0.5);
   CHECK(field_of_set(sim, "weight_p", 0) == doctest::Approx(0.6 * 0.5));  // both tracks select a
   CHECK(field_of_set(sim, "weight_p", 1) == doctest::Approx(0.5));        // only the second
+}
+
+TEST_CASE("tracks: region and range bounds compare exactly, as doubles, with the float positions") {
+  // Set a's particles sit at x = 0.05 and 0.15 as floats; float(0.15) is just above 0.15, so a
+  // region ending at 0.15 leaves them out while one ending at float(0.15) takes them in.
+  const double above = static_cast<double>(0.15f);
+  auto loaded = test::load_scene(test::write_temp("bounds.json", two_sets(fmt::format(R"(
+    {{ "name": "short", "type": "gravity", "tracks": [ {{ "region": {{ "min": [-1, -1], "max": [0.15, 1] }} }} ] }},
+    {{ "name": "exact", "type": "probe", "tracks": [ {{ "region": {{ "min": [-1, -1], "max": [{:.17g}, 1] }} }} ] }})", above))));
+  engine::Simulation sim(loaded.scene);
+  sim.prepare();
+  const auto& p = sim.particles();
+  const int x = p.find("position"), set = p.find("set"), short_weight = p.find("weight_short"), exact = p.find("weight_exact");
+  int checked = 0;
+  for (uint32_t i = 0; i < p.size(); ++i) {
+    if (p.ints(set)[i] != 0 || p.floats(x, 0)[i] != 0.15f) continue;
+    CHECK(p.floats(short_weight)[i] == 0.0f);
+    CHECK(p.floats(exact)[i] == 1.0f);
+    ++checked;
+  }
+  CHECK(checked == 2);
 }
 
 TEST_CASE("tracks: keys over a particle field, a region, a field range") {
