@@ -3,7 +3,9 @@
 # Builds a behavior plugin the way the engine expects: a MODULE library named usph_<name>,
 # C++20, hidden visibility (only usph_plugin_entry is exported), no undefined symbols, linked
 # against the SDK target only, installed into <prefix>/lib/usph/plugins (or INSTALL_DIR;
-# pass INSTALL_DIR ${USPH_INSTALLED_PLUGIN_DIR} to install beside usph's own plugins).
+# pass INSTALL_DIR ${USPH_INSTALLED_PLUGIN_DIR} to install beside usph's own plugins). The
+# plugin's source folder is on its include path, so <usph/simd_paths.inc> finds the loop file
+# it is given (USPH_SIMD_PATHS_FILE) there.
 include_guard(GLOBAL)
 
 function(usph_add_behavior_plugin name)
@@ -13,6 +15,7 @@ function(usph_add_behavior_plugin name)
   endif()
   add_library(${name} MODULE ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE usph::sdk)
+  target_include_directories(${name} PRIVATE "${CMAKE_CURRENT_SOURCE_DIR}")
   target_compile_features(${name} PRIVATE cxx_std_20)
   set_target_properties(${name} PROPERTIES
     PREFIX ""

@@ -22,7 +22,8 @@ set(USPH_TEST_DEFINITIONS
   USPH_TEST_SCENE_DIR="${PROJECT_SOURCE_DIR}/scenes"
   USPH_TEST_BAD_SCENE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/bad_scenes")
 target_compile_definitions(usph_unit_tests PRIVATE ${USPH_TEST_DEFINITIONS})
-target_include_directories(usph_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
+# test_cell_batches.cpp compiles the fluid's cell loops (fluid_cells.hpp and the loop file it names).
+target_include_directories(usph_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/plugins/fluid)
 add_dependencies(usph_unit_tests gravity fluid boundary heat_source probe thrower nan_source)
 add_test(NAME unit COMMAND usph_unit_tests)
 

@@ -23,36 +23,12 @@ struct VolumeCells {
   unsigned dimension;
 };
 
-namespace scalar_path {
-using S = usph::simd::Scalar;
-#include "boundary_cells.inc"
-}  // namespace scalar_path
-#if USPH_SIMD_X86
-USPH_SIMD_AVX2_BEGIN
-namespace avx2_path {
-using S = usph::simd::Avx2;
-#include "boundary_cells.inc"
-}  // namespace avx2_path
-USPH_SIMD_END
-USPH_SIMD_AVX512_BEGIN
-namespace avx512_path {
-using S = usph::simd::Avx512;
-#include "boundary_cells.inc"
-}  // namespace avx512_path
-USPH_SIMD_END
-#endif
+#define USPH_SIMD_PATHS_FILE "boundary_cells.inc"
+#include <usph/simd_paths.inc>
 
 // The widest path the processor runs (USPH_SIMD caps it); chosen once.
 void (*volume_path())(const VolumeCells&) {
-  static void (*const path)(const VolumeCells&) = [] {
-    switch (usph::simd::best_level()) {
-#if USPH_SIMD_X86
-      case usph::simd::Level::avx512: return &avx512_path::volume_cells;
-      case usph::simd::Level::avx2: return &avx2_path::volume_cells;
-#endif
-      default: return &scalar_path::volume_cells;
-    }
-  }();
+  static void (*const path)(const VolumeCells&) = USPH_SIMD_PICK(volume_cells);
   return path;
 }
 

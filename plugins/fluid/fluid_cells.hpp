@@ -72,38 +72,17 @@ struct ForceCells {
   unsigned dimension;
 };
 
-namespace scalar_path {
-using S = usph::simd::Scalar;
-#include "fluid_cells.inc"
-}  // namespace scalar_path
-#if USPH_SIMD_X86
-USPH_SIMD_AVX2_BEGIN
-namespace avx2_path {
-using S = usph::simd::Avx2;
-#include "fluid_cells.inc"
-}  // namespace avx2_path
-USPH_SIMD_END
-USPH_SIMD_AVX512_BEGIN
-namespace avx512_path {
-using S = usph::simd::Avx512;
-#include "fluid_cells.inc"
-}  // namespace avx512_path
-USPH_SIMD_END
-#endif
+#define USPH_SIMD_PATHS_FILE "fluid_cells.inc"
+#include <usph/simd_paths.inc>
 
 struct CellPaths {
   void (*density)(const DensityCells&);
   void (*force)(const ForceCells&);
 };
 
+// The paths of an instruction-set level (usph::simd::best_level() for the processor's best).
 inline CellPaths cell_paths_for(usph::simd::Level level) {
-  switch (level) {
-#if USPH_SIMD_X86
-    case usph::simd::Level::avx512: return CellPaths{avx512_path::density_cells, avx512_path::force_cells};
-    case usph::simd::Level::avx2: return CellPaths{avx2_path::density_cells, avx2_path::force_cells};
-#endif
-    default: return CellPaths{scalar_path::density_cells, scalar_path::force_cells};
-  }
+  return CellPaths{USPH_SIMD_PICK_AT(level, density_cells), USPH_SIMD_PICK_AT(level, force_cells)};
 }
 
 }  // namespace

@@ -5,24 +5,8 @@
 
 namespace {
 
-namespace scalar_path {
-using S = usph::simd::Scalar;
-#include "number_density_cells.inc"
-}  // namespace scalar_path
-#if USPH_SIMD_X86
-USPH_SIMD_AVX2_BEGIN
-namespace avx2_path {
-using S = usph::simd::Avx2;
-#include "number_density_cells.inc"
-}  // namespace avx2_path
-USPH_SIMD_END
-USPH_SIMD_AVX512_BEGIN
-namespace avx512_path {
-using S = usph::simd::Avx512;
-#include "number_density_cells.inc"
-}  // namespace avx512_path
-USPH_SIMD_END
-#endif
+#define USPH_SIMD_PATHS_FILE "number_density_cells.inc"
+#include <usph/simd_paths.inc>
 
 // Neighbor lists: what the conformance kit and engines without cell batches hand over.
 void number_density_lists(const usph::Pass& pass) {
@@ -41,15 +25,7 @@ void number_density_lists(const usph::Pass& pass) {
 
 void number_density(const usph::Pass& pass) {
   if (pass.cell_count() == 0) return number_density_lists(pass);
-  static void (*const cells)(const usph::Pass&) = [] {  // the processor's best path, chosen once
-    switch (usph::simd::best_level()) {
-#if USPH_SIMD_X86
-      case usph::simd::Level::avx512: return &avx512_path::number_density_cells;
-      case usph::simd::Level::avx2: return &avx2_path::number_density_cells;
-#endif
-      default: return &scalar_path::number_density_cells;
-    }
-  }();
+  static void (*const cells)(const usph::Pass&) = USPH_SIMD_PICK(number_density_cells);  // chosen once
   cells(pass);
 }
 

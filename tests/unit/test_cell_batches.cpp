@@ -4,7 +4,7 @@
 #include "neighbor_search.hpp"
 #include "support.hpp"
 
-#include "../plugins/fluid/fluid_cells.hpp"
+#include "fluid_cells.hpp"  // plugins/fluid, on the include path
 
 #include <doctest/doctest.h>
 

@@ -6,22 +6,17 @@
 //   usph::simd::Avx2    width 8, AVX2 + FMA          (x86-64, GCC)
 //   usph::simd::Avx512  width 16, AVX-512 F/DQ/BW/VL (x86-64, GCC)
 //
-// Put the loop in a file without include guard and include it once per backend, inside a
-// namespace that defines S, between the backend's BEGIN and END macros (they switch the
-// instruction set for the functions defined in between, so nothing else in the plugin, nor any
-// library code it shares with the scalar path, is compiled for a newer processor):
+// Put the loop in a file without include guard and let usph/simd_paths.inc compile it once per
+// backend, inside namespaces that define S, between the backend's BEGIN and END macros (they
+// switch the instruction set for the functions defined in between, so nothing else in the
+// plugin, nor any library code it shares with the scalar path, is compiled for a newer
+// processor):
 //
-//   namespace scalar_path { using S = usph::simd::Scalar; #include "loops.inc" }
-//   #if USPH_SIMD_X86
-//   USPH_SIMD_AVX2_BEGIN
-//   namespace avx2_path { using S = usph::simd::Avx2; #include "loops.inc" }
-//   USPH_SIMD_END
-//   USPH_SIMD_AVX512_BEGIN
-//   namespace avx512_path { using S = usph::simd::Avx512; #include "loops.inc" }
-//   USPH_SIMD_END
-//   #endif
+//   #define USPH_SIMD_PATHS_FILE "loops.inc"
+//   #include <usph/simd_paths.inc>   // scalar_path::, avx2_path::, avx512_path::
+//   ... static const auto loop = USPH_SIMD_PICK(my_loop);
 //
-// and pick one at run time with usph::simd::best_level(). The environment variable USPH_SIMD
+// USPH_SIMD_PICK chooses at run time with usph::simd::best_level(). The environment variable USPH_SIMD
 // (portable, avx2, avx512f) caps the choice, so tests can compare every path on one machine.
 // No path needs -ffast-math: the vector paths reassociate only the sums they are written to
 // split by lane, and fuse multiply-adds where the code says fma; results agree with the
@@ -60,6 +55,17 @@ inline Level best_level() {
 #endif
   (void)cap;
   return Level::portable;
+}
+
+// The function of the path for `level`: scalar, AVX2 or AVX-512 (USPH_SIMD_PICK_AT and
+// USPH_SIMD_PICK of usph/simd_paths.inc pass all three).
+template <class F>
+F pick(Level level, F scalar, [[maybe_unused]] F avx2, [[maybe_unused]] F avx512) {
+  switch (level) {
+    case Level::avx512: return avx512;
+    case Level::avx2: return avx2;
+    default: return scalar;
+  }
 }
 
 inline const char* level_name(Level level) {
