@@ -14,6 +14,7 @@
 #include <limits>
 #include <set>
 #include <string_view>
+#include <utility>
 
 namespace usph::engine {
 namespace {
@@ -133,40 +134,46 @@ void Blender::evaluate(double time, ParticleStore& particles) {
 }
 
 void Blender::evaluate_instance(Instance& instance, double time, ParticleStore& particles) {
-  const uint32_t n = particles.size();
-  const ParticleStore& read = particles;
-  const int32_t* set = read.ints(set_field_);
-  const auto& tracks = instance.desc->tracks;
+  if (instance.per_set ? weigh_by_set(instance, time, particles) : weigh_per_particle(instance, time, particles))
+    return;
   // Weight 0 on every particle: the field back at its initial 0 (nothing to write from then on,
   // and the sort skips it), so an inactive instance costs nothing per step.
-  const auto zero_everywhere = [&] {
-    instance.uniform = true;
-    instance.value = 0.0f;
-    particles.reset_to_initial(instance.weight_field);
-  };
-  if (instance.per_set) {
-    // Weight by set: product over the tracks selecting the set, 0 where none does.
-    const std::size_t sets = scene_->sets.size();
-    instance.set_weight.assign(sets, 0.0f);
-    for (std::size_t s = 0; s < sets; ++s) {
-      bool selected = false;
-      double weight = 1;
-      for (const Track& t : tracks)
-        if (t.sets.empty() || t.sets[s]) selected = true, weight *= t.weight.scalar_at(time);
-      instance.set_weight[s] = selected ? static_cast<float>(weight) : 0.0f;
-    }
-    const auto& sw = instance.set_weight;
-    if (std::all_of(sw.begin(), sw.end(), [](float x) { return x == 0.0f; })) return zero_everywhere();
-    instance.uniform = std::all_of(sw.begin(), sw.end(), [&](float x) { return x == sw[0]; });
-    instance.value = sw[0];
-    float* w = particles.floats(instance.weight_field);
-    for_blocks(n, [&](uint32_t begin, uint32_t end) {
-      for (uint32_t i = begin; i < end; ++i) w[i] = sw[set[i]];
-    });
-    return;
+  instance.uniform = true;
+  instance.value = 0.0f;
+  particles.reset_to_initial(instance.weight_field);
+}
+
+// Weight by set: the product over the tracks selecting the set, 0 where none does. False when
+// it is 0 everywhere (nothing written).
+bool Blender::weigh_by_set(Instance& instance, double time, ParticleStore& particles) {
+  const auto& tracks = instance.desc->tracks;
+  const std::size_t sets = scene_->sets.size();
+  instance.set_weight.assign(sets, 0.0f);
+  for (std::size_t s = 0; s < sets; ++s) {
+    bool selected = false;
+    double weight = 1;
+    for (const Track& t : tracks)
+      if (t.sets.empty() || t.sets[s]) selected = true, weight *= t.weight.scalar_at(time);
+    instance.set_weight[s] = selected ? static_cast<float>(weight) : 0.0f;
   }
-  const float* x[3] = {read.floats(position_field_, 0), read.floats(position_field_, 1), read.floats(position_field_, 2)};
-  const int dims = scene_->dimension;
+  const auto& sw = instance.set_weight;
+  if (std::all_of(sw.begin(), sw.end(), [](float x) { return x == 0.0f; })) return false;
+  instance.uniform = std::all_of(sw.begin(), sw.end(), [&](float x) { return x == sw[0]; });
+  instance.value = sw[0];
+  const int32_t* set = std::as_const(particles).ints(set_field_);
+  float* w = particles.floats(instance.weight_field);
+  for_blocks(particles.size(), [&](uint32_t begin, uint32_t end) {
+    for (uint32_t i = begin; i < end; ++i) w[i] = sw[set[i]];
+  });
+  return true;
+}
+
+// Per particle: the product over the tracks that select it, 0 where none does. Track by track
+// over chunks of particles, so each selection test is a loop without branches. False when it
+// is 0 everywhere (nothing written).
+bool Blender::weigh_per_particle(Instance& instance, double time, ParticleStore& particles) {
+  const ParticleStore& read = particles;
+  const auto& tracks = instance.desc->tracks;
   std::vector<double>& time_weights = instance.time_weights;  // each track's curve at this time
   time_weights.resize(tracks.size());
   bool all_zero = true;  // a particle's weight is a product over the tracks that select it
@@ -174,15 +181,16 @@ void Blender::evaluate_instance(Instance& instance, double time, ParticleStore& 
     time_weights[k] = tracks[k].weight.scalar_at(time);
     all_zero = all_zero && (instance.over_field[k] < 0 ? time_weights[k] == 0 : tracks[k].weight.is_zero());
   }
-  if (all_zero) return zero_everywhere();
-  float* w = particles.floats(instance.weight_field);
-  // Per particle: the product over the tracks that select it, 0 where none does. Track by
-  // track over chunks of particles, so each selection test is a loop without branches.
+  if (all_zero) return false;
   const std::size_t sets = scene_->sets.size();
   instance.set_selected.resize(tracks.size() * sets);
   for (std::size_t k = 0; k < tracks.size(); ++k)
     for (std::size_t s = 0; s < sets; ++s) instance.set_selected[k * sets + s] = tracks[k].sets.empty() || tracks[k].sets[s];
-  for_blocks(n, [&](uint32_t begin, uint32_t end) {
+  const int32_t* set = read.ints(set_field_);
+  const float* x[3] = {read.floats(position_field_, 0), read.floats(position_field_, 1), read.floats(position_field_, 2)};
+  const int dims = scene_->dimension;
+  float* w = particles.floats(instance.weight_field);
+  for_blocks(particles.size(), [&](uint32_t begin, uint32_t end) {
     float weight[kChunk];
     uint32_t selected[kChunk];
     for (uint32_t from = begin; from < end; from += kChunk) {
@@ -195,6 +203,7 @@ void Blender::evaluate_instance(Instance& instance, double time, ParticleStore& 
     }
   });
   instance.uniform = false;
+  return true;
 }
 
 void Blender::evaluate_type_weight(TypeSlot& slot, const ParticleStore& particles) {

@@ -85,6 +85,8 @@ class Blender {
   void evaluate_instance(Instance& instance, double time, ParticleStore& particles);
   void evaluate_type_weight(TypeSlot& slot, const ParticleStore& particles);
   void blend_property(TypeSlot& slot, std::size_t p, double time, const ParticleStore& particles);
+  bool weigh_by_set(Instance& instance, double time, ParticleStore& particles);
+  bool weigh_per_particle(Instance& instance, double time, ParticleStore& particles);
   void apply_track(const Track& t, const Instance& instance, std::size_t k, const ParticleStore& particles,
                    const int32_t* set, uint32_t first, uint32_t count, int dims, const float* const* x,
                    double time_weight, float* weight, uint32_t* selected) const;
