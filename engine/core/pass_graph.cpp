@@ -79,7 +79,7 @@ bool needs_barrier(const std::vector<GraphNode>& nodes, const std::vector<int>& 
 
 }  // namespace
 
-PassGraph PassGraph::build(const std::vector<const BehaviorType*>& types, const ParticleStore& store) {
+PassGraph PassGraph::build(const std::vector<const BehaviorType*>& types, const ParticleStore& store, bool fuse) {
   PassGraph g;
   for (std::size_t s = 0; s < types.size(); ++s)
     for (const PassDecl& pass : types[s]->passes) {
@@ -124,7 +124,7 @@ PassGraph PassGraph::build(const std::vector<const BehaviorType*>& types, const 
         g.groups_.push_back(PassGroup{stage, true, {n}});
         continue;
       }
-      if (needs_barrier(g.nodes_, current.nodes, n)) close();
+      if (!fuse || needs_barrier(g.nodes_, current.nodes, n)) close();
       current.nodes.push_back(n);
     }
     close();

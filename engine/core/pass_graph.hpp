@@ -36,8 +36,9 @@ struct PassGroup {
 class PassGraph {
  public:
   // `types` are the active behavior types, in scene order. Throws std::invalid_argument when a
-  // pass accesses a field nobody declares or the declared dependencies form a cycle.
-  static PassGraph build(const std::vector<const BehaviorType*>& types, const ParticleStore& store);
+  // pass accesses a field nobody declares or the declared dependencies form a cycle. With
+  // `fuse` false every pass is a group of its own (to measure what fusing gains).
+  static PassGraph build(const std::vector<const BehaviorType*>& types, const ParticleStore& store, bool fuse = true);
 
   const std::vector<GraphNode>& nodes() const { return nodes_; }
   const std::vector<GraphEdge>& edges() const { return edges_; }

@@ -37,6 +37,13 @@ struct Extremes {
   int64_t bad = -1;  // index of a particle with a non-finite value
 };
 
+// USPH_NO_FUSING=1 runs every pass as a group of its own (to measure what fusing gains); read
+// at each graph build.
+bool fusing_requested() {
+  const char* env = std::getenv("USPH_NO_FUSING");
+  return env == nullptr || std::strcmp(env, "0") == 0;
+}
+
 }  // namespace
 
 Simulation::Simulation(const SceneDesc& scene) : scene_(scene) {
@@ -103,7 +110,7 @@ void Simulation::evaluate_behaviors() {
   std::vector<const BehaviorType*> types;
   for (int t : active) types.push_back(&blender_->type(t));
   try {
-    graph_ = PassGraph::build(types, particles_);
+    graph_ = PassGraph::build(types, particles_, fusing_requested());
   } catch (const std::invalid_argument& e) {
     throw std::invalid_argument(fmt::format("{}:/behaviors: {}", scene_.file.string(), e.what()));
   }

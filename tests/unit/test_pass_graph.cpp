@@ -49,6 +49,24 @@ TEST_CASE("dam break graph: volumes and masses fused, then density, then fused f
   CHECK(g.dot().find("digraph usph_passes") == 0);
 }
 
+TEST_CASE("USPH_NO_FUSING=1: every pass a group of its own, same results as fused") {
+  auto run = [](bool fused) {
+    if (!fused) setenv("USPH_NO_FUSING", "1", 1);
+    auto loaded = test::load_scene(test::scene_dir / "dam_break.json");
+    engine::Simulation sim(loaded.scene);
+    unsetenv("USPH_NO_FUSING");
+    for (int k = 0; k < 10; ++k) sim.step();
+    const auto& p = sim.particles();
+    const int pos = p.find("position");
+    return std::make_pair(sim.graph().groups().size(), std::vector<float>(p.floats(pos, 0), p.floats(pos, 0) + p.size()));
+  };
+  const auto [fused_groups, fused_x] = run(true);
+  const auto [unfused_groups, unfused_x] = run(false);
+  CHECK(fused_groups == 3);
+  CHECK(unfused_groups == 5);
+  CHECK(fused_x == unfused_x);  // passes write only their batch's particles: order within a group does not matter
+}
+
 TEST_CASE("a behavior acts only on the particle sets it is laid on") {
   const auto file = test::write_temp("inactive.json", R"({
     "dimension": 2, "spacing": 0.05,
