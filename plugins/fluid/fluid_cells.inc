@@ -70,70 +70,113 @@ void density_loop(const DensityCells& a, const Kernel& W) {
   }
 }
 
-// A property's value on the candidates of slots index[0 .. width).
-inline typename S::F candidate_value(usph::PropertyView<float> property, const uint32_t* index) {
-  return property.uniform() ? S::set1(property.data[0]) : S::gather(property.data, index);
+// Non-uniform viscosity, artificial viscosity and speed of sound of a cell's candidates,
+// gathered once per cell (not once per particle of the cell) into buffers on the stack; a cell
+// with more slots than kCellSlots gathers per particle instead.
+constexpr uint32_t kCellSlots = 2048;
+
+// The candidates' property values of slots [k, k + width): from the cell's buffer, by index,
+// or the uniform value.
+struct FromCell {
+  const float* values;  // slot `first` at values[0]
+  uint32_t first;
+  typename S::F operator()(uint32_t k) const { return S::load(values + (k - first)); }
+};
+struct ByIndex {
+  usph::PropertyView<float> property;
+  const uint32_t* index;
+  typename S::F operator()(uint32_t k) const {
+    return property.uniform() ? S::set1(property.data[0]) : S::gather(property.data, index + k);
+  }
+};
+
+inline void gather_cell(usph::PropertyView<float> property, const uint32_t* index, uint32_t first, uint32_t last,
+                        float* out) {
+  for (uint32_t k = first; k < last; ++k) out[k - first] = property.uniform() ? property.data[0] : property.data[index[k]];
 }
 
-// kUniform: viscosity, artificial viscosity and speed of sound are the same on every particle
-// (else the candidates' values are gathered by index); kArtificial: alpha is not 0 somewhere.
-template <bool kUniform, bool kArtificial, class Kernel>
-void force_loop(const ForceCells& a, const Kernel& W) {
+// One particle's pressure and viscosity forces over the cell's candidates [first, last).
+// kUniform: nu, alpha and c the same on every particle (the three sources are then unused);
+// kArtificial: alpha is not 0 somewhere.
+template <bool kUniform, bool kArtificial, class Kernel, class Nu, class Alpha, class Sound>
+void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
+                    const Alpha& alpha_at, const Sound& c_at) {
   using F = typename S::F;
   const F zero = S::zero(), half = S::set1(0.5f);
   const F eta2 = S::set1(a.eta2), laminar = S::set1(a.laminar_factor), h = S::set1(a.h);
   [[maybe_unused]] const float h2 = a.h * a.h;
+  const float weight = a.weight[i];
+  const float rho_i = a.rho[i];
+  const float inv_rho_i = safe_inverse(rho_i);
+  const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
+  const F vxi = S::set1(a.vx[i]), vyi = S::set1(a.vy[i]), vzi = S::set1(a.vz[i]);
+  const F own_p = S::set1(a.p[i] * inv_rho_i * inv_rho_i), own_rho = S::set1(rho_i);
+  const F own_nu = S::set1(a.nu[i]), own_alpha = S::set1(a.alpha[i]), own_c = S::set1(a.c[i]);
+  // Solid candidates: Psi_j = rho0_i V_j pushes with the own pressure, holds by the own viscosity.
+  const F rho0 = S::set1(a.rho0[i]);
+  const F solid_viscous = S::set1(a.laminar_factor * a.nu[i] * inv_rho_i);
+  F ax = zero, ay = zero, az = zero;
+  for (uint32_t k = first; k < last; k += S::width) {
+    const F dx = xi - S::load(a.cx + k), dy = yi - S::load(a.cy + k), dz = zi - S::load(a.cz + k);
+    const F r2 = S::fma(dz, dz, S::fma(dy, dy, dx * dx));
+    if (S::beyond(r2, h2)) continue;  // scalar only: far candidates add exactly 0
+    const F gradient = W.gradient_factor(r2);
+    const F dvx = vxi - S::load(a.cvx + k), dvy = vyi - S::load(a.cvy + k), dvz = vzi - S::load(a.cvz + k);
+    const F vx = S::fma(dvz, dz, S::fma(dvy, dy, dvx * dx));
+    const F mu = vx * S::rcp(r2 + eta2);
+    const F mj = S::load(a.cm + k), rhoj = S::load(a.crho + k);
+    const F inv_rhoj = S::select(S::gt(rhoj, zero), S::rcp(rhoj), zero);
+    const F pj = S::load(a.cp + k) * inv_rhoj * inv_rhoj;
+    const F rho_mean = half * (own_rho + rhoj);
+    const F inv_rho_mean = S::select(S::gt(rho_mean, zero), S::rcp(rho_mean), zero);
+    F nu_ij = own_nu;
+    if constexpr (!kUniform) nu_ij = half * (own_nu + nu_at(k));
+    // Fluid pair: pressure, Morris laminar viscosity with the mean density, Monaghan.
+    F fluid = S::fma(laminar * nu_ij * inv_rho_mean, mu, -(own_p + pj)) * mj;
+    if constexpr (kArtificial) {
+      F alpha_ij = own_alpha, c_ij = own_c;
+      if constexpr (!kUniform) {
+        alpha_ij = half * (own_alpha + alpha_at(k));
+        c_ij = half * (own_c + c_at(k));
+      }
+      const F pi_ij = alpha_ij * c_ij * h * mu * inv_rho_mean;  // = -Pi_ij
+      fluid = fluid + S::select(S::lt(vx, zero), mj * pi_ij, zero);
+    }
+    const F psi = rho0 * S::load(a.cvolume + k);
+    const F solid = psi * S::fma(solid_viscous, mu, -own_p);
+    const F s = S::select(S::gt(S::load(a.cweight + k), zero), fluid, solid) * gradient;
+    ax = S::fma(s, dx, ax);
+    ay = S::fma(s, dy, ay);
+    az = S::fma(s, dz, az);
+  }
+  a.ax[i] += weight * S::sum(ax);
+  a.ay[i] += weight * S::sum(ay);
+  a.az[i] += weight * S::sum(az);
+}
+
+template <bool kUniform, bool kArtificial, class Kernel>
+void force_loop(const ForceCells& a, const Kernel& W) {
+  alignas(64) float cell_nu[kUniform ? 1 : kCellSlots];
+  alignas(64) float cell_alpha[kUniform || !kArtificial ? 1 : kCellSlots];
+  alignas(64) float cell_c[kUniform || !kArtificial ? 1 : kCellSlots];
   for (uint32_t c = 0; c < a.cells.count; ++c) {
     const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
-    for (uint32_t i = a.cells.cell_begin[c]; i < a.cells.cell_begin[c + 1]; ++i) {
-      const float weight = a.weight[i];
-      if (weight == 0.0f) continue;
-      const float rho_i = a.rho[i];
-      const float inv_rho_i = safe_inverse(rho_i);
-      const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
-      const F vxi = S::set1(a.vx[i]), vyi = S::set1(a.vy[i]), vzi = S::set1(a.vz[i]);
-      const F own_p = S::set1(a.p[i] * inv_rho_i * inv_rho_i), own_rho = S::set1(rho_i);
-      const F own_nu = S::set1(a.nu[i]), own_alpha = S::set1(a.alpha[i]), own_c = S::set1(a.c[i]);
-      // Solid candidates: Psi_j = rho0_i V_j pushes with the own pressure, holds by the own viscosity.
-      const F rho0 = S::set1(a.rho0[i]);
-      const F solid_viscous = S::set1(a.laminar_factor * a.nu[i] * inv_rho_i);
-      F ax = zero, ay = zero, az = zero;
-      for (uint32_t k = first; k < last; k += S::width) {
-        const F dx = xi - S::load(a.cx + k), dy = yi - S::load(a.cy + k), dz = zi - S::load(a.cz + k);
-        const F r2 = S::fma(dz, dz, S::fma(dy, dy, dx * dx));
-        if (S::beyond(r2, h2)) continue;  // scalar only: far candidates add exactly 0
-        const F gradient = W.gradient_factor(r2);
-        const F dvx = vxi - S::load(a.cvx + k), dvy = vyi - S::load(a.cvy + k), dvz = vzi - S::load(a.cvz + k);
-        const F vx = S::fma(dvz, dz, S::fma(dvy, dy, dvx * dx));
-        const F mu = vx * S::rcp(r2 + eta2);
-        const F mj = S::load(a.cm + k), rhoj = S::load(a.crho + k);
-        const F inv_rhoj = S::select(S::gt(rhoj, zero), S::rcp(rhoj), zero);
-        const F pj = S::load(a.cp + k) * inv_rhoj * inv_rhoj;
-        const F rho_mean = half * (own_rho + rhoj);
-        const F inv_rho_mean = S::select(S::gt(rho_mean, zero), S::rcp(rho_mean), zero);
-        F nu_ij = own_nu;
-        if constexpr (!kUniform) nu_ij = half * (own_nu + candidate_value(a.nu, a.cindex + k));
-        // Fluid pair: pressure, Morris laminar viscosity with the mean density, Monaghan.
-        F fluid = S::fma(laminar * nu_ij * inv_rho_mean, mu, -(own_p + pj)) * mj;
-        if constexpr (kArtificial) {
-          F alpha_ij = own_alpha, c_ij = own_c;
-          if constexpr (!kUniform) {
-            alpha_ij = half * (own_alpha + candidate_value(a.alpha, a.cindex + k));
-            c_ij = half * (own_c + candidate_value(a.c, a.cindex + k));
-          }
-          const F pi_ij = alpha_ij * c_ij * h * mu * inv_rho_mean;  // = -Pi_ij
-          fluid = fluid + S::select(S::lt(vx, zero), mj * pi_ij, zero);
-        }
-        const F psi = rho0 * S::load(a.cvolume + k);
-        const F solid = psi * S::fma(solid_viscous, mu, -own_p);
-        const F s = S::select(S::gt(S::load(a.cweight + k), zero), fluid, solid) * gradient;
-        ax = S::fma(s, dx, ax);
-        ay = S::fma(s, dy, ay);
-        az = S::fma(s, dz, az);
+    const uint32_t begin = a.cells.cell_begin[c], end = a.cells.cell_begin[c + 1];
+    if (kUniform || last - first > kCellSlots) {
+      const ByIndex nu{a.nu, a.cindex}, alpha{a.alpha, a.cindex}, sound{a.c, a.cindex};
+      for (uint32_t i = begin; i < end; ++i)
+        if (a.weight[i] != 0.0f) force_particle<kUniform, kArtificial>(a, W, i, first, last, nu, alpha, sound);
+      continue;
+    }
+    if constexpr (!kUniform) {
+      gather_cell(a.nu, a.cindex, first, last, cell_nu);
+      if constexpr (kArtificial) {
+        gather_cell(a.alpha, a.cindex, first, last, cell_alpha);
+        gather_cell(a.c, a.cindex, first, last, cell_c);
       }
-      a.ax[i] += weight * S::sum(ax);
-      a.ay[i] += weight * S::sum(ay);
-      a.az[i] += weight * S::sum(az);
+      const FromCell nu{cell_nu, first}, alpha{cell_alpha, first}, sound{cell_c, first};
+      for (uint32_t i = begin; i < end; ++i)
+        if (a.weight[i] != 0.0f) force_particle<kUniform, kArtificial>(a, W, i, first, last, nu, alpha, sound);
     }
   }
 }

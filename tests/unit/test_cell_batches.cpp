@@ -216,8 +216,21 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
   struct Result {
     std::vector<float> rho, pressure, ax, ay, az;
   };
-  const auto run = [&](usph::simd::Level level) {
+  // Per-particle properties (stride 1): the same values as the uniform ones, or varied.
+  std::vector<float> nu_each(n, nu), alpha_each(n, alpha), c_each(n, c), nu_varied(n), alpha_varied(n), c_varied(n);
+  for (uint32_t i = 0; i < n; ++i) {
+    nu_varied[i] = nu * (1.0f + float(i % 7) / 7.0f);
+    alpha_varied[i] = alpha * (1.0f + float(i % 5) / 5.0f);
+    c_varied[i] = c * (1.0f + float(i % 3) / 6.0f);
+  }
+  enum class Props { uniform, per_particle_equal, per_particle_varied };
+  const auto run = [&](usph::simd::Level level, Props props = Props::uniform) {
     const usph_fluid::CellPaths paths = usph_fluid::cell_paths_for(level);
+    const bool varied = props == Props::per_particle_varied, uniform = props == Props::uniform;
+    const usph::PropertyView<float> nu_view = uniform ? viscosity : usph::PropertyView<float>{(varied ? nu_varied : nu_each).data(), 1};
+    const usph::PropertyView<float> alpha_view =
+        uniform ? artificial : usph::PropertyView<float>{(varied ? alpha_varied : alpha_each).data(), 1};
+    const usph::PropertyView<float> c_view = uniform ? sound : usph::PropertyView<float>{(varied ? c_varied : c_each).data(), 1};
     Result r{std::vector<float>(n, 0), std::vector<float>(n, 0), std::vector<float>(n, 0), std::vector<float>(n, 0),
              std::vector<float>(n, 0)};
     const auto pos = [&](const float* data, bool position) {
@@ -254,7 +267,7 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
       paths.force(usph_fluid::ForceCells{cells, p.x.data(), p.y.data(), p.z.data(), u.data(), v.data(), q.data(),
                                          r.rho.data(), r.pressure.data(), col(0), col(1), col(2), col(3), col(4), col(5),
                                          col(6), col(7), col(8), col(9), col(10), k.index, r.ax.data(), r.ay.data(),
-                                         r.az.data(), weights, rest, viscosity, artificial, sound, true, true,
+                                         r.az.data(), weights, rest, nu_view, alpha_view, c_view, uniform, true,
                                          USPH_KERNEL_CUBIC_SPLINE, h, 0.01f * h * h, 10.0f, 3});
     }
     return r;
@@ -280,5 +293,22 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
     CHECK(max_relative(reference.ax, r.ax) < 1e-4);
     CHECK(max_relative(reference.ay, r.ay) < 1e-4);
     CHECK(max_relative(reference.az, r.az) < 1e-4);
+  }
+  // Per-particle properties (gathered once per cell, or per particle in cells of very many
+  // candidates): equal values give the uniform path's results within round-off (the compiler
+  // may fuse multiply-adds differently in the two instantiations), varied ones agree across
+  // paths like the uniform ones.
+  const Result varied_reference = run(usph::simd::Level::portable, Props::per_particle_varied);
+  CHECK(max_relative(reference.ax, varied_reference.ax) > 1e-3);  // the variation matters
+  for (usph::simd::Level level : {usph::simd::Level::portable, usph::simd::Level::avx2, usph::simd::Level::avx512}) {
+    if (static_cast<int>(level) > static_cast<int>(best)) continue;
+    INFO("path " << usph::simd::level_name(level));
+    const Result equal = run(level, Props::per_particle_equal), same = run(level);
+    CHECK(max_relative(same.ax, equal.ax) < 1e-6);
+    CHECK(max_relative(same.ay, equal.ay) < 1e-6);
+    CHECK(max_relative(same.az, equal.az) < 1e-6);
+    const Result r = run(level, Props::per_particle_varied);
+    CHECK(max_relative(varied_reference.ax, r.ax) < 1e-4);
+    CHECK(max_relative(varied_reference.az, r.az) < 1e-4);
   }
 }
