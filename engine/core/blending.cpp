@@ -90,6 +90,7 @@ Blender::Blender(const SceneDesc& scene, ParticleStore& particles) : scene_(&sce
     for (const Track& t : b.tracks) {
       instance.over_field.push_back(t.over_time() ? -1 : particles.find(t.over));
       instance.where_field.push_back(t.where_field.empty() ? -1 : particles.find(t.where_field));
+      for (std::size_t s = 0; s < scene.sets.size(); ++s) instance.set_selected.push_back(t.sets.empty() || t.sets[s]);
     }
     it->instances.push_back(static_cast<int>(instances_.size()));
     instances_.push_back(std::move(instance));
@@ -182,10 +183,6 @@ bool Blender::weigh_per_particle(Instance& instance, double time, ParticleStore&
     all_zero = all_zero && (instance.over_field[k] < 0 ? time_weights[k] == 0 : tracks[k].weight.is_zero());
   }
   if (all_zero) return false;
-  const std::size_t sets = scene_->sets.size();
-  instance.set_selected.resize(tracks.size() * sets);
-  for (std::size_t k = 0; k < tracks.size(); ++k)
-    for (std::size_t s = 0; s < sets; ++s) instance.set_selected[k * sets + s] = tracks[k].sets.empty() || tracks[k].sets[s];
   const int32_t* set = read.ints(set_field_);
   const float* x[3] = {read.floats(position_field_, 0), read.floats(position_field_, 1), read.floats(position_field_, 2)};
   const int dims = scene_->dimension;
@@ -242,7 +239,6 @@ void Blender::blend_property(TypeSlot& slot, std::size_t p, double time, const P
   Blended& b = slot.blended[p];
   usph_property_view& view = slot.views[p];
   const std::size_t count = b.contributors.size();
-  auto value_of = [&](const Contributor& c) -> const PropertyValue& { return instances_[c.instance].desc->values[c.property]; };
   for (std::size_t k = 0; k < count; ++k) b.values[k] = value_of(b.contributors[k]).curve.at(time);
 
   // One value for all particles when every contributor agrees, or only one has weight.
@@ -279,7 +275,6 @@ void Blender::blend_per_particle(Blended& b, const PropertyDecl& decl, usph_prop
                                  const ParticleStore& particles) {
   const uint32_t n = particles.size();
   const std::size_t count = b.contributors.size();
-  auto value_of = [&](const Contributor& c) -> const PropertyValue& { return instances_[c.instance].desc->values[c.property]; };
   const int nc = components(decl.type);
   if (is_float_type(decl.type)) b.floats.resize(std::size_t(n) * nc);
   else if (decl.type == USPH_PROP_STRING) b.strings.resize(n);

@@ -54,7 +54,7 @@ class Blender {
     std::vector<int> over_field;   // per track: field index, or -1 for time
     std::vector<int> where_field;  // per track: field index, or -1
     std::vector<double> time_weights;  // per track: its curve at this step's time
-    std::vector<uint8_t> set_selected;  // [track][set]: whether the track selects the set
+    std::vector<uint8_t> set_selected;  // [track][set]: whether the track selects the set (fixed)
   };
   struct Contributor {
     int instance;
@@ -84,6 +84,7 @@ class Blender {
 
   void evaluate_instance(Instance& instance, double time, ParticleStore& particles);
   void evaluate_type_weight(TypeSlot& slot, const ParticleStore& particles);
+  const PropertyValue& value_of(const Contributor& c) const { return instances_[c.instance].desc->values[c.property]; }
   void blend_property(TypeSlot& slot, std::size_t p, double time, const ParticleStore& particles);
   bool weigh_by_set(Instance& instance, double time, ParticleStore& particles);
   bool weigh_per_particle(Instance& instance, double time, ParticleStore& particles);

@@ -307,8 +307,7 @@ void Simulation::fail_pass(const GraphNode& node, const std::string& message) co
                                     node.type->plugin->version, node.type->plugin->file.string(), message));
 }
 
-void Simulation::run_group(const PassGroup& group, double dt) {
-  (void)dt;
+void Simulation::run_group(const PassGroup& group) {
   std::mutex error_mutex;
   std::string error;
   int error_node = -1;
@@ -318,9 +317,9 @@ void Simulation::run_group(const PassGroup& group, double dt) {
     // the group has weight; each pass is called only on the blocks where its type has weight,
     // and gets candidates only for the cells where it has.
     const std::size_t types = scheduled_types_.size();
-    std::vector<uint8_t> in_group(types, 0);  // tiny: the group's behavior slots
-    for (int node : group.nodes) in_group[graph_.nodes()[node].slot] = 1;
-    split_cell_blocks(search_, cell_active_.data(), types, in_group.data(), kCellBlockSlots, blocks_);
+    group_slots_.assign(types, 0);  // the group's behavior slots (no allocation once grown)
+    for (int node : group.nodes) group_slots_[graph_.nodes()[node].slot] = 1;
+    split_cell_blocks(search_, cell_active_.data(), types, group_slots_.data(), kCellBlockSlots, blocks_);
     const uint32_t* start = search_.cell_starts();
     const auto block_count = static_cast<uint32_t>(blocks_.size() / 2);
     const auto body = [&](const tbb::blocked_range<uint32_t>& r) {
@@ -389,8 +388,7 @@ void Simulation::run_group(const PassGroup& group, double dt) {
   if (error_node >= 0) fail_pass(graph_.nodes()[error_node], error);
 }
 
-void Simulation::run_cluster_group(const PassGroup& group, double dt) {
-  (void)dt;
+void Simulation::run_cluster_group(const PassGroup& group) {
   const GraphNode& node = graph_.nodes()[group.nodes.front()];
   const int field = particles_.find(node.pass->cluster_field);
   const int32_t* cluster = particles_.ints(field);
@@ -499,11 +497,11 @@ void Simulation::integrate_positions(double dt) {
 
 // --debug: every pass on its own, and its written fields checked for NaN and Inf after it,
 // so the first pass that produced a bad value is named.
-void Simulation::run_group_checked(const PassGroup& group, double dt) {
+void Simulation::run_group_checked(const PassGroup& group) {
   for (int node : group.nodes) {
     const PassGroup single{group.stage, group.cluster, {node}};
-    if (group.cluster) run_cluster_group(single, dt);
-    else run_group(single, dt);
+    if (group.cluster) run_cluster_group(single);
+    else run_group(single);
     const GraphNode& n = graph_.nodes()[node];
     for (std::size_t k = 0; k < n.field_ids.size(); ++k) {
       const usph_access access = n.pass->accesses[k].access;
@@ -587,9 +585,9 @@ void Simulation::step() {
       times_.integration += seconds_since(t);
     }
     const auto group_start = Clock::now();
-    if (debug_) run_group_checked(group, dt);
-    else if (group.cluster) run_cluster_group(group, dt);
-    else run_group(group, dt);
+    if (debug_) run_group_checked(group);
+    else if (group.cluster) run_cluster_group(group);
+    else run_group(group);
     group_seconds_[g] += seconds_since(group_start);
   }
   const auto t = Clock::now();

@@ -93,13 +93,13 @@ class Simulation {
   void sort_and_search();
   void evaluate_behaviors();
   double choose_time_step();
-  void run_group(const PassGroup& group, double dt);
-  void run_cluster_group(const PassGroup& group, double dt);
+  void run_group(const PassGroup& group);
+  void run_cluster_group(const PassGroup& group);
   void prepare_contexts(double dt);
   void integrate_velocities(double dt);
   void integrate_positions(double dt);
   [[noreturn]] void fail_pass(const GraphNode& node, const std::string& message) const;
-  void run_group_checked(const PassGroup& group, double dt);
+  void run_group_checked(const PassGroup& group);
   void check_overlaps();
   void check_runaway(double dt);
 
@@ -130,6 +130,7 @@ class Simulation {
   bool lists_forced_ = false;  // USPH_NEIGHBOR_LISTS: lists for cell-batch passes too
   std::vector<uint8_t> cell_active_;
   std::vector<uint32_t> blocks_;
+  std::vector<uint8_t> group_slots_;  // run_group: which behavior slots the group has
   std::vector<CandidatePacking> packing_;
   std::vector<std::vector<usph_field_view>> candidate_views_;  // per arena thread
 
