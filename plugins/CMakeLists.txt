@@ -3,4 +3,5 @@
 add_subdirectory(gravity)
 add_subdirectory(fluid)
 add_subdirectory(boundary)
+add_subdirectory(box_walls)
 add_subdirectory(heat_source)

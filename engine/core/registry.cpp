@@ -10,6 +10,8 @@
 #include <cmath>
 #include <cstdlib>
 #include <set>
+#include <string_view>
+#include <utility>
 #include <stdexcept>
 
 namespace usph::engine {
@@ -101,6 +103,12 @@ PropertyDecl read_property(const usph_property_decl& p, const std::string& where
   return d;
 }
 
+// Shared fields of usph/standard_names.h: behaviors may declare them, with this type only.
+const std::pair<std::string_view, usph_field_type> shared_field_types[] = {
+    {USPH_FIELD_WALL_VOLUME, USPH_FIELD_FLOAT},
+    {USPH_FIELD_WALL_GRADIENT, USPH_FIELD_VEC3},
+};
+
 FieldInfo read_field(const usph_field_decl& f, const std::string& where, const std::string& owner) {
   require_size(f, "field", where);
   FieldInfo info;
@@ -117,6 +125,10 @@ FieldInfo read_field(const usph_field_decl& f, const std::string& where, const s
     if (standard.name == info.name && standard.type != info.type)
       refuse(LoadRule::types, "{}: field '{}' clashes with the standard field of type {}", where, info.name,
              to_string(standard.type));
+  for (const auto& [name, type] : shared_field_types)
+    if (name == info.name && type != info.type)
+      refuse(LoadRule::types, "{}: shared field '{}' must be declared with type {} (usph/standard_names.h)", where,
+             info.name, to_string(type));
   return info;
 }
 

@@ -6,7 +6,9 @@
 // Morris laminar viscosity and Monaghan artificial viscosity. Solid neighbors (particles the
 // fluid is not on: walls, rigid bodies) act through Akinci et al. 2012 boundary handling: they
 // weigh rho0_i V_j in the density sum, push back with the fluid particle's own pressure, and
-// hold it back by its own laminar viscosity.
+// hold it back by its own laminar viscosity. Walls without particles (volume maps, such as
+// box_walls) act through the shared fields wall_volume V and wall_gradient: rho += rho0_i V,
+// a -= rho0_i (p_i / rho_i^2) grad V, the continuum limit of the same Akinci terms.
 #include "fluid_cells.hpp"
 
 #include <usph/kernels.hpp>
@@ -50,6 +52,7 @@ void density(const usph::Pass& pass) {
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto m = pass.read(USPH_FIELD_MASS);
   const auto volume = pass.read(USPH_FIELD_VOLUME);
+  const auto wall = pass.read(USPH_FIELD_WALL_VOLUME);
   const auto rho = pass.write(kDensity);
   const auto p = pass.write(kPressure);
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
@@ -61,7 +64,7 @@ void density(const usph::Pass& pass) {
   if (pass.cell_count() > 0) {
     const auto cx = pass.candidates_vec3(USPH_FIELD_POSITION);
     cell_paths().density(DensityCells{cells_of(pass), x.x, x.y, x.z, m.data, cx.x, cx.y, cx.z,
-                                      pass.candidates(USPH_FIELD_VOLUME), pass.candidate_weights(), rho.data,
+                                      pass.candidates(USPH_FIELD_VOLUME), pass.candidate_weights(), wall.data, rho.data,
                                       p.data, weight, rho0, c, gamma, pass.kernel_type(), pass.support_radius(),
                                       pass.dimension()});
     return;
@@ -77,7 +80,7 @@ void density(const usph::Pass& pass) {
         if (weight[j] > 0.0f) fluid += wij;
         else solid += volume[j] * wij;
       }
-      const float sum = m[i] * fluid + rho0[i] * solid;
+      const float sum = m[i] * fluid + rho0[i] * (solid + wall[i]);
       rho[i] = sum;
       p[i] = tait_pressure(sum, rho0[i], c[i], gamma[i]);
     }
@@ -88,7 +91,7 @@ void density(const usph::Pass& pass) {
 
 // Views and per-batch constants of the force pass, taken once per batch.
 struct ForceInput {
-  usph::Vec3ReadView x, v;
+  usph::Vec3ReadView x, v, wall_gradient;
   usph::ReadView<float> m, volume, rho, p;
   usph::PropertyView<float> weight, rho0, nu, alpha, c;
   float h;             // support radius
@@ -144,7 +147,9 @@ usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, cons
   const float inv_rho = safe_inverse(in.rho[i]);
   const Own own{in.x[i], in.v[i], in.rho[i], in.rho0[i], in.p[i] * inv_rho * inv_rho,
                 in.nu[i], in.alpha[i], in.c[i]};
-  usph::Vec3 a;
+  // Walls without particles: the mirrored pressure (p_wall = p_i), so a uniform pressure
+  // field is in balance at a wall as it is inside the fluid.
+  usph::Vec3 a = in.wall_gradient[i] * (-2.0f * own.rho0 * own.p_over_rho2);
   for (const uint32_t j : pass.neighbors(i)) {
     const usph::Vec3 xij = own.x - in.x[j];
     const float r2 = xij.squared_norm();
@@ -160,7 +165,7 @@ usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, cons
 void pressure_viscosity(const usph::Pass& pass) {
   const float h = pass.support_radius();
   const ForceInput in{pass.read_vec3(USPH_FIELD_POSITION), pass.read_vec3(USPH_FIELD_VELOCITY),
-                      pass.read(USPH_FIELD_MASS), pass.read(USPH_FIELD_VOLUME), pass.read(kDensity),
+                      pass.read_vec3(USPH_FIELD_WALL_GRADIENT), pass.read(USPH_FIELD_MASS), pass.read(USPH_FIELD_VOLUME), pass.read(kDensity),
                       pass.read(kPressure), pass.weights(), pass.scalar_property(USPH_PROP_REST_DENSITY),
                       pass.scalar_property(USPH_PROP_VISCOSITY),
                       pass.scalar_property("artificial_viscosity"),
@@ -175,7 +180,7 @@ void pressure_viscosity(const usph::Pass& pass) {
     const bool uniform = in.nu.uniform() && in.alpha.uniform() && in.c.uniform();
     bool artificial = in.alpha.uniform() ? in.alpha[0] > 0.0f : true;
     cell_paths().force(ForceCells{cells_of(pass), in.x.x, in.x.y, in.x.z, in.v.x, in.v.y, in.v.z, in.rho.data,
-                                  in.p.data, cx.x, cx.y, cx.z, cv.x, cv.y, cv.z, pass.candidates(USPH_FIELD_MASS),
+                                  in.p.data, in.wall_gradient.x, in.wall_gradient.y, in.wall_gradient.z, cx.x, cx.y, cx.z, cv.x, cv.y, cv.z, pass.candidates(USPH_FIELD_MASS),
                                   pass.candidates(USPH_FIELD_VOLUME), pass.candidates(kDensity),
                                   pass.candidates(kPressure), pass.candidate_weights(), pass.candidate_indices(),
                                   acceleration.x, acceleration.y, acceleration.z, in.weight, in.rho0, in.nu,
@@ -224,7 +229,7 @@ double time_step(const usph::Pass& pass) {
 // ---- declaration -----------------------------------------------------------------------------
 
 usph::Behavior declare() {
-  usph::Behavior b("fluid", "1.1.0", "Weakly compressible SPH fluid (Tait equation of state).");
+  usph::Behavior b("fluid", "1.2.0", "Weakly compressible SPH fluid (Tait equation of state).");
   b.scalar(USPH_PROP_REST_DENSITY, 1000).range(1, 1e5).unit("kg/m^3")
       .doc("Density of the fluid at rest.");
   b.scalar(USPH_PROP_SPEED_OF_SOUND, 30).range(0.1, 1e4).unit("m/s")
@@ -238,6 +243,9 @@ usph::Behavior declare() {
 
   b.field(kDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3", "SPH density by summation.");
   b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "Tait pressure, clamped at 0.");
+  b.field(USPH_FIELD_WALL_VOLUME, USPH_FIELD_FLOAT, 0.0, "1",
+          "Fraction of the kernel support inside solid walls, times the walls' weight.");
+  b.field(USPH_FIELD_WALL_GRADIENT, USPH_FIELD_VEC3, 0.0, "1/m", "Gradient of wall_volume.");
 
   b.pass("mass", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
       .reads(USPH_FIELD_VOLUME)
@@ -248,10 +256,12 @@ usph::Behavior declare() {
       .reads_neighbors(USPH_FIELD_POSITION)
       .reads(USPH_FIELD_MASS)
       .reads_neighbors(USPH_FIELD_VOLUME)
+      .reads(USPH_FIELD_WALL_VOLUME)
       .writes(kDensity)
       .writes(kPressure)
       .cell_batches()
-      .doc("Density m_i sum W over fluid neighbors plus rho0_i V_j W over solids; Tait pressure.")
+      .doc("Density m_i sum W over fluid neighbors plus rho0_i V_j W over solids and rho0_i wall_volume; Tait "
+           "pressure.")
       .run<density>();
   b.pass("pressure_viscosity", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
       .antisymmetric()
@@ -262,9 +272,11 @@ usph::Behavior declare() {
       .reads_neighbors(USPH_FIELD_VOLUME)
       .reads_neighbors(kDensity)
       .reads_neighbors(kPressure)
+      .reads(USPH_FIELD_WALL_GRADIENT)
       .accumulates(USPH_FIELD_ACCELERATION)
       .cell_batches()
-      .doc("Pressure force, laminar and artificial viscosity; Akinci pressure and laminar friction from solids.")
+      .doc("Pressure force, laminar and artificial viscosity; Akinci pressure and laminar friction from solids, "
+           "pressure from wall_gradient.")
       .run<pressure_viscosity>();
   b.time_step_bound<time_step>();
   return b;
@@ -272,4 +284,4 @@ usph::Behavior declare() {
 
 }  // namespace
 
-USPH_PLUGIN("fluid", "1.1.0", "Weakly compressible SPH fluid.", declare)
+USPH_PLUGIN("fluid", "1.2.0", "Weakly compressible SPH fluid.", declare)

@@ -51,6 +51,7 @@ struct DensityCells {
   CellView cells;
   const float *x, *y, *z, *m;                     // own particles
   const float *cx, *cy, *cz, *cvolume, *cweight;  // candidates, by slot
+  const float* wall;                              // wall_volume of own particles
   float *rho, *p;
   usph::PropertyView<float> weight, rho0, c, gamma;
   usph_kernel_type kernel;
@@ -61,6 +62,7 @@ struct DensityCells {
 struct ForceCells {
   CellView cells;
   const float *x, *y, *z, *vx, *vy, *vz, *rho, *p;  // own particles
+  const float *wall_gx, *wall_gy, *wall_gz;        // own wall_gradient
   const float *cx, *cy, *cz, *cvx, *cvy, *cvz, *cm, *cvolume, *crho, *cp, *cweight;  // candidates
   const uint32_t* cindex;
   float *ax, *ay, *az;

@@ -32,7 +32,7 @@ void density_loop(const DensityCells& a, const Kernel& W) {
   using F = typename S::F;
   const F zero = S::zero();
   const auto finish = [&](uint32_t i, F fluid, F solid) {
-    const float sum = S::sum(S::fma(S::set1(a.m[i]), fluid, S::set1(a.rho0[i]) * solid));
+    const float sum = S::sum(S::fma(S::set1(a.m[i]), fluid, S::set1(a.rho0[i]) * solid)) + a.rho0[i] * a.wall[i];
     a.rho[i] = sum;
     a.p[i] = tait_pressure(sum, a.rho0[i], a.c[i], a.gamma[i]);
   };
@@ -149,9 +149,10 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
     ay = S::fma(s, dy, ay);
     az = S::fma(s, dz, az);
   }
-  a.ax[i] += weight * S::sum(ax);
-  a.ay[i] += weight * S::sum(ay);
-  a.az[i] += weight * S::sum(az);
+  const float wall = -2.0f * a.rho0[i] * a.p[i] * inv_rho_i * inv_rho_i;  // walls without particles
+  a.ax[i] += weight * (S::sum(ax) + wall * a.wall_gx[i]);
+  a.ay[i] += weight * (S::sum(ay) + wall * a.wall_gy[i]);
+  a.az[i] += weight * (S::sum(az) + wall * a.wall_gz[i]);
 }
 
 template <bool kUniform, bool kArtificial, class Kernel>

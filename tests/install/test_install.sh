@@ -15,7 +15,8 @@ for f in bin/usph include/usph/abi.h include/usph/sdk.hpp include/usph/kernels.h
 done
 if ls "$prefix/lib/usph/plugins" | grep -q bad_; then echo "FAIL: a test plugin was installed"; exit 1; fi
 cd "$work"
-env -u USPH_PLUGIN_PATH "$prefix/bin/usph" plugins | grep -q "from $prefix/lib/usph/plugins/usph_fluid.so"
+listing=$(env -u USPH_PLUGIN_PATH "$prefix/bin/usph" plugins)  # not piped: grep -q would cut usph off
+grep -q "from $prefix/lib/usph/plugins/usph_fluid.so" <<<"$listing" || { echo "FAIL: fluid not listed"; exit 1; }
 env -u USPH_PLUGIN_PATH "$prefix/bin/usph" run "$prefix/share/usph/scenes/dam_break.json" --end-time 0.04 --out frames -q
 [ -s frames/frame_00001.ply ] || { echo "FAIL: no frames from the installed tree"; exit 1; }
 echo "1 passed, 0 failed"

@@ -9,8 +9,11 @@
 
 using namespace usph;
 
-TEST_CASE("hydrostatic column: pressure follows rho g (H - y)") {
-  auto loaded = test::load_scene(test::scene_dir / "hydrostatic.json");
+namespace {
+
+// The column of `scene` (water 0.2 m wide, in a tank whose inner faces are x = 0, 0.2, y = 0).
+void check_hydrostatic(const char* scene) {
+  auto loaded = test::load_scene(test::scene_dir / scene);
   engine::Simulation sim(loaded.scene);
   sim.step();  // the fluid sets its masses (rest density x volume) in its first STATE pass
   const auto before = test::sample(sim, "water");
@@ -80,4 +83,13 @@ TEST_CASE("hydrostatic column: pressure follows rho g (H - y)") {
                  << slope << " Pa/m (expected " << -rho0 * g << ")");
   CHECK(rms < 0.05 * p_bottom);
   CHECK(slope == doctest::Approx(-rho0 * g).epsilon(0.05));
+}
+
+}  // namespace
+
+TEST_CASE("hydrostatic column: pressure follows rho g (H - y)") { check_hydrostatic("hydrostatic.json"); }
+
+// The same column held by box_walls (volume maps, no wall particles).
+TEST_CASE("hydrostatic column with box walls: pressure follows rho g (H - y)") {
+  check_hydrostatic("hydrostatic_box_walls.json");
 }

@@ -27,7 +27,7 @@ TEST_CASE("the in-tree plugins load with their declarations") {
   CHECK(registry.failures().empty());
   const engine::BehaviorType* fluid = registry.find("fluid");
   REQUIRE(fluid != nullptr);
-  CHECK(fluid->version == "1.1.0");
+  CHECK(fluid->version == "1.2.0");
   CHECK(fluid->find_property("rest_density") >= 0);
   CHECK(fluid->properties[fluid->find_property("rest_density")].unit == "kg/m^3");
   REQUIRE(fluid->passes.size() == 3);
@@ -50,12 +50,14 @@ TEST_CASE("faulty plugins are refused with a message naming the fault") {
   CHECK(refusal_of("bad_field_type").find("unknown type 42") != std::string::npos);
   CHECK(refusal_of("bad_pass_kind").find("unknown pass kind 9") != std::string::npos);
   CHECK(refusal_of("bad_unknown_access").find("unknown access mode 0") != std::string::npos);
+  CHECK(refusal_of("bad_shared_field_type").find("shared field 'wall_volume' must be declared with type float") !=
+        std::string::npos);
 }
 
 TEST_CASE("a folder of faulty plugins beside good ones: the good ones still load") {
   engine::Registry registry;
   registry.load_directories({test::bad_plugin_dir, test::plugin_dir});
-  CHECK(registry.failures().size() == 10);
+  CHECK(registry.failures().size() == 11);
   CHECK(registry.find("fluid") != nullptr);
   for (const auto& failure : registry.failures()) CHECK(failure.file.string().find("bad_") != std::string::npos);
 }
@@ -64,7 +66,7 @@ TEST_CASE("a behavior id provided twice: the first folder wins, the second is re
   engine::Registry registry;
   registry.load_directories({test::plugin_dir, test::plugin_dir});
   CHECK(registry.find("fluid")->plugin->file.parent_path() == test::plugin_dir);
-  REQUIRE(registry.failures().size() == 4);  // every plugin of the second folder
+  REQUIRE(registry.failures().size() == 5);  // every plugin of the second folder
   CHECK(registry.failures()[0].reason.find("already provided by") != std::string::npos);
 }
 

@@ -1,0 +1,188 @@
+// The integral of a smoothing kernel over an octant of its support (a quadrant in 2D), and the
+// plane integrals that are its derivatives: what the box walls need to know how much of a
+// particle's support lies inside a solid, exactly, at faces, edges and corners alike.
+//
+// In units of the support radius (q = r / h), for e in [0, 1]^D:
+//   O(e)      = integral of W over { y : y_k > e_k for every k }          (dimensionless)
+//   P(e_k; ·) = integral of W over the plane y_k = e_k within the others  (1 / h)
+// so dO/de_k = -P(e_k; the other e). Any e (negative, beyond 1) reduces to these by mirror
+// symmetry: see octant().
+// Header only, internal to the plugin and its tests.
+#pragma once
+
+#include <usph/kernels.hpp>
+
+#include <array>
+#include <cmath>
+#include <vector>
+
+namespace usph_walls {
+
+// O and P on a grid of (N + 1)^D nodes over [0, 1]^D, built once per kernel and dimension by
+// midpoint sums (M^D samples a cell) accumulated from the support's edge inward; read by
+// multilinear interpolation.
+template <std::size_t D>
+class OctantTable {
+ public:
+  static constexpr int N = 64;  // interpolation error ~ (1/N)^2 of the curvature: < 1e-4
+  static constexpr int M = 4;
+
+  template <class Kernel>
+  explicit OctantTable(const Kernel& unit_kernel)  // a kernel of support radius 1
+      : octant_(nodes()), plane_(nodes()) {
+    build_octant(unit_kernel);
+    build_plane(unit_kernel);
+  }
+
+  // O(e) and P(e_k; e_j) for e in [0, 1]^D.
+  float octant(const std::array<float, D>& e) const { return interpolate(octant_, e); }
+  float plane(unsigned k, const std::array<float, D>& e) const {
+    std::array<float, D> p;  // P's table is indexed (e_k, the others in order)
+    p[0] = e[k];
+    for (unsigned j = 0, n = 1; j < D; ++j)
+      if (j != k) p[n++] = e[j];
+    return interpolate(plane_, p);
+  }
+
+ private:
+  static constexpr std::size_t nodes() { return power(N + 1, D); }
+  static constexpr std::size_t power(std::size_t b, std::size_t e) { return e == 0 ? 1 : b * power(b, e - 1); }
+
+  // Node (i_0, ..., i_{D-1}) at i_0 + (N+1) i_1 + ...
+  static std::size_t node(const std::array<int, D>& i) {
+    std::size_t at = 0;
+    for (unsigned k = D; k-- > 0;) at = at * (N + 1) + static_cast<std::size_t>(i[k]);
+    return at;
+  }
+
+  // Turns per-cell integrals (stored at their lower node; the upper nodes are 0) into sums over
+  // every cell above a node along the axes from `first` on.
+  static void suffix_sums(std::vector<double>& t, unsigned first) {
+    for (unsigned axis = first; axis < D; ++axis) {
+      const std::size_t stride = power(N + 1, axis);
+      for (std::size_t at = 0; at < t.size(); ++at) {
+        const int i = static_cast<int>((at / stride) % (N + 1));
+        if (i != 0) continue;  // start of a line along `axis`
+        for (int k = N - 1; k >= 0; --k) t[at + k * stride] += t[at + (k + 1) * stride];
+      }
+    }
+  }
+
+  template <class Kernel>
+  void build_octant(const Kernel& W) {
+    std::vector<double> t(nodes(), 0.0);
+    const double step = 1.0 / (N * M);
+    const double sample_volume = std::pow(step, D);
+    for (std::size_t at = 0; at < t.size(); ++at) {
+      const std::array<int, D> cell = index_of(at);
+      if (!inside_grid(cell, 0)) continue;
+      double sum = 0.0;
+      for (std::size_t s = 0; s < power(M, D); ++s) {
+        double r2 = 0.0;
+        std::size_t rest = s;
+        for (unsigned k = 0; k < D; ++k, rest /= M) {
+          const double y = (cell[k] * M + static_cast<double>(rest % M) + 0.5) * step;
+          r2 += y * y;
+        }
+        sum += W.value(static_cast<float>(std::sqrt(r2)));
+      }
+      t[at] = sum * sample_volume;
+    }
+    suffix_sums(t, 0);
+    for (std::size_t at = 0; at < t.size(); ++at) octant_[at] = static_cast<float>(t[at]);
+  }
+
+  // P(a; ·): for every node a on axis 0, the integral over the remaining D - 1 axes.
+  template <class Kernel>
+  void build_plane(const Kernel& W) {
+    std::vector<double> t(nodes(), 0.0);
+    const double step = 1.0 / (N * M);
+    const double sample_area = std::pow(step, D - 1);
+    for (std::size_t at = 0; at < t.size(); ++at) {
+      const std::array<int, D> cell = index_of(at);
+      if (!inside_grid(cell, 1)) continue;
+      const double a = static_cast<double>(cell[0]) / N;
+      double sum = 0.0;
+      for (std::size_t s = 0; s < power(M, D - 1); ++s) {
+        double r2 = a * a;
+        std::size_t rest = s;
+        for (unsigned k = 1; k < D; ++k, rest /= M) {
+          const double y = (cell[k] * M + static_cast<double>(rest % M) + 0.5) * step;
+          r2 += y * y;
+        }
+        sum += W.value(static_cast<float>(std::sqrt(r2)));
+      }
+      t[at] = sum * sample_area;
+    }
+    suffix_sums(t, 1);
+    for (std::size_t at = 0; at < t.size(); ++at) plane_[at] = static_cast<float>(t[at]);
+  }
+
+  static std::array<int, D> index_of(std::size_t at) {
+    std::array<int, D> i;
+    for (unsigned k = 0; k < D; ++k, at /= (N + 1)) i[k] = static_cast<int>(at % (N + 1));
+    return i;
+  }
+  // Is the node the lower corner of a cell along the axes from `first` on?
+  static bool inside_grid(const std::array<int, D>& i, unsigned first) {
+    for (unsigned k = first; k < D; ++k)
+      if (i[k] >= N) return false;
+    return true;
+  }
+
+  static float interpolate(const std::vector<float>& t, const std::array<float, D>& e) {
+    std::array<int, D> base;
+    std::array<float, D> frac;
+    for (unsigned k = 0; k < D; ++k) {
+      const float u = std::fmin(std::fmax(e[k], 0.0f), 1.0f) * N;
+      base[k] = std::min(static_cast<int>(u), N - 1);
+      frac[k] = u - static_cast<float>(base[k]);
+    }
+    float sum = 0.0f;
+    for (unsigned corner = 0; corner < (1u << D); ++corner) {
+      std::array<int, D> i = base;
+      float w = 1.0f;
+      for (unsigned k = 0; k < D; ++k) {
+        const bool up = (corner >> k) & 1u;
+        i[k] += up;
+        w *= up ? frac[k] : 1.0f - frac[k];
+      }
+      sum += w * t[node(i)];
+    }
+    return sum;
+  }
+
+  std::vector<float> octant_, plane_;
+};
+
+// O(e) and its derivatives dO/de_k for any e (in units of h), by mirror symmetry from the
+// table: a bound e_k >= 1 leaves nothing of the support; e_k <= -1 constrains nothing, so the
+// region is twice the one bounded at 0; -1 < e_k < 0 is the whole slab less the mirrored part.
+template <std::size_t D>
+float octant(const OctantTable<D>& table, std::array<float, D> e, std::array<float, D>& derivative) {
+  derivative.fill(0.0f);
+  for (unsigned k = 0; k < D; ++k)
+    if (e[k] >= 1.0f) return 0.0f;
+  for (unsigned k = 0; k < D; ++k) {
+    if (e[k] >= 0.0f) continue;
+    const float mirrored = -e[k];
+    e[k] = 0.0f;
+    std::array<float, D> half_derivative;
+    const float half = octant(table, e, half_derivative);  // the bound at 0: half the slab
+    if (mirrored >= 1.0f) {
+      for (unsigned j = 0; j < D; ++j) derivative[j] = 2.0f * half_derivative[j];
+      derivative[k] = 0.0f;
+      return 2.0f * half;
+    }
+    e[k] = mirrored;
+    std::array<float, D> part_derivative;
+    const float part = octant(table, e, part_derivative);
+    for (unsigned j = 0; j < D; ++j) derivative[j] = 2.0f * half_derivative[j] - part_derivative[j];
+    derivative[k] = part_derivative[k];  // d/de_k of -O(-e_k, ...) = O_k(-e_k, ...)
+    return 2.0f * half - part;
+  }
+  for (unsigned k = 0; k < D; ++k) derivative[k] = -table.plane(k, e);
+  return table.octant(e);
+}
+
+}  // namespace usph_walls
