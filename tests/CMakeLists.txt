@@ -11,6 +11,7 @@ add_executable(usph_unit_tests
   unit/test_bad_scenes.cpp
   unit/test_pass_graph.cpp
   unit/test_timeline.cpp
+  unit/test_box_walls.cpp
 )
 target_link_libraries(usph_unit_tests PRIVATE usph_engine doctest::doctest)
 
@@ -22,8 +23,10 @@ set(USPH_TEST_DEFINITIONS
   USPH_TEST_SCENE_DIR="${PROJECT_SOURCE_DIR}/scenes"
   USPH_TEST_BAD_SCENE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/bad_scenes")
 target_compile_definitions(usph_unit_tests PRIVATE ${USPH_TEST_DEFINITIONS})
-# test_cell_batches.cpp compiles the fluid's cell loops (fluid_cells.hpp and the loop file it names).
-target_include_directories(usph_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/plugins/fluid)
+# test_cell_batches.cpp compiles the fluid's cell loops (fluid_cells.hpp and the loop file it names),
+# test_box_walls.cpp the box walls' kernel integrals.
+target_include_directories(usph_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/plugins/fluid
+  ${PROJECT_SOURCE_DIR}/plugins/box_walls)
 add_dependencies(usph_unit_tests gravity fluid boundary heat_source probe thrower nan_source)
 add_test(NAME unit COMMAND usph_unit_tests)
 

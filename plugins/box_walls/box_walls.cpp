@@ -18,8 +18,8 @@
 
 namespace {
 using usph_walls::OctantTable;
-
-enum Side { kInside = 0, kOutside = 1 };  // the particles are inside the box, or outside it
+using usph_walls::Side;
+using usph_walls::kInside;
 
 // Tables in units of the support radius, one per kernel and dimension, built at first use.
 template <std::size_t D>
@@ -42,35 +42,6 @@ void check_box(usph::Vec3 lo, usph::Vec3 hi, unsigned dimension, float h) {
                             " m), with max > min");
 }
 
-// V and grad V at x for a box [lo, hi] (in units of h: lo, hi and x divided by h).
-template <std::size_t D>
-float wall_volume(const OctantTable<D>& table, const float* x, const float* lo, const float* hi, Side side,
-                  float inv_h, float* gradient) {
-  // e_k: signed distance beyond the nearest face on axis k (> 0: outside the box's slab),
-  // de_k/dx_k = -1 for the lower face, +1 for the upper.
-  std::array<float, D> e, de_dx, derivative;
-  for (unsigned k = 0; k < D; ++k) {
-    const bool lower = x[k] - lo[k] < hi[k] - x[k];
-    e[k] = (lower ? lo[k] - x[k] : x[k] - hi[k]) * inv_h;
-    de_dx[k] = lower ? -1.0f : 1.0f;
-  }
-  float volume;
-  if (side == kOutside) {
-    volume = usph_walls::octant(table, e, derivative);  // the solid is the box
-  } else {
-    bool deep = true;  // more than h from every face: nothing of the walls in reach
-    for (unsigned k = 0; k < D; ++k) deep = deep && e[k] <= -1.0f;
-    if (deep) {
-      for (unsigned k = 0; k < 3; ++k) gradient[k] = 0.0f;
-      return 0.0f;
-    }
-    volume = 1.0f - usph_walls::octant(table, e, derivative);  // the solid is all but the box
-    for (unsigned k = 0; k < D; ++k) derivative[k] = -derivative[k];
-  }
-  for (unsigned k = 0; k < 3; ++k) gradient[k] = k < D ? derivative[k] * de_dx[k] * inv_h : 0.0f;
-  return volume;
-}
-
 template <std::size_t D>
 void volume_pass(const usph::Pass& pass) {
   const auto& table = table_for<D>(pass.kernel_type());
@@ -88,7 +59,7 @@ void volume_pass(const usph::Pass& pass) {
     const usph::Vec3 l = lo[i], u = hi[i], p = x[i];
     const float low[3] = {l.x, l.y, l.z}, high[3] = {u.x, u.y, u.z}, at[3] = {p.x, p.y, p.z};
     float g[3] = {0.0f, 0.0f, 0.0f};
-    const float v = w == 0.0f ? 0.0f : wall_volume(table, at, low, high, static_cast<Side>(side[i]), inv_h, g);
+    const float v = w == 0.0f ? 0.0f : usph_walls::box_wall_volume(table, at, low, high, static_cast<Side>(side[i]), inv_h, g);
     volume[i] = w * v;
     gradient.set(i, usph::Vec3(w * g[0], w * g[1], w * g[2]));
   }

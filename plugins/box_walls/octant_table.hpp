@@ -185,4 +185,35 @@ float octant(const OctantTable<D>& table, std::array<float, D> e, std::array<flo
   return table.octant(e);
 }
 
+enum Side { kInside = 0, kOutside = 1 };  // the particles are inside the box, or outside it
+
+// V and grad V at x for a box [lo, hi] ; x, lo and hi in metres, inv_h = 1 / h; gradient in 1/m.
+template <std::size_t D>
+float box_wall_volume(const OctantTable<D>& table, const float* x, const float* lo, const float* hi, Side side,
+                  float inv_h, float* gradient) {
+  // e_k: signed distance beyond the nearest face on axis k (> 0: outside the box's slab),
+  // de_k/dx_k = -1 for the lower face, +1 for the upper.
+  std::array<float, D> e, de_dx, derivative;
+  for (unsigned k = 0; k < D; ++k) {
+    const bool lower = x[k] - lo[k] < hi[k] - x[k];
+    e[k] = (lower ? lo[k] - x[k] : x[k] - hi[k]) * inv_h;
+    de_dx[k] = lower ? -1.0f : 1.0f;
+  }
+  float volume;
+  if (side == kOutside) {
+    volume = usph_walls::octant(table, e, derivative);  // the solid is the box
+  } else {
+    bool deep = true;  // more than h from every face: nothing of the walls in reach
+    for (unsigned k = 0; k < D; ++k) deep = deep && e[k] <= -1.0f;
+    if (deep) {
+      for (unsigned k = 0; k < 3; ++k) gradient[k] = 0.0f;
+      return 0.0f;
+    }
+    volume = 1.0f - usph_walls::octant(table, e, derivative);  // the solid is all but the box
+    for (unsigned k = 0; k < D; ++k) derivative[k] = -derivative[k];
+  }
+  for (unsigned k = 0; k < 3; ++k) gradient[k] = k < D ? derivative[k] * de_dx[k] * inv_h : 0.0f;
+  return volume;
+}
+
 }  // namespace usph_walls

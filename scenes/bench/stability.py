@@ -6,7 +6,8 @@ usage: stability.py FRAME.ply [--rest-density 1000] [--inner MINX MINY MINZ MAXX
 
 Fluid particles are those with fixed == 0; walls those with fixed != 0. "Inside" means inside
 the bounding box of the wall particles' centres; --inner also reports the particles beyond the
-container's inner faces (the walls' surface) and how far."""
+container's inner faces (the walls' surface) and how far. Walls without particles (box_walls)
+need --inner: then "inside" means inside the inner faces."""
 import argparse
 import struct
 import sys
@@ -48,14 +49,19 @@ def main():
     fluid = [i for i, f in enumerate(fixed) if f == 0]
     walls = [i for i, f in enumerate(fixed) if f != 0]
     axes = [a for a in 'xyz' if a in p]
-    lo = [min(p[a][i] for i in walls) for a in axes]
-    hi = [max(p[a][i] for i in walls) for a in axes]
-    outside = [i for i in fluid if any(not (lo[k] < p[a][i] < hi[k]) for k, a in enumerate(axes))]
+    if walls:
+        lo = [min(p[a][i] for i in walls) for a in axes]
+        hi = [max(p[a][i] for i in walls) for a in axes]
+    elif args.inner:
+        lo, hi = args.inner[:len(axes)], args.inner[3:3 + len(axes)]
+    else:
+        sys.exit(f'{args.frame}: no wall particles; give the walls\' inner faces with --inner')
+    outside = [i for i in fluid if any(not (lo[k] <= p[a][i] <= hi[k]) for k, a in enumerate(axes))]
     density = sorted(p['density'][i] for i in fluid)
     rest = args.rest_density
     excess = lambda d: 100.0 * (d / rest - 1.0)
     print(f'{args.frame}: {len(fluid)} fluid, {len(walls)} wall particles')
-    print(f'  fluid outside the wall particles: {len(outside)}')
+    print(f'  fluid outside the {"wall particles" if walls else "inner faces"}: {len(outside)}')
     if args.inner:
         inner_lo, inner_hi = args.inner[:3], args.inner[3:]
         depth = 0.0
