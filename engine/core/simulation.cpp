@@ -301,10 +301,16 @@ double Simulation::choose_time_step() {
   return dt;
 }
 
+// Names the scene's instances of the pass's behavior type, whose properties the pass was
+// given, so an error about a property value leads to its place in the scene file.
 void Simulation::fail_pass(const GraphNode& node, const std::string& message) const {
-  throw SimulationError(fmt::format("step {} at t = {:.6g} s: pass '{}' of behavior '{}' (plugin '{}' {}, {}) failed: {}",
+  std::vector<std::string> instances;
+  for (const auto& b : scene_.behaviors)
+    if (b.type == node.type) instances.push_back(fmt::format("{}:{}", scene_.file.string(), b.pointer));
+  throw SimulationError(fmt::format("step {} at t = {:.6g} s: pass '{}' of behavior '{}' (plugin '{}' {}, {}; {}) failed: {}",
                                     steps_, time_, node.pass->name, node.type->id, node.type->plugin->name,
-                                    node.type->plugin->version, node.type->plugin->file.string(), message));
+                                    node.type->plugin->version, node.type->plugin->file.string(),
+                                    fmt::join(instances, ", "), message));
 }
 
 void Simulation::run_group(const PassGroup& group) {

@@ -5,8 +5,10 @@
 // of Akinci's sum over wall particles (Bender et al. 2019, "Volume maps"), here exact for a
 // box, faces, edges and corners alike. Near a corner the solid within the support is bounded
 // by one face per axis (the box is at least 2h wide), so V is a kernel integral over an octant
-// (octant_table.hpp). Fluids read the two fields: rho += rho0 V, a -= rho0 (p / rho^2) grad V.
-// The weight scales the wall, so a keyed weight lets walls appear or dissolve.
+// (octant_table.hpp). Fluids read the two fields: rho += rho0 V, a -= 2 rho0 (p / rho^2) grad V.
+// The weight scales the wall, so a keyed weight lets walls appear or fade (see the README on
+// weight 0). A contact pass keeps particles one radius from the faces (splashes have no
+// pressure to be held by).
 #include "octant_table.hpp"
 
 #include <usph/kernels.hpp>
@@ -17,16 +19,21 @@
 #include <string>
 
 namespace {
-using usph_walls::OctantTable;
+using usph_walls::WallTables;
 using usph_walls::Side;
 using usph_walls::kInside;
 
-// Tables in units of the support radius, one per kernel and dimension, built at first use.
+// Tables in units of the support radius, one per kernel and dimension, built at first use
+// (under 0.2 s, in the first step).
+template <std::size_t D, class Kernel>
+const WallTables<D>& tables() {
+  static const WallTables<D> built{Kernel(1.0f, D)};
+  return built;
+}
+
 template <std::size_t D>
-const OctantTable<D>& table_for(usph_kernel_type kernel) {
-  static const OctantTable<D> cubic(usph::CubicSplineKernel(1.0f, D));
-  static const OctantTable<D> wendland(usph::WendlandC2Kernel(1.0f, D));
-  return kernel == USPH_KERNEL_WENDLAND_C2 ? wendland : cubic;
+const WallTables<D>& tables_for(usph_kernel_type kernel) {
+  return kernel == USPH_KERNEL_WENDLAND_C2 ? tables<D, usph::WendlandC2Kernel>() : tables<D, usph::CubicSplineKernel>();
 }
 
 const char* axis_name(unsigned k) { return k == 0 ? "x" : k == 1 ? "y" : "z"; }
@@ -44,7 +51,7 @@ void check_box(usph::Vec3 lo, usph::Vec3 hi, unsigned dimension, float h) {
 
 template <std::size_t D>
 void volume_pass(const usph::Pass& pass) {
-  const auto& table = table_for<D>(pass.kernel_type());
+  const auto& tables = tables_for<D>(pass.kernel_type());
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto volume = pass.write(USPH_FIELD_WALL_VOLUME);
   const auto gradient = pass.write_vec3(USPH_FIELD_WALL_GRADIENT);
@@ -59,7 +66,7 @@ void volume_pass(const usph::Pass& pass) {
     const usph::Vec3 l = lo[i], u = hi[i], p = x[i];
     const float low[3] = {l.x, l.y, l.z}, high[3] = {u.x, u.y, u.z}, at[3] = {p.x, p.y, p.z};
     float g[3] = {0.0f, 0.0f, 0.0f};
-    const float v = w == 0.0f ? 0.0f : usph_walls::box_wall_volume(table, at, low, high, static_cast<Side>(side[i]), inv_h, g);
+    const float v = w == 0.0f ? 0.0f : usph_walls::box_wall_volume(tables, at, low, high, static_cast<Side>(side[i]), inv_h, g);
     volume[i] = w * v;
     gradient.set(i, usph::Vec3(w * g[0], w * g[1], w * g[2]));
   }
@@ -70,6 +77,13 @@ void volume_pass(const usph::Pass& pass) {
 // have (its density stays below rest however deep it sinks: fluid and wall fractions still add
 // up to at most one), so without this contact a droplet would fall through the floor.
 // Runs after the engine has integrated velocities and before it moves the particles.
+// Along axis k, the velocity that keeps x within [low + r, high - r] after a step of 1 / inv_dt
+// (0 into a face the particle is already closer to than r).
+inline float contact_speed(float v, float x, float low, float high, float inv_dt) {
+  const float below = std::max(x - low, 0.0f), above = std::max(high - x, 0.0f);
+  return std::min(std::max(v, -below * inv_dt), above * inv_dt);
+}
+
 template <std::size_t D>
 void contact_pass(const usph::Pass& pass) {
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
@@ -77,20 +91,29 @@ void contact_pass(const usph::Pass& pass) {
   const auto lo = pass.vec3_property("min"), hi = pass.vec3_property("max");
   const auto side = pass.int_property("side");
   const auto weight = pass.weights();
-  const float dt = pass.dt();
+  const float inv_dt = 1.0f / pass.dt();
   const float radius = 0.5f * pass.particle_spacing();
-  for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
-    if (weight[i] == 0.0f || side[i] != kInside) continue;
-    const usph::Vec3 l = lo[i], u = hi[i], p = x[i];
-    const float low[3] = {l.x, l.y, l.z}, high[3] = {u.x, u.y, u.z}, at[3] = {p.x, p.y, p.z};
-    const usph::Vec3 old = v[i];
-    float vel[3] = {old.x, old.y, old.z};
+  const float* position[3] = {x.x, x.y, x.z};
+  float* velocity[3] = {v.x, v.y, v.z};
+  const uint32_t begin = pass.begin(), end = pass.end();
+  if (lo.uniform() && hi.uniform() && side.uniform() && weight.uniform()) {  // one loop per axis
+    if (weight[0] == 0.0f || side[0] != kInside) return;
+    const usph::Vec3 l = lo[0], u = hi[0];
+    const float low[3] = {l.x, l.y, l.z}, high[3] = {u.x, u.y, u.z};
     for (unsigned k = 0; k < D; ++k) {
-      // Gap to each face (0 once on or past it), and the speed that closes it in one step.
-      const float below = std::fmax(at[k] - low[k] - radius, 0.0f), above = std::fmax(high[k] - at[k] - radius, 0.0f);
-      vel[k] = std::fmin(std::fmax(vel[k], -below / dt), above / dt);
+      const float a = low[k] + radius, b = high[k] - radius;
+      const float* xk = position[k];
+      float* vk = velocity[k];
+      for (uint32_t i = begin; i < end; ++i) vk[i] = contact_speed(vk[i], xk[i], a, b, inv_dt);
     }
-    v.set(i, usph::Vec3(vel[0], vel[1], vel[2]));
+    return;
+  }
+  for (uint32_t i = begin; i < end; ++i) {
+    if (weight[i] == 0.0f || side[i] != kInside) continue;
+    const usph::Vec3 l = lo[i], u = hi[i];
+    const float low[3] = {l.x, l.y, l.z}, high[3] = {u.x, u.y, u.z};
+    for (unsigned k = 0; k < D; ++k)
+      velocity[k][i] = contact_speed(velocity[k][i], position[k][i], low[k] + radius, high[k] - radius, inv_dt);
   }
 }
 
@@ -121,12 +144,12 @@ usph::Behavior declare() {
       .reads(USPH_FIELD_POSITION)
       .writes(USPH_FIELD_WALL_VOLUME)
       .writes(USPH_FIELD_WALL_GRADIENT)
-      .doc("wall_volume = integral of W over the solid, and its gradient, from the kernel's octant table.")
+      .doc("wall_volume = integral of W over the solid, and its gradient, from the kernel's tabulated octant integrals.")
       .run<volume>();
   b.pass("contact", USPH_PASS_PARTICLE, USPH_STAGE_UPDATE)
       .reads(USPH_FIELD_POSITION)
       .writes(USPH_FIELD_VELOCITY)
-      .doc("Tank walls (side inside): the velocity into a face is cut so that no step ends beyond it.")
+      .doc("Tank walls (side inside): the velocity into a face is cut so that no step ends closer to it than one particle radius.")
       .run<contact>();
   return b;
 }

@@ -134,7 +134,7 @@ class OctantTable {
     std::array<int, D> base;
     std::array<float, D> frac;
     for (unsigned k = 0; k < D; ++k) {
-      const float u = std::fmin(std::fmax(e[k], 0.0f), 1.0f) * N;
+      const float u = std::min(std::max(e[k], 0.0f), 1.0f) * N;
       base[k] = std::min(static_cast<int>(u), N - 1);
       frac[k] = u - static_cast<float>(base[k]);
     }
@@ -185,35 +185,105 @@ float octant(const OctantTable<D>& table, std::array<float, D> e, std::array<flo
   return table.octant(e);
 }
 
+// O(e) as the walls need it, fast where it is cheap: only the bounds within reach
+// (-1 < e_k < 1) shape the region, so with one such bound (a face) O is a function of one
+// variable, with two (an edge, in 3D) of two; those are sampled from octant() once, on finer
+// grids over [-1, 1], and interpolated; corners take octant() itself.
+template <std::size_t D>
+class WallTables {
+ public:
+  static constexpr int N1 = 256, N2 = 128;  // intervals over [-1, 1]
+
+  template <class Kernel>
+  explicit WallTables(const Kernel& unit_kernel) : octant_(unit_kernel) {
+    std::array<float, D> e, derivative;
+    for (int i = 0; i <= N1; ++i) {
+      e.fill(-1.0f);
+      e[0] = node(i, N1);
+      face_[i] = usph_walls::octant(octant_, e, derivative);
+      face_slope_[i] = derivative[0];
+    }
+    if constexpr (D == 3)
+      for (int j = 0; j <= N2; ++j)
+        for (int i = 0; i <= N2; ++i) {
+          e = {node(i, N2), node(j, N2), -1.0f};
+          edge_[j * (N2 + 1) + i] = usph_walls::octant(octant_, e, derivative);
+          edge_slope_[j * (N2 + 1) + i] = derivative[0];
+        }
+  }
+
+  // O(e) and dO/de_k for any e in units of h.
+  float octant(const std::array<float, D>& e, std::array<float, D>& derivative) const {
+    derivative.fill(0.0f);
+    unsigned reach[D], m = 0;
+    for (unsigned k = 0; k < D; ++k) {
+      if (e[k] >= 1.0f) return 0.0f;  // nothing of the support beyond this bound
+      if (e[k] > -1.0f) reach[m++] = k;
+    }
+    if (m == 0) return 1.0f;
+    if (m == 1) {
+      const unsigned k = reach[0];
+      derivative[k] = lerp1(face_slope_, e[k]);
+      return lerp1(face_, e[k]);
+    }
+    if (D == 3 && m == 2) {
+      const unsigned a = reach[0], b = reach[1];
+      derivative[a] = lerp2(edge_slope_, e[a], e[b]);
+      derivative[b] = lerp2(edge_slope_, e[b], e[a]);  // O is symmetric in its bounds
+      return lerp2(edge_, e[a], e[b]);
+    }
+    return usph_walls::octant(octant_, e, derivative);
+  }
+
+ private:
+  static float node(int i, int n) { return -1.0f + 2.0f * static_cast<float>(i) / static_cast<float>(n); }
+  // Cell and fraction of u in [-1, 1] on a grid of n intervals.
+  static int cell(float u, int n, float& fraction) {
+    const float t = (std::min(std::max(u, -1.0f), 1.0f) + 1.0f) * 0.5f * static_cast<float>(n);
+    const int c = std::min(static_cast<int>(t), n - 1);
+    fraction = t - static_cast<float>(c);
+    return c;
+  }
+  static float lerp1(const std::array<float, N1 + 1>& t, float u) {
+    float f;
+    const int c = cell(u, N1, f);
+    return t[c] + f * (t[c + 1] - t[c]);
+  }
+  static float lerp2(const std::vector<float>& t, float u, float v) {
+    float fu, fv;
+    const int cu = cell(u, N2, fu), cv = cell(v, N2, fv);
+    const float* row = t.data() + cv * (N2 + 1) + cu;
+    const float low = row[0] + fu * (row[1] - row[0]);
+    const float high = row[N2 + 1] + fu * (row[N2 + 2] - row[N2 + 1]);
+    return low + fv * (high - low);
+  }
+
+  OctantTable<D> octant_;
+  std::array<float, N1 + 1> face_{}, face_slope_{};
+  std::vector<float> edge_ = std::vector<float>(D == 3 ? (N2 + 1) * (N2 + 1) : 0);
+  std::vector<float> edge_slope_ = std::vector<float>(D == 3 ? (N2 + 1) * (N2 + 1) : 0);
+};
+
 enum Side { kInside = 0, kOutside = 1 };  // the particles are inside the box, or outside it
 
-// V and grad V at x for a box [lo, hi] ; x, lo and hi in metres, inv_h = 1 / h; gradient in 1/m.
+// V and grad V at x for a box [lo, hi]; x, lo and hi in metres, inv_h = 1 / h; gradient in 1/m.
 template <std::size_t D>
-float box_wall_volume(const OctantTable<D>& table, const float* x, const float* lo, const float* hi, Side side,
-                  float inv_h, float* gradient) {
+float box_wall_volume(const WallTables<D>& tables, const float* x, const float* lo, const float* hi, Side side,
+                      float inv_h, float* gradient) {
   // e_k: signed distance beyond the nearest face on axis k (> 0: outside the box's slab),
   // de_k/dx_k = -1 for the lower face, +1 for the upper.
-  std::array<float, D> e, de_dx, derivative;
+  std::array<float, D> e, derivative;
+  float de_dx[D];
   for (unsigned k = 0; k < D; ++k) {
     const bool lower = x[k] - lo[k] < hi[k] - x[k];
     e[k] = (lower ? lo[k] - x[k] : x[k] - hi[k]) * inv_h;
     de_dx[k] = lower ? -1.0f : 1.0f;
   }
-  float volume;
-  if (side == kOutside) {
-    volume = usph_walls::octant(table, e, derivative);  // the solid is the box
-  } else {
-    bool deep = true;  // more than h from every face: nothing of the walls in reach
-    for (unsigned k = 0; k < D; ++k) deep = deep && e[k] <= -1.0f;
-    if (deep) {
-      for (unsigned k = 0; k < 3; ++k) gradient[k] = 0.0f;
-      return 0.0f;
-    }
-    volume = 1.0f - usph_walls::octant(table, e, derivative);  // the solid is all but the box
-    for (unsigned k = 0; k < D; ++k) derivative[k] = -derivative[k];
-  }
-  for (unsigned k = 0; k < 3; ++k) gradient[k] = k < D ? derivative[k] * de_dx[k] * inv_h : 0.0f;
-  return volume;
+  const float o = tables.octant(e, derivative);
+  // Obstacle: the solid is the box, V = O. Tank: the solid is all but the box, V = 1 - O.
+  const float sign = side == kOutside ? 1.0f : -1.0f;
+  for (unsigned k = 0; k < 3; ++k) gradient[k] = k < D ? sign * derivative[k] * de_dx[k] * inv_h : 0.0f;
+  return side == kOutside ? o : 1.0f - o;
 }
 
 }  // namespace usph_walls

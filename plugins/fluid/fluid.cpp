@@ -8,7 +8,8 @@
 // weigh rho0_i V_j in the density sum, push back with the fluid particle's own pressure, and
 // hold it back by its own laminar viscosity. Walls without particles (volume maps, such as
 // box_walls) act through the shared fields wall_volume V and wall_gradient: rho += rho0_i V,
-// a -= rho0_i (p_i / rho_i^2) grad V, the continuum limit of the same Akinci terms.
+// a -= 2 rho0_i (p_i / rho_i^2) grad V, the continuum limit of the symmetric pressure term
+// with the wall at the particle's own pressure.
 #include "fluid_cells.hpp"
 
 #include <usph/kernels.hpp>

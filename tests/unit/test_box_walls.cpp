@@ -63,7 +63,7 @@ TEST_CASE("box walls: the octant table holds the kernel's integrals over half sp
 }
 
 TEST_CASE("box walls: exact shares on a face, an edge and a corner, deep inside and far outside") {
-  const OctantTable<3> table(usph::CubicSplineKernel(1.0f, 3));
+  const usph_walls::WallTables<3> table(usph::CubicSplineKernel(1.0f, 3));
   float g[3];
   const auto tank = [&](float x, float y, float z) {
     const float at[3] = {x, y, z};
@@ -90,7 +90,7 @@ TEST_CASE("box walls: exact shares on a face, an edge and a corner, deep inside 
 }
 
 TEST_CASE("box walls: tank and obstacle shares add to one, gradients match finite differences") {
-  const OctantTable<3> table(usph::CubicSplineKernel(1.0f, 3));
+  const usph_walls::WallTables<3> table(usph::CubicSplineKernel(1.0f, 3));
   std::mt19937 random(7);
   std::uniform_real_distribution<float> near_face(-0.12f, 0.12f), along(0.0f, 1.0f);
   float g[3], unused[3];
