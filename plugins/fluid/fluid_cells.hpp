@@ -59,6 +59,11 @@ struct DensityCells {
   unsigned dimension;
 };
 
+// Non-uniform viscosity, artificial viscosity and speed of sound of a cell's candidates are
+// gathered once per cell into buffers of this many slots on the stack (fluid_cells.inc); a
+// cell with more slots gathers per particle instead.
+constexpr uint32_t kCellSlots = 2048;
+
 struct ForceCells {
   CellView cells;
   const float *x, *y, *z, *vx, *vy, *vz, *rho, *p;  // own particles
@@ -72,6 +77,7 @@ struct ForceCells {
   usph_kernel_type kernel;
   float h, eta2, laminar_factor;
   unsigned dimension;
+  uint32_t gather_limit = kCellSlots;  // at most kCellSlots; the tests lower it to reach the fallback
 };
 
 #define USPH_SIMD_PATHS_FILE "fluid_cells.inc"

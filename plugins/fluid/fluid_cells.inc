@@ -70,10 +70,8 @@ void density_loop(const DensityCells& a, const Kernel& W) {
   }
 }
 
-// Non-uniform viscosity, artificial viscosity and speed of sound of a cell's candidates,
-// gathered once per cell (not once per particle of the cell) into buffers on the stack; a cell
-// with more slots than kCellSlots gathers per particle instead.
-constexpr uint32_t kCellSlots = 2048;
+// Non-uniform properties of the candidates: gathered once per cell (not once per particle of
+// the cell) into buffers of kCellSlots (fluid_cells.hpp), or per particle in larger cells.
 
 // The candidates' property values of slots [k, k + width): from the cell's buffer, by index,
 // or the uniform value.
@@ -163,7 +161,7 @@ void force_loop(const ForceCells& a, const Kernel& W) {
   for (uint32_t c = 0; c < a.cells.count; ++c) {
     const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
     const uint32_t begin = a.cells.cell_begin[c], end = a.cells.cell_begin[c + 1];
-    if (kUniform || last - first > kCellSlots) {
+    if (kUniform || last - first > std::min(a.gather_limit, kCellSlots)) {
       const ByIndex nu{a.nu, a.cindex}, alpha{a.alpha, a.cindex}, sound{a.c, a.cindex};
       for (uint32_t i = begin; i < end; ++i)
         if (a.weight[i] != 0.0f) force_particle<kUniform, kArtificial>(a, W, i, first, last, nu, alpha, sound);

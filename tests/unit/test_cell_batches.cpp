@@ -230,7 +230,8 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
     wall_gx[i] = 3.0f, wall_gy[i] = -20.0f * float(i % 2), wall_gz[i] = 1.5f;
   }
   enum class Props { uniform, per_particle_equal, per_particle_varied };
-  const auto run = [&](usph::simd::Level level, Props props = Props::uniform) {
+  const auto run = [&](usph::simd::Level level, Props props = Props::uniform,
+                       uint32_t gather_limit = usph_fluid::kCellSlots) {
     const usph_fluid::CellPaths paths = usph_fluid::cell_paths_for(level);
     const bool varied = props == Props::per_particle_varied, uniform = props == Props::uniform;
     const usph::PropertyView<float> nu_view = uniform ? viscosity : usph::PropertyView<float>{(varied ? nu_varied : nu_each).data(), 1};
@@ -274,7 +275,7 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
                                          r.rho.data(), r.pressure.data(), wall_gx.data(), wall_gy.data(), wall_gz.data(), col(0), col(1), col(2), col(3), col(4), col(5),
                                          col(6), col(7), col(8), col(9), col(10), k.index, r.ax.data(), r.ay.data(),
                                          r.az.data(), weights, rest, nu_view, alpha_view, c_view, uniform, true,
-                                         USPH_KERNEL_CUBIC_SPLINE, h, 0.01f * h * h, 10.0f, 3});
+                                         USPH_KERNEL_CUBIC_SPLINE, h, 0.01f * h * h, 10.0f, 3, gather_limit});
     }
     return r;
   };
@@ -316,5 +317,11 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
     const Result r = run(level, Props::per_particle_varied);
     CHECK(max_relative(varied_reference.ax, r.ax) < 1e-4);
     CHECK(max_relative(varied_reference.az, r.az) < 1e-4);
+    // Cells of more slots than the gather buffer take the per-particle gathers: every cell
+    // here has more than 16.
+    const Result fallback = run(level, Props::per_particle_varied, 16);
+    CHECK(max_relative(varied_reference.ax, fallback.ax) < 1e-4);
+    CHECK(max_relative(varied_reference.ay, fallback.ay) < 1e-4);
+    CHECK(max_relative(varied_reference.az, fallback.az) < 1e-4);
   }
 }
