@@ -72,6 +72,8 @@ endforeach()
 foreach(plugin cohesion number_density hold_centre template_drag)
   add_test(NAME conform_example_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
 endforeach()
+# Passes that do nothing at the defaults, checked with property values that switch them on.
+add_test(NAME conform_box_walls_friction COMMAND usph conform $<TARGET_FILE:box_walls> --set wall_viscosity=0.01)
 
 # docs/behaviors.md is what `usph plugins --markdown` prints, and the plugin guide's code is
 # the examples' code.

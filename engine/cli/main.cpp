@@ -178,7 +178,22 @@ struct ConformArguments {
   std::string behavior;
   bool json = false;
   int threads = 2;
+  std::vector<std::string> settings;  // NAME=VALUE
 };
+
+// --set NAME=VALUE: VALUE as JSON (a number, [x, y, z], true) or else as a string.
+nlohmann::json property_settings(const std::vector<std::string>& settings) {
+  nlohmann::json properties = nlohmann::json::object();
+  for (const std::string& setting : settings) {
+    const auto equals = setting.find('=');
+    if (equals == std::string::npos || equals == 0)
+      throw std::invalid_argument(fmt::format("--set {}: expected NAME=VALUE", setting));
+    const std::string value = setting.substr(equals + 1);
+    nlohmann::json parsed = nlohmann::json::parse(value, nullptr, false);
+    properties[setting.substr(0, equals)] = parsed.is_discarded() ? nlohmann::json(value) : parsed;
+  }
+  return properties;
+}
 
 // Exit 0 only when every check held.
 int command_conform(const ConformArguments& args) {
@@ -186,6 +201,7 @@ int command_conform(const ConformArguments& args) {
   options.behavior = args.behavior;
   options.threads = args.threads;
   try {
+    options.properties = property_settings(args.settings);
     const conform::Report report = conform::check_plugin(args.plugin, options);
     if (args.json) fmt::print("{}\n", report.json().dump(2));
     else fmt::print("{}", report.text());
@@ -247,6 +263,7 @@ int main(int argc, char** argv) {
   conform_command->add_flag("--json", conform_args.json, "Print the report as JSON");
   conform_command->add_option("--threads", conform_args.threads, "N of the 1-thread vs N-thread check (default 2)")
       ->check(CLI::Range(2, 1024));
+  conform_command->add_option("--set", conform_args.settings, "Check with this property value instead of the default: NAME=VALUE (repeatable)");
 
   CLI11_PARSE(app, argc, argv);
   spdlog::set_pattern("[%H:%M:%S] %^%l%$ %v");

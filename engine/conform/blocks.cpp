@@ -112,15 +112,18 @@ std::vector<Block> standard_blocks() {
   return blocks;
 }
 
-SceneDesc default_scene(const BehaviorType& type, const Registry& registry) {
+SceneDesc default_scene(const BehaviorType& type, const Registry& registry, const nlohmann::json& properties) {
   SceneDesc scene;
   scene.sets.emplace_back().name = "block";
   BehaviorInstanceDesc& instance = scene.behaviors.emplace_back();
   instance.name = instance.type_id = type.id;
-  instance.tracks.emplace_back();                  // every particle, weight 1
-  instance.properties = nlohmann::json::object();  // none given: the defaults
-  SceneErrors errors("(defaults)");
+  instance.tracks.emplace_back();  // every particle, weight 1
+  instance.properties = nlohmann::json::object();
+  for (const auto& [name, value] : properties.items())
+    if (type.find_property(name) >= 0) instance.properties[name] = value;
+  SceneErrors errors("--set");
   resolve_behaviors(scene, registry, errors);
+  if (!errors.empty()) throw std::invalid_argument(errors.joined());
   return scene;
 }
 

@@ -619,7 +619,7 @@ void check_behavior(const BehaviorType& type, const std::vector<FieldInfo>& plug
   report.results.push_back(check_units_docs(type));
   report.results.push_back(check_standard_names(type));
 
-  const SceneDesc scene = default_scene(type, registry);
+  const SceneDesc scene = default_scene(type, registry, options.properties);
   std::vector<std::unique_ptr<Bench>> benches;
   try {
     for (const Block& block : standard_blocks())
@@ -671,6 +671,12 @@ Report check_plugin(const std::filesystem::path& file, const Options& options) {
   if (!options.behavior.empty() && !registry.find(options.behavior))
     throw std::invalid_argument(fmt::format("plugin '{}' has no behavior '{}'; it has: {}", plugin.name, options.behavior,
                                             fmt::join(registry.ids(), ", ")));
+  for (const auto& [name, value] : options.properties.items()) {
+    bool declared = false;
+    for (const auto& type : registry.behaviors())
+      declared = declared || ((options.behavior.empty() || type->id == options.behavior) && type->find_property(name) >= 0);
+    if (!declared) throw std::invalid_argument(fmt::format("--set {}: no checked behavior of plugin '{}' has this property", name, plugin.name));
+  }
   check_loaded_plugin(registry, report);
   const std::vector<FieldInfo> fields = fields_of(registry);
   for (const auto& type : registry.behaviors())

@@ -24,6 +24,10 @@ struct CheckResult {
 struct Options {
   std::string behavior;  // check only this behavior id (empty: every behavior of the plugin)
   int threads = 2;       // the N of "1 thread against N threads"
+  // Property values to check with instead of the defaults, as a scene's "properties" (so a
+  // pass that does nothing at the defaults is exercised too); each behavior takes the names it
+  // declares, and a name no checked behavior declares is an error.
+  nlohmann::json properties = nlohmann::json::object();
 };
 
 struct Report {

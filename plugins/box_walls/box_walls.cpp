@@ -9,6 +9,7 @@
 // The weight scales the wall, so a keyed weight lets walls appear or fade (see the README on
 // weight 0). A contact pass keeps particles one radius from the faces (splashes have no
 // pressure to be held by).
+#include "face_friction.hpp"
 #include "octant_table.hpp"
 
 #include <usph/kernels.hpp>
@@ -34,6 +35,17 @@ const WallTables<D>& tables() {
 template <std::size_t D>
 const WallTables<D>& tables_for(usph_kernel_type kernel) {
   return kernel == USPH_KERNEL_WENDLAND_C2 ? tables<D, usph::WendlandC2Kernel>() : tables<D, usph::CubicSplineKernel>();
+}
+
+template <std::size_t D, class Kernel>
+const usph_walls::FaceFriction<D>& friction() {
+  static const usph_walls::FaceFriction<D> built{Kernel(1.0f, D)};
+  return built;
+}
+
+template <std::size_t D>
+const usph_walls::FaceFriction<D>& friction_for(usph_kernel_type kernel) {
+  return kernel == USPH_KERNEL_WENDLAND_C2 ? friction<D, usph::WendlandC2Kernel>() : friction<D, usph::CubicSplineKernel>();
 }
 
 const char* axis_name(unsigned k) { return k == 0 ? "x" : k == 1 ? "y" : "z"; }
@@ -117,6 +129,68 @@ void contact_pass(const usph::Pass& pass) {
   }
 }
 
+// Viscous friction, a_i = 2 (d + 2) nu_w T v_i (the walls at rest): Akinci's laminar term over
+// wall particles in the continuum (face_friction.hpp), each face in reach adding its tensor —
+// exact on a face; at edges and corners the faces' overlap counts twice.
+template <std::size_t D>
+void friction_pass(const usph::Pass& pass) {
+  const auto nu = pass.scalar_property("wall_viscosity");
+  if (nu.uniform() && nu[0] == 0.0f) return;
+  const auto& table = friction_for<D>(pass.kernel_type());
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION), v = pass.read_vec3(USPH_FIELD_VELOCITY);
+  const auto a = pass.write_vec3(USPH_FIELD_ACCELERATION);
+  const auto lo = pass.vec3_property("min"), hi = pass.vec3_property("max");
+  const auto side = pass.int_property("side");
+  const auto weight = pass.weights();
+  const float h = pass.support_radius(), inv_h = 1.0f / h;
+  const float laminar = 2.0f * (static_cast<float>(D) + 2.0f) * inv_h * inv_h;
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+    const float w = weight[i] * nu[i];
+    if (w == 0.0f) continue;
+    const usph::Vec3 l = lo[i], u = hi[i], p = x[i], vi = v[i];
+    const float low[3] = {l.x, l.y, l.z}, high[3] = {u.x, u.y, u.z}, at[3] = {p.x, p.y, p.z};
+    const float vel[3] = {vi.x, vi.y, vi.z};
+    const bool tank = side[i] == kInside;
+    float distance[3], diagonal[3] = {0.0f, 0.0f, 0.0f};
+    bool in_reach = true;
+    for (unsigned k = 0; k < D; ++k) {
+      // To the nearest face, > 0 on the fluid's side (inside a tank, outside an obstacle).
+      const float inside = std::min(at[k] - low[k], high[k] - at[k]) * inv_h;
+      distance[k] = tank ? inside : -inside;
+      in_reach = in_reach && (tank || distance[k] < 1.0f);  // an obstacle needs every axis
+    }
+    if (!in_reach) continue;
+    for (unsigned k = 0; k < D; ++k) {
+      // A tank's face beyond reach, or an obstacle's slab the particle is deep within: no face.
+      if (distance[k] >= 1.0f || (!tank && distance[k] <= -1.0f)) continue;
+      float normal, tangential;
+      table.at(distance[k], normal, tangential);
+      for (unsigned j = 0; j < D; ++j) diagonal[j] += j == k ? normal : tangential;
+    }
+    a.add(i, usph::Vec3(w * laminar * diagonal[0] * vel[0], w * laminar * diagonal[1] * vel[1],
+                        D == 3 ? w * laminar * diagonal[2] * vel[2] : 0.0f));
+  }
+}
+
+void friction(const usph::Pass& pass) {
+  if (pass.dimension() == 3) friction_pass<3>(pass);
+  else friction_pass<2>(pass);
+}
+
+// Explicit friction is stable while dt * 2 (d + 2) nu_w |T| < 2; bounded at half that.
+double time_step(const usph::Pass& pass) {
+  const auto nu = pass.scalar_property("wall_viscosity");
+  float nu_max = 0.0f;
+  if (nu.uniform()) nu_max = nu[0];
+  else
+    for (uint32_t i = 0; i < pass.particle_count(); ++i) nu_max = std::max(nu_max, nu[i]);
+  if (nu_max <= 0.0f) return 0.0;  // no bound
+  const unsigned d = pass.dimension();
+  const float t_max = d == 3 ? friction_for<3>(pass.kernel_type()).largest() : friction_for<2>(pass.kernel_type()).largest();
+  const double h = pass.support_radius();
+  return h * h / (2.0 * (d + 2.0) * nu_max * t_max);
+}
+
 void contact(const usph::Pass& pass) {
   if (pass.dimension() == 3) contact_pass<3>(pass);
   else contact_pass<2>(pass);
@@ -135,6 +209,9 @@ usph::Behavior declare() {
       .doc("Lower corner of the box.");
   b.vec3("max", {1, 1, 1}).range(-1e6, 1e6).unit("m").blend(USPH_BLEND_DOMINANT)
       .doc("Upper corner of the box; at least twice the support radius from min on every axis.");
+  b.scalar("wall_viscosity", 0).range(0, 1e3).unit("m^2/s")
+      .doc("Kinematic viscosity of the fluid against the walls: no slip in proportion (as the fluid's own viscosity "
+           "against Akinci wall particles); 0: frictionless walls.");
   b.enumeration("side", {"inside", "outside"}, kInside)
       .doc("inside: the particles are held in the box (a tank); outside: the box is a solid obstacle.");
   b.field(USPH_FIELD_WALL_VOLUME, USPH_FIELD_FLOAT, 0.0, "1",
@@ -146,6 +223,14 @@ usph::Behavior declare() {
       .writes(USPH_FIELD_WALL_GRADIENT)
       .doc("wall_volume = integral of W over the solid, and its gradient, from the kernel's tabulated octant integrals.")
       .run<volume>();
+  b.pass("friction", USPH_PASS_PARTICLE, USPH_STAGE_FORCE)
+      .weight_linear()
+      .reads(USPH_FIELD_POSITION)
+      .reads(USPH_FIELD_VELOCITY)
+      .accumulates(USPH_FIELD_ACCELERATION)
+      .doc("Viscous wall friction 2 (d + 2) wall_viscosity T v, T the continuum Akinci tensor of each face in reach.")
+      .run<friction>();
+  b.time_step_bound<time_step>();
   b.pass("contact", USPH_PASS_PARTICLE, USPH_STAGE_UPDATE)
       .reads(USPH_FIELD_POSITION)
       .writes(USPH_FIELD_VELOCITY)

@@ -28,6 +28,14 @@ expect_status 1 "--behavior of no such behavior" "$usph" conform "$plugins/usph_
 expect "  names the behaviors it has" "has no behavior 'nope'; it has: gravity"
 expect_status nonzero "no plugin given" "$usph" conform
 expect "  says so" "plugin is required"
+expect_status 0 "--set switches a pass on" "$usph" conform "$plugins/usph_box_walls.so" --set wall_viscosity=0.01
+expect "  the friction pass is checked for weight linearity" "PASS  weights.linear "
+expect_status 1 "--set of a property no behavior has" "$usph" conform "$plugins/usph_box_walls.so" --set viscosty=1
+expect "  names it" "--set viscosty: no checked behavior of plugin 'box_walls' has this property"
+expect_status 1 "--set out of range" "$usph" conform "$plugins/usph_box_walls.so" --set wall_viscosity=-1
+expect "  gives the range" "-1 is outside the range [0, 1000] of property 'wall_viscosity'"
+expect_status 1 "--set without =" "$usph" conform "$plugins/usph_box_walls.so" --set wall_viscosity
+expect "  says what it expected" "expected NAME=VALUE"
 expect_status nonzero "--threads 1 (no second thread count to compare)" "$usph" conform "$plugins/usph_gravity.so" --threads 1
 expect "  says so" "--threads"
 

@@ -1,5 +1,6 @@
 // box_walls' kernel integrals (plugins/box_walls/octant_table.hpp) against independent
 // quadrature and exact values: the share of the support beyond a face, an edge or a corner.
+#include "face_friction.hpp"
 #include "octant_table.hpp"
 
 #include <doctest/doctest.h>
@@ -120,4 +121,53 @@ TEST_CASE("box walls: tank and obstacle shares add to one, gradients match finit
   // The gradient peaks at 1.4 / h = 14 /m; the difference of the interpolated table is off by
   // the interpolation's slope error, of order the table's cell (h / 64) times the curvature.
   CHECK(worst_gradient < 0.005 * 14.0);
+}
+
+namespace {
+
+// sum over a fine lattice of wall points beyond a face at distance f (the continuum limit the
+// table holds), with h = 1: F(r) u² / (r² + η²) and F(r) v² / (r² + η²) times the cell volume.
+template <std::size_t D, class Kernel>
+void lattice_friction(const Kernel& W, double f, double& normal, double& tangential) {
+  const int n = 80;  // points per unit length
+  const double step = 1.0 / n;
+  normal = tangential = 0.0;
+  for (int i = -n; i < n; ++i)
+    for (int j = -n; j < n; ++j)
+      for (int k = D == 3 ? -n : 0; k < (D == 3 ? n : 1); ++k) {
+        const double u = (i + 0.5) * step, v = (j + 0.5) * step, w = D == 3 ? (k + 0.5) * step : 0.0;
+        if (u <= f) continue;
+        const double r2 = u * u + v * v + w * w;
+        if (r2 >= 1.0) continue;
+        const double g = W.gradient_factor(float(std::sqrt(r2))) / (r2 + 0.01) * std::pow(step, D);
+        normal += g * u * u, tangential += g * v * v;
+      }
+}
+
+template <std::size_t D, class Kernel>
+void check_friction(const Kernel& W) {
+  const usph_walls::FaceFriction<D> table(W);
+  for (float f : {-0.5f, 0.0f, 0.25f, 0.5f}) {
+    double normal, tangential;
+    lattice_friction<D>(W, f, normal, tangential);
+    float tn, tt;
+    table.at(f, tn, tt);
+    INFO("D = " << D << ", f = " << f << ": table " << tn << ", " << tt << "; lattice " << normal << ", " << tangential);
+    CHECK(tn < 0.0f);  // friction opposes the motion
+    CHECK(tt < 0.0f);
+    CHECK(tn == doctest::Approx(normal).epsilon(0.01));
+    CHECK(tt == doctest::Approx(tangential).epsilon(0.01));
+  }
+  float tn, tt;
+  table.at(1.0f, tn, tt);  // beyond reach
+  CHECK(tn == 0.0f);
+  CHECK(tt == 0.0f);
+}
+
+}  // namespace
+
+TEST_CASE("box walls: the friction tensor of a face is the continuum of Akinci's laminar sum") {
+  check_friction<3>(usph::CubicSplineKernel(1.0f, 3));
+  check_friction<2>(usph::CubicSplineKernel(1.0f, 2));
+  check_friction<3>(usph::WendlandC2Kernel(1.0f, 3));
 }
