@@ -103,12 +103,6 @@ PropertyDecl read_property(const usph_property_decl& p, const std::string& where
   return d;
 }
 
-// Shared fields of usph/standard_names.h: behaviors may declare them, with this type only.
-const std::pair<std::string_view, usph_field_type> shared_field_types[] = {
-    {USPH_FIELD_WALL_VOLUME, USPH_FIELD_FLOAT},
-    {USPH_FIELD_WALL_GRADIENT, USPH_FIELD_VEC3},
-};
-
 FieldInfo read_field(const usph_field_decl& f, const std::string& where, const std::string& owner) {
   require_size(f, "field", where);
   FieldInfo info;
@@ -125,10 +119,10 @@ FieldInfo read_field(const usph_field_decl& f, const std::string& where, const s
     if (standard.name == info.name && standard.type != info.type)
       refuse(LoadRule::types, "{}: field '{}' clashes with the standard field of type {}", where, info.name,
              to_string(standard.type));
-  for (const auto& [name, type] : shared_field_types)
-    if (name == info.name && type != info.type)
+  for (const SharedField& shared : shared_fields())
+    if (shared.name == info.name && shared.type != info.type)
       refuse(LoadRule::types, "{}: shared field '{}' must be declared with type {} (usph/standard_names.h)", where,
-             info.name, to_string(type));
+             info.name, to_string(shared.type));
   return info;
 }
 
@@ -207,6 +201,14 @@ int BehaviorType::find_property(std::string_view name) const {
   for (std::size_t k = 0; k < properties.size(); ++k)
     if (properties[k].name == name) return static_cast<int>(k);
   return -1;
+}
+
+const std::vector<SharedField>& shared_fields() {
+  static const std::vector<SharedField> fields = {
+      {USPH_FIELD_WALL_VOLUME, USPH_FIELD_FLOAT},
+      {USPH_FIELD_WALL_GRADIENT, USPH_FIELD_VEC3},
+  };
+  return fields;
 }
 
 const std::vector<FieldInfo>& standard_fields() {

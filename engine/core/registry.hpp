@@ -92,6 +92,16 @@ struct LoadFailure {
 // The standard fields every particle has (see usph/standard_names.h).
 const std::vector<FieldInfo>& standard_fields();
 
+// The shared fields of usph/standard_names.h: declared by behaviors, one column however many
+// do, with this type only. Each is recomputed every step by the behaviors that write it, so
+// when none of them is active it goes back to its initial value (walls that have faded out
+// leave nothing behind).
+struct SharedField {
+  std::string name;
+  usph_field_type type;
+};
+const std::vector<SharedField>& shared_fields();
+
 class Registry {
  public:
   // Loads every shared library in each folder (not recursive), in name order. Earlier folders

@@ -99,6 +99,22 @@ void Simulation::prepare() {
   prepared_ = true;
 }
 
+// A shared field no active behavior writes any more goes back to its initial value (see
+// shared_fields()); other fields keep what an inactive behavior last wrote (state, such as a
+// temperature).
+void Simulation::reset_unwritten_shared_fields(const std::vector<const BehaviorType*>& active) {
+  for (const SharedField& shared : shared_fields()) {
+    const int field = particles_.find(shared.name);
+    if (field < 0) continue;
+    bool written = false;
+    for (const BehaviorType* type : active)
+      for (const PassDecl& pass : type->passes)
+        for (const FieldAccess& a : pass.accesses)
+          written = written || (a.field == shared.name && (a.access == USPH_WRITE || a.access == USPH_ACCUMULATE));
+    if (!written) particles_.reset_to_initial(field);
+  }
+}
+
 void Simulation::evaluate_behaviors() {
   blender_->evaluate(time_, particles_);
   std::vector<int>& active = active_scratch_;
@@ -116,6 +132,7 @@ void Simulation::evaluate_behaviors() {
   }
   scheduled_types_ = active;
   graph_built_ = true;
+  reset_unwritten_shared_fields(types);
   ++graph_builds_;
   accumulated_ = graph_.accumulated_fields();
   if (std::find(accumulated_.begin(), accumulated_.end(), acceleration_) == accumulated_.end())

@@ -92,6 +92,7 @@ class Simulation {
   void spawn_particles();
   void sort_and_search();
   void evaluate_behaviors();
+  void reset_unwritten_shared_fields(const std::vector<const BehaviorType*>& active);
   double choose_time_step();
   void run_group(const PassGroup& group);
   void run_cluster_group(const PassGroup& group);

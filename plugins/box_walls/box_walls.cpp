@@ -6,8 +6,8 @@
 // box, faces, edges and corners alike. Near a corner the solid within the support is bounded
 // by one face per axis (the box is at least 2h wide), so V is a kernel integral over an octant
 // (octant_table.hpp). Fluids read the two fields: rho += rho0 V, a -= 2 rho0 (p / rho^2) grad V.
-// The weight scales the wall, so a keyed weight lets walls appear or fade (see the README on
-// weight 0). A contact pass keeps particles one radius from the faces (splashes have no
+// The weight scales the wall, so a keyed weight lets walls appear or fade (at weight 0 the
+// engine sets the shared fields back to 0). A contact pass keeps particles one radius from the faces (splashes have no
 // pressure to be held by).
 #include "face_friction.hpp"
 #include "octant_table.hpp"

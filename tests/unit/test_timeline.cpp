@@ -3,6 +3,7 @@
 
 #include <doctest/doctest.h>
 #include <fmt/format.h>
+#include <usph/standard_names.h>
 
 using namespace usph;
 using engine::Curve;
@@ -231,4 +232,23 @@ TEST_CASE("scheduling: an instance at weight 0 everywhere has no pass and is nev
   CHECK(particles.at_initial(late_weight));  // back at 0 everywhere: free again
   CHECK(field_of_set(sim, "weight_late", 1) == 0.0f);
   CHECK(field_of_set(sim, "probe_value", 1) == 1.0f);  // what the pass wrote stays, sorted along
+}
+
+TEST_CASE("scheduling: walls keyed out leave no wall volume behind (shared fields go back to 0)") {
+  // Box walls around set a (x, y in [0, 0.5]; h = 0.2), keyed from 1 to 0 at t = 0.05: while
+  // on, the particles at the faces see a wall share; once the walls have no pass, none.
+  auto loaded = test::load_scene(test::write_temp("walls_out.json", two_sets(R"(
+    { "name": "walls", "type": "box_walls", "properties": { "min": [0, 0], "max": [0.5, 0.5] },
+      "tracks": [ { "particles": ["a"], "interpolation": "step", "keys": [[0, 1], [0.05, 0]] } ] })")));
+  loaded.scene.fixed_step = 0.01;
+  engine::Simulation sim(loaded.scene);
+  const auto& particles = sim.particles();
+  const int wall = particles.find(USPH_FIELD_WALL_VOLUME);
+  REQUIRE(wall >= 0);
+  sim.step();
+  CHECK(field_of_set(sim, USPH_FIELD_WALL_VOLUME, 0) > 0.1f);  // a's first particle sits by two faces
+  CHECK_FALSE(particles.at_initial(wall));
+  while (sim.time() < 0.075) sim.step();
+  CHECK(particles.at_initial(wall));
+  CHECK(field_of_set(sim, USPH_FIELD_WALL_VOLUME, 0) == 0.0f);
 }
