@@ -214,9 +214,7 @@ usph::Behavior declare() {
            "against Akinci wall particles); 0: frictionless walls.");
   b.enumeration("side", {"inside", "outside"}, kInside)
       .doc("inside: the particles are held in the box (a tank); outside: the box is a solid obstacle.");
-  b.field(USPH_FIELD_WALL_VOLUME, USPH_FIELD_FLOAT, 0.0, "1",
-          "Fraction of the kernel support inside solid walls, times the walls' weight.");
-  b.field(USPH_FIELD_WALL_GRADIENT, USPH_FIELD_VEC3, 0.0, "1/m", "Gradient of wall_volume.");
+  usph::declare_wall_fields(b);
   b.pass("volume", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
       .reads(USPH_FIELD_POSITION)
       .writes(USPH_FIELD_WALL_VOLUME)

@@ -29,10 +29,7 @@ class OctantTable {
 
   template <class Kernel>
   explicit OctantTable(const Kernel& unit_kernel)  // a kernel of support radius 1
-      : octant_(nodes()), plane_(nodes()) {
-    build_octant(unit_kernel);
-    build_plane(unit_kernel);
-  }
+      : octant_(build(unit_kernel, 0)), plane_(build(unit_kernel, 1)) {}
 
   // O(e) and P(e_k; e_j) for e in [0, 1]^D.
   float octant(const std::array<float, D>& e) const { return interpolate(octant_, e); }
@@ -68,54 +65,33 @@ class OctantTable {
     }
   }
 
+  // Per node: the integral of W over the cells above it along the axes from `first` on (M
+  // midpoint samples a cell and axis), the axes before `first` held at the node's coordinate.
+  // first = 0 gives O, first = 1 gives P (the plane through the node on axis 0).
   template <class Kernel>
-  void build_octant(const Kernel& W) {
+  static std::vector<float> build(const Kernel& W, unsigned first) {
     std::vector<double> t(nodes(), 0.0);
     const double step = 1.0 / (N * M);
-    const double sample_volume = std::pow(step, D);
+    const double sample_measure = std::pow(step, D - first);
     for (std::size_t at = 0; at < t.size(); ++at) {
       const std::array<int, D> cell = index_of(at);
-      if (!inside_grid(cell, 0)) continue;
+      if (!inside_grid(cell, first)) continue;
+      double held = 0.0;
+      for (unsigned k = 0; k < first; ++k) held += std::pow(static_cast<double>(cell[k]) / N, 2);
       double sum = 0.0;
-      for (std::size_t s = 0; s < power(M, D); ++s) {
-        double r2 = 0.0;
+      for (std::size_t s = 0; s < power(M, D - first); ++s) {
+        double r2 = held;
         std::size_t rest = s;
-        for (unsigned k = 0; k < D; ++k, rest /= M) {
+        for (unsigned k = first; k < D; ++k, rest /= M) {
           const double y = (cell[k] * M + static_cast<double>(rest % M) + 0.5) * step;
           r2 += y * y;
         }
         sum += W.value(static_cast<float>(std::sqrt(r2)));
       }
-      t[at] = sum * sample_volume;
+      t[at] = sum * sample_measure;
     }
-    suffix_sums(t, 0);
-    for (std::size_t at = 0; at < t.size(); ++at) octant_[at] = static_cast<float>(t[at]);
-  }
-
-  // P(a; ·): for every node a on axis 0, the integral over the remaining D - 1 axes.
-  template <class Kernel>
-  void build_plane(const Kernel& W) {
-    std::vector<double> t(nodes(), 0.0);
-    const double step = 1.0 / (N * M);
-    const double sample_area = std::pow(step, D - 1);
-    for (std::size_t at = 0; at < t.size(); ++at) {
-      const std::array<int, D> cell = index_of(at);
-      if (!inside_grid(cell, 1)) continue;
-      const double a = static_cast<double>(cell[0]) / N;
-      double sum = 0.0;
-      for (std::size_t s = 0; s < power(M, D - 1); ++s) {
-        double r2 = a * a;
-        std::size_t rest = s;
-        for (unsigned k = 1; k < D; ++k, rest /= M) {
-          const double y = (cell[k] * M + static_cast<double>(rest % M) + 0.5) * step;
-          r2 += y * y;
-        }
-        sum += W.value(static_cast<float>(std::sqrt(r2)));
-      }
-      t[at] = sum * sample_area;
-    }
-    suffix_sums(t, 1);
-    for (std::size_t at = 0; at < t.size(); ++at) plane_[at] = static_cast<float>(t[at]);
+    suffix_sums(t, first);
+    return std::vector<float>(t.begin(), t.end());
   }
 
   static std::array<int, D> index_of(std::size_t at) {

@@ -244,9 +244,7 @@ usph::Behavior declare() {
 
   b.field(kDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3", "SPH density by summation.");
   b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "Tait pressure, clamped at 0.");
-  b.field(USPH_FIELD_WALL_VOLUME, USPH_FIELD_FLOAT, 0.0, "1",
-          "Fraction of the kernel support inside solid walls, times the walls' weight.");
-  b.field(USPH_FIELD_WALL_GRADIENT, USPH_FIELD_VEC3, 0.0, "1/m", "Gradient of wall_volume.");
+  usph::declare_wall_fields(b);
 
   b.pass("mass", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
       .reads(USPH_FIELD_VOLUME)

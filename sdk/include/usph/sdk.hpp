@@ -474,6 +474,14 @@ class Behavior {
   usph_behavior_decl decl_{};
 };
 
+// Declares the shared wall fields of usph/standard_names.h (wall_volume, wall_gradient) with
+// their type, unit and doc: for walls that write them and for what reads them.
+inline void declare_wall_fields(Behavior& b) {
+  b.field(USPH_FIELD_WALL_VOLUME, USPH_FIELD_FLOAT, 0.0, "1",
+          "Share of the kernel support inside solid walls (integral of W over them), times the walls' weight.");
+  b.field(USPH_FIELD_WALL_GRADIENT, USPH_FIELD_VEC3, 0.0, "1/m", "Gradient of wall_volume.");
+}
+
 // The plugin: a library with one or more behaviors.
 class Plugin {
  public:
