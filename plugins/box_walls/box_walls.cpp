@@ -1,14 +1,16 @@
-// box_walls: the walls of an axis-aligned box as a volume map — no wall particles.
+// box_walls and box_obstacle: the walls of an axis-aligned box that holds the particles, and a
+// solid box among them, as volume maps — no wall particles.
 //
-// For every particle the behavior is on, the fraction of its kernel support that lies inside
-// the solid, V = integral over the solid of W(x - y) dy, and its gradient: the continuum form
-// of Akinci's sum over wall particles (Bender et al. 2019, "Volume maps"), here exact for a
-// box, faces, edges and corners alike. Near a corner the solid within the support is bounded
-// by one face per axis (the box is at least 2h wide), so V is a kernel integral over an octant
-// (octant_table.hpp). Fluids read the two fields: rho += rho0 V, a -= 2 rho0 (p / rho^2) grad V.
-// The weight scales the wall, so a keyed weight lets walls appear or fade (at weight 0 the
-// engine sets the shared fields back to 0). A contact pass keeps particles one radius from the faces (splashes have no
-// pressure to be held by).
+// For every particle the behavior is on, the share of its kernel support that lies inside the
+// solid, V = integral over the solid of W(x - y) dy, and its gradient: the continuum form of
+// Akinci's sum over wall particles (Bender et al. 2019, "Volume maps"), here exact for a box,
+// faces, edges and corners alike. Near a corner the solid within the support is bounded by one
+// face per axis (the box is at least 2h wide), so V is a kernel integral over an octant
+// (octant_table.hpp). Walls accumulate into the shared fields, so a tank and obstacles add up;
+// fluids read them: rho += rho0 V, a -= 2 rho0 (p / rho^2) grad V. The weight scales the walls,
+// so keyed weights let them appear or fade (with no wall active, the engine sets the shared
+// fields back to 0). Viscous friction (wall_viscosity) and a contact pass that keeps particles
+// one radius from the faces complete them.
 #include "face_friction.hpp"
 #include "octant_table.hpp"
 
@@ -23,6 +25,7 @@ namespace {
 using usph_walls::WallTables;
 using usph_walls::Side;
 using usph_walls::kInside;
+using usph_walls::kOutside;
 
 // Tables in units of the support radius, one per kernel and dimension, built at first use
 // (under 0.2 s, in the first step).
@@ -61,108 +64,74 @@ void check_box(usph::Vec3 lo, usph::Vec3 hi, unsigned dimension, float h) {
                             " m), with max > min");
 }
 
-template <std::size_t D>
+// The properties every pass reads, per particle (uniform in the usual scene).
+struct Box {
+  usph::Vec3PropertyView lo, hi;
+  explicit Box(const usph::Pass& pass) : lo(pass.vec3_property("min")), hi(pass.vec3_property("max")) {}
+  void at(uint32_t i, float* low, float* high) const {
+    const usph::Vec3 l = lo[i], u = hi[i];
+    low[0] = l.x, low[1] = l.y, low[2] = l.z, high[0] = u.x, high[1] = u.y, high[2] = u.z;
+  }
+};
+
+// wall_volume += w V and wall_gradient += w grad V: walls of several behaviors add up.
+template <Side kSide, std::size_t D>
 void volume_pass(const usph::Pass& pass) {
   const auto& tables = tables_for<D>(pass.kernel_type());
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto volume = pass.write(USPH_FIELD_WALL_VOLUME);
   const auto gradient = pass.write_vec3(USPH_FIELD_WALL_GRADIENT);
-  const auto lo = pass.vec3_property("min"), hi = pass.vec3_property("max");
-  const auto side = pass.int_property("side");
+  const Box box(pass);
   const auto weight = pass.weights();
   const float h = pass.support_radius(), inv_h = 1.0f / h;
-  if (lo.uniform() && hi.uniform()) check_box(lo[0], hi[0], D, h);
+  if (box.lo.uniform() && box.hi.uniform()) check_box(box.lo[0], box.hi[0], D, h);
   for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
     const float w = weight[i];
-    if (!lo.uniform() || !hi.uniform()) check_box(lo[i], hi[i], D, h);
-    const usph::Vec3 l = lo[i], u = hi[i], p = x[i];
-    const float low[3] = {l.x, l.y, l.z}, high[3] = {u.x, u.y, u.z}, at[3] = {p.x, p.y, p.z};
-    float g[3] = {0.0f, 0.0f, 0.0f};
-    const float v = w == 0.0f ? 0.0f : usph_walls::box_wall_volume(tables, at, low, high, static_cast<Side>(side[i]), inv_h, g);
-    volume[i] = w * v;
-    gradient.set(i, usph::Vec3(w * g[0], w * g[1], w * g[2]));
-  }
-}
-
-// No step ends beyond a face: the velocity into the wall is cut to what reaches the face. The
-// volume terms push back only through pressure, which a splash or a lone droplet does not
-// have (its density stays below rest however deep it sinks: fluid and wall fractions still add
-// up to at most one), so without this contact a droplet would fall through the floor.
-// Runs after the engine has integrated velocities and before it moves the particles.
-// Along axis k, the velocity that keeps x within [low + r, high - r] after a step of 1 / inv_dt
-// (0 into a face the particle is already closer to than r).
-inline float contact_speed(float v, float x, float low, float high, float inv_dt) {
-  const float below = std::max(x - low, 0.0f), above = std::max(high - x, 0.0f);
-  return std::min(std::max(v, -below * inv_dt), above * inv_dt);
-}
-
-template <std::size_t D>
-void contact_pass(const usph::Pass& pass) {
-  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
-  const auto v = pass.write_vec3(USPH_FIELD_VELOCITY);
-  const auto lo = pass.vec3_property("min"), hi = pass.vec3_property("max");
-  const auto side = pass.int_property("side");
-  const auto weight = pass.weights();
-  const float inv_dt = 1.0f / pass.dt();
-  const float radius = 0.5f * pass.particle_spacing();
-  const float* position[3] = {x.x, x.y, x.z};
-  float* velocity[3] = {v.x, v.y, v.z};
-  const uint32_t begin = pass.begin(), end = pass.end();
-  if (lo.uniform() && hi.uniform() && side.uniform() && weight.uniform()) {  // one loop per axis
-    if (weight[0] == 0.0f || side[0] != kInside) return;
-    const usph::Vec3 l = lo[0], u = hi[0];
-    const float low[3] = {l.x, l.y, l.z}, high[3] = {u.x, u.y, u.z};
-    for (unsigned k = 0; k < D; ++k) {
-      const float a = low[k] + radius, b = high[k] - radius;
-      const float* xk = position[k];
-      float* vk = velocity[k];
-      for (uint32_t i = begin; i < end; ++i) vk[i] = contact_speed(vk[i], xk[i], a, b, inv_dt);
-    }
-    return;
-  }
-  for (uint32_t i = begin; i < end; ++i) {
-    if (weight[i] == 0.0f || side[i] != kInside) continue;
-    const usph::Vec3 l = lo[i], u = hi[i];
-    const float low[3] = {l.x, l.y, l.z}, high[3] = {u.x, u.y, u.z};
-    for (unsigned k = 0; k < D; ++k)
-      velocity[k][i] = contact_speed(velocity[k][i], position[k][i], low[k] + radius, high[k] - radius, inv_dt);
+    if (w == 0.0f) continue;
+    if (!box.lo.uniform() || !box.hi.uniform()) check_box(box.lo[i], box.hi[i], D, h);
+    float low[3], high[3], g[3];
+    box.at(i, low, high);
+    const usph::Vec3 p = x[i];
+    const float at[3] = {p.x, p.y, p.z};
+    volume[i] += w * usph_walls::box_wall_volume(tables, at, low, high, kSide, inv_h, g);
+    gradient.add(i, usph::Vec3(w * g[0], w * g[1], w * g[2]));
   }
 }
 
 // Viscous friction, a_i = 2 (d + 2) nu_w T v_i (the walls at rest): Akinci's laminar term over
 // wall particles in the continuum (face_friction.hpp), each face in reach adding its tensor —
 // exact on a face; at edges and corners the faces' overlap counts twice.
-template <std::size_t D>
+template <Side kSide, std::size_t D>
 void friction_pass(const usph::Pass& pass) {
   const auto nu = pass.scalar_property("wall_viscosity");
   if (nu.uniform() && nu[0] == 0.0f) return;
   const auto& table = friction_for<D>(pass.kernel_type());
   const auto x = pass.read_vec3(USPH_FIELD_POSITION), v = pass.read_vec3(USPH_FIELD_VELOCITY);
   const auto a = pass.write_vec3(USPH_FIELD_ACCELERATION);
-  const auto lo = pass.vec3_property("min"), hi = pass.vec3_property("max");
-  const auto side = pass.int_property("side");
+  const Box box(pass);
   const auto weight = pass.weights();
   const float h = pass.support_radius(), inv_h = 1.0f / h;
   const float laminar = 2.0f * (static_cast<float>(D) + 2.0f) * inv_h * inv_h;
+  constexpr bool kTank = kSide == kInside;
   for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
     const float w = weight[i] * nu[i];
     if (w == 0.0f) continue;
-    const usph::Vec3 l = lo[i], u = hi[i], p = x[i], vi = v[i];
-    const float low[3] = {l.x, l.y, l.z}, high[3] = {u.x, u.y, u.z}, at[3] = {p.x, p.y, p.z};
-    const float vel[3] = {vi.x, vi.y, vi.z};
-    const bool tank = side[i] == kInside;
+    float low[3], high[3];
+    box.at(i, low, high);
+    const usph::Vec3 p = x[i], vi = v[i];
+    const float at[3] = {p.x, p.y, p.z}, vel[3] = {vi.x, vi.y, vi.z};
     float distance[3], diagonal[3] = {0.0f, 0.0f, 0.0f};
     bool in_reach = true;
     for (unsigned k = 0; k < D; ++k) {
       // To the nearest face, > 0 on the fluid's side (inside a tank, outside an obstacle).
       const float inside = std::min(at[k] - low[k], high[k] - at[k]) * inv_h;
-      distance[k] = tank ? inside : -inside;
-      in_reach = in_reach && (tank || distance[k] < 1.0f);  // an obstacle needs every axis
+      distance[k] = kTank ? inside : -inside;
+      in_reach = in_reach && (kTank || distance[k] < 1.0f);  // an obstacle needs every axis
     }
     if (!in_reach) continue;
     for (unsigned k = 0; k < D; ++k) {
       // A tank's face beyond reach, or an obstacle's slab the particle is deep within: no face.
-      if (distance[k] >= 1.0f || (!tank && distance[k] <= -1.0f)) continue;
+      if (distance[k] >= 1.0f || (!kTank && distance[k] <= -1.0f)) continue;
       float normal, tangential;
       table.at(distance[k], normal, tangential);
       for (unsigned j = 0; j < D; ++j) diagonal[j] += j == k ? normal : tangential;
@@ -170,11 +139,6 @@ void friction_pass(const usph::Pass& pass) {
     a.add(i, usph::Vec3(w * laminar * diagonal[0] * vel[0], w * laminar * diagonal[1] * vel[1],
                         D == 3 ? w * laminar * diagonal[2] * vel[2] : 0.0f));
   }
-}
-
-void friction(const usph::Pass& pass) {
-  if (pass.dimension() == 3) friction_pass<3>(pass);
-  else friction_pass<2>(pass);
 }
 
 // Explicit friction is stable while dt * 2 (d + 2) nu_w |T| < 2; bounded at half that.
@@ -191,52 +155,151 @@ double time_step(const usph::Pass& pass) {
   return h * h / (2.0 * (d + 2.0) * nu_max * t_max);
 }
 
-void contact(const usph::Pass& pass) {
-  if (pass.dimension() == 3) contact_pass<3>(pass);
-  else contact_pass<2>(pass);
+// No step ends closer than one particle radius to a face: the velocity into it is cut to what
+// reaches that distance. The volume terms push back only through pressure, which a splash or a
+// lone droplet does not have (its density stays below rest however deep it sinks: fluid and
+// wall shares still add up to at most one), so without this contact a droplet would fall
+// through the floor. Runs after the engine has integrated velocities, before it moves the
+// particles.
+
+// What the contact passes read: positions, velocities, the box, weights, 1 / dt and the
+// particle radius (the contact distance).
+struct Contact {
+  usph::Vec3ReadView x;
+  usph::Vec3WriteView v;
+  Box box;
+  usph::PropertyView<float> weight;
+  float inv_dt, radius;
+  explicit Contact(const usph::Pass& pass)
+      : x(pass.read_vec3(USPH_FIELD_POSITION)), v(pass.write_vec3(USPH_FIELD_VELOCITY)), box(pass),
+        weight(pass.weights()), inv_dt(1.0f / pass.dt()), radius(0.5f * pass.particle_spacing()) {}
+};
+
+// Along axis k of a tank, the velocity that keeps x within [low, high] after a step of
+// 1 / inv_dt (0 into a face the particle is already closer to).
+inline float tank_speed(float v, float x, float low, float high, float inv_dt) {
+  const float below = std::max(x - low, 0.0f), above = std::max(high - x, 0.0f);
+  return std::min(std::max(v, -below * inv_dt), above * inv_dt);
 }
 
-void volume(const usph::Pass& pass) {
-  if (pass.dimension() == 3) volume_pass<3>(pass);
-  else volume_pass<2>(pass);
+template <std::size_t D>
+void tank_contact(const usph::Pass& pass) {
+  const Contact c(pass);
+  const float* position[3] = {c.x.x, c.x.y, c.x.z};
+  float* velocity[3] = {c.v.x, c.v.y, c.v.z};
+  const uint32_t begin = pass.begin(), end = pass.end();
+  float low[3], high[3];
+  if (c.box.lo.uniform() && c.box.hi.uniform() && c.weight.uniform()) {  // one branch-free loop per axis
+    if (c.weight[0] == 0.0f) return;
+    c.box.at(0, low, high);
+    for (unsigned k = 0; k < D; ++k) {
+      const float a = low[k] + c.radius, b = high[k] - c.radius;
+      const float* xk = position[k];
+      float* vk = velocity[k];
+      for (uint32_t i = begin; i < end; ++i) vk[i] = tank_speed(vk[i], xk[i], a, b, c.inv_dt);
+    }
+    return;
+  }
+  for (uint32_t i = begin; i < end; ++i) {
+    if (c.weight[i] == 0.0f) continue;
+    c.box.at(i, low, high);
+    for (unsigned k = 0; k < D; ++k)
+      velocity[k][i] = tank_speed(velocity[k][i], position[k][i], low[k] + c.radius, high[k] - c.radius, c.inv_dt);
+  }
 }
 
-usph::Behavior declare() {
-  usph::Behavior b("box_walls", "1.0.0",
-                   "The walls of an axis-aligned box as a volume map: exact kernel integrals over the solid, "
-                   "no wall particles.");
+// An obstacle: the box grown by one radius is kept out of. Beside a face (within the grown
+// box's span on the other axes), the velocity towards it is cut as at a tank's face; a particle
+// already inside the grown box may not move deeper along the axis it is least deep on.
+template <std::size_t D>
+void obstacle_contact(const usph::Pass& pass) {
+  const Contact c(pass);
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+    if (c.weight[i] == 0.0f) continue;
+    float low[3], high[3];
+    c.box.at(i, low, high);
+    const usph::Vec3 p = c.x[i], old = c.v[i];
+    const float at[3] = {p.x, p.y, p.z};
+    float vel[3] = {old.x, old.y, old.z}, depth[3];
+    unsigned within = 0, shallowest = 0;
+    for (unsigned k = 0; k < D; ++k) {
+      low[k] -= c.radius, high[k] += c.radius;
+      depth[k] = std::min(at[k] - low[k], high[k] - at[k]);  // > 0: within the grown slab
+      within += depth[k] > 0.0f;
+      if (depth[k] < depth[shallowest]) shallowest = k;
+    }
+    if (within == D) {  // inside the grown box: not deeper along the shallowest axis
+      const unsigned k = shallowest;
+      vel[k] = at[k] - low[k] < high[k] - at[k] ? std::min(vel[k], 0.0f) : std::max(vel[k], 0.0f);
+    } else if (within == D - 1) {  // beside one face: cut the approach to it
+      for (unsigned k = 0; k < D; ++k)
+        if (depth[k] <= 0.0f)
+          vel[k] = at[k] <= low[k] ? std::min(vel[k], (low[k] - at[k]) * c.inv_dt)
+                                   : std::max(vel[k], (high[k] - at[k]) * c.inv_dt);
+    }
+    c.v.set(i, usph::Vec3(vel[0], vel[1], vel[2]));
+  }
+}
+
+template <void (*Fn3)(const usph::Pass&), void (*Fn2)(const usph::Pass&)>
+void by_dimension(const usph::Pass& pass) {
+  if (pass.dimension() == 3) Fn3(pass);
+  else Fn2(pass);
+}
+
+template <Side kSide>
+usph::Behavior declare_box(const char* id, const char* doc, const char* max_doc, const char* contact_doc) {
+  usph::Behavior b(id, "1.0.0", doc);
   b.vec3("min", {0, 0, 0}).range(-1e6, 1e6).unit("m").blend(USPH_BLEND_DOMINANT)
       .doc("Lower corner of the box.");
-  b.vec3("max", {1, 1, 1}).range(-1e6, 1e6).unit("m").blend(USPH_BLEND_DOMINANT)
-      .doc("Upper corner of the box; at least twice the support radius from min on every axis.");
+  b.vec3("max", {1, 1, 1}).range(-1e6, 1e6).unit("m").blend(USPH_BLEND_DOMINANT).doc(max_doc);
   b.scalar("wall_viscosity", 0).range(0, 1e3).unit("m^2/s")
       .doc("Kinematic viscosity of the fluid against the walls: no slip in proportion (as the fluid's own viscosity "
            "against Akinci wall particles); 0: frictionless walls.");
-  b.enumeration("side", {"inside", "outside"}, kInside)
-      .doc("inside: the particles are held in the box (a tank); outside: the box is a solid obstacle.");
   usph::declare_wall_fields(b);
   b.pass("volume", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
+      .weight_linear()
       .reads(USPH_FIELD_POSITION)
-      .writes(USPH_FIELD_WALL_VOLUME)
-      .writes(USPH_FIELD_WALL_GRADIENT)
-      .doc("wall_volume = integral of W over the solid, and its gradient, from the kernel's tabulated octant integrals.")
-      .run<volume>();
+      .accumulates(USPH_FIELD_WALL_VOLUME)
+      .accumulates(USPH_FIELD_WALL_GRADIENT)
+      .doc("wall_volume += integral of W over the solid, wall_gradient += its gradient, from the kernel's tabulated "
+           "octant integrals.")
+      .run<by_dimension<volume_pass<kSide, 3>, volume_pass<kSide, 2>>>();
   b.pass("friction", USPH_PASS_PARTICLE, USPH_STAGE_FORCE)
       .weight_linear()
       .reads(USPH_FIELD_POSITION)
       .reads(USPH_FIELD_VELOCITY)
       .accumulates(USPH_FIELD_ACCELERATION)
       .doc("Viscous wall friction 2 (d + 2) wall_viscosity T v, T the continuum Akinci tensor of each face in reach.")
-      .run<friction>();
+      .run<by_dimension<friction_pass<kSide, 3>, friction_pass<kSide, 2>>>();
   b.time_step_bound<time_step>();
+  constexpr auto contact3 = kSide == kInside ? tank_contact<3> : obstacle_contact<3>;
+  constexpr auto contact2 = kSide == kInside ? tank_contact<2> : obstacle_contact<2>;
   b.pass("contact", USPH_PASS_PARTICLE, USPH_STAGE_UPDATE)
       .reads(USPH_FIELD_POSITION)
       .writes(USPH_FIELD_VELOCITY)
-      .doc("Tank walls (side inside): the velocity into a face is cut so that no step ends closer to it than one particle radius.")
-      .run<contact>();
+      .doc(contact_doc)
+      .run<by_dimension<contact3, contact2>>();
   return b;
+}
+
+usph::Behavior declare_tank() {
+  return declare_box<kInside>(
+      "box_walls", "The walls of an axis-aligned box that holds the particles (a tank), as a volume map: exact kernel "
+                   "integrals over the solid, no wall particles.",
+      "Upper corner of the box; at least twice the support radius from min on every axis.",
+      "The velocity into a face is cut so that no step ends closer to it than one particle radius.");
+}
+
+usph::Behavior declare_obstacle() {
+  return declare_box<kOutside>(
+      "box_obstacle", "A solid axis-aligned box among the particles, as a volume map: exact kernel integrals over it, "
+                      "no wall particles. Adds to the walls of box_walls.",
+      "Upper corner of the box; at least twice the support radius from min on every axis, and the box at least a "
+      "support radius from other walls (their shares add up).",
+      "The velocity towards the box is cut so that no step ends closer to it than one particle radius.");
 }
 
 }  // namespace
 
-USPH_PLUGIN("box_walls", "1.0.0", "Box walls as volume maps.", declare)
+USPH_PLUGIN("box_walls", "1.0.0", "Box walls and box obstacles as volume maps.", declare_tank, declare_obstacle)

@@ -93,3 +93,72 @@ TEST_CASE("hydrostatic column: pressure follows rho g (H - y)") { check_hydrosta
 TEST_CASE("hydrostatic column with box walls: pressure follows rho g (H - y)") {
   check_hydrostatic("hydrostatic_box_walls.json");
 }
+
+// Water at rest around a solid block (scenes/hydrostatic_obstacle.json: box_obstacle
+// [0.15, 0.25]² in a box_walls tank 0.4 m wide, four particle sets around it): the pressure is
+// hydrostatic beside, above and below the block alike, and no particle comes closer to the
+// block than the walls' contact distance.
+TEST_CASE("hydrostatic column around a box obstacle: pressure follows rho g (H - y) beside, above and below") {
+  auto loaded = test::load_scene(test::scene_dir / "hydrostatic_obstacle.json");
+  engine::Simulation sim(loaded.scene);
+  const double s = loaded.scene.spacing, g = 9.81, rho0 = 1000, radius = 0.5 * s;
+  const char* sets[] = {"below", "left", "right", "above"};
+  const auto gather = [&] {
+    test::SetSample all;
+    for (const char* set : sets) {
+      const auto part = test::sample(sim, set);
+      all.x.insert(all.x.end(), part.x.begin(), part.x.end());
+      all.y.insert(all.y.end(), part.y.begin(), part.y.end());
+      all.pressure.insert(all.pressure.end(), part.pressure.begin(), part.pressure.end());
+    }
+    return all;
+  };
+  // Columns (x ranges, and the heights to leave out: within two spacings of a face).
+  struct Column {
+    std::string name;
+    double x0, x1;
+    std::vector<double> pressure = std::vector<double>(100, 0.0);
+    std::vector<int> count = std::vector<int>(100, 0);
+  };
+  Column columns[] = {{"beside", 2 * s, 0.15 - 2 * s}, {"over and under", 0.15 + s, 0.25 - s}};
+  double surface_sum = 0, closest = 1e9;
+  int samples = 0;
+  while (sim.time() < loaded.scene.end_time) {
+    sim.step();
+    if (sim.time() < 0.5 * loaded.scene.end_time) continue;
+    const auto water = gather();
+    surface_sum += *std::max_element(water.y.begin(), water.y.end()) + 0.5 * s;
+    ++samples;
+    for (std::size_t i = 0; i < water.y.size(); ++i) {
+      const double dx = std::max({0.15 - water.x[i], 0.0, water.x[i] - 0.25});
+      const double dy = std::max({0.15 - water.y[i], 0.0, water.y[i] - 0.25});
+      closest = std::min(closest, std::sqrt(dx * dx + dy * dy));  // 0 inside the block
+      for (Column& c : columns) {
+        if (water.x[i] < c.x0 || water.x[i] > c.x1) continue;
+        const int bin = static_cast<int>(water.y[i] / s);
+        if (bin < 0 || bin >= 100) continue;
+        c.pressure[bin] += water.pressure[i];
+        ++c.count[bin];
+      }
+    }
+  }
+  CHECK(closest > radius * (1 - 1e-3));
+  const double H = surface_sum / samples;
+  for (Column& c : columns) {
+    double squared_error = 0;
+    int bins = 0;
+    for (int b = 2; b < 100; ++b) {
+      const double y = (b + 0.5) * s;
+      const bool near_block = y > 0.15 - 2 * s && y < 0.25 + 2 * s && c.x0 > 0.15;
+      if (y > H - 3 * s || c.count[b] == 0 || near_block) continue;
+      const double p = c.pressure[b] / c.count[b], expected = rho0 * g * (H - y);
+      squared_error += (p - expected) * (p - expected);
+      ++bins;
+    }
+    REQUIRE(bins > 15);
+    const double rms = std::sqrt(squared_error / bins);
+    MESSAGE(c.name << " the block: RMS error " << rms << " Pa = " << 100 * rms / (rho0 * g * H) << "% of rho g H over "
+                   << bins << " heights; closest to the block " << closest << " m");
+    CHECK(rms < 0.05 * rho0 * g * H);  // as for the open column
+  }
+}

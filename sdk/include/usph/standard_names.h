@@ -22,7 +22,7 @@
 /* Shared fields: not created by the engine, but one column however many behaviors declare
  * them, each with the type and unit listed here. They are recomputed every step: when no active
  * behavior writes one, the engine sets it back to its initial value. Walls without particles
- * (volume maps) write them; fluids read them. */
+ * (volume maps) accumulate into them, so several walls add up; fluids read them. */
 #define USPH_FIELD_WALL_VOLUME "wall_volume"     /* float, 1: integral of W over the solid within the support */
 #define USPH_FIELD_WALL_GRADIENT "wall_gradient" /* vec3, 1/m: gradient of wall_volume */
 
