@@ -24,6 +24,7 @@ add_library(usph_engine STATIC
   core/checkpoint.cpp
   conform/blocks.cpp
   conform/conform.cpp
+  conform/child.cpp
 )
 target_include_directories(usph_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core ${CMAKE_CURRENT_SOURCE_DIR}/conform)
 target_link_libraries(usph_engine PUBLIC usph::sdk TBB::tbb Boost::filesystem spdlog::spdlog

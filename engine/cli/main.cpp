@@ -202,7 +202,7 @@ int command_conform(const ConformArguments& args) {
   options.threads = args.threads;
   try {
     options.properties = property_settings(args.settings);
-    const conform::Report report = conform::check_plugin(args.plugin, options);
+    const conform::Report report = conform::check_plugin_in_child(args.plugin, options);
     if (args.json) fmt::print("{}\n", report.json().dump(2));
     else fmt::print("{}", report.text());
     return report.passed() ? 0 : kFailure;

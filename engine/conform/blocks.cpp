@@ -1,5 +1,7 @@
 #include "blocks.hpp"
 
+#include "conform.hpp"
+
 #include <usph/standard_names.h>
 
 #include <fmt/format.h>
@@ -330,6 +332,7 @@ Trace Bench::run(const RunSettings& settings) {
       std::fill_n(particles_.floats(field, c), particles_.size(), 0.0f);
   prepare_contexts(settings);
   Trace trace;
+  note_activity(fmt::format("the time-step bound of behavior '{}' on block '{}'", type_->id, block_.name));
   trace.time_step_bound = call_time_step_bound();
   tbb::task_arena arena(settings.threads);
   if (settings.cells && size() > 0) {  // no particle, no pass called: nothing to pack
@@ -338,6 +341,8 @@ Trace Bench::run(const RunSettings& settings) {
   }
   trace.states.push_back(snapshot());
   for (int k = 0; k < static_cast<int>(passes_.size()); ++k) {
+    note_activity(fmt::format("pass '{}' of behavior '{}' on block '{}' ({})", passes_[k]->name, type_->id, block_.name,
+                              settings.label()));
     arena.execute([&] {
       if (passes_[k]->kind == USPH_PASS_CLUSTER) run_clusters(k, trace.failures);
       else if (settings.cells && takes_cells(k)) run_cell_pass(k, trace.failures);

@@ -35,11 +35,10 @@ struct Block {
 // and no particle at all.
 std::vector<Block> standard_blocks();
 
-// A scene of one particle set with one instance of the behavior on every particle, at its
-// default property values, resolved as a scene file's instance is.
-// A scene of one instance of `type` on every particle, with `properties` (a scene's
-// "properties" object; those `type` does not declare are left out). Throws
-// std::invalid_argument when a value is refused.
+// A scene of one particle set with one instance of `type` on every particle, resolved as a
+// scene file's instance is: at its defaults but for `properties` (a scene's "properties"
+// object; those `type` does not declare are left out). Throws std::invalid_argument when a
+// value is refused.
 SceneDesc default_scene(const BehaviorType& type, const Registry& registry,
                         const nlohmann::json& properties = nlohmann::json::object());
 

@@ -63,7 +63,10 @@ const std::vector<CheckInfo> kChecks = {
     {"determinism.threads", true, "1 thread and N threads (and other batch boundaries) agree within the tolerance"},
     {"symmetry.momentum", true, "USPH_PASS_ANTISYMMETRIC passes conserve linear momentum to round-off"},
     {"robustness.errors_reported", true, "no pass reports an error or lets an exception out; any that does is named and the kit goes on"},
+    {"robustness.no_crash", false, "the plugin does not crash the process; usph conform runs the checks in a child process and names what was running when it died"},
 };
+
+constexpr const char* kRanToTheEnd = "the checks ran to the end";
 
 int check_index(const std::string& name) {
   for (std::size_t k = 0; k < kChecks.size(); ++k)
@@ -116,6 +119,7 @@ void report_refusal(const LoadFailure& failure, Report& report) {
   for (const CheckInfo& c : kChecks) {
     const std::string name = c.name;
     if (name == broken) report.results.push_back({name, "", Status::fail, failure.reason});
+    else if (name == "robustness.no_crash") report.results.push_back({name, "", Status::pass, kRanToTheEnd});
     else if (name == "loading.entry_point" || (name == "loading.abi" && broken != "loading.entry_point"))
       report.results.push_back({name, "", Status::pass, "passed before the loader refused the plugin"});
     else
@@ -662,6 +666,7 @@ Report check_plugin(const std::filesystem::path& file, const Options& options) {
   Report report;
   report.file = file;
   Registry registry;
+  note_activity("loading the plugin: its entry point and declarations");
   if (!registry.load_file(file)) {
     report_refusal(registry.failures().front(), report);
     return report;
@@ -681,6 +686,7 @@ Report check_plugin(const std::filesystem::path& file, const Options& options) {
   const std::vector<FieldInfo> fields = fields_of(registry);
   for (const auto& type : registry.behaviors())
     if (options.behavior.empty() || type->id == options.behavior) check_behavior(*type, fields, registry, options, report);
+  report.results.push_back({"robustness.no_crash", "", Status::pass, kRanToTheEnd});
   // Report order: by check, then behavior in declaration order.
   std::stable_sort(report.results.begin(), report.results.end(), [](const CheckResult& a, const CheckResult& b) {
     return check_index(a.check) < check_index(b.check);
@@ -704,6 +710,19 @@ std::string Report::text() const {
   out += fmt::format("{} checks: {} passed, {} failed, {} skipped\n", results.size(), count(Status::pass),
                      count(Status::fail), count(Status::skip));
   return out;
+}
+
+Report Report::from_json(const nlohmann::json& j) {
+  Report report;
+  report.file = j.at("file").get<std::string>();
+  report.plugin = j.at("plugin").get<std::string>();
+  for (const auto& c : j.at("checks")) {
+    const std::string status = c.at("status").get<std::string>();
+    report.results.push_back({c.at("check").get<std::string>(), c.at("behavior").get<std::string>(),
+                              status == "fail" ? Status::fail : status == "skip" ? Status::skip : Status::pass,
+                              c.at("detail").get<std::string>()});
+  }
+  return report;
 }
 
 nlohmann::json Report::json() const {

@@ -39,6 +39,7 @@ struct Report {
   int count(Status status) const;
   std::string text() const;     // one line per check, then a summary line
   nlohmann::json json() const;
+  static Report from_json(const nlohmann::json& j);  // what json() wrote
 };
 
 // Every check, in report order, with what it verifies (the kit's documentation and the
@@ -53,6 +54,17 @@ const std::vector<CheckInfo>& checks();
 // Loads `file` and runs every check. Throws std::invalid_argument when `options.behavior` names
 // no behavior of the plugin.
 Report check_plugin(const std::filesystem::path& file, const Options& options = {});
+
+// check_plugin in a child process (POSIX fork), so that a plugin that crashes the process — a
+// segfault, an abort, a sanitizer's halt — is reported instead of taking the kit down:
+// robustness.no_crash fails, naming the signal and what was running, and the checks not reached
+// are skipped. Call it before anything starts threads (the child keeps only the calling one).
+// Throws std::invalid_argument as check_plugin does.
+Report check_plugin_in_child(const std::filesystem::path& file, const Options& options = {});
+
+// What the kit is about to run (a pass on a block, the loader), for the crash report of
+// check_plugin_in_child. Called from the thread that drives the checks, never from a pass.
+void note_activity(const std::string& what);
 
 std::string to_string(Status status);
 

@@ -19,7 +19,7 @@ expect() {  # expect <description> <text>: the last command's stdout or stderr h
 }
 
 expect_status 0 "a conforming plugin" "$usph" conform "$plugins/usph_fluid.so"
-expect "  the summary line" "19 checks: 19 passed, 0 failed, 0 skipped"
+expect "  the summary line" "20 checks: 20 passed, 0 failed, 0 skipped"
 expect_status 0 "--json" "$usph" conform "$plugins/usph_gravity.so" --json
 expect "  machine-readable verdict" '"passed": true'
 expect "  every check by name" '"check": "symmetry.momentum"'
@@ -58,7 +58,10 @@ undocumented declarations.units_docs
 reads_unproduced_field declarations.fields_produced
 misused_standard_name declarations.standard_names
 cell_path_disagrees passes.cell_batches_agree
+crashes robustness.no_crash
 LIST
+expect "  the crash is named with what ran" "SIGSEGV (invalid memory access) while running pass 'follow' of behavior 'crashes' on block 'isolated_2d'"
+expect "  and the checks not reached are skipped" "SKIP  passes.finite                   not reported: the plugin crashed"
 expect_status 1 "--json of a faulty plugin" "$usph" conform "$faulty/usph_faulty_throws.so" --json
 expect "  says it did not pass" '"passed": false'
 

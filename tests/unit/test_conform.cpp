@@ -108,6 +108,9 @@ TEST_CASE("every faulty plugin fails exactly the check for its fault, naming whe
 TEST_CASE("every check is the one some faulty plugin fails") {
   std::set<std::string> caught;
   for (const Fault& fault : faults()) caught.insert(fault.check);
+  // A crash kills the process it happens in: usph conform isolates the checks in a child
+  // process, tested from the command line with faulty_crashes (tests/cli/test_conform_cli.sh).
+  caught.insert("robustness.no_crash");
   for (const auto& check : engine::conform::checks()) {
     CAPTURE(check.name);
     CHECK(caught.count(check.name) == 1);

@@ -1,0 +1,134 @@
+// check_plugin in a child process: a crash in a plugin becomes a failed check, not a dead kit.
+#include "conform.hpp"
+
+#include <fmt/format.h>
+
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <csignal>
+#include <cstring>
+#include <string>
+
+namespace usph::engine::conform {
+namespace {
+
+// What runs now, as text the signal handler can write as it is (no allocation there).
+char activity[512] = "starting";
+int report_fd = -1;
+
+constexpr const char* kCrashTag = "\ncrash:";
+
+// In the child: tell the parent which signal and what was running, then die of the signal.
+void on_fatal_signal(int signal) {
+  if (report_fd >= 0) {
+    char number[8];
+    int n = 0;
+    for (int s = signal; n < 3; s /= 10) number[2 - n++] = static_cast<char>('0' + s % 10);
+    [[maybe_unused]] ssize_t written = write(report_fd, kCrashTag, std::strlen(kCrashTag));
+    written = write(report_fd, number, 3);
+    written = write(report_fd, ":", 1);
+    written = write(report_fd, activity, std::strlen(activity));
+  }
+  std::signal(signal, SIG_DFL);
+  std::raise(signal);
+}
+
+constexpr int kFatalSignals[] = {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT};
+
+[[noreturn]] void run_child(int fd, const std::filesystem::path& file, const Options& options) {
+  report_fd = fd;
+  for (int s : kFatalSignals) std::signal(s, on_fatal_signal);
+  std::string out;
+  int status = 0;
+  try {
+    out = check_plugin(file, options).json().dump();
+  } catch (const std::exception& e) {
+    out = nlohmann::json{{"error", e.what()}}.dump();
+    status = 2;
+  }
+  for (std::size_t done = 0; done < out.size();) {
+    const ssize_t n = write(fd, out.data() + done, out.size() - done);
+    if (n <= 0) break;
+    done += static_cast<std::size_t>(n);
+  }
+  _exit(status);  // no atexit handlers or static destructors of the parent's copy
+}
+
+std::string signal_name(int signal) {
+  switch (signal) {
+    case SIGSEGV: return "SIGSEGV (invalid memory access)";
+    case SIGBUS: return "SIGBUS (bus error)";
+    case SIGFPE: return "SIGFPE (arithmetic exception)";
+    case SIGILL: return "SIGILL (illegal instruction)";
+    case SIGABRT: return "SIGABRT (abort)";
+  }
+  return fmt::format("signal {}", signal);
+}
+
+// Every check skipped but robustness.no_crash, which fails with `why`.
+Report crash_report(const std::filesystem::path& file, const std::string& why) {
+  Report report;
+  report.file = file;
+  for (const CheckInfo& c : checks())
+    report.results.push_back({c.name, "", std::string(c.name) == "robustness.no_crash" ? Status::fail : Status::skip,
+                              std::string(c.name) == "robustness.no_crash" ? why : "not reported: the plugin crashed the kit's process"});
+  return report;
+}
+
+}  // namespace
+
+void note_activity(const std::string& what) {
+  const std::size_t n = std::min(what.size(), sizeof(activity) - 1);
+  std::memcpy(activity, what.data(), n);
+  activity[n] = '\0';
+}
+
+Report check_plugin_in_child(const std::filesystem::path& file, const Options& options) {
+  int fds[2];
+  if (pipe(fds) != 0) return check_plugin(file, options);  // no isolation rather than no check
+  const pid_t child = fork();
+  if (child < 0) {
+    close(fds[0]), close(fds[1]);
+    return check_plugin(file, options);
+  }
+  if (child == 0) {
+    close(fds[0]);
+    run_child(fds[1], file, options);
+  }
+  close(fds[1]);
+  std::string out;
+  char buffer[1 << 16];
+  for (ssize_t n; (n = read(fds[0], buffer, sizeof(buffer))) != 0;) {
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      break;
+    }
+    out.append(buffer, static_cast<std::size_t>(n));
+  }
+  close(fds[0]);
+  int status = 0;
+  while (waitpid(child, &status, 0) < 0 && errno == EINTR) {}
+
+  const std::size_t crash = out.find(kCrashTag);
+  if (crash != std::string::npos || !WIFEXITED(status) || (WEXITSTATUS(status) != 0 && WEXITSTATUS(status) != 2)) {
+    std::string what = "unknown";
+    int signal = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
+    if (crash != std::string::npos) {
+      const std::string tail = out.substr(crash + std::strlen(kCrashTag));  // "NNN:activity"
+      signal = std::stoi(tail.substr(0, 3));
+      what = tail.substr(4);
+    }
+    const std::string how = signal ? signal_name(signal)
+                                   : fmt::format("exit status {} without a report (a sanitizer's report on stderr?)",
+                                                 WIFEXITED(status) ? WEXITSTATUS(status) : -1);
+    return crash_report(file, fmt::format("the plugin crashed the kit's process: {} while running {}", how, what));
+  }
+  const nlohmann::json j = nlohmann::json::parse(out, nullptr, false);
+  if (j.is_discarded()) return crash_report(file, "the kit's process ended without a readable report");
+  if (j.contains("error")) throw std::invalid_argument(j.at("error").get<std::string>());
+  return Report::from_json(j);
+}
+
+}  // namespace usph::engine::conform
