@@ -6,31 +6,34 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include <algorithm>
 #include <csignal>
-#include <cstring>
 #include <string>
 
 namespace usph::engine::conform {
 namespace {
 
-// What runs now, as text the signal handler can write as it is (no allocation there).
-char activity[512] = "starting";
+// The child talks to the parent in records ending in '\0', tagged by their first byte:
+// 'a' what runs now, 'c' the fatal signal (three digits), 'r' the report as JSON. Activities
+// go out as they start, so the parent knows what ran even when a sanitizer ends the child
+// before the signal handler can say anything.
 int report_fd = -1;
 
-constexpr const char* kCrashTag = "\ncrash:";
-
-// In the child: tell the parent which signal and what was running, then die of the signal.
-void on_fatal_signal(int signal) {
-  if (report_fd >= 0) {
-    char number[8];
-    int n = 0;
-    for (int s = signal; n < 3; s /= 10) number[2 - n++] = static_cast<char>('0' + s % 10);
-    [[maybe_unused]] ssize_t written = write(report_fd, kCrashTag, std::strlen(kCrashTag));
-    written = write(report_fd, number, 3);
-    written = write(report_fd, ":", 1);
-    written = write(report_fd, activity, std::strlen(activity));
+void send(char tag, const char* text, std::size_t size) {
+  if (report_fd < 0) return;
+  [[maybe_unused]] ssize_t written = write(report_fd, &tag, 1);
+  for (std::size_t done = 0; done < size;) {
+    const ssize_t n = write(report_fd, text + done, size - done);
+    if (n <= 0) break;
+    done += static_cast<std::size_t>(n);
   }
+  written = write(report_fd, "", 1);
+}
+
+// In the child: tell the parent which signal, then die of it. Async-signal-safe: write only.
+void on_fatal_signal(int signal) {
+  char number[3];
+  for (int n = 0, s = signal; n < 3; ++n, s /= 10) number[2 - n] = static_cast<char>('0' + s % 10);
+  send('c', number, 3);
   std::signal(signal, SIG_DFL);
   std::raise(signal);
 }
@@ -48,11 +51,7 @@ constexpr int kFatalSignals[] = {SIGSEGV, SIGBUS, SIGFPE, SIGILL, SIGABRT};
     out = nlohmann::json{{"error", e.what()}}.dump();
     status = 2;
   }
-  for (std::size_t done = 0; done < out.size();) {
-    const ssize_t n = write(fd, out.data() + done, out.size() - done);
-    if (n <= 0) break;
-    done += static_cast<std::size_t>(n);
-  }
+  send('r', out.data(), out.size());
   _exit(status);  // no atexit handlers or static destructors of the parent's copy
 }
 
@@ -79,11 +78,7 @@ Report crash_report(const std::filesystem::path& file, const std::string& why) {
 
 }  // namespace
 
-void note_activity(const std::string& what) {
-  const std::size_t n = std::min(what.size(), sizeof(activity) - 1);
-  std::memcpy(activity, what.data(), n);
-  activity[n] = '\0';
-}
+void note_activity(const std::string& what) { send('a', what.data(), what.size()); }
 
 Report check_plugin_in_child(const std::filesystem::path& file, const Options& options) {
   int fds[2];
@@ -111,21 +106,24 @@ Report check_plugin_in_child(const std::filesystem::path& file, const Options& o
   int status = 0;
   while (waitpid(child, &status, 0) < 0 && errno == EINTR) {}
 
-  const std::size_t crash = out.find(kCrashTag);
-  if (crash != std::string::npos || !WIFEXITED(status) || (WEXITSTATUS(status) != 0 && WEXITSTATUS(status) != 2)) {
-    std::string what = "unknown";
-    int signal = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
-    if (crash != std::string::npos) {
-      const std::string tail = out.substr(crash + std::strlen(kCrashTag));  // "NNN:activity"
-      signal = std::stoi(tail.substr(0, 3));
-      what = tail.substr(4);
-    }
+  std::string activity = "the start of the checks", report;
+  int signal = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
+  for (std::size_t at = 0; at < out.size();) {
+    std::size_t end = out.find('\0', at);
+    if (end == std::string::npos) end = out.size();  // cut short
+    const std::string record = out.substr(at + 1, end - at - 1);
+    if (out[at] == 'a') activity = record;
+    else if (out[at] == 'c' && record.size() == 3) signal = std::stoi(record);
+    else if (out[at] == 'r') report = record;
+    at = end + 1;
+  }
+  if (report.empty() || signal || !WIFEXITED(status) || (WEXITSTATUS(status) != 0 && WEXITSTATUS(status) != 2)) {
     const std::string how = signal ? signal_name(signal)
                                    : fmt::format("exit status {} without a report (a sanitizer's report on stderr?)",
                                                  WIFEXITED(status) ? WEXITSTATUS(status) : -1);
-    return crash_report(file, fmt::format("the plugin crashed the kit's process: {} while running {}", how, what));
+    return crash_report(file, fmt::format("the plugin crashed the kit's process: {} while running {}", how, activity));
   }
-  const nlohmann::json j = nlohmann::json::parse(out, nullptr, false);
+  const nlohmann::json j = nlohmann::json::parse(report, nullptr, false);
   if (j.is_discarded()) return crash_report(file, "the kit's process ended without a readable report");
   if (j.contains("error")) throw std::invalid_argument(j.at("error").get<std::string>());
   return Report::from_json(j);

@@ -59,7 +59,7 @@ void check_box(usph::Vec3 lo, usph::Vec3 hi, unsigned dimension, float h) {
   const float l[3] = {lo.x, lo.y, lo.z}, u[3] = {hi.x, hi.y, hi.z};
   for (unsigned k = 0; k < dimension; ++k)
     if (!(u[k] - l[k] >= 2.0f * h))
-      throw usph::PassError("box_walls: the box is " + std::to_string(u[k] - l[k]) + " m along " + axis_name(k) +
+      throw usph::PassError("the box is " + std::to_string(u[k] - l[k]) + " m along " + axis_name(k) +
                             "; it must be at least twice the support radius (" + std::to_string(2.0f * h) +
                             " m), with max > min");
 }

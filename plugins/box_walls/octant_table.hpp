@@ -6,12 +6,14 @@
 //   O(e)      = integral of W over { y : y_k > e_k for every k }          (dimensionless)
 //   P(e_k; ·) = integral of W over the plane y_k = e_k within the others  (1 / h)
 // so dO/de_k = -P(e_k; the other e). Any e (negative, beyond 1) reduces to these by mirror
-// symmetry: see octant().
+// symmetry: see octant(). WallTables adds faster tables for one and two bounds in reach, and
+// box_wall_volume() turns a particle's position against a box into V and grad V.
 // Header only, internal to the plugin and its tests.
 #pragma once
 
 #include <usph/kernels.hpp>
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <vector>

@@ -57,7 +57,7 @@ fails_with "unwritable output folder" "cannot create the output folder" "$usph" 
 fails_with "bad thread count" "--threads" "$usph" run "$src/scenes/hydrostatic.json" --threads 0
 # A property value a plugin refuses at run time: the error names the scene's instance.
 fails_with "box_walls narrower than the support" \
-  "narrow_box_walls.json:/behaviors/2) failed: box_walls: the box is 0.010000 m along x; it must be at least twice the support radius" \
+  "narrow_box_walls.json:/behaviors/2) failed: the box is 0.010000 m along x; it must be at least twice the support radius" \
   "$usph" run "$src/tests/cli/narrow_box_walls.json" --out "$work/narrow_frames" -q
 
 echo "$passes passed, $failures failed"

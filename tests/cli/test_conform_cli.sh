@@ -60,7 +60,7 @@ misused_standard_name declarations.standard_names
 cell_path_disagrees passes.cell_batches_agree
 crashes robustness.no_crash
 LIST
-expect "  the crash is named with what ran" "SIGSEGV (invalid memory access) while running pass 'follow' of behavior 'crashes' on block 'isolated_2d'"
+expect "  the crash is named with what ran" "while running pass 'follow' of behavior 'crashes' on block 'isolated_2d'"
 expect "  and the checks not reached are skipped" "SKIP  passes.finite                   not reported: the plugin crashed"
 expect_status 1 "--json of a faulty plugin" "$usph" conform "$faulty/usph_faulty_throws.so" --json
 expect "  says it did not pass" '"passed": false'
