@@ -74,6 +74,18 @@ struct Box {
   }
 };
 
+// Is no part of the solid within the support radius h of x? A tank's: x is more than h inside
+// every face; an obstacle's: x is more than h beyond some face's plane.
+template <Side kSide, std::size_t D>
+bool out_of_reach(const float* x, const float* low, const float* high, float h) {
+  bool inside = true, beyond = false;
+  for (unsigned k = 0; k < D; ++k) {
+    inside = inside && x[k] - low[k] >= h && high[k] - x[k] >= h;
+    beyond = beyond || low[k] - x[k] >= h || x[k] - high[k] >= h;
+  }
+  return kSide == kInside ? inside : beyond;
+}
+
 // wall_volume += w V and wall_gradient += w grad V: walls of several behaviors add up.
 template <Side kSide, std::size_t D>
 void volume_pass(const usph::Pass& pass) {
@@ -93,6 +105,7 @@ void volume_pass(const usph::Pass& pass) {
     box.at(i, low, high);
     const usph::Vec3 p = x[i];
     const float at[3] = {p.x, p.y, p.z};
+    if (out_of_reach<kSide, D>(at, low, high, h)) continue;  // adds 0: most particles of a tank
     volume[i] += w * usph_walls::box_wall_volume(tables, at, low, high, kSide, inv_h, g);
     gradient.add(i, usph::Vec3(w * g[0], w * g[1], w * g[2]));
   }
