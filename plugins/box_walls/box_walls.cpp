@@ -111,9 +111,11 @@ void volume_pass(const usph::Pass& pass) {
   }
 }
 
-// Viscous friction, a_i = 2 (d + 2) nu_w T v_i (the walls at rest): Akinci's laminar term over
+// Viscous friction, a_i = factor nu_w T v_i (the walls at rest): Akinci's laminar term over
 // wall particles in the continuum (face_friction.hpp), each face in reach adding its tensor —
-// exact on a face; at edges and corners the faces' overlap counts twice.
+// exact on a face; at edges and corners the faces' overlap counts twice. The factor is the
+// fluid's, usph::laminar_factor(): 2 (d + 2) calibrated on the rest lattice, so a no-slip wall
+// holds the fluid as its own viscosity does (tests/physics/test_shear_decay.cpp).
 template <Side kSide, std::size_t D>
 void friction_pass(const usph::Pass& pass) {
   const auto nu = pass.scalar_property("wall_viscosity");
@@ -124,7 +126,7 @@ void friction_pass(const usph::Pass& pass) {
   const Box box(pass);
   const auto weight = pass.weights();
   const float h = pass.support_radius(), inv_h = 1.0f / h;
-  const float laminar = 2.0f * (static_cast<float>(D) + 2.0f) * inv_h * inv_h;
+  const float laminar = usph::laminar_factor(pass) * inv_h * inv_h;  // as the fluid's, on its lattice
   constexpr bool kTank = kSide == kInside;
   for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
     const float w = weight[i] * nu[i];
@@ -154,7 +156,7 @@ void friction_pass(const usph::Pass& pass) {
   }
 }
 
-// Explicit friction is stable while dt * 2 (d + 2) nu_w |T| < 2; bounded at half that.
+// Explicit friction is stable while dt * factor nu_w |T| / h² < 2; bounded at half that.
 double time_step(const usph::Pass& pass) {
   const auto nu = pass.scalar_property("wall_viscosity");
   float nu_max = 0.0f;
@@ -165,7 +167,7 @@ double time_step(const usph::Pass& pass) {
   const unsigned d = pass.dimension();
   const float t_max = d == 3 ? friction_for<3>(pass.kernel_type()).largest() : friction_for<2>(pass.kernel_type()).largest();
   const double h = pass.support_radius();
-  return h * h / (2.0 * (d + 2.0) * nu_max * t_max);
+  return h * h / (usph::laminar_factor(pass) * nu_max * t_max);
 }
 
 // No step ends closer than one particle radius to a face: the velocity into it is cut to what
@@ -283,7 +285,8 @@ usph::Behavior declare_box(const char* id, const char* doc, const char* max_doc,
       .reads(USPH_FIELD_POSITION)
       .reads(USPH_FIELD_VELOCITY)
       .accumulates(USPH_FIELD_ACCELERATION)
-      .doc("Viscous wall friction 2 (d + 2) wall_viscosity T v, T the continuum Akinci tensor of each face in reach.")
+      .doc("Viscous wall friction: the fluid's calibrated laminar factor x wall_viscosity T v, T the continuum Akinci "
+           "tensor of each face in reach.")
       .run<by_dimension<friction_pass<kSide, 3>, friction_pass<kSide, 2>>>();
   b.time_step_bound<time_step>();
   constexpr auto contact3 = kSide == kInside ? tank_contact<3> : obstacle_contact<3>;

@@ -97,7 +97,7 @@ struct ForceInput {
   usph::PropertyView<float> weight, rho0, nu, alpha, c;
   float h;             // support radius
   float eta2;          // 0.01 h^2: keeps the viscous terms finite as r -> 0
-  float laminar_factor;  // 2 (d + 2), Morris et al. 1997
+  float laminar_factor;  // 2 (d + 2), Morris et al. 1997, over its lattice share
 };
 
 // Per-particle quantities of i that every pair term uses.
@@ -171,7 +171,7 @@ void pressure_viscosity(const usph::Pass& pass) {
                       pass.scalar_property(USPH_PROP_VISCOSITY),
                       pass.scalar_property("artificial_viscosity"),
                       pass.scalar_property(USPH_PROP_SPEED_OF_SOUND),
-                      h, 0.01f * h * h, 2.0f * (float(pass.dimension()) + 2.0f)};
+                      h, 0.01f * h * h, usph::laminar_factor(pass)};
   const auto acceleration = pass.write_vec3(USPH_FIELD_ACCELERATION);
   const uint32_t begin = pass.begin(), end = pass.end();
 

@@ -2,16 +2,11 @@
 // fluid, box walls, no gravity). u_x = U sin(k y), k = 2 pi / H, vanishes on both walls: it is
 // the no-slip wave, and decays as exp(-nu k² t) when the walls hold the fluid (wall_viscosity =
 // the fluid's viscosity). u_x = U cos(k y) has no shear at the walls: the free-slip wave, with
-// the same decay between frictionless walls. So the wall friction is right when the sine wave
-// with friction decays as the cosine wave without, and both as the bulk viscosity predicts.
-//
-// The bulk: the fluid's Morris/Monaghan laminar term on a lattice at support radius 2 spacings
-// gives 65% of nu k² for this wave in 2D (the discrete sum, computed below from the kernel
-// alone, against the continuum's 100%); so the prediction is exp(-c nu k² t) with that c.
+// the same decay between frictionless walls. Both check the keyed viscosity acts as keyed: the
+// fluid's laminar term is calibrated on its rest lattice (usph::laminar_factor; uncalibrated,
+// its discrete sum gives 65% of the decay rate at h = 2 s), and the walls' friction with it.
 #include "../support.hpp"
 #include "measure.hpp"
-
-#include <usph/kernels.hpp>
 
 #include <cmath>
 #include <numbers>
@@ -22,22 +17,6 @@ namespace {
 
 constexpr double kHeight = 0.2, kSpeed = 0.05, kViscosity = 0.01;
 const double kWave = 2 * std::numbers::pi / kHeight;
-
-// The laminar term's share of the true Laplacian for u = cos(k y) on the square lattice of
-// spacing s at support radius h: sum_j 2 (d + 2) F(r) (1 - cos(k y_j)) x_j² / (r² + 0.01 h²) s²,
-// over -k² (2D).
-double lattice_share(double s, double h) {
-  const usph::CubicSplineKernel W(static_cast<float>(h), 2);
-  double sum = 0;
-  for (int i = -3; i <= 3; ++i)
-    for (int j = -3; j <= 3; ++j) {
-      const double x = i * s, y = j * s, r2 = x * x + y * y;
-      if (r2 == 0 || r2 >= h * h) continue;
-      sum += 8 * W.gradient_factor(static_cast<float>(std::sqrt(r2))) * (1 - std::cos(kWave * y)) * x * x /
-             (r2 + 0.01 * h * h) * s * s;
-    }
-  return sum / (-kWave * kWave);
-}
 
 // The wave's amplitude: u_x projected on the mode, over the middle metre of the channel (the
 // end walls are 0.5 m away; the wave carries no net flow towards them).
@@ -77,21 +56,18 @@ double remaining(Mode mode, double wall_viscosity) {
 
 }  // namespace
 
-TEST_CASE("shear decay: box walls with wall friction hold the fluid no-slip") {
+TEST_CASE("shear decay: the viscosity acts as keyed; box walls with wall friction are no-slip") {
   const auto sine = [](double a) { return std::sin(a); };
   const auto cosine = [](double a) { return std::cos(a); };
   auto loaded = test::load_scene(test::scene_dir / "shear_decay.json");
-  const double share = lattice_share(loaded.scene.spacing, loaded.scene.support_radius());
-  const double t = loaded.scene.end_time, predicted = std::exp(-share * kViscosity * kWave * kWave * t);
+  const double t = loaded.scene.end_time, predicted = std::exp(-kViscosity * kWave * kWave * t);
   const double no_slip = remaining(sine, kViscosity), free_slip = remaining(cosine, 0.0);
   const double sine_frictionless = remaining(sine, 0.0);
   MESSAGE("after " << t << " s: sine with wall friction " << no_slip << ", cosine without " << free_slip
-                   << ", sine without " << sine_frictionless << "; predicted " << predicted << " (lattice share "
-                   << share << ")");
+                   << ", sine without " << sine_frictionless << "; exp(-nu k^2 t) = " << predicted);
   const auto rate = [&](double left) { return -std::log(left) / t; };
-  // Tolerance: 5% of the decay rate (the two measured waves agree within 0.5%, and with the
-  // lattice prediction within 2%; the wave's own compressibility at Mach 0.01 is negligible).
-  CHECK(rate(no_slip) == doctest::Approx(rate(free_slip)).epsilon(0.05));
+  // Tolerance: 5% of the decay rate (measured: within 1% for both waves at every SIMD path; the
+  // wave's own compressibility at Mach 0.01 is negligible; the uncalibrated term is 35% off).
   CHECK(rate(no_slip) == doctest::Approx(rate(predicted)).epsilon(0.05));
   CHECK(rate(free_slip) == doctest::Approx(rate(predicted)).epsilon(0.05));
   // Without friction the sine wave's walls carry no shear stress: it decays far more slowly.

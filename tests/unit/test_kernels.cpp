@@ -120,3 +120,14 @@ TEST_CASE("lattice sums of the kernels") {
   CHECK(std::abs(lattice_sum(WendlandC2Kernel(static_cast<float>(2.5 * s), 3), s) - 1.0) <= 0.02);
   CHECK(std::abs(lattice_sum(WendlandC2Kernel(static_cast<float>(3 * s), 3), s) - 1.0) <= 0.005);
 }
+
+TEST_CASE("the laminar factor is 2 (d + 2) over its share of the Laplacian on the rest lattice") {
+  // Shares at h = 2 s (cubic spline 0.649 in 2D, 0.698 in 3D; Wendland C2 0.549, 0.581) and
+  // h = 3 s (cubic 0.914 in 2D), from the lattice sum; physics_shear_decay checks the outcome.
+  CHECK(usph::laminar_factor(USPH_KERNEL_CUBIC_SPLINE, 2, 0.01f, 0.02f) == doctest::Approx(8 / 0.649).epsilon(2e-3));
+  CHECK(usph::laminar_factor(USPH_KERNEL_CUBIC_SPLINE, 3, 0.01f, 0.02f) == doctest::Approx(10 / 0.698).epsilon(2e-3));
+  CHECK(usph::laminar_factor(USPH_KERNEL_WENDLAND_C2, 2, 0.01f, 0.02f) == doctest::Approx(8 / 0.549).epsilon(2e-3));
+  CHECK(usph::laminar_factor(USPH_KERNEL_WENDLAND_C2, 3, 0.01f, 0.02f) == doctest::Approx(10 / 0.581).epsilon(2e-3));
+  CHECK(usph::laminar_factor(USPH_KERNEL_CUBIC_SPLINE, 2, 0.01f, 0.03f) == doctest::Approx(8 / 0.914).epsilon(2e-3));
+  CHECK(usph::laminar_factor(USPH_KERNEL_CUBIC_SPLINE, 3, 0.0f, 0.02f) == 10.0f);  // no lattice: the continuum's
+}

@@ -94,4 +94,31 @@ decltype(auto) with_kernel(usph_kernel_type type, float support_radius, unsigned
   throw std::invalid_argument("unknown kernel type");
 }
 
+// The factor of the laminar (Morris et al. 1997; Monaghan 2005) viscosity term
+//   a_i += factor * nu * sum_j V_j (v_ij . x_ij) / (r² + 0.01 h²) grad W_ij,
+// 2 (d + 2) in the continuum, divided by the share of nu lap(v) that the term's discrete sum
+// gives on the particles' rest lattice (spacing s), so that a keyed viscosity acts as keyed.
+// At h = 2 s that share is 0.65 (2D) and 0.70 (3D) for the cubic spline, 0.55 and 0.58 for
+// Wendland C2; at h = 3 s, 0.91 to 0.94. The share is the limit k -> 0 for a shear wave
+// sin(k y): -2 (d + 2) sum_j (dW/dr / r) (y_j² / 2) x_j² / (r² + 0.01 h²) s^d. A few hundred
+// kernel evaluations: compute it once per scene, not per batch.
+inline float laminar_factor(usph_kernel_type kernel, unsigned dimension, float spacing, float support_radius) {
+  const double base = 2.0 * (dimension + 2.0);
+  if (!(spacing > 0.0f) || !(support_radius > spacing)) return static_cast<float>(base);
+  const float q = support_radius / spacing;  // in units of the spacing
+  return with_kernel(kernel, q, dimension, [&](const auto& W) {
+    const int reach = static_cast<int>(std::ceil(q));
+    const double eta2 = 0.01 * double(q) * double(q);
+    double share = 0.0;
+    for (int i = -reach; i <= reach; ++i)
+      for (int j = -reach; j <= reach; ++j)
+        for (int k = dimension == 3 ? -reach : 0; k <= (dimension == 3 ? reach : 0); ++k) {
+          const double r2 = double(i) * i + double(j) * j + double(k) * k;
+          if (r2 == 0.0) continue;
+          share -= base * W.gradient_factor(static_cast<float>(std::sqrt(r2))) * 0.5 * j * j * i * i / (r2 + eta2);
+        }
+    return static_cast<float>(share > 0.1 ? base / share : base);
+  });
+}
+
 }  // namespace usph

@@ -24,6 +24,7 @@
 #pragma once
 
 #include <usph/abi.h>
+#include <usph/kernels.hpp>
 #include <usph/standard_names.h>
 
 #include <algorithm>
@@ -250,6 +251,22 @@ class Pass {
   const usph_pass_context& ctx_;
   const usph_batch* batch_;
 };
+
+// usph::laminar_factor() (usph/kernels.hpp) for the pass's scene — kernel, dimension, spacing
+// and support radius — computed once per thread and setting, not per batch.
+inline float laminar_factor(const Pass& pass) {
+  struct Setting {
+    usph_kernel_type kernel;
+    unsigned dimension;
+    float spacing, h, factor;
+  };
+  thread_local Setting cached{USPH_KERNEL_CUBIC_SPLINE, 0, 0.0f, 0.0f, 0.0f};
+  if (pass.kernel_type() != cached.kernel || pass.dimension() != cached.dimension ||
+      pass.particle_spacing() != cached.spacing || pass.support_radius() != cached.h)
+    cached = {pass.kernel_type(), pass.dimension(), pass.particle_spacing(), pass.support_radius(),
+              laminar_factor(pass.kernel_type(), pass.dimension(), pass.particle_spacing(), pass.support_radius())};
+  return cached.factor;
+}
 
 namespace detail {
 
