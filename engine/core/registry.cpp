@@ -10,8 +10,6 @@
 #include <cmath>
 #include <cstdlib>
 #include <set>
-#include <string_view>
-#include <utility>
 #include <stdexcept>
 
 namespace usph::engine {
