@@ -6,6 +6,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cerrno>
 #include <csignal>
 #include <string>
 
@@ -107,18 +108,18 @@ Report check_plugin_in_child(const std::filesystem::path& file, const Options& o
   while (waitpid(child, &status, 0) < 0 && errno == EINTR) {}
 
   std::string activity = "the start of the checks", report;
-  int signal = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
+  int fatal = WIFSIGNALED(status) ? WTERMSIG(status) : 0;
   for (std::size_t at = 0; at < out.size();) {
     std::size_t end = out.find('\0', at);
     if (end == std::string::npos) end = out.size();  // cut short
     const std::string record = out.substr(at + 1, end - at - 1);
     if (out[at] == 'a') activity = record;
-    else if (out[at] == 'c' && record.size() == 3) signal = std::stoi(record);
+    else if (out[at] == 'c' && record.size() == 3) fatal = std::stoi(record);
     else if (out[at] == 'r') report = record;
     at = end + 1;
   }
-  if (report.empty() || signal || !WIFEXITED(status) || (WEXITSTATUS(status) != 0 && WEXITSTATUS(status) != 2)) {
-    const std::string how = signal ? signal_name(signal)
+  if (report.empty() || fatal || !WIFEXITED(status) || (WEXITSTATUS(status) != 0 && WEXITSTATUS(status) != 2)) {
+    const std::string how = fatal ? signal_name(fatal)
                                    : fmt::format("exit status {} without a report (a sanitizer's report on stderr?)",
                                                  WIFEXITED(status) ? WEXITSTATUS(status) : -1);
     return crash_report(file, fmt::format("the plugin crashed the kit's process: {} while running {}", how, activity));

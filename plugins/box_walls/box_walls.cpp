@@ -27,28 +27,18 @@ using usph_walls::Side;
 using usph_walls::kInside;
 using usph_walls::kOutside;
 
-// Tables in units of the support radius, one per kernel and dimension, built at first use
-// (under 0.2 s, in the first step).
-template <std::size_t D, class Kernel>
-const WallTables<D>& tables() {
-  static const WallTables<D> built{Kernel(1.0f, D)};
-  return built;
+// A table (WallTables or FaceFriction) in units of the support radius, one per kernel and
+// dimension, built at first use (under 0.2 s, in the first step).
+template <template <std::size_t> class Table, std::size_t D, class Kernel>
+const Table<D>& built() {
+  static const Table<D> table{Kernel(1.0f, D)};
+  return table;
 }
 
-template <std::size_t D>
-const WallTables<D>& tables_for(usph_kernel_type kernel) {
-  return kernel == USPH_KERNEL_WENDLAND_C2 ? tables<D, usph::WendlandC2Kernel>() : tables<D, usph::CubicSplineKernel>();
-}
-
-template <std::size_t D, class Kernel>
-const usph_walls::FaceFriction<D>& friction() {
-  static const usph_walls::FaceFriction<D> built{Kernel(1.0f, D)};
-  return built;
-}
-
-template <std::size_t D>
-const usph_walls::FaceFriction<D>& friction_for(usph_kernel_type kernel) {
-  return kernel == USPH_KERNEL_WENDLAND_C2 ? friction<D, usph::WendlandC2Kernel>() : friction<D, usph::CubicSplineKernel>();
+template <template <std::size_t> class Table, std::size_t D>
+const Table<D>& table_for(usph_kernel_type kernel) {
+  return kernel == USPH_KERNEL_WENDLAND_C2 ? built<Table, D, usph::WendlandC2Kernel>()
+                                           : built<Table, D, usph::CubicSplineKernel>();
 }
 
 const char* axis_name(unsigned k) { return k == 0 ? "x" : k == 1 ? "y" : "z"; }
@@ -89,7 +79,7 @@ bool out_of_reach(const float* x, const float* low, const float* high, float h) 
 // wall_volume += w V and wall_gradient += w grad V: walls of several behaviors add up.
 template <Side kSide, std::size_t D>
 void volume_pass(const usph::Pass& pass) {
-  const auto& tables = tables_for<D>(pass.kernel_type());
+  const auto& tables = table_for<WallTables, D>(pass.kernel_type());
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto volume = pass.write(USPH_FIELD_WALL_VOLUME);
   const auto gradient = pass.write_vec3(USPH_FIELD_WALL_GRADIENT);
@@ -120,7 +110,7 @@ template <Side kSide, std::size_t D>
 void friction_pass(const usph::Pass& pass) {
   const auto nu = pass.scalar_property("wall_viscosity");
   if (nu.uniform() && nu[0] == 0.0f) return;
-  const auto& table = friction_for<D>(pass.kernel_type());
+  const auto& table = table_for<usph_walls::FaceFriction, D>(pass.kernel_type());
   const auto x = pass.read_vec3(USPH_FIELD_POSITION), v = pass.read_vec3(USPH_FIELD_VELOCITY);
   const auto a = pass.write_vec3(USPH_FIELD_ACCELERATION);
   const Box box(pass);
@@ -165,7 +155,8 @@ double time_step(const usph::Pass& pass) {
     for (uint32_t i = 0; i < pass.particle_count(); ++i) nu_max = std::max(nu_max, nu[i]);
   if (nu_max <= 0.0f) return 0.0;  // no bound
   const unsigned d = pass.dimension();
-  const float t_max = d == 3 ? friction_for<3>(pass.kernel_type()).largest() : friction_for<2>(pass.kernel_type()).largest();
+  const float t_max = d == 3 ? table_for<usph_walls::FaceFriction, 3>(pass.kernel_type()).largest()
+                            : table_for<usph_walls::FaceFriction, 2>(pass.kernel_type()).largest();
   const double h = pass.support_radius();
   return h * h / (usph::laminar_factor(pass) * nu_max * t_max);
 }
