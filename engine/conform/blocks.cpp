@@ -105,7 +105,9 @@ std::vector<Block> standard_blocks() {
   std::vector<Block> blocks;
   for (const unsigned dimension : {2u, 3u}) {
     const int per_side = dimension == 2 ? 12 : 6;  // 144 and 216 particles: several batches each
-    blocks.push_back(grid("lattice", dimension, per_side, kSpacing));
+    // 2% closer than the rest spacing: a compressed patch with pressure well above the round-off
+    // of its density sum (at the rest spacing a consistent fluid's interior has none).
+    blocks.push_back(grid("lattice", dimension, per_side, 0.98f * kSpacing));
     blocks.push_back(random_cloud(dimension, per_side));
     blocks.push_back(grid("isolated", dimension, dimension == 2 ? 3 : 2, kIsolation * kSpacing));
     blocks.push_back(grid("single", dimension, 1, kSpacing));

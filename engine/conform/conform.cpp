@@ -36,11 +36,10 @@ constexpr uint32_t kOtherCellBlockSlots = 48;
 // in vector lanes with FMA and kernels of r^2 where the list path uses the scalar kernels of r:
 // float round-off, a few ulp per term (kernel sums such as the fluid's density and the walls'
 // volume agree within 3e-7). What a pass computes from such a sum can amplify it: the fluid's
-// Tait pressure near rest density, p = B ((rho / rho0)^7 - 1), by about rho0 c^2 / p, which
-// makes the 2D lattice (at rest density) differ by up to 4.3e-4 of the largest pressure and
-// force (AVX2; 3e-4 AVX-512, 1.6e-4 scalar). 2e-3 leaves five times that for other compilers
-// and processors, while a wrong cell path — the particle itself left out, weight-0 candidates
-// counted — is off by 10% and more.
+// Tait pressure near rest density, p = B ((rho / rho0)^7 - 1), by about rho0 c^2 / p; at the
+// rest density itself the pressure is that round-off alone, which is why the lattice blocks are
+// compressed by 2%. 2e-3 leaves a wide margin for compilers and processors, while a wrong cell
+// path — the particle itself left out, weight-0 candidates counted — is off by 10% and more.
 constexpr double kCellTolerance = 2e-3;
 
 const std::vector<CheckInfo> kChecks = {

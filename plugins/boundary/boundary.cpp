@@ -1,9 +1,15 @@
-// boundary: static wall particles, Akinci et al. 2012 volume-weighted boundary.
+// boundary: static wall particles, with the volume each stands for.
 //
-// Each wall particle gets the volume it covers, V_b = 1 / sum_k W(x_b - x_k) over the wall
-// particles k (itself included), so that a wall of uneven sampling pushes back evenly. Fluids
-// weigh a wall neighbor by their own rest density times this volume (Psi_b = rho0_i V_b), so
-// one wall holds fluids of any density.
+// Fluids weigh a wall neighbor by their own rest density times its volume (Psi_b = rho0_i V_b),
+// so one wall holds fluids of any density. Two models of V_b:
+// - "lattice" (default): the rest volume s^d of the particles' lattice. A wall sampled on the
+//   scene's lattice (a `container` set, at least one support radius deep) then continues the
+//   fluid's own lattice, and a fluid particle of the rest lattice next to it has exactly the
+//   rest density, as deep in the fluid (the fluid normalizes its sums on that lattice).
+// - "akinci" (Akinci et al. 2012): V_b = S / sum_k W(x_b - x_k) over the wall particles k (itself
+//   included; S the rest lattice's sum, so a full lattice gives s^d), so that a wall sampled
+//   unevenly or in a single layer pushes back evenly; over-counts next to lattice walls several
+//   layers deep (about 3% of the rest density at a face), as its sum misses the fluid's side.
 #include <usph/kernels.hpp>
 #include <usph/sdk.hpp>
 #include <usph/simd.hpp>
@@ -19,7 +25,7 @@ struct VolumeCells {
   float* volume;
   usph::PropertyView<float> weight;
   usph_kernel_type kernel;
-  float h;
+  float h, lattice_sum;
   unsigned dimension;
 };
 
@@ -32,17 +38,36 @@ void (*volume_path())(const VolumeCells&) {
   return path;
 }
 
+enum VolumeModel { kLattice = 0, kAkinci = 1 };
+
+// The rest volume of the lattice, s^d.
+void lattice_volume(const usph::Pass& pass) {
+  const auto volume = pass.write(USPH_FIELD_VOLUME);
+  const auto weight = pass.weights();
+  const float s = pass.particle_spacing();
+  const float rest = pass.dimension() == 3 ? s * s * s : s * s;
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i)
+    if (weight[i] != 0.0f) volume[i] = rest;
+}
+
 void volume(const usph::Pass& pass) {
+  const auto model = pass.int_property("volume_model");
+  if (!model.uniform()) throw usph::PassError("volume_model must be the same on every wall particle of a scene");
+  if (model[0] == kLattice) {
+    lattice_volume(pass);
+    return;
+  }
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto volume = pass.write(USPH_FIELD_VOLUME);
   const auto weight = pass.weights();
   const uint32_t begin = pass.begin(), end = pass.end();
+  const float lattice_sum = usph::lattice_constants(pass).sums.density;
 
   if (pass.cell_count() > 0) {
     const auto cx = pass.candidates_vec3(USPH_FIELD_POSITION);
     volume_path()(VolumeCells{pass.cell_count(), pass.batch()->cell_begin, pass.batch()->candidate_begin, x.x, x.y,
                               x.z, cx.x, cx.y, cx.z, pass.candidate_weights(), volume.data, weight,
-                              pass.kernel_type(), pass.support_radius(), pass.dimension()});
+                              pass.kernel_type(), pass.support_radius(), lattice_sum, pass.dimension()});
     return;
   }
 
@@ -54,23 +79,26 @@ void volume(const usph::Pass& pass) {
       float sum = w0;
       for (const uint32_t j : pass.neighbors(i))  // only other wall particles define the volume
         sum += weight[j] > 0.0f ? W.value((xi - x[j]).norm()) : 0.0f;
-      volume[i] = 1.0f / sum;  // sum >= W(0) > 0
+      volume[i] = lattice_sum / sum;  // sum >= W(0) > 0
     }
   });
 }
 
 usph::Behavior declare() {
-  usph::Behavior b("boundary", "1.1.0",
-                   "Static wall particles with Akinci et al. 2012 volume-weighted boundary volumes.");
+  usph::Behavior b("boundary", "1.2.0", "Static wall particles and the volume each stands for.");
+  b.enumeration("volume_model", {"lattice", "akinci"}, kLattice)
+      .doc("lattice: the rest volume s^d (walls sampled on the scene's lattice, a support radius deep: consistent "
+           "with the fluid's sums); akinci: S / sum W over the wall particles (Akinci et al. 2012: uneven or "
+           "single-layer walls).");
   b.pass("volume", USPH_PASS_NEIGHBOR, USPH_STAGE_STATE)
       .reads_neighbors(USPH_FIELD_POSITION)
       .writes(USPH_FIELD_VOLUME)
       .cell_batches()
-      .doc("Boundary volume V = 1 / sum W over wall neighbors.")
+      .doc("Wall volume: s^d (lattice), or S / sum W over wall neighbors (akinci).")
       .run<volume>();
   return b;
 }
 
 }  // namespace
 
-USPH_PLUGIN("boundary", "1.1.0", "Akinci boundary particles.", declare)
+USPH_PLUGIN("boundary", "1.2.0", "Wall particles (lattice or Akinci volumes).", declare)

@@ -1,5 +1,6 @@
 // The boundary volume over cell batches, once per SIMD backend S (usph/simd.hpp): each wall
-// particle sums the kernel over the candidates the behavior is on (itself included).
+// particle sums the kernel over the candidates the behavior is on (itself included);
+// V = S / sum, S the rest lattice's sum, so a full lattice of walls has the rest volume s^d.
 
 #include <usph/kernels_simd.inc>
 
@@ -20,7 +21,7 @@ void volume_loop(const VolumeCells& a, const Kernel& W) {
         const F w = W.value(r2);
         sum = sum + S::select(S::gt(S::load(a.cweight + k), zero), w, zero);
       }
-      a.volume[i] = 1.0f / S::sum(sum);  // the particle itself: sum >= W(0) > 0
+      a.volume[i] = a.lattice_sum / S::sum(sum);  // the particle itself: sum >= W(0) > 0
     }
   }
 }

@@ -1,50 +1,74 @@
 // box_walls and box_obstacle: the walls of an axis-aligned box that holds the particles, and a
 // solid box among them, as volume maps — no wall particles.
 //
-// For every particle the behavior is on, the share of its kernel support that lies inside the
-// solid, V = integral over the solid of W(x - y) dy, and its gradient: the continuum form of
-// Akinci's sum over wall particles (Bender et al. 2019, "Volume maps"), here exact for a box,
-// faces, edges and corners alike. Near a corner the solid within the support is bounded by one
-// face per axis (the box is at least 2h wide), so V is a kernel integral over an octant
-// (octant_table.hpp). Walls accumulate into the shared fields, so a tank and obstacles add up;
-// fluids read them: rho += rho0 V, a -= 2 rho0 (p / rho^2) grad V. The weight scales the walls,
-// so keyed weights let them appear or fade (with no wall active, the engine sets the shared
-// fields back to 0). Viscous friction (wall_viscosity) and a contact pass that keeps particles
-// one radius from the faces complete them.
+// For every particle the behavior is on, the walls' share of its kernel sum and its gradient,
+// as the sum over dummy particles that continue the particles' rest lattice into the solid
+// (lattice_table.hpp): with the fluid's sum normalized by the bulk's lattice sum, a particle of
+// the rest lattice has the rest density at faces, edges and corners alike, and a uniform
+// pressure is in balance there. The continuum integral of the kernel over the solid (Bender et
+// al. 2019, "Volume maps") is its limit. Walls accumulate into the shared fields, so a tank and
+// obstacles add up; fluids read them: rho += rho0 V / S, a -= 2 rho0 (p / rho^2) grad V / G.
+// The weight scales the walls, so keyed weights let them appear or fade (with no wall active,
+// the engine sets the shared fields back to 0). Viscous friction (wall_viscosity) and a contact
+// pass that keeps particles one radius from the faces complete them.
 #include "face_friction.hpp"
-#include "octant_table.hpp"
+#include "lattice_table.hpp"
 
 #include <usph/kernels.hpp>
 #include <usph/sdk.hpp>
 #include <usph/standard_names.h>
 
 #include <cmath>
+#include <memory>
+#include <mutex>
 #include <string>
+#include <vector>
 
 namespace {
-using usph_walls::WallTables;
 using usph_walls::Side;
 using usph_walls::kInside;
 using usph_walls::kOutside;
 
-// A table (WallTables or FaceFriction) in units of the support radius, one per kernel and
-// dimension, built at first use (under 0.2 s, in the first step).
-template <template <std::size_t> class Table, std::size_t D, class Kernel>
-const Table<D>& built() {
-  static const Table<D> table{Kernel(1.0f, D)};
+// A friction table in units of the support radius, one per kernel and dimension, built at
+// first use.
+template <std::size_t D, class Kernel>
+const usph_walls::FaceFriction<D>& built_friction() {
+  static const usph_walls::FaceFriction<D> table{Kernel(1.0f, D)};
   return table;
 }
 
-template <template <std::size_t> class Table, std::size_t D>
-const Table<D>& table_for(usph_kernel_type kernel) {
-  return kernel == USPH_KERNEL_WENDLAND_C2 ? built<Table, D, usph::WendlandC2Kernel>()
-                                           : built<Table, D, usph::CubicSplineKernel>();
+template <std::size_t D>
+const usph_walls::FaceFriction<D>& friction_table(usph_kernel_type kernel) {
+  return kernel == USPH_KERNEL_WENDLAND_C2 ? built_friction<D, usph::WendlandC2Kernel>()
+                                           : built_friction<D, usph::CubicSplineKernel>();
+}
+
+// The dummy-lattice tables of a scene setting (kernel, support in spacings, side), built at
+// first use (a few tenths of a second for a 3D corner, in the first step) and kept.
+template <std::size_t D>
+const usph_walls::WallTables<D>& wall_tables(usph_kernel_type kernel, float support, Side side) {
+  struct Entry {
+    usph_kernel_type kernel;
+    float support;
+    Side side;
+    std::unique_ptr<usph_walls::WallTables<D>> tables;
+  };
+  static std::mutex mutex;
+  static std::vector<Entry> entries;
+  const std::lock_guard<std::mutex> lock(mutex);
+  for (const Entry& e : entries)
+    if (e.kernel == kernel && e.support == support && e.side == side) return *e.tables;
+  auto tables = usph::with_kernel(kernel, support, D, [&](const auto& W) {
+    return std::make_unique<usph_walls::WallTables<D>>(W, support, side);
+  });
+  entries.push_back({kernel, support, side, std::move(tables)});
+  return *entries.back().tables;
 }
 
 const char* axis_name(unsigned k) { return k == 0 ? "x" : k == 1 ? "y" : "z"; }
 
 // The box [lo, hi] must hold the support twice along every axis, or two opposite faces would
-// reach one particle and the octant form would not hold.
+// reach one particle and the tables (one face per axis) would not hold.
 void check_box(usph::Vec3 lo, usph::Vec3 hi, unsigned dimension, float h) {
   const float l[3] = {lo.x, lo.y, lo.z}, u[3] = {hi.x, hi.y, hi.z};
   for (unsigned k = 0; k < dimension; ++k)
@@ -79,13 +103,13 @@ bool out_of_reach(const float* x, const float* low, const float* high, float h) 
 // wall_volume += w V and wall_gradient += w grad V: walls of several behaviors add up.
 template <Side kSide, std::size_t D>
 void volume_pass(const usph::Pass& pass) {
-  const auto& tables = table_for<WallTables, D>(pass.kernel_type());
+  const float h = pass.support_radius(), s = pass.particle_spacing(), inv_s = 1.0f / s;
+  const auto& tables = wall_tables<D>(pass.kernel_type(), h * inv_s, kSide);
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto volume = pass.write(USPH_FIELD_WALL_VOLUME);
   const auto gradient = pass.write_vec3(USPH_FIELD_WALL_GRADIENT);
   const Box box(pass);
   const auto weight = pass.weights();
-  const float h = pass.support_radius(), inv_h = 1.0f / h;
   if (box.lo.uniform() && box.hi.uniform()) check_box(box.lo[0], box.hi[0], D, h);
   for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
     const float w = weight[i];
@@ -96,7 +120,7 @@ void volume_pass(const usph::Pass& pass) {
     const usph::Vec3 p = x[i];
     const float at[3] = {p.x, p.y, p.z};
     if (out_of_reach<kSide, D>(at, low, high, h)) continue;  // adds 0: most particles of a tank
-    volume[i] += w * usph_walls::box_wall_volume(tables, at, low, high, kSide, inv_h, g);
+    volume[i] += w * usph_walls::box_wall_volume(tables, at, low, high, inv_s, g);
     gradient.add(i, usph::Vec3(w * g[0], w * g[1], w * g[2]));
   }
 }
@@ -110,7 +134,7 @@ template <Side kSide, std::size_t D>
 void friction_pass(const usph::Pass& pass) {
   const auto nu = pass.scalar_property("wall_viscosity");
   if (nu.uniform() && nu[0] == 0.0f) return;
-  const auto& table = table_for<usph_walls::FaceFriction, D>(pass.kernel_type());
+  const auto& table = friction_table<D>(pass.kernel_type());
   const auto x = pass.read_vec3(USPH_FIELD_POSITION), v = pass.read_vec3(USPH_FIELD_VELOCITY);
   const auto a = pass.write_vec3(USPH_FIELD_ACCELERATION);
   const Box box(pass);
@@ -155,8 +179,8 @@ double time_step(const usph::Pass& pass) {
     for (uint32_t i = 0; i < pass.particle_count(); ++i) nu_max = std::max(nu_max, nu[i]);
   if (nu_max <= 0.0f) return 0.0;  // no bound
   const unsigned d = pass.dimension();
-  const float t_max = d == 3 ? table_for<usph_walls::FaceFriction, 3>(pass.kernel_type()).largest()
-                            : table_for<usph_walls::FaceFriction, 2>(pass.kernel_type()).largest();
+  const float t_max = d == 3 ? friction_table<3>(pass.kernel_type()).largest()
+                            : friction_table<2>(pass.kernel_type()).largest();
   const double h = pass.support_radius();
   return h * h / (usph::laminar_factor(pass) * nu_max * t_max);
 }
@@ -255,7 +279,7 @@ void by_dimension(const usph::Pass& pass) {
 
 template <Side kSide>
 usph::Behavior declare_box(const char* id, const char* doc, const char* max_doc, const char* contact_doc) {
-  usph::Behavior b(id, "1.0.0", doc);
+  usph::Behavior b(id, "1.1.0", doc);
   b.vec3("min", {0, 0, 0}).range(-1e6, 1e6).unit("m").blend(USPH_BLEND_DOMINANT)
       .doc("Lower corner of the box.");
   b.vec3("max", {1, 1, 1}).range(-1e6, 1e6).unit("m").blend(USPH_BLEND_DOMINANT).doc(max_doc);
@@ -268,8 +292,8 @@ usph::Behavior declare_box(const char* id, const char* doc, const char* max_doc,
       .reads(USPH_FIELD_POSITION)
       .accumulates(USPH_FIELD_WALL_VOLUME)
       .accumulates(USPH_FIELD_WALL_GRADIENT)
-      .doc("wall_volume += integral of W over the solid, wall_gradient += its gradient, from the kernel's tabulated "
-           "octant integrals.")
+      .doc("wall_volume += the kernel sum over dummy particles continuing the rest lattice into the solid, "
+           "wall_gradient += its gradient (tabulated per scene).")
       .run<by_dimension<volume_pass<kSide, 3>, volume_pass<kSide, 2>>>();
   b.pass("friction", USPH_PASS_PARTICLE, USPH_STAGE_FORCE)
       .weight_linear()
@@ -292,15 +316,15 @@ usph::Behavior declare_box(const char* id, const char* doc, const char* max_doc,
 
 usph::Behavior declare_tank() {
   return declare_box<kInside>(
-      "box_walls", "The walls of an axis-aligned box that holds the particles (a tank), as a volume map: exact kernel "
-                   "integrals over the solid, no wall particles.",
+      "box_walls", "The walls of an axis-aligned box that holds the particles (a tank), as a volume map of the rest "
+                   "lattice continued into the solid, no wall particles.",
       "Upper corner of the box; at least twice the support radius from min on every axis.",
       "The velocity into a face is cut so that no step ends closer to it than one particle radius.");
 }
 
 usph::Behavior declare_obstacle() {
   return declare_box<kOutside>(
-      "box_obstacle", "A solid axis-aligned box among the particles, as a volume map: exact kernel integrals over it, "
+      "box_obstacle", "A solid axis-aligned box among the particles, as a volume map of the rest lattice continued into it, "
                       "no wall particles. Adds to the walls of box_walls.",
       "Upper corner of the box; at least twice the support radius from min on every axis, and the box at least a "
       "support radius from other walls (their shares add up).",
@@ -309,4 +333,4 @@ usph::Behavior declare_obstacle() {
 
 }  // namespace
 
-USPH_PLUGIN("box_walls", "1.0.0", "Box walls and box obstacles as volume maps.", declare_tank, declare_obstacle)
+USPH_PLUGIN("box_walls", "1.1.0", "Box walls and box obstacles as volume maps.", declare_tank, declare_obstacle)

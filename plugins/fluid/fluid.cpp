@@ -3,13 +3,17 @@
 // Mass from rest density and rest volume (so a keyed rest density changes buoyancy), density
 // by summation in number-density form (rho_i = m_i sum_j W_ij: fluids of different density
 // meet without spurious interface pressure), Tait equation of state, symmetric pressure force,
-// Morris laminar viscosity and Monaghan artificial viscosity. Solid neighbors (particles the
-// fluid is not on: walls, rigid bodies) act through Akinci et al. 2012 boundary handling: they
-// weigh rho0_i V_j in the density sum, push back with the fluid particle's own pressure, and
-// hold it back by its own laminar viscosity. Walls without particles (volume maps, such as
-// box_walls) act through the shared fields wall_volume V and wall_gradient: rho += rho0_i V,
-// a -= 2 rho0_i (p_i / rho_i^2) grad V, the continuum limit of the symmetric pressure term
-// with the wall at the particle's own pressure.
+// Morris laminar viscosity and Monaghan artificial viscosity. Sums are consistent on the rest
+// lattice: the density sum is divided by the lattice's kernel sum S and the pressure force by
+// its gradient sum G (usph::lattice_sums), so the rest lattice has the rest density and a linear
+// pressure its exact gradient, for any kernel and support. Solid neighbors (particles the fluid
+// is not on: walls, rigid bodies, particles fading to another behavior) act as in Akinci et al.
+// 2012: they weigh rho0_i V_j in the density sum, push back with the fluid particle's own
+// pressure mirrored (p_j = p_i: the pair term of a fluid neighbor at that pressure, so a
+// neighbor fading out of the fluid changes its push continuously), and hold it back by its
+// own laminar viscosity. Walls without particles (volume maps, such as box_walls) act through
+// the shared fields wall_volume V and wall_gradient: rho += rho0_i V / S,
+// a -= 2 rho0_i (p_i / rho_i^2) grad V / G, the same mirrored term summed over the wall.
 #include "fluid_cells.hpp"
 
 #include <usph/kernels.hpp>
@@ -61,13 +65,14 @@ void density(const usph::Pass& pass) {
   const auto gamma = pass.scalar_property("exponent");
   const auto weight = pass.weights();
   const uint32_t begin = pass.begin(), end = pass.end();
+  const float inv_lattice_sum = 1.0f / usph::lattice_constants(pass).sums.density;
 
   if (pass.cell_count() > 0) {
     const auto cx = pass.candidates_vec3(USPH_FIELD_POSITION);
     cell_paths().density(DensityCells{cells_of(pass), x.x, x.y, x.z, m.data, cx.x, cx.y, cx.z,
                                       pass.candidates(USPH_FIELD_VOLUME), pass.candidate_weights(), wall.data, rho.data,
                                       p.data, weight, rho0, c, gamma, pass.kernel_type(), pass.support_radius(),
-                                      pass.dimension()});
+                                      inv_lattice_sum, pass.dimension()});
     return;
   }
   usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
@@ -81,7 +86,7 @@ void density(const usph::Pass& pass) {
         if (weight[j] > 0.0f) fluid += wij;
         else solid += volume[j] * wij;
       }
-      const float sum = m[i] * fluid + rho0[i] * (solid + wall[i]);
+      const float sum = (m[i] * fluid + rho0[i] * (solid + wall[i])) * inv_lattice_sum;
       rho[i] = sum;
       p[i] = tait_pressure(sum, rho0[i], c[i], gamma[i]);
     }
@@ -98,6 +103,7 @@ struct ForceInput {
   float h;             // support radius
   float eta2;          // 0.01 h^2: keeps the viscous terms finite as r -> 0
   float laminar_factor;  // 2 (d + 2), Morris et al. 1997, over its lattice share
+  float gradient;        // the rest lattice's gradient sum G: pressure terms are divided by it
 };
 
 // Per-particle quantities of i that every pair term uses.
@@ -113,7 +119,7 @@ inline usph::Vec3 fluid_pair(const ForceInput& in, const Own& i, uint32_t j, usp
   const float rhoj = in.rho[j];
   const float inv_rhoj = safe_inverse(rhoj);
   const float pj_over_rho2 = in.p[j] * inv_rhoj * inv_rhoj;
-  float s = -mj * (i.p_over_rho2 + pj_over_rho2);  // pressure
+  float s = -mj * (i.p_over_rho2 + pj_over_rho2) / in.gradient;  // pressure (viscous terms: calibrated)
 
   const float vx = (i.v - in.v[j]).dot(xij);
   const float mu = vx / (r2 + in.eta2);
@@ -136,7 +142,7 @@ inline usph::Vec3 fluid_pair(const ForceInput& in, const Own& i, uint32_t j, usp
 inline usph::Vec3 solid_pair(const ForceInput& in, const Own& i, uint32_t j, usph::Vec3 xij, float r2,
                              usph::Vec3 grad) {
   const float psi = i.rho0 * in.volume[j];
-  float s = -psi * i.p_over_rho2;
+  float s = -2.0f * psi * i.p_over_rho2 / in.gradient;
   const float mu = (i.v - in.v[j]).dot(xij) / (r2 + in.eta2);
   s += in.laminar_factor * i.nu * psi * safe_inverse(i.rho) * mu;
   return s * grad;
@@ -150,7 +156,7 @@ usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, cons
                 in.nu[i], in.alpha[i], in.c[i]};
   // Walls without particles: the mirrored pressure (p_wall = p_i), so a uniform pressure
   // field is in balance at a wall as it is inside the fluid.
-  usph::Vec3 a = in.wall_gradient[i] * (-2.0f * own.rho0 * own.p_over_rho2);
+  usph::Vec3 a = in.wall_gradient[i] * (-2.0f * own.rho0 * own.p_over_rho2 / in.gradient);
   for (const uint32_t j : pass.neighbors(i)) {
     const usph::Vec3 xij = own.x - in.x[j];
     const float r2 = xij.squared_norm();
@@ -165,13 +171,14 @@ usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, cons
 
 void pressure_viscosity(const usph::Pass& pass) {
   const float h = pass.support_radius();
+  const usph::LatticeConstants& lattice = usph::lattice_constants(pass);
   const ForceInput in{pass.read_vec3(USPH_FIELD_POSITION), pass.read_vec3(USPH_FIELD_VELOCITY),
                       pass.read_vec3(USPH_FIELD_WALL_GRADIENT), pass.read(USPH_FIELD_MASS), pass.read(USPH_FIELD_VOLUME), pass.read(kDensity),
                       pass.read(kPressure), pass.weights(), pass.scalar_property(USPH_PROP_REST_DENSITY),
                       pass.scalar_property(USPH_PROP_VISCOSITY),
                       pass.scalar_property("artificial_viscosity"),
                       pass.scalar_property(USPH_PROP_SPEED_OF_SOUND),
-                      h, 0.01f * h * h, usph::laminar_factor(pass)};
+                      h, 0.01f * h * h, lattice.laminar_factor, lattice.sums.gradient};
   const auto acceleration = pass.write_vec3(USPH_FIELD_ACCELERATION);
   const uint32_t begin = pass.begin(), end = pass.end();
 
@@ -186,7 +193,8 @@ void pressure_viscosity(const usph::Pass& pass) {
                                   pass.candidates(kPressure), pass.candidate_weights(), pass.candidate_indices(),
                                   acceleration.x, acceleration.y, acceleration.z, in.weight, in.rho0, in.nu,
                                   in.alpha, in.c, uniform, artificial, pass.kernel_type(), h, in.eta2,
-                                  in.laminar_factor, pass.dimension()});
+                                  in.laminar_factor * in.gradient, h * in.gradient, 1.0f / in.gradient,
+                                  pass.dimension()});
     return;
   }
 
@@ -230,7 +238,7 @@ double time_step(const usph::Pass& pass) {
 // ---- declaration -----------------------------------------------------------------------------
 
 usph::Behavior declare() {
-  usph::Behavior b("fluid", "1.2.0", "Weakly compressible SPH fluid (Tait equation of state).");
+  usph::Behavior b("fluid", "1.3.0", "Weakly compressible SPH fluid (Tait equation of state).");
   b.scalar(USPH_PROP_REST_DENSITY, 1000).range(1, 1e5).unit("kg/m^3")
       .doc("Density of the fluid at rest.");
   b.scalar(USPH_PROP_SPEED_OF_SOUND, 30).range(0.1, 1e4).unit("m/s")
@@ -283,4 +291,4 @@ usph::Behavior declare() {
 
 }  // namespace
 
-USPH_PLUGIN("fluid", "1.2.0", "Weakly compressible SPH fluid.", declare)
+USPH_PLUGIN("fluid", "1.3.0", "Weakly compressible SPH fluid.", declare)

@@ -56,6 +56,7 @@ struct DensityCells {
   usph::PropertyView<float> weight, rho0, c, gamma;
   usph_kernel_type kernel;
   float h;
+  float inv_lattice_sum;  // 1 / the rest lattice's kernel sum (usph::lattice_sums)
   unsigned dimension;
 };
 
@@ -75,7 +76,10 @@ struct ForceCells {
   bool uniform;     // nu, alpha and c the same on every particle
   bool artificial;  // alpha > 0 somewhere
   usph_kernel_type kernel;
-  float h, eta2, laminar_factor;
+  // The pressure terms are divided by the rest lattice's gradient sum G (usph::lattice_sums), so
+  // a linear pressure field's gradient is exact there; the viscous terms are already calibrated
+  // and take G back in their constants: laminar_factor and artificial_h are G times the plain ones.
+  float h, eta2, laminar_factor, artificial_h, inv_gradient;
   unsigned dimension;
   uint32_t gather_limit = kCellSlots;  // at most kCellSlots; the tests lower it to reach the fallback
 };

@@ -32,7 +32,8 @@ void density_loop(const DensityCells& a, const Kernel& W) {
   using F = typename S::F;
   const F zero = S::zero();
   const auto finish = [&](uint32_t i, F fluid, F solid) {
-    const float sum = S::sum(S::fma(S::set1(a.m[i]), fluid, S::set1(a.rho0[i]) * solid)) + a.rho0[i] * a.wall[i];
+    const float sum =
+        (S::sum(S::fma(S::set1(a.m[i]), fluid, S::set1(a.rho0[i]) * solid)) + a.rho0[i] * a.wall[i]) * a.inv_lattice_sum;
     a.rho[i] = sum;
     a.p[i] = tait_pressure(sum, a.rho0[i], a.c[i], a.gamma[i]);
   };
@@ -101,7 +102,7 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
                     const Alpha& alpha_at, const Sound& c_at) {
   using F = typename S::F;
   const F zero = S::zero(), half = S::set1(0.5f);
-  const F eta2 = S::set1(a.eta2), laminar = S::set1(a.laminar_factor), h = S::set1(a.h);
+  const F eta2 = S::set1(a.eta2), laminar = S::set1(a.laminar_factor), h = S::set1(a.artificial_h);
   [[maybe_unused]] const float h2 = a.h * a.h;
   const float weight = a.weight[i];
   const float rho_i = a.rho[i];
@@ -110,8 +111,9 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
   const F vxi = S::set1(a.vx[i]), vyi = S::set1(a.vy[i]), vzi = S::set1(a.vz[i]);
   const F own_p = S::set1(a.p[i] * inv_rho_i * inv_rho_i), own_rho = S::set1(rho_i);
   const F own_nu = S::set1(a.nu[i]), own_alpha = S::set1(a.alpha[i]), own_c = S::set1(a.c[i]);
-  // Solid candidates: Psi_j = rho0_i V_j pushes with the own pressure, holds by the own viscosity.
-  const F rho0 = S::set1(a.rho0[i]);
+  // Solid candidates: Psi_j = rho0_i V_j pushes with the own pressure mirrored (p_j = p_i, as the
+  // pair term of a fluid neighbor at the same pressure), holds by the own viscosity.
+  const F rho0 = S::set1(a.rho0[i]), own_p2 = own_p + own_p;
   const F solid_viscous = S::set1(a.laminar_factor * a.nu[i] * inv_rho_i);
   F ax = zero, ay = zero, az = zero;
   for (uint32_t k = first; k < last; k += S::width) {
@@ -141,16 +143,17 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
       fluid = fluid + S::select(S::lt(vx, zero), mj * pi_ij, zero);
     }
     const F psi = rho0 * S::load(a.cvolume + k);
-    const F solid = psi * S::fma(solid_viscous, mu, -own_p);
+    const F solid = psi * S::fma(solid_viscous, mu, -own_p2);
     const F s = S::select(S::gt(S::load(a.cweight + k), zero), fluid, solid) * gradient;
     ax = S::fma(s, dx, ax);
     ay = S::fma(s, dy, ay);
     az = S::fma(s, dz, az);
   }
   const float wall = -2.0f * a.rho0[i] * a.p[i] * inv_rho_i * inv_rho_i;  // walls without particles
-  a.ax[i] += weight * (S::sum(ax) + wall * a.wall_gx[i]);
-  a.ay[i] += weight * (S::sum(ay) + wall * a.wall_gy[i]);
-  a.az[i] += weight * (S::sum(az) + wall * a.wall_gz[i]);
+  const float scale = weight * a.inv_gradient;
+  a.ax[i] += scale * (S::sum(ax) + wall * a.wall_gx[i]);
+  a.ay[i] += scale * (S::sum(ay) + wall * a.wall_gy[i]);
+  a.az[i] += scale * (S::sum(az) + wall * a.wall_gz[i]);
 }
 
 template <bool kUniform, bool kArtificial, class Kernel>

@@ -1,7 +1,11 @@
-// box_walls' kernel integrals (plugins/box_walls/octant_table.hpp) against independent
-// quadrature and exact values: the share of the support beyond a face, an edge or a corner.
+// box_walls' dummy-lattice tables (plugins/box_walls/lattice_table.hpp) against brute-force
+// sums over particles: a particle of the rest lattice next to a tank's faces, edges and corners,
+// or around an obstacle, has its own discrete sum plus the walls' equal to the bulk's lattice sum
+// (so the fluid has the rest density there), and a uniform pressure is in balance (the gradient
+// sums cancel); the tables agree with direct summation between nodes and with their own
+// finite differences.
 #include "face_friction.hpp"
-#include "octant_table.hpp"
+#include "lattice_table.hpp"
 
 #include <doctest/doctest.h>
 
@@ -10,117 +14,153 @@
 #include <random>
 
 using usph_walls::box_wall_volume;
-using usph_walls::OctantTable;
+using usph_walls::kInside;
+using usph_walls::kOutside;
 
 namespace {
 
-// The integral of a unit-support kernel over the half space beyond a plane at distance d in
-// [0, 1], by nested Simpson rules in double (the plane integral at u, then over u).
-template <class Kernel>
-double half_space(const Kernel& W, unsigned dimension, double d) {
-  const auto simpson = [](auto f, double a, double b, int n) {
-    const double step = (b - a) / n;
-    double sum = f(a) + f(b);
-    for (int k = 1; k < n; ++k) sum += f(a + k * step) * (k % 2 ? 4 : 2);
-    return sum * step / 3;
-  };
-  const auto plane = [&](double u) {
-    const double reach = std::sqrt(std::max(0.0, 1 - u * u));
-    const auto w = [&](double s) { return double(W.value(float(std::sqrt(u * u + s * s)))); };
-    if (dimension == 2) return 2 * simpson(w, 0, reach, 2000);
-    return 2 * std::numbers::pi * simpson([&](double s) { return w(s) * s; }, 0, reach, 2000);
-  };
-  return simpson(plane, d, 1, 2000);
+// In units of the spacing (s = 1): the tank [0, 30]^D, the obstacle [10, 20]^D, the rest lattice
+// at half-integer coordinates.
+constexpr float kLo[3] = {0, 0, 0}, kHi[3] = {30, 30, 30};
+constexpr float kBlockLo[3] = {10, 10, 10}, kBlockHi[3] = {20, 20, 20};
+
+bool inside(const float* x, const float* lo, const float* hi, unsigned d) {
+  for (unsigned k = 0; k < d; ++k)
+    if (x[k] < lo[k] || x[k] > hi[k]) return false;
+  return true;
 }
 
-template <std::size_t D, class Kernel>
-void check_table(const Kernel& W) {
-  const OctantTable<D> table(W);
-  std::array<float, D> zero{}, derivative;
-  // The 2^D octants at the origin make the whole support: the kernel's normalization.
-  CHECK(std::pow(2.0, D) * table.octant(zero) == doctest::Approx(1.0).epsilon(2e-4));
-  // A flat face: O(d, -1, ...) is the half space beyond d.
-  for (float d : {0.0f, 0.1f, 0.25f, 0.5f, 0.8f}) {
-    std::array<float, D> e;
-    e.fill(-1.0f);
-    e[0] = d;
-    INFO("d = " << d);
-    CHECK(usph_walls::octant(table, e, derivative) == doctest::Approx(half_space(W, D, d)).epsilon(1e-3).scale(1));
-    e[0] = -d;  // the particle beyond the face: the rest of the support
-    CHECK(usph_walls::octant(table, e, derivative) == doctest::Approx(1 - half_space(W, D, d)).epsilon(1e-3).scale(1));
+// The kernel sum and its gradient at x over the rest lattice's nodes for which `keep` holds.
+template <std::size_t D, class Kernel, class Keep>
+double particle_sum(const Kernel& W, float f, const float* x, Keep keep, double* gradient) {
+  const int reach = static_cast<int>(std::ceil(f)) + 1;
+  double sum = 0.0;
+  for (unsigned k = 0; k < 3; ++k) gradient[k] = 0.0;
+  int lo[3], hi[3];
+  for (unsigned k = 0; k < 3; ++k) {
+    lo[k] = k < D ? static_cast<int>(std::floor(x[k])) - reach : 0;
+    hi[k] = k < D ? static_cast<int>(std::floor(x[k])) + reach : 0;
   }
+  for (int i = lo[0]; i <= hi[0]; ++i)
+    for (int j = lo[1]; j <= hi[1]; ++j)
+      for (int l = lo[2]; l <= hi[2]; ++l) {
+        const float y[3] = {i + 0.5f, j + 0.5f, D == 3 ? l + 0.5f : 0.0f};
+        if (!keep(y)) continue;
+        double r2 = 0.0, dx[3] = {0, 0, 0};
+        for (unsigned k = 0; k < D; ++k) dx[k] = x[k] - y[k], r2 += dx[k] * dx[k];
+        const float r = static_cast<float>(std::sqrt(r2));
+        sum += W.value(r);
+        for (unsigned k = 0; k < D; ++k) gradient[k] += W.gradient_factor(r) * dx[k];
+      }
+  return sum;
 }
 
-// A 1 m box, support radius 0.1 m, with x (3D) near its faces, edges and corners.
-constexpr float kLo[3] = {0, 0, 0}, kHi[3] = {1, 1, 1}, kInvH = 10.0f;
+// Every rest-lattice particle within three spacings of the tank's lower faces, and every one
+// within three spacings around the obstacle: fluid sum + wall sum = the bulk's sum, and the
+// gradients cancel.
+template <std::size_t D, class Kernel>
+void check_rest_lattice(const Kernel& W, float f) {
+  const usph_walls::WallTables<D> tank(W, f, kInside), block(W, f, kOutside);
+  double bulk_gradient[3];
+  const float centre[3] = {15.5f, 15.5f, 15.5f};
+  const double bulk = particle_sum<D>(W, f, centre, [](const float*) { return true; }, bulk_gradient);
+  double worst_density = 0.0, worst_balance = 0.0;
+  const auto check = [&](const float* x, bool in_tank) {
+    double fluid_gradient[3];
+    float g[3];
+    const double fluid = particle_sum<D>(W, f, x, [&](const float* y) {
+      return in_tank ? inside(y, kLo, kHi, D) : !inside(y, kBlockLo, kBlockHi, D);
+    }, fluid_gradient);
+    const float v = in_tank ? box_wall_volume(tank, x, kLo, kHi, 1.0f, g) : box_wall_volume(block, x, kBlockLo, kBlockHi, 1.0f, g);
+    worst_density = std::max(worst_density, std::abs(fluid + v - bulk) / bulk);
+    for (unsigned k = 0; k < D; ++k) worst_balance = std::max(worst_balance, std::abs(fluid_gradient[k] + g[k]));
+  };
+  const int n = D == 3 ? 4 : 6;
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j)
+      for (int l = 0; l < (D == 3 ? n : 1); ++l) {
+        const float corner[3] = {i + 0.5f, j + 0.5f, D == 3 ? l + 0.5f : 0.0f};
+        check(corner, true);
+        const float face[3] = {i + 0.5f, 15.5f, D == 3 ? l + 0.5f : 0.0f};
+        check(face, true);
+        // Around the obstacle's lower corner, outside it.
+        const float near[3] = {kBlockLo[0] - 2.5f + i, kBlockLo[1] - 2.5f + j, D == 3 ? kBlockLo[2] - 2.5f + l : 0.0f};
+        if (!inside(near, kBlockLo, kBlockHi, D)) check(near, false);
+      }
+  INFO("D = " << D << ", support " << f << " spacings: bulk sum " << bulk);
+  CHECK(worst_density < 1e-5);
+  // The gradient sums are of order 1 per spacing: they cancel to float round-off.
+  CHECK(worst_balance < 1e-5);
+}
 
 }  // namespace
 
-TEST_CASE("box walls: the octant table holds the kernel's integrals over half spaces") {
-  check_table<3>(usph::CubicSplineKernel(1.0f, 3));
-  check_table<2>(usph::CubicSplineKernel(1.0f, 2));
-  check_table<3>(usph::WendlandC2Kernel(1.0f, 3));
-  check_table<2>(usph::WendlandC2Kernel(1.0f, 2));
+TEST_CASE("box walls: a rest-lattice particle at a face, an edge or a corner has the bulk's kernel sum") {
+  for (const float f : {1.5f, 2.0f, 2.5f}) {
+    check_rest_lattice<2>(usph::CubicSplineKernel(f, 2), f);
+    check_rest_lattice<2>(usph::WendlandC2Kernel(f, 2), f);
+  }
+  check_rest_lattice<3>(usph::CubicSplineKernel(2.5f, 3), 2.5f);
+  check_rest_lattice<3>(usph::WendlandC2Kernel(1.5f, 3), 1.5f);
 }
 
-TEST_CASE("box walls: exact shares on a face, an edge and a corner, deep inside and far outside") {
-  const usph_walls::WallTables<3> table(usph::CubicSplineKernel(1.0f, 3));
-  float g[3];
-  const auto tank = [&](float x, float y, float z) {
-    const float at[3] = {x, y, z};
-    return box_wall_volume(table, at, kLo, kHi, usph_walls::kInside, kInvH, g);
-  };
-  const auto obstacle = [&](float x, float y, float z) {
-    const float at[3] = {x, y, z};
-    return box_wall_volume(table, at, kLo, kHi, usph_walls::kOutside, kInvH, g);
-  };
-  CHECK(tank(0.5f, 0.5f, 0.5f) == 0.0f);
-  CHECK(g[0] == 0.0f);
-  CHECK(tank(0.5f, 0.0f, 0.5f) == doctest::Approx(0.5).epsilon(1e-4));  // on the floor
-  CHECK(tank(0.0f, 0.0f, 0.5f) == doctest::Approx(0.75).epsilon(1e-4));  // on an edge
-  CHECK(tank(0.0f, 0.0f, 0.0f) == doctest::Approx(0.875).epsilon(1e-4));  // in a corner
-  CHECK(tank(1.0f, 1.0f, 1.0f) == doctest::Approx(0.875).epsilon(1e-4));  // the opposite one
-  CHECK(obstacle(0.0f, 0.0f, 0.0f) == doctest::Approx(0.125).epsilon(1e-4));
-  CHECK(obstacle(0.5f, 0.5f, 0.5f) == doctest::Approx(1.0).epsilon(1e-4));
-  CHECK(obstacle(-0.2f, 0.5f, 0.5f) == 0.0f);
-  // On the floor the gradient points down, into the wall, with the plane integral at 0.
-  tank(0.5f, 0.0f, 0.5f);
-  CHECK(g[0] == doctest::Approx(0.0).scale(1));
-  CHECK(g[1] == doctest::Approx(-1.4 * kInvH).epsilon(2e-3));  // cubic spline: P(0) = 1.4 / h
-  CHECK(g[2] == doctest::Approx(0.0).scale(1));
-}
-
-TEST_CASE("box walls: tank and obstacle shares add to one, gradients match finite differences") {
-  const usph_walls::WallTables<3> table(usph::CubicSplineKernel(1.0f, 3));
+TEST_CASE("box walls: the tables agree with direct sums between nodes and with their finite differences") {
+  const float f = 2.2f;  // off the usual supports: nodes every 1/16 spacing do not align with it
+  const usph::CubicSplineKernel W(f, 3);
+  const usph_walls::WallTables<3> tank(W, f, kInside);
   std::mt19937 random(7);
-  std::uniform_real_distribution<float> near_face(-0.12f, 0.12f), along(0.0f, 1.0f);
-  float g[3], unused[3];
-  double worst_sum = 0, worst_gradient = 0;
-  for (int n = 0; n < 2000; ++n) {
-    // Points within reach of one, two or three faces around the lower corner or the upper one.
+  std::uniform_real_distribution<float> near_face(0.3f, 2.1f), along(3.0f, 27.0f);
+  double worst_value[3] = {0, 0, 0}, worst_gradient[3] = {0, 0, 0};  // by the number of faces in reach
+  for (int n = 0; n < 300; ++n) {
+    // Within reach of one, two or three faces of the tank's lower corner.
     float at[3];
-    for (int k = 0; k < 3; ++k) {
-      const float u = near_face(random);
-      at[k] = n % 3 > k ? along(random) : (n % 2 ? u : 1.0f + u);
-    }
-    const float tank = box_wall_volume(table, at, kLo, kHi, usph_walls::kInside, kInvH, g);
-    const float solid = box_wall_volume(table, at, kLo, kHi, usph_walls::kOutside, kInvH, unused);
-    worst_sum = std::max(worst_sum, std::abs(double(tank) + solid - 1.0));
-    const float step = 0.002f;  // a fiftieth of h
+    for (int k = 0; k < 3; ++k) at[k] = n % 3 > k ? along(random) : near_face(random);
+    float g[3], unused[3];
+    const float v = box_wall_volume(tank, at, kLo, kHi, 1.0f, g);
+    double u[3];
+    unsigned m = 0;
+    for (int k = 0; k < 3; ++k)
+      if (at[k] < f) u[m++] = at[k];
+    double derivative;
+    const double exact = usph_walls::dummy_sum<3>(W, f, kInside, u, m, derivative);
+    worst_value[m - 1] = std::max(worst_value[m - 1], std::abs(v - exact));
+    const float step = 1e-2f;
     for (int k = 0; k < 3; ++k) {
       float up[3] = {at[0], at[1], at[2]}, down[3] = {at[0], at[1], at[2]};
       up[k] += step, down[k] -= step;
-      const double difference = (box_wall_volume(table, up, kLo, kHi, usph_walls::kInside, kInvH, unused) -
-                                 box_wall_volume(table, down, kLo, kHi, usph_walls::kInside, kInvH, unused)) /
-                                (2.0 * step);
-      worst_gradient = std::max(worst_gradient, std::abs(difference - g[k]));
+      const double difference =
+          (box_wall_volume(tank, up, kLo, kHi, 1.0f, unused) - box_wall_volume(tank, down, kLo, kHi, 1.0f, unused)) /
+          (2.0 * step);
+      worst_gradient[m - 1] = std::max(worst_gradient[m - 1], std::abs(difference - g[k]));
     }
   }
-  MESSAGE("worst |V_tank + V_obstacle - 1| = " << worst_sum << ", worst gradient error " << worst_gradient << " 1/m");
-  CHECK(worst_sum < 1e-4);
-  // The gradient peaks at 1.4 / h = 14 /m; the difference of the interpolated table is off by
-  // the interpolation's slope error, of order the table's cell (h / 64) times the curvature.
-  CHECK(worst_gradient < 0.005 * 14.0);
+  // Linear interpolation on nodes every 1/64, 1/32, 1/16 spacing for one, two, three faces:
+  // errors of a cell's width squared (value) and of a cell's width (gradient) times V'', which
+  // is at most about 0.7 per spacing^2 (cubic spline, f = 2.2; largest at its kink q = 1/2).
+  for (int m = 0; m < 3; ++m) {
+    const double cell = 1.0 / (64 >> m);
+    MESSAGE((m + 1) << " faces: worst table error " << worst_value[m] << ", worst gradient error " << worst_gradient[m]
+                  << " per spacing");
+    CHECK(worst_value[m] < 0.7 * cell * cell);
+    CHECK(worst_gradient[m] < 0.8 * cell);
+  }
+}
+
+TEST_CASE("box walls: a tank and an obstacle of the same box are one lattice") {
+  const float f = 2.0f;
+  const usph::WendlandC2Kernel W(f, 3);
+  const usph_walls::WallTables<3> tank(W, f, kInside), block(W, f, kOutside);
+  const double bulk = usph::lattice_sums(USPH_KERNEL_WENDLAND_C2, 3, 1.0f, f).density;
+  float g[3], h[3];
+  for (const float x : {0.5f, 1.5f, 2.5f, 7.5f})
+    for (const float y : {0.5f, 1.5f, 12.5f})
+      for (const float z : {0.5f, 29.5f}) {
+        const float at[3] = {x, y, z};
+        const double sum = box_wall_volume(tank, at, kLo, kHi, 1.0f, g) + box_wall_volume(block, at, kLo, kHi, 1.0f, h);
+        INFO(x << ", " << y << ", " << z);
+        CHECK(sum == doctest::Approx(bulk).epsilon(1e-5));
+        for (int k = 0; k < 3; ++k) CHECK(g[k] + h[k] == doctest::Approx(0.0).scale(1e-5));
+      }
 }
 
 namespace {

@@ -169,6 +169,23 @@ double relative_difference(const engine::ParticleStore& a, const engine::Particl
   return scale > 0 ? diff / scale : diff;
 }
 
+// The same for a vec3 field, relative to its largest norm: a component that is nearly 0
+// everywhere (the horizontal acceleration of water at rest) is compared at the field's scale.
+double relative_vector_difference(const engine::ParticleStore& a, const engine::ParticleStore& b, const char* field) {
+  double worst = 0, scale = 0;
+  for (int c = 0; c < 3; ++c) {
+    const float* va = a.floats(a.find(field), c);
+    for (uint32_t i = 0; i < a.size(); ++i) scale = std::max(scale, double(std::abs(va[i])));
+  }
+  for (int c = 0; c < 3; ++c) {
+    const float* va = a.floats(a.find(field), c);
+    double component_scale = 0;
+    for (uint32_t i = 0; i < a.size(); ++i) component_scale = std::max(component_scale, double(std::abs(va[i])));
+    worst = std::max(worst, relative_difference(a, b, field, c) * component_scale / std::max(scale, 1e-30));
+  }
+  return worst;
+}
+
 }  // namespace
 
 TEST_CASE("cell batches give the neighbor lists' results within round-off") {
@@ -177,7 +194,10 @@ TEST_CASE("cell batches give the neighbor lists' results within round-off") {
     const auto runs = run_both_ways(scene, 2);
     CHECK(relative_difference(runs[0], runs[1], "density") < 1e-5);
     CHECK(relative_difference(runs[0], runs[1], USPH_FIELD_VOLUME) < 1e-5);
-    for (int c = 0; c < 3; ++c) CHECK(relative_difference(runs[0], runs[1], USPH_FIELD_ACCELERATION, c) < 1e-4);
+    // One ulp of a density sum (6e-5 kg/m^3 at 1000) moves the Tait pressure by c^2 of it and an
+    // acceleration by about c^2 ulp / (rho0 s): 0.01 m/s^2, 1e-3 of g, at c = 30 m/s and s = 5 mm. A
+    // wrong path (a candidate dropped or counted twice) is off by percents.
+    CHECK(relative_vector_difference(runs[0], runs[1], USPH_FIELD_ACCELERATION) < 5e-3);
   }
 }
 
@@ -258,7 +278,7 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
       const usph_fluid::CellView cells{last - first, search.cell_starts() + first, k.slot_begin};
       paths.density(usph_fluid::DensityCells{cells, p.x.data(), p.y.data(), p.z.data(), m.data(), col(0), col(1), col(2),
                                              col(3), col(4), wall.data(), r.rho.data(), r.pressure.data(), weights, rest, sound,
-                                             exponent, USPH_KERNEL_CUBIC_SPLINE, h, 3});
+                                             exponent, USPH_KERNEL_CUBIC_SPLINE, h, 1.0f, 3});
     }
     for (uint32_t first = 0; first < search.cell_count(); first += 8) {
       const uint32_t last = std::min(search.cell_count(), first + 8);
@@ -275,7 +295,7 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
                                          r.rho.data(), r.pressure.data(), wall_gx.data(), wall_gy.data(), wall_gz.data(), col(0), col(1), col(2), col(3), col(4), col(5),
                                          col(6), col(7), col(8), col(9), col(10), k.index, r.ax.data(), r.ay.data(),
                                          r.az.data(), weights, rest, nu_view, alpha_view, c_view, uniform, true,
-                                         USPH_KERNEL_CUBIC_SPLINE, h, 0.01f * h * h, 10.0f, 3, gather_limit});
+                                         USPH_KERNEL_CUBIC_SPLINE, h, 0.01f * h * h, 10.0f, h, 1.0f, 3, gather_limit});
     }
     return r;
   };

@@ -62,7 +62,7 @@ const std::vector<Fault>& faults() {
       {conform_plugin_dir, "faulty_produces_nan", "passes.finite", "produces_nan.smooth on isolated_2d"},
       {conform_plugin_dir, "faulty_throws", "robustness.errors_reported",
        "pass 'smooth' of behavior 'throws' (plugin 'throws' 1.0.0) failed on isolated_2d"},
-      {conform_plugin_dir, "faulty_breaks_momentum", "symmetry.momentum", "breaks_momentum.crowding on lattice_2d"},
+      {conform_plugin_dir, "faulty_breaks_momentum", "symmetry.momentum", "breaks_momentum.crowding on random_cloud_2d"},
       {conform_plugin_dir, "faulty_default_out_of_range", "declarations.defaults_in_range",
        "property 'friction': default 2 is outside its range [0, 1]"},
       {conform_plugin_dir, "faulty_ignores_weight", "weights.zero_has_no_effect", "ignores_weight.blow on lattice_2d"},

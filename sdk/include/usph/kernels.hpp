@@ -94,6 +94,34 @@ decltype(auto) with_kernel(usph_kernel_type type, float support_radius, unsigned
   throw std::invalid_argument("unknown kernel type");
 }
 
+// Sums of a kernel over the particles' rest lattice (spacing s, the particle itself at a node),
+// in units of the spacing: what the discrete sums of a particle in the bulk give, which is not
+// what the continuum gives (at h = 1.5 s the cubic spline's density sum is 4.9% high in 2D,
+// Wendland C2's 17%; its pressure gradient 25% low). Normalizing by them makes the rest lattice
+// consistent: density sum = rest density, the gradient of a linear field exact.
+struct LatticeSums {
+  float density;   // s^d sum_j W(x_j): 1 in the continuum
+  float gradient;  // -s^d sum_j (dW/dr / r) x_j,a^2 along any axis a: 1 in the continuum
+};
+
+inline LatticeSums lattice_sums(usph_kernel_type kernel, unsigned dimension, float spacing, float support_radius) {
+  if (!(spacing > 0.0f) || !(support_radius > 0.0f)) return {1.0f, 1.0f};
+  const float q = support_radius / spacing;  // in units of the spacing
+  return with_kernel(kernel, q, dimension, [&](const auto& W) {
+    const int reach = static_cast<int>(std::ceil(q));
+    const int z_reach = dimension == 3 ? reach : 0;
+    double density = 0.0, gradient = 0.0;
+    for (int i = -reach; i <= reach; ++i)
+      for (int j = -reach; j <= reach; ++j)
+        for (int k = -z_reach; k <= z_reach; ++k) {
+          const float r = std::sqrt(static_cast<float>(i * i + j * j + k * k));
+          density += W.value(r);
+          gradient -= W.gradient_factor(r) * double(i) * i;
+        }
+    return LatticeSums{static_cast<float>(density), static_cast<float>(gradient)};
+  });
+}
+
 // The factor of the laminar (Morris et al. 1997; Monaghan 2005) viscosity term
 //   a_i += factor * nu * sum_j V_j (v_ij . x_ij) / (r² + 0.01 h²) grad W_ij,
 // 2 (d + 2) in the continuum, divided by the share of nu lap(v) that the term's discrete sum

@@ -252,21 +252,33 @@ class Pass {
   const usph_batch* batch_;
 };
 
-// usph::laminar_factor() (usph/kernels.hpp) for the pass's scene — kernel, dimension, spacing
-// and support radius — computed once per thread and setting, not per batch.
-inline float laminar_factor(const Pass& pass) {
+// The scene's lattice constants — usph::laminar_factor() and usph::lattice_sums()
+// (usph/kernels.hpp) for its kernel, dimension, spacing and support radius — computed once per
+// thread and setting, not per batch.
+struct LatticeConstants {
+  float laminar_factor;
+  LatticeSums sums;
+};
+
+inline const LatticeConstants& lattice_constants(const Pass& pass) {
   struct Setting {
     usph_kernel_type kernel;
     unsigned dimension;
-    float spacing, h, factor;
+    float spacing, h;
+    LatticeConstants constants;
   };
-  thread_local Setting cached{USPH_KERNEL_CUBIC_SPLINE, 0, 0.0f, 0.0f, 0.0f};
+  thread_local Setting cached{USPH_KERNEL_CUBIC_SPLINE, 0, 0.0f, 0.0f, {0.0f, {1.0f, 1.0f}}};
   if (pass.kernel_type() != cached.kernel || pass.dimension() != cached.dimension ||
-      pass.particle_spacing() != cached.spacing || pass.support_radius() != cached.h)
-    cached = {pass.kernel_type(), pass.dimension(), pass.particle_spacing(), pass.support_radius(),
-              laminar_factor(pass.kernel_type(), pass.dimension(), pass.particle_spacing(), pass.support_radius())};
-  return cached.factor;
+      pass.particle_spacing() != cached.spacing || pass.support_radius() != cached.h) {
+    const auto kernel = pass.kernel_type();
+    const unsigned d = pass.dimension();
+    const float s = pass.particle_spacing(), h = pass.support_radius();
+    cached = {kernel, d, s, h, {laminar_factor(kernel, d, s, h), lattice_sums(kernel, d, s, h)}};
+  }
+  return cached.constants;
 }
+
+inline float laminar_factor(const Pass& pass) { return lattice_constants(pass).laminar_factor; }
 
 namespace detail {
 
