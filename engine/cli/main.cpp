@@ -93,6 +93,10 @@ int command_validate(const fs::path& file, const std::vector<fs::path>& plugin_p
   if (!fits_in_memory(loaded->scene, false)) return kFailure;
   auto simulation = make_simulation(*loaded);
   if (!simulation) return kFailure;
+  if (const auto unstable = simulation->unstable_fixed_step()) {
+    print_error(*unstable);
+    return kFailure;
+  }
   fmt::print("{}: ok: {} particles in {} sets, {} behavior instances, {} passes in {} groups\n", file.string(),
              simulation->particles().size(), loaded->scene.sets.size(), loaded->scene.behaviors.size(),
              simulation->graph().nodes().size(), simulation->graph().groups().size());
@@ -134,6 +138,7 @@ int command_run(const RunArguments& args, const std::vector<fs::path>& plugin_pa
   auto simulation = make_simulation(*loaded);
   if (!simulation) return kFailure;
   simulation->set_debug(args.debug);
+  simulation->set_allow_unstable_step(args.force);
   RunOptions options;
   options.output_folder = args.out.empty() ? loaded->scene.output_folder : args.out;
   options.end_time = args.end_time.value_or(loaded->scene.end_time);
@@ -240,7 +245,7 @@ int main(int argc, char** argv) {
   run_command->add_option("--checkpoint-every", run.checkpoint_every, "Frames between checkpoints (default: the scene's output.checkpoint_every; 0 none)");
   run_command->add_flag("--resume", run.resume, "Continue from the newest valid checkpoint in the output folder");
   run_command->add_flag("--debug", run.debug, "Check every pass's output for NaN and Inf, naming the first bad pass");
-  run_command->add_flag("--force", run.force, "Run even when the memory estimate exceeds the memory available");
+  run_command->add_flag("--force", run.force, "Run even when the memory estimate exceeds the memory available, or the fixed step a behavior's stable step");
   run_command->add_option("--plugin-path", plugin_path, "Folder to load plugins from (repeatable)");
 
   fs::path scene;

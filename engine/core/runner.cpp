@@ -177,7 +177,10 @@ nlohmann::json run_statistics(const Simulation& simulation, const RunSummary& su
           {"pairs_per_second", median_ms > 0 ? pairs / (1e-3 * median_ms) : 0.0},
           {"bytes_per_particle", double(simulation.particles().bytes() + simulation.neighbors().bytes()) / particles},
           {"passes", passes},
-          {"groups", groups}};
+          {"groups", groups},
+          // Steps run with --force at a fixed step above a behavior's stable step, and why.
+          {"forced_unstable_steps", simulation.forced_unstable_steps()},
+          {"stability_warnings", simulation.stability_warnings()}};
 }
 
 }  // namespace usph::engine

@@ -40,7 +40,8 @@ void request_stop();
 bool stop_requested();
 
 // Per-run statistics: particle count, steps, simulated and wall time, ms per step (mean,
-// median), ms per pass and per group, neighbor search share, mean neighbor count, memory.
+// median), ms per pass and per group, neighbor search share, mean neighbor count, memory; the
+// steps forced above a behavior's stable step (usph run --force) and their warnings.
 nlohmann::json run_statistics(const Simulation& simulation, const RunSummary& summary, int threads);
 
 // Writes text to `file` through a temporary name and a rename, so it is never seen half written.

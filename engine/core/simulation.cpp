@@ -283,32 +283,94 @@ void Simulation::prepare_contexts(double dt) {
                       blender_->weight_stride(scheduled_types_[slot]), &cell_active_[slot], types);
 }
 
+double Simulation::behavior_step_bound(int type) const {
+  const BehaviorType& behavior = blender_->type(type);
+  if (!behavior.time_step_bound) return 0;
+  usph_pass_context ctx{};
+  ctx.struct_size = sizeof(usph_pass_context);
+  ctx.dimension = static_cast<uint32_t>(scene_.dimension);
+  ctx.kernel = scene_.kernel;
+  ctx.particle_count = particles_.size();
+  ctx.time = time_;
+  ctx.support_radius = static_cast<float>(scene_.support_radius());
+  ctx.particle_spacing = static_cast<float>(scene_.spacing);
+  ctx.behavior_id = behavior.id.c_str();
+  ctx.pass_name = "time_step_bound";
+  ctx.properties = blender_->property_views(type).data();
+  ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
+  ctx.weight = blender_->weight_data(type);
+  ctx.weight_stride = blender_->weight_stride(type);
+  return behavior.time_step_bound(&ctx);
+}
+
+Simulation::StepBound Simulation::smallest_step_bound() const {
+  StepBound smallest;
+  for (int type : scheduled_types_) {
+    const double bound = behavior_step_bound(type);
+    if (bound > 0 && (smallest.type < 0 || bound < smallest.value)) smallest = {bound, type};
+  }
+  return smallest;
+}
+
+namespace {
+
+// x rounded down to three significant digits, so a step of the printed value is stable too.
+double round_down(double x) {
+  const int exponent = static_cast<int>(std::floor(std::log10(x))) - 2;
+  const double unit = std::pow(10.0, -exponent);  // 10^-exponent is exact for the usual steps
+  double rounded = std::floor(x * unit) / unit;
+  if (rounded > x) rounded = (std::floor(x * unit) - 1) / unit;
+  return rounded;
+}
+
+}  // namespace
+
+// "scene.json:/time/fixed_step: 0.002 s is above the stable step 0.000666 s of behavior
+// 'water' (fluid, /behaviors/1); use a step <= 0.000666 s or --force": the instances of the
+// bounding type that have weight now (the bound follows their blended properties).
+std::string Simulation::unstable_step_message(const StepBound& bound) const {
+  std::vector<std::string> instances;
+  for (std::size_t k = 0; k < scene_.behaviors.size(); ++k) {
+    const auto& b = scene_.behaviors[k];
+    if (b.type != &blender_->type(bound.type)) continue;
+    const float* w = particles_.floats(blender_->weight_field(static_cast<int>(k)));
+    if (std::any_of(w, w + particles_.size(), [](float x) { return x > 0; }))
+      instances.push_back(fmt::format("'{}' ({}, {})", b.name, b.type_id, b.pointer));
+  }
+  const double stable = round_down(bound.value);
+  return fmt::format("{}:/time/fixed_step: {} s is above the stable step {:.3g} s of behavior {}{}; use a step <= {:.3g} s or --force",
+                     scene_.file.string(), scene_.fixed_step, stable, fmt::join(instances, ", blended with "),
+                     steps_ > 0 ? fmt::format(" at t = {:.6g} s (step {})", time_, steps_) : std::string(), stable);
+}
+
+std::optional<std::string> Simulation::unstable_fixed_step() const {
+  if (scene_.fixed_step <= 0) return std::nullopt;
+  const StepBound bound = smallest_step_bound();
+  if (bound.type < 0 || scene_.fixed_step <= bound.value) return std::nullopt;
+  return unstable_step_message(bound);
+}
+
 double Simulation::choose_time_step() {
-  if (scene_.fixed_step > 0) return scene_.fixed_step;
+  // Every step: the bounds follow the blended properties, which keys change.
+  const StepBound bound = smallest_step_bound();
+  if (scene_.fixed_step > 0) {
+    if (bound.type >= 0 && scene_.fixed_step > bound.value) {
+      if (!allow_unstable_step_) throw SimulationError(unstable_step_message(bound));
+      ++forced_unstable_steps_;
+      const std::string& id = blender_->type(bound.type).id;
+      if (std::find(warned_types_.begin(), warned_types_.end(), id) == warned_types_.end()) {  // once per type
+        warned_types_.push_back(id);
+        stability_warnings_.push_back(unstable_step_message(bound));
+        spdlog::warn("{} (--force: running anyway)", stability_warnings_.back());
+      }
+    }
+    return scene_.fixed_step;
+  }
   double dt = scene_.max_step;
   const double spacing = scene_.spacing;
   if (max_speed_ > 0) dt = std::min(dt, scene_.cfl * spacing / max_speed_);
   if (max_acceleration_ > 0) dt = std::min(dt, scene_.cfl * std::sqrt(spacing / max_acceleration_));
-  for (int type : scheduled_types_) {
-    const BehaviorType& behavior = blender_->type(type);
-    if (!behavior.time_step_bound) continue;
-    usph_pass_context ctx{};
-    ctx.struct_size = sizeof(usph_pass_context);
-    ctx.dimension = static_cast<uint32_t>(scene_.dimension);
-    ctx.kernel = scene_.kernel;
-    ctx.particle_count = particles_.size();
-    ctx.time = time_;
-    ctx.support_radius = static_cast<float>(scene_.support_radius());
-    ctx.particle_spacing = static_cast<float>(spacing);
-    ctx.behavior_id = behavior.id.c_str();
-    ctx.pass_name = "time_step_bound";
-    ctx.properties = blender_->property_views(type).data();
-    ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
-    ctx.weight = blender_->weight_data(type);
-    ctx.weight_stride = blender_->weight_stride(type);
-    const double bound = behavior.time_step_bound(&ctx);
-    if (bound > 0) dt = std::min(dt, bound);
-  }
+  if (bound.type >= 0) dt = std::min(dt, bound.value);
   if (step_limit_time_ > time_) {
     const double remaining = step_limit_time_ - time_;
     // Land on the limit exactly; stretch by up to 1% rather than leave a sliver of a step.

@@ -15,6 +15,7 @@
 #include <atomic>
 #include <chrono>
 #include <memory>
+#include <optional>
 #include <stdexcept>
 #include <string>
 #include <vector>
@@ -58,6 +59,15 @@ class Simulation {
   const Blender& blender() const { return *blender_; }
   // Runs every pass on its own and checks what it wrote for NaN and Inf (usph run --debug).
   void set_debug(bool on) { debug_ = on; }
+  // A fixed step above an active behavior's stable step stops the run (SimulationError naming
+  // the bound, the instances and the step) unless allowed (usph run --force): then it runs,
+  // counted, with one warning per behavior type.
+  void set_allow_unstable_step(bool on) { allow_unstable_step_ = on; }
+  uint64_t forced_unstable_steps() const { return forced_unstable_steps_; }
+  const std::vector<std::string>& stability_warnings() const { return stability_warnings_; }
+  // The error a step would stop with now, if the fixed step is above an active behavior's
+  // stable step (usph validate: at t = 0, before anything runs).
+  std::optional<std::string> unstable_fixed_step() const;
   // "particle <id> of set '<name>' at (x, y, z), behaviors on it: <instance> (<type>) at weight w, ..."
   std::string describe_particle(uint32_t index) const;
 
@@ -93,6 +103,13 @@ class Simulation {
   void sort_and_search();
   void evaluate_behaviors();
   void reset_unwritten_shared_fields(const std::vector<const BehaviorType*>& active);
+  struct StepBound {
+    double value = 0;
+    int type = -1;  // blender type index; -1: no active behavior bounds the step
+  };
+  double behavior_step_bound(int type) const;
+  StepBound smallest_step_bound() const;
+  std::string unstable_step_message(const StepBound& bound) const;
   double choose_time_step();
   void run_group(const PassGroup& group);
   void run_cluster_group(const PassGroup& group);
@@ -146,6 +163,10 @@ class Simulation {
   double step_limit_time_ = -1;
   bool prepared_ = false;
   bool debug_ = false;
+  bool allow_unstable_step_ = false;
+  uint64_t forced_unstable_steps_ = 0;
+  std::vector<std::string> warned_types_;
+  std::vector<std::string> stability_warnings_;
   float searched_radius_factor_ = 0;
   float max_speed_ = 0;
   float max_acceleration_ = 0;

@@ -60,5 +60,32 @@ fails_with "box_walls narrower than the support" \
   "narrow_box_walls.json:/behaviors/2) failed: the box is 0.010000 m along x; it must be at least twice the support radius" \
   "$usph" run "$src/tests/cli/narrow_box_walls.json" --out "$work/narrow_frames" -q
 
+# A fixed step above a behavior's stable step: exit status 1 and this one line, from run and
+# validate alike; found mid-run when a key lowers the bound; --force runs it, warns once and
+# counts the steps in the stats.
+exits_with() {  # exits_with <description> <status> <exact stderr line> <command...>
+  local what=$1 want=$2 line=$3; shift 3
+  "$@" >"$work/last.out" 2>"$work/last.err"; local got=$?
+  if [ "$got" -ne "$want" ]; then failures=$((failures + 1)); echo "FAIL: $what: exit status $got, expected $want"
+  elif ! grep -qxF -- "$line" "$work/last.err"; then
+    failures=$((failures + 1)); echo "FAIL: $what: stderr lacks the line '$line'"; sed 's/^/  | /' "$work/last.err" | head -5
+  else passes=$((passes + 1)); fi
+}
+unstable="$src/tests/cli/unstable_step.json"
+unstable_error="usph: error: $unstable:/time/fixed_step: 0.0005 s is above the stable step 0.000133 s of behavior 'water' (fluid, /behaviors/1); use a step <= 0.000133 s or --force"
+exits_with "run refuses a fixed step above the fluid's stable step" 1 "$unstable_error" \
+  "$usph" run "$unstable" --out "$work/unstable" -q
+exits_with "validate refuses it too" 1 "$unstable_error" "$usph" validate "$unstable"
+keyed="$src/tests/cli/unstable_step_keyed.json"
+exits_with "a keyed viscosity lowers the bound mid-run" 1 \
+  "usph: error: $keyed:/time/fixed_step: 0.0001 s is above the stable step 2.49e-05 s of behavior 'water' (fluid, /behaviors/1) at t = 0.0011 s (step 11); use a step <= 2.49e-05 s or --force" \
+  "$usph" run "$keyed" --out "$work/unstable_keyed" -q
+check "--force runs it" "$usph" run "$unstable" --out "$work/unstable" -q --force --stats "$work/unstable_stats.json"
+cat "$work/last.out" "$work/last.err" >"$work/force.log"
+check "  warns once, not every step" bash -c "[ \"\$(grep -c 'is above the stable step' '$work/force.log')\" = 1 ]"
+check "  the stats count the 4 forced steps" grep -q '"forced_unstable_steps": 4' "$work/unstable_stats.json"
+check "  and hold the warning" grep -qF "$unstable:/time/fixed_step: 0.0005 s is above the stable step 0.000133 s" "$work/unstable_stats.json"
+check "  a stable run counts none" grep -q '"forced_unstable_steps": 0' "$work/stats.json"
+
 echo "$passes passed, $failures failed"
 [ "$failures" -eq 0 ]
