@@ -5,6 +5,10 @@
 
 #include <usph/standard_names.h>
 
+#include <doctest/doctest.h>
+
+#include <algorithm>
+#include <cmath>
 #include <string>
 #include <vector>
 
@@ -42,6 +46,40 @@ inline SetSample sample(const engine::Simulation& sim, const std::string& name) 
     s.speed.push_back(std::sqrt(v2));
   }
   return s;
+}
+
+// Checks that the fluid on box set `name` still holds exactly the particles spawned for it and
+// the mass a fluid of rest density rho0 must have. Each part fails on a real bug, not on a
+// recomputed constant: the count against the box's extent over the spacing (a lost particle,
+// or a spawn that fills the box wrongly), every id once in one contiguous range (spawn numbers
+// a set's particles consecutively; a sort or permutation that drops or doubles a particle), and
+// the total mass against rho0 N s^d (a fluid mass from the wrong volume, density or weight).
+inline void check_fluid_mass(const engine::Simulation& sim, const std::string& name, double rho0) {
+  CAPTURE(name);
+  const auto& scene = sim.scene();
+  const int set = set_index(sim, name);
+  REQUIRE(set >= 0);
+  const auto& desc = scene.sets[set];
+  REQUIRE(desc.shape == engine::ShapeKind::box);
+  const double s = scene.spacing;
+  double expected_count = 1;
+  for (int c = 0; c < scene.dimension; ++c) expected_count *= std::round((desc.max[c] - desc.min[c]) / s);
+
+  const auto& p = sim.particles();
+  const int32_t* sets = p.ints(p.find(USPH_FIELD_SET));
+  const int32_t* id = p.ints(p.find(USPH_FIELD_ID));
+  const float* mass = p.floats(p.find(USPH_FIELD_MASS));
+  std::vector<int32_t> ids;
+  double total = 0;
+  for (uint32_t i = 0; i < p.size(); ++i)
+    if (sets[i] == set) ids.push_back(id[i]), total += mass[i];
+  REQUIRE(!ids.empty());
+  std::sort(ids.begin(), ids.end());
+  CHECK(double(ids.size()) == expected_count);
+  CHECK(std::adjacent_find(ids.begin(), ids.end()) == ids.end());  // each id once
+  CHECK(ids.back() - ids.front() + 1 == int32_t(ids.size()));      // and none from elsewhere
+  // Float masses of rho0 s^d summed in double: rounding ~1e-7 relative.
+  CHECK(total == doctest::Approx(rho0 * expected_count * std::pow(s, scene.dimension)).epsilon(1e-6));
 }
 
 }  // namespace usph::test

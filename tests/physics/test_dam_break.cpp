@@ -26,10 +26,6 @@ TEST_CASE("dam break: surge front follows Martin & Moyce; mass kept; nothing lea
   const double time_scale = std::sqrt(2 * g / a);
   engine::Simulation sim(loaded.scene);
   sim.step();  // the fluid sets its masses (rest density x volume) in its first STATE pass
-  const double mass_before = [&] {
-    const auto m = test::sample(sim, "water").mass;
-    return std::accumulate(m.begin(), m.end(), 0.0);
-  }();
 
   std::vector<Point> front;  // simulated (T, Z)
   const double end_T = 3.1;
@@ -63,7 +59,7 @@ TEST_CASE("dam break: surge front follows Martin & Moyce; mass kept; nothing lea
   CHECK(best_error <= 0.05);
 
   const auto water = test::sample(sim, "water");
-  CHECK(std::accumulate(water.mass.begin(), water.mass.end(), 0.0) == mass_before);
+  test::check_fluid_mass(sim, "water", 1000);
   for (std::size_t i = 0; i < water.x.size(); ++i) {
     CHECK(water.x[i] > -0.5 * s);
     CHECK(water.x[i] < 1.0 + 0.5 * s);

@@ -14,14 +14,11 @@ TEST_CASE("dam break 3D with box walls: in the tank and within 4% of rest densit
   auto loaded = test::load_scene(test::scene_dir / "bench" / "dam_break_100k.json");
   engine::Simulation sim(loaded.scene);
   sim.step();  // masses are set in the first STATE pass
-  const auto before = test::sample(sim, "water");
   while (sim.time() < 0.5 - 1e-9) sim.step();
   const auto after = test::sample(sim, "water");
   const double rho0 = 1000, radius = 0.5 * loaded.scene.spacing;
 
-  REQUIRE(after.mass.size() == before.mass.size());
-  CHECK(std::accumulate(after.mass.begin(), after.mass.end(), 0.0) ==
-        std::accumulate(before.mass.begin(), before.mass.end(), 0.0));
+  test::check_fluid_mass(sim, "water", rho0);
 
   // The flow is under way: the front has run past 2 m (Martin & Moyce's surge at this time is
   // 2.5 m from the back wall), the block has spread over to the side wall at z = 1.5 m and hit

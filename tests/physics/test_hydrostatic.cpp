@@ -1,5 +1,5 @@
 // A water column at rest in a tank (scenes/hydrostatic.json) settles to the hydrostatic
-// pressure p = rho0 g (H - y); mass is conserved exactly and no particle leaves the tank.
+// pressure p = rho0 g (H - y); every particle and its mass is kept and no particle leaves the tank.
 #include "../support.hpp"
 #include "measure.hpp"
 
@@ -16,8 +16,6 @@ void check_hydrostatic(const char* scene) {
   auto loaded = test::load_scene(test::scene_dir / scene);
   engine::Simulation sim(loaded.scene);
   sim.step();  // the fluid sets its masses (rest density x volume) in its first STATE pass
-  const auto before = test::sample(sim, "water");
-  const double mass_before = std::accumulate(before.mass.begin(), before.mass.end(), 0.0);
   const double s = loaded.scene.spacing, width = 0.2, g = 9.81, rho0 = 1000;
 
   // The column starts without pressure, drops and rings; a WCSPH column at rest keeps an
@@ -44,9 +42,8 @@ void check_hydrostatic(const char* scene) {
   }
   const auto after = test::sample(sim, "water");
 
-  // Mass: the fluid's particles and their masses never change (bit for bit).
-  REQUIRE(after.mass.size() == before.mass.size());
-  CHECK(std::accumulate(after.mass.begin(), after.mass.end(), 0.0) == mass_before);
+  // Mass: every particle spawned is still there, once, with its share of rho0 x volume.
+  test::check_fluid_mass(sim, "water", rho0);
 
   // Nothing leaves the tank (inner extent 0.2 x 0.5 m; half a spacing of slack for the
   // particle radius).
