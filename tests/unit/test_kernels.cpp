@@ -4,6 +4,7 @@
 #include <cmath>
 #include <numbers>
 #include <string>
+#include <vector>
 #include <usph/kernels.hpp>
 
 using usph::CubicSplineKernel;
@@ -94,7 +95,97 @@ void check_kernel(const std::string& name, unsigned dimension, float h) {
   CHECK(std::abs(at_zero - kernel.gradient_factor(1e-4f * h)) <= 1e-3f * std::abs(at_zero));
 }
 
+// The kernels as the literature writes them, q = r / h (h the support radius), in double:
+// shape w(q) and its slope dw/dq on [0, 1]; W = sigma_d w / h^d.
+//   cubic spline (Monaghan 1992 in the support form of SPlisHSPlasH): w = 6q^3 - 6q^2 + 1 for
+//   q <= 1/2, 2 (1 - q)^3 beyond; sigma_2 = 40 / (7 pi), sigma_3 = 8 / pi.
+//   Wendland C2 (Wendland 1995; Dehnen & Aly 2012): w = (1 - q)^4 (1 + 4q); sigma_2 = 7 / pi,
+//   sigma_3 = 21 / (2 pi).
+struct Formula {
+  double (*shape)(double q);
+  double (*slope)(double q);
+  double sigma2, sigma3;
+  double curvature;  // the limit of (dw/dq) / q at q = 0, w''(0) from the Taylor terms
+  double sigma(unsigned d) const { return d == 3 ? sigma3 : sigma2; }
+};
+const Formula kCubicFormula{
+    [](double q) { return q <= 0.5 ? 6 * q * q * q - 6 * q * q + 1 : 2 * (1 - q) * (1 - q) * (1 - q); },
+    [](double q) { return q <= 0.5 ? 18 * q * q - 12 * q : -6 * (1 - q) * (1 - q); },
+    40.0 / (7.0 * std::numbers::pi), 8.0 / std::numbers::pi, -12.0};
+const Formula kWendlandFormula{
+    [](double q) { return std::pow(1 - q, 4) * (1 + 4 * q); },
+    [](double q) { return -20 * q * std::pow(1 - q, 3); },  // d/dq of (1-q)^4 (1+4q)
+    7.0 / std::numbers::pi, 21.0 / (2.0 * std::numbers::pi), -20.0};
+
+// Integral over the unit disc or ball of sigma_d w(|x|), by a product Gauss-Legendre rule on
+// Cartesian cells of [-1, 1]^d (not the radial integral Simpson uses above): 5 nodes per axis
+// on each of `cells` intervals; the cells the circle cuts make the error, ~1e-6 here.
+double cartesian_integral(const Formula& f, unsigned d, int cells) {
+  const double nodes[5] = {0.0, -0.5384693101056831, 0.5384693101056831, -0.9061798459386640, 0.9061798459386640};
+  const double weights[5] = {0.5688888888888889, 0.4786286704993665, 0.4786286704993665, 0.2369268850561891,
+                             0.2369268850561891};
+  std::vector<double> x, w;
+  const double half = 1.0 / cells;
+  for (int c = 0; c < cells; ++c)
+    for (int k = 0; k < 5; ++k) x.push_back(-1 + half * (2 * c + 1 + nodes[k])), w.push_back(half * weights[k]);
+  double sum = 0;
+  for (std::size_t i = 0; i < x.size(); ++i)
+    for (std::size_t j = 0; j < x.size(); ++j) {
+      if (d == 2) {
+        const double q = std::hypot(x[i], x[j]);
+        if (q < 1) sum += w[i] * w[j] * f.shape(q);
+        continue;
+      }
+      for (std::size_t k = 0; k < x.size(); ++k) {
+        const double q = std::sqrt(x[i] * x[i] + x[j] * x[j] + x[k] * x[k]);
+        if (q < 1) sum += w[i] * w[j] * w[k] * f.shape(q);
+      }
+    }
+  return f.sigma(d) * sum;
+}
+
+template <class Kernel>
+void check_against_formula(const Formula& f, unsigned d, float h) {
+  CAPTURE(d);
+  CAPTURE(h);
+  const Kernel kernel(h, d);
+  const double scale = f.sigma(d) / std::pow(double(h), d);  // sigma_d / h^d
+  for (double q : {0.0, 0.25, 0.5, 0.75, 1.0}) {
+    CAPTURE(q);
+    const float r = static_cast<float>(q * h);
+    // Float evaluation: a few ulp of W(0).
+    CHECK(std::abs(kernel.value(r) - scale * f.shape(q)) <= 1e-6 * scale);
+    // (dW/dr) / r = sigma_d / h^(d+2) (dw/dq) / q, and its limit at q = 0.
+    const double slope_over_q = q > 0 ? f.slope(q) / q : f.curvature;
+    const double gradient_scale = scale / (double(h) * h);
+    CHECK(std::abs(kernel.gradient_factor(r) - gradient_scale * slope_over_q) <= 1e-5 * 20 * gradient_scale);
+  }
+}
+
 }  // namespace
+
+TEST_CASE("kernel formulas: the written-out normalizations integrate to 1 (Cartesian Gauss-Legendre)") {
+  for (unsigned d : {2u, 3u}) {
+    CAPTURE(d);
+    CHECK(std::abs(cartesian_integral(kCubicFormula, d, d == 2 ? 400 : 40) - 1.0) <= 1e-4);
+    CHECK(std::abs(cartesian_integral(kWendlandFormula, d, d == 2 ? 400 : 40) - 1.0) <= 1e-4);
+  }
+  // The formulas at q = 0, 1/4, 1/2, 3/4, 1 by hand, so a slip in writing them out shows here;
+  // the next case holds the kernels to the formulas at these points.
+  const double cubic[] = {1, 23.0 / 32, 1.0 / 4, 1.0 / 32, 0}, wendland[] = {1, 81.0 / 128, 3.0 / 16, 1.0 / 64, 0};
+  for (int k = 0; k < 5; ++k) {
+    CHECK(kCubicFormula.shape(0.25 * k) == doctest::Approx(cubic[k]).epsilon(1e-15));
+    CHECK(kWendlandFormula.shape(0.25 * k) == doctest::Approx(wendland[k]).epsilon(1e-15));
+  }
+}
+
+TEST_CASE("kernel values and gradients equal the written-out formulas at q = 0, 1/4, 1/2, 3/4, 1") {
+  for (unsigned d : {2u, 3u})
+    for (float h : {1.0f, 0.037f, 4.5f}) {
+      check_against_formula<CubicSplineKernel>(kCubicFormula, d, h);
+      check_against_formula<WendlandC2Kernel>(kWendlandFormula, d, h);
+    }
+}
 
 TEST_CASE("cubic spline kernel") {
   for (unsigned dimension : {2u, 3u})
@@ -119,6 +210,27 @@ TEST_CASE("lattice sums of the kernels") {
   CHECK(std::abs(lattice_sum(WendlandC2Kernel(static_cast<float>(2 * s), 3), s) - 1.034) <= 0.002);
   CHECK(std::abs(lattice_sum(WendlandC2Kernel(static_cast<float>(2.5 * s), 3), s) - 1.0) <= 0.02);
   CHECK(std::abs(lattice_sum(WendlandC2Kernel(static_cast<float>(3 * s), 3), s) - 1.0) <= 0.005);
+  // The same sums from the written-out formulas in double: the 1.034 is the kernel's, not the
+  // code's (float rounding over 33-123 points: ~1e-6).
+  const auto formula_sum = [](const Formula& f, double support_in_spacings) {
+    const int reach = static_cast<int>(support_in_spacings) + 1;
+    double sum = 0;
+    for (int i = -reach; i <= reach; ++i)
+      for (int j = -reach; j <= reach; ++j)
+        for (int k = -reach; k <= reach; ++k) {
+          const double q = std::sqrt(double(i * i + j * j + k * k)) / support_in_spacings;
+          if (q < 1) sum += f.shape(q);
+        }
+    return f.sigma(3) * sum / std::pow(support_in_spacings, 3);
+  };
+  CHECK(formula_sum(kWendlandFormula, 2) == doctest::Approx(1.034).epsilon(2e-3));
+  for (double factor : {2.0, 2.5, 3.0}) {
+    CAPTURE(factor);
+    CHECK(lattice_sum(CubicSplineKernel(static_cast<float>(factor * s), 3), s) ==
+          doctest::Approx(formula_sum(kCubicFormula, factor)).epsilon(1e-5));
+    CHECK(lattice_sum(WendlandC2Kernel(static_cast<float>(factor * s), 3), s) ==
+          doctest::Approx(formula_sum(kWendlandFormula, factor)).epsilon(1e-5));
+  }
 }
 
 TEST_CASE("the laminar factor is 2 (d + 2) over its share of the Laplacian on the rest lattice") {
