@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <functional>
 #include <numeric>
 
 using namespace usph;
@@ -73,25 +74,106 @@ TEST_CASE("water to honey: the front slows once honey dominates") {
   }
 }
 
-TEST_CASE("temperature fade: weights follow each particle's temperature, not time") {
-  auto loaded = test::load_scene(test::scene_dir / "temperature_fade.json");
-  engine::Simulation sim(loaded.scene);
-  while (sim.time() < loaded.scene.end_time) sim.step();
-  sim.prepare();  // weights of the current temperatures
-  const auto& p = sim.particles();
-  const int temperature = p.find("temperature"), runny = p.find("weight_runny"), stiff = p.find("weight_stiff");
-  const int set = p.find("set");
-  const engine::Curve expected({300, 340}, {{0, 0, 0}, {1, 0, 0}}, engine::Interpolation::linear);
-  int hot = 0, cold = 0;
-  for (uint32_t i = 0; i < p.size(); ++i) {
-    if (p.ints(set)[i] != 0) continue;
-    const double T = p.floats(temperature)[i];
-    CHECK(p.floats(runny)[i] == doctest::Approx(expected.scalar_at(T)).epsilon(1e-5));
-    CHECK(p.floats(stiff)[i] == doctest::Approx(1 - expected.scalar_at(T)).epsilon(1e-5));
-    hot += T > 340;
-    cold += T < 300;
+// A block in the middle of a wide tank, its left half heated past 340 K within 0.05 s, its
+// right half left at 293 K (scenes/temperature_fade.json). Each particle fades by its own
+// temperature, so at the same time the hot side must run as water does and the cold side hold
+// as honey does. References: the same scene all runny (water, nu = 1e-6) and all stiff (nu =
+// 0.05). By symmetry the middle of either reference block is a wall for each half, as the held
+// cold half is for the hot one, so the hot half's front should run as the water block's does
+// (down to 0.7 of it: it turns runny only after 0.05 s); the cold half has no more head than
+// the stiff block's half (up to 1.5 of its front). Water's front runs at ~2 sqrt(g H) (Ritter),
+// honey's at Reynolds ~4 spreads as a viscous current (Huppert 1982: x ~ (g A^3 t / 3 nu)^(1/5),
+// ~0.1 m in 0.3 s against ~0.5 m), so the cold front must stay under half the hot one.
+TEST_CASE("temperature fade: the hot side runs like water while the cold side holds like honey") {
+  auto fade = test::load_scene(test::scene_dir / "temperature_fade.json");
+  auto runny = test::load_scene(test::scene_dir / "temperature_fade.json");
+  auto stiff = test::load_scene(test::scene_dir / "temperature_fade.json");
+  instance(runny.scene, "stiff").tracks[0].weight = engine::Curve::constant({0, 0, 0});
+  instance(runny.scene, "runny").tracks[0].weight = engine::Curve::constant({1, 0, 0});
+  instance(stiff.scene, "stiff").tracks[0].weight = engine::Curve::constant({1, 0, 0});
+  instance(stiff.scene, "runny").tracks[0].weight = engine::Curve::constant({0, 0, 0});
+
+  // Positions by id at the start and the end, and the end temperatures.
+  struct Run {
+    std::vector<double> x0, x, T;
+  };
+  const auto run = [](engine::SceneDesc& scene, const std::function<void(engine::Simulation&)>& at_check) {
+    engine::Simulation sim(scene);
+    Run r;
+    const auto by_id = [&](const char* field, std::vector<double>& out) {
+      const auto& p = sim.particles();
+      const int f = p.find(field), id = p.find(USPH_FIELD_ID);
+      REQUIRE(f >= 0);
+      out.assign(p.size(), 0.0);
+      for (uint32_t i = 0; i < p.size(); ++i) out[p.ints(id)[i]] = p.floats(f, 0)[i];
+    };
+    by_id(USPH_FIELD_POSITION, r.x0);
+    bool checked = false;
+    while (sim.time() < scene.end_time - 1e-9) {
+      sim.step();
+      // Once while the heated particles are between the keys (293 K + 1000 K/s x 0.03 s).
+      if (!checked && sim.time() >= 0.03) at_check(sim), checked = true;
+    }
+    by_id(USPH_FIELD_POSITION, r.x);
+    by_id("temperature", r.T);
+    at_check(sim);
+    return r;
+  };
+  // Every weight is the key curve at the particle's temperature, by hand: runny rises linearly
+  // from 0 at 300 K to 1 at 340 K and holds beyond, stiff falls from 1 to 0.
+  int between = 0;
+  const auto check_weights = [&](engine::Simulation& sim) {
+    sim.prepare();  // weights of the current temperatures
+    const auto& p = sim.particles();
+    const int temperature = p.find("temperature"), w_runny = p.find("weight_runny"), w_stiff = p.find("weight_stiff");
+    const int set = p.find("set");
+    for (uint32_t i = 0; i < p.size(); ++i) {
+      if (p.ints(set)[i] != 0) continue;
+      const double T = p.floats(temperature)[i];
+      const double rising = T <= 300 ? 0.0 : T >= 340 ? 1.0 : (T - 300) / 40;
+      const double falling = T <= 300 ? 1.0 : T >= 340 ? 0.0 : (340 - T) / 40;
+      CAPTURE(T);
+      CHECK(p.floats(w_runny)[i] == doctest::Approx(rising).epsilon(1e-5));
+      CHECK(p.floats(w_stiff)[i] == doctest::Approx(falling).epsilon(1e-5));
+      between += T > 300 && T < 340;
+    }
+  };
+  const auto nothing = [](engine::Simulation&) {};
+  const Run a = run(fade.scene, check_weights), water = run(runny.scene, nothing), honey = run(stiff.scene, nothing);
+
+  // The fade's hot (fully runny, T > 340 K) and cold (fully stiff, T < 300 K) particles of the
+  // block (set 0: ids 0..count-1).
+  std::vector<int> hot, cold;
+  const auto& block = fade.scene.sets[0];
+  const double s = fade.scene.spacing;
+  const int count = int(std::round((block.max[0] - block.min[0]) / s) * std::round((block.max[1] - block.min[1]) / s));
+  for (int i = 0; i < count; ++i) {
+    if (a.T[i] > 340) hot.push_back(i);
+    if (a.T[i] < 300) cold.push_back(i);
   }
-  MESSAGE(hot << " particles hot (fully runny), " << cold << " cold (fully stiff) at the same time");
-  CHECK(hot > 20);
-  CHECK(cold > 20);
+  // How far a group's outermost particle has gone past where the group's outermost began:
+  // leftwards for the hot (left) half, rightwards for the cold one.
+  const auto left_front = [](const Run& r, const std::vector<int>& ids) {
+    double start = 1e9, now = 1e9;
+    for (int i : ids) start = std::min(start, r.x0[i]), now = std::min(now, r.x[i]);
+    return start - now;
+  };
+  const auto right_front = [](const Run& r, const std::vector<int>& ids) {
+    double start = -1e9, now = -1e9;
+    for (int i : ids) start = std::max(start, r.x0[i]), now = std::max(now, r.x[i]);
+    return now - start;
+  };
+  const double hot_front = left_front(a, hot), cold_front = right_front(a, cold);
+  const double water_front = left_front(water, hot), honey_front = right_front(honey, cold);
+  MESSAGE(hot.size() << " hot, " << cold.size() << " cold particles at " << fade.scene.end_time << " s; fronts: hot "
+                     << hot_front << " m (all water " << water_front << "), cold " << cold_front << " m (all honey "
+                     << honey_front << ", all water " << right_front(water, cold) << ")");
+  REQUIRE(hot.size() > 100);
+  REQUIRE(cold.size() > 100);
+  CHECK(honey_front < 0.5 * water_front);  // the references differ: the viscosities matter
+  CHECK(hot_front > 0.7 * water_front);    // the hot side runs as water
+  CHECK(cold_front < 1.5 * honey_front);   // the cold side holds as honey
+  CHECK(cold_front < 0.5 * hot_front);     // at the same time
+  MESSAGE(between << " particles weighed between the keys");
+  CHECK(between > 100);
 }

@@ -45,12 +45,27 @@ TEST_CASE("curves: linear, step and smooth; before the first and after the last 
   CHECK(linear.scalar_at(2.5) == doctest::Approx(0.75));
   CHECK(linear.scalar_at(3) == 1);
   CHECK(linear.scalar_at(10) == 1);
+  const Curve falling = scalar_curve({300, 340}, {1, 0}, Interpolation::linear);
+  CHECK(falling.scalar_at(290) == 1);
+  CHECK(falling.scalar_at(310) == doctest::Approx(0.75));  // 1 - 10/40
+  CHECK(falling.scalar_at(350) == 0);
   const Curve step = scalar_curve({1, 3}, {0.2, 0.8}, Interpolation::step);
+  CHECK(step.scalar_at(0) == doctest::Approx(0.2));
+  CHECK(step.scalar_at(1) == doctest::Approx(0.2));
   CHECK(step.scalar_at(2.99) == doctest::Approx(0.2));
   CHECK(step.scalar_at(3) == doctest::Approx(0.8));
+  CHECK(step.scalar_at(7) == doctest::Approx(0.8));
   const Curve smooth = scalar_curve({0, 1}, {0, 1}, Interpolation::smooth);
+  CHECK(smooth.scalar_at(-1) == 0);
   CHECK(smooth.scalar_at(0.25) == doctest::Approx(0.15625));  // 3u^2 - 2u^3
   CHECK(smooth.scalar_at(0.5) == doctest::Approx(0.5));
+  CHECK(smooth.scalar_at(0.75) == doctest::Approx(0.84375));
+  CHECK(smooth.scalar_at(2) == 1);
+  // Between keys of other values: v0 + (v1 - v0) s(u), u = (x - x0) / (x1 - x0); at x = 3,
+  // u = 1/4: 2 + 4 x 0.15625.
+  const Curve smooth_wide = scalar_curve({2, 6}, {2, 6}, Interpolation::smooth);
+  CHECK(smooth_wide.scalar_at(3) == doctest::Approx(2.625));
+  CHECK(smooth_wide.scalar_at(5) == doctest::Approx(5.375));  // u = 3/4: 2 + 4 x 0.84375
   const Curve single = scalar_curve({5}, {0.3}, Interpolation::linear);
   CHECK(single.scalar_at(-100) == doctest::Approx(0.3));
   CHECK(single.scalar_at(100) == doctest::Approx(0.3));
