@@ -243,3 +243,36 @@ TEST_CASE("the laminar factor is 2 (d + 2) over its share of the Laplacian on th
   CHECK(usph::laminar_factor(USPH_KERNEL_CUBIC_SPLINE, 2, 0.01f, 0.03f) == doctest::Approx(8 / 0.914).epsilon(2e-3));
   CHECK(usph::laminar_factor(USPH_KERNEL_CUBIC_SPLINE, 3, 0.0f, 0.02f) == 10.0f);  // no lattice: the continuum's
 }
+
+// The share of nu lap(v) the laminar term gives in the continuum, from the written-out kernel:
+// for v = sin(k y) x^, k -> 0, -2 (d + 2) int (W'/r) (y^2 / 2) x^2 / (r^2 + eta^2) dV; the angles
+// give pi/4 (2D) and 4 pi/15 (3D), and with r = q h it is independent of h:
+// -(d + 2) A_d sigma_d int_0^1 (dw/dq) q^(d+2) / (q^2 + eta^2/h^2) dq (midpoint rule).
+double continuum_share(const Formula& f, unsigned d, double eta2) {
+  const double angles = d == 2 ? std::numbers::pi / 4 : 4 * std::numbers::pi / 15;
+  const int n = 200000;
+  double sum = 0;
+  for (int m = 0; m < n; ++m) {
+    const double q = (m + 0.5) / n;
+    sum += f.slope(q) * std::pow(q, d + 2) / (q * q + eta2);
+  }
+  return -(d + 2.0) * angles * f.sigma(d) * sum / n;
+}
+
+TEST_CASE("the laminar factor tends to the continuum's on fine lattices") {
+  for (unsigned d : {2u, 3u}) {
+    CAPTURE(d);
+    // Without the 0.01 h^2 regularization the continuum share is exactly 1: the 2 (d + 2) of
+    // Morris et al. (a check of the integral itself).
+    CHECK(continuum_share(kCubicFormula, d, 0.0) == doctest::Approx(1.0).epsilon(1e-6));
+    CHECK(continuum_share(kWendlandFormula, d, 0.0) == doctest::Approx(1.0).epsilon(1e-6));
+    // With it (0.951 in 2D, 0.963 in 3D for the cubic spline), the lattice sum at 10 (2D) or
+    // 8 (3D) spacings per support radius is within 2e-4 of the continuum's; 1e-3 is allowed.
+    const float support = d == 2 ? 0.1f : 0.08f;
+    const double base = 2.0 * (d + 2);
+    CHECK(usph::laminar_factor(USPH_KERNEL_CUBIC_SPLINE, d, 0.01f, support) ==
+          doctest::Approx(base / continuum_share(kCubicFormula, d, 0.01)).epsilon(1e-3));
+    CHECK(usph::laminar_factor(USPH_KERNEL_WENDLAND_C2, d, 0.01f, support) ==
+          doctest::Approx(base / continuum_share(kWendlandFormula, d, 0.01)).epsilon(1e-3));
+  }
+}
