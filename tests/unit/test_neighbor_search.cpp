@@ -315,9 +315,13 @@ TEST_CASE("repeated builds with changing particle counts") {
     const Cloud sorted = part.permuted(search.sort_order());
     search.build(sorted.view(3), 0.12f, 3);
     CAPTURE(n);
-    CHECK(lists_of(search, n) == brute_force(sorted, 0.12f, 3));
-    CHECK(search.pair_count() == search.offsets()[n]);
-    if (n > 0) CHECK(search.mean_neighbors() == doctest::Approx(double(search.pair_count()) / n));
+    const Lists expected = brute_force(sorted, 0.12f, 3);
+    CHECK(lists_of(search, n) == expected);
+    // The counts against brute force, not against the search's own offsets.
+    std::size_t pairs = 0;
+    for (const auto& list : expected) pairs += list.size();
+    CHECK(search.pair_count() == pairs);
+    if (n > 0) CHECK(search.mean_neighbors() == doctest::Approx(double(pairs) / n));
     // Buffers only grow: once sized for the largest set, the same or fewer particles reuse them.
     if (bytes_after_big == 0 && n == 4000u) bytes_after_big = search.bytes();
     if (bytes_after_big != 0) CHECK(search.bytes() == bytes_after_big);
