@@ -192,17 +192,23 @@ double time_step(const usph::Pass& pass) {
 // through the floor. Runs after the engine has integrated velocities, before it moves the
 // particles.
 
+// Each cut is counted per particle in the field contact_cuts, so a run shows how often the
+// walls had to act by contact rather than by pressure (in a resting tank: almost never).
+constexpr const char* kContactCuts = "contact_cuts";
+
 // What the contact passes read: positions, velocities, the box, weights, 1 / dt and the
 // particle radius (the contact distance).
 struct Contact {
   usph::Vec3ReadView x;
   usph::Vec3WriteView v;
+  usph::WriteView<int32_t> cuts;
   Box box;
   usph::PropertyView<float> weight;
   float inv_dt, radius;
   explicit Contact(const usph::Pass& pass)
-      : x(pass.read_vec3(USPH_FIELD_POSITION)), v(pass.write_vec3(USPH_FIELD_VELOCITY)), box(pass),
-        weight(pass.weights()), inv_dt(1.0f / pass.dt()), radius(0.5f * pass.particle_spacing()) {}
+      : x(pass.read_vec3(USPH_FIELD_POSITION)), v(pass.write_vec3(USPH_FIELD_VELOCITY)),
+        cuts(pass.write_int(kContactCuts)), box(pass), weight(pass.weights()), inv_dt(1.0f / pass.dt()),
+        radius(0.5f * pass.particle_spacing()) {}
 };
 
 // Along axis k of a tank, the velocity that keeps x within [low, high] after a step of
@@ -226,15 +232,22 @@ void tank_contact(const usph::Pass& pass) {
       const float a = low[k] + c.radius, b = high[k] - c.radius;
       const float* xk = position[k];
       float* vk = velocity[k];
-      for (uint32_t i = begin; i < end; ++i) vk[i] = tank_speed(vk[i], xk[i], a, b, c.inv_dt);
+      for (uint32_t i = begin; i < end; ++i) {
+        const float cut = tank_speed(vk[i], xk[i], a, b, c.inv_dt);
+        c.cuts[i] += cut != vk[i];
+        vk[i] = cut;
+      }
     }
     return;
   }
   for (uint32_t i = begin; i < end; ++i) {
     if (c.weight[i] == 0.0f) continue;
     c.box.at(i, low, high);
-    for (unsigned k = 0; k < D; ++k)
-      velocity[k][i] = tank_speed(velocity[k][i], position[k][i], low[k] + c.radius, high[k] - c.radius, c.inv_dt);
+    for (unsigned k = 0; k < D; ++k) {
+      const float cut = tank_speed(velocity[k][i], position[k][i], low[k] + c.radius, high[k] - c.radius, c.inv_dt);
+      c.cuts[i] += cut != velocity[k][i];
+      velocity[k][i] = cut;
+    }
   }
 }
 
@@ -267,6 +280,7 @@ void obstacle_contact(const usph::Pass& pass) {
           vel[k] = at[k] <= low[k] ? std::min(vel[k], (low[k] - at[k]) * c.inv_dt)
                                    : std::max(vel[k], (high[k] - at[k]) * c.inv_dt);
     }
+    c.cuts[i] += vel[0] != old.x || vel[1] != old.y || vel[2] != old.z;
     c.v.set(i, usph::Vec3(vel[0], vel[1], vel[2]));
   }
 }
@@ -287,6 +301,8 @@ usph::Behavior declare_box(const char* id, const char* doc, const char* max_doc,
       .doc("Kinematic viscosity of the fluid against the walls: no slip in proportion (as the fluid's own viscosity "
            "against Akinci wall particles); 0: frictionless walls.");
   usph::declare_wall_fields(b);
+  b.field(kContactCuts, USPH_FIELD_INT, 0, "1",
+          "Velocity cuts by the contact pass so far (per axis in a tank): how often the walls acted by contact.");
   b.pass("volume", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
       .weight_linear()
       .reads(USPH_FIELD_POSITION)
@@ -309,6 +325,7 @@ usph::Behavior declare_box(const char* id, const char* doc, const char* max_doc,
   b.pass("contact", USPH_PASS_PARTICLE, USPH_STAGE_UPDATE)
       .reads(USPH_FIELD_POSITION)
       .writes(USPH_FIELD_VELOCITY)
+      .writes(kContactCuts)
       .doc(contact_doc)
       .run<by_dimension<contact3, contact2>>();
   return b;
