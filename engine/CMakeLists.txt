@@ -20,6 +20,7 @@ add_library(usph_engine STATIC
   core/pass_graph.cpp
   core/cell_batches.cpp
   core/simulation.cpp
+  core/settle.cpp
   core/runner.cpp
   core/checkpoint.cpp
   conform/blocks.cpp

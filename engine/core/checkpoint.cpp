@@ -62,6 +62,8 @@ void write_checkpoint(const std::filesystem::path& file, const Simulation& simul
       {"steps", state.steps},
       {"max_speed", state.max_speed},
       {"max_acceleration", state.max_acceleration},
+      {"settle", {{"steps", state.settle.steps}, {"time", state.settle.time}, {"max_speed", state.settle.max_speed},
+                  {"resets", state.settle.resets}, {"converged", state.settle.converged}}},
       {"particles", p.size()},
       {"fields", fields}};
   const std::string header_text = header.dump();
@@ -135,6 +137,12 @@ uint64_t read_checkpoint(const std::filesystem::path& file, Simulation& simulati
   state.steps = header.at("steps").get<uint64_t>();
   state.max_speed = header.at("max_speed").get<float>();
   state.max_acceleration = header.at("max_acceleration").get<float>();
+  const nlohmann::json settle = header.value("settle", nlohmann::json::object());
+  state.settle.steps = settle.value("steps", uint64_t{0});
+  state.settle.time = settle.value("time", 0.0);
+  state.settle.max_speed = settle.value("max_speed", 0.0);
+  state.settle.resets = settle.value("resets", uint64_t{0});
+  state.settle.converged = settle.value("converged", false);
   simulation.restore(state);
   return header.at("frames").get<uint64_t>();
 }

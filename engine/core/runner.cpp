@@ -79,6 +79,22 @@ void keep_newest_checkpoints(const std::filesystem::path& folder, std::size_t ke
   for (std::size_t k = keep; k < files.size(); ++k) std::filesystem::remove(files[k], ec);
 }
 
+// Relaxes the scene before frame 0 (time.settle), and says how it went.
+void settle_and_report(Simulation& simulation) {
+  const SettleDesc& desc = simulation.scene().settle;
+  if (!desc.enabled()) return;
+  const auto& report = simulation.settle();
+  std::vector<std::string> sets;
+  for (std::size_t k = 0; k < desc.sets.size(); ++k)
+    if (desc.sets[k]) sets.push_back(simulation.scene().sets[k].name);
+  const std::string damping = desc.damping_rate > 0 ? fmt::format("viscous damping {} 1/s", desc.damping_rate)
+                                                    : fmt::format("kinetic damping, {} resets", report.resets);
+  const std::string ending = report.converged ? fmt::format("; below the tolerance {} m/s, stopped early", desc.tolerance)
+                                              : desc.tolerance > 0 ? fmt::format("; the tolerance {} m/s was not reached", desc.tolerance) : "";
+  spdlog::info("settled {} for {:.4g} s in {} steps ({}); max speed over its last tenth {:.3g} m/s{}", fmt::join(sets, ", "),
+               report.time, report.steps, damping, report.max_speed, ending);
+}
+
 }  // namespace
 
 void request_stop() { g_stop_requested.store(true); }
@@ -106,6 +122,7 @@ RunSummary run_to_end(Simulation& simulation, const RunOptions& options) {
     summary.resumed_from = resume_newest(simulation, options.output_folder, summary.frames);
     spdlog::info("resumed from {} at t = {:.6g} s, frame {}", summary.resumed_from.string(), simulation.time(), summary.frames);
   } else {
+    settle_and_report(simulation);  // frame 0 is the settled state; a resumed run is settled already
     write_frame();
   }
   // Frame k is due at k * interval; tolerance for round-off in the sum of steps.
@@ -166,6 +183,10 @@ nlohmann::json run_statistics(const Simulation& simulation, const RunSummary& su
           {"timed_steps", simulation.step_durations().size()},
           {"frames", summary.frames},
           {"simulated_time_s", simulation.time()},
+          {"settle", {{"steps", simulation.settle_report().steps},
+                      {"time_s", simulation.settle_report().time},
+                      {"max_speed", simulation.settle_report().max_speed},
+                      {"stopped_early", simulation.settle_report().converged}}},
           {"wall_time_s", summary.wall_seconds},
           {"ms_per_step", {{"mean", mean_ms}, {"median", median_ms}}},
           {"neighbor_search_ms_per_step", 1e3 * times.neighbor_search / steps},

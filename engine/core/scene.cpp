@@ -184,6 +184,7 @@ void read_time(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
   out.cfl = time.number("cfl", out.cfl, 0, 1, true);
   out.max_step = time.number("max_step", out.max_step, 0, 10, true);
   out.fixed_step = time.number("fixed_step", 0, 0, 10);
+  time.has("settle");  // read by read_settle(), after the particle sets it names
   time.reject_unknown_keys();
 }
 
@@ -348,6 +349,56 @@ void read_set_list(const json& sets, const std::string& pointer, const SceneDesc
     if (it == names.end()) errors.add(where, fmt::format("unknown particle set '{}'{}", name, suggest(name, names)));
     else track.sets[it - names.begin()] = true;
   }
+}
+
+// "damping": "kinetic" (the default) or a viscous damping rate in 1/s.
+void read_damping(ObjectReader& settle, SettleDesc& out) {
+  if (!settle.has("damping")) return;
+  const json& v = settle.at("damping");
+  if (v.is_number()) {
+    out.damping_rate = settle.number("damping", 0, 0, 1e9, true);
+  } else if (!v.is_string()) {
+    settle.error(settle.at_pointer("damping"), fmt::format("expected 'kinetic' or a damping rate in 1/s, found {}", type_name(v)));
+  } else if (const auto name = v.get<std::string>(); name != "kinetic") {
+    const std::string hint = suggest(name, {"kinetic"});
+    settle.error(settle.at_pointer("damping"), fmt::format("unknown damping '{}'{}", name,
+                                                           hint.starts_with("; did") ? hint : "; expected 'kinetic' or a damping rate in 1/s"));
+  }
+}
+
+// "sets": the integrated sets to settle (default: all of them); a fixed set never moves.
+void read_settled_sets(ObjectReader& settle, const SceneDesc& scene, SettleDesc& out, SceneErrors& errors) {
+  out.sets.assign(scene.sets.size(), false);
+  if (!settle.has("sets")) {
+    for (std::size_t k = 0; k < scene.sets.size(); ++k) out.sets[k] = !scene.sets[k].fixed;
+    if (std::none_of(out.sets.begin(), out.sets.end(), [](bool b) { return b; }) && !scene.sets.empty())
+      settle.error(settle.pointer(), "every particle set is fixed: there is nothing to settle");
+    return;
+  }
+  Track track;
+  read_set_list(settle.at("sets"), settle.at_pointer("sets"), scene, track, errors);
+  if (track.sets.size() != scene.sets.size()) return;  // not a list of names (reported)
+  const json& names = settle.at("sets");
+  for (std::size_t k = 0; k < names.size(); ++k)
+    for (std::size_t s = 0; s < scene.sets.size(); ++s)
+      if (names[k].is_string() && names[k].get<std::string>() == scene.sets[s].name && scene.sets[s].fixed)
+        settle.error(fmt::format("{}/{}", settle.at_pointer("sets"), k),
+                     fmt::format("particle set '{}' is fixed (not integrated): it cannot settle", scene.sets[s].name));
+  out.sets = track.sets;
+}
+
+// time.settle: {"duration": T, "damping": "kinetic" | rate, "tolerance": v, "sets": [...]}.
+void read_settle(const json& root, SceneDesc& out, SceneErrors& errors) {
+  const auto time = root.find("time");
+  if (time == root.end() || !time->is_object() || !time->contains("settle")) return;
+  ObjectReader settle(time->at("settle"), "/time/settle", errors);
+  if (!settle.valid()) return;
+  if (!settle.has("duration")) settle.error(settle.pointer(), "missing required key 'duration'");
+  out.settle.duration = settle.number("duration", 0, 0, 1e9, true);
+  out.settle.tolerance = settle.number("tolerance", 0, 0, 1e9, true);
+  read_damping(settle, out.settle);
+  read_settled_sets(settle, out, out.settle, errors);
+  settle.reject_unknown_keys();
 }
 
 void read_tracks(const json& list, const std::string& pointer, const SceneDesc& scene, BehaviorInstanceDesc& instance,
@@ -617,6 +668,7 @@ SceneDesc read_scene_text(const std::string& text, const std::filesystem::path& 
   read_time(scene, out, errors);
   read_output(scene, out, errors);
   read_sets(scene, out, errors);
+  read_settle(root, out, errors);
   read_behaviors(scene, out, errors);
   scene.reject_unknown_keys();
   return out;

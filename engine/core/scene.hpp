@@ -70,6 +70,15 @@ struct BehaviorInstanceDesc {
   std::vector<std::pair<std::string, std::string>> fields_named;  // (field, JSON pointer) tracks use
 };
 
+// time.settle: damped relaxation before the clock starts (README, "Settling").
+struct SettleDesc {
+  double duration = 0;      // s of relaxation; 0: none
+  double damping_rate = 0;  // 1/s: viscous damping v *= exp(-rate dt); 0: kinetic damping
+  double tolerance = 0;     // m/s; > 0: stop once the speed stays below it for a tenth of `duration`
+  std::vector<bool> sets;   // per scene set: settled; integrated sets not listed are held
+  bool enabled() const { return duration > 0; }
+};
+
 struct SceneDesc {
   std::filesystem::path file;
   uint64_t source_hash = 0;  // FNV-1a of the file's bytes: checkpoints must match it
@@ -82,6 +91,7 @@ struct SceneDesc {
   double cfl = 0.4;
   double max_step = 1e-3;
   double fixed_step = 0;  // > 0: constant time step
+  SettleDesc settle;
   double frame_rate = 30;
   uint64_t checkpoint_every = 0;  // frames between checkpoints; 0: none
   std::filesystem::path output_folder = "out";

@@ -579,10 +579,13 @@ void Simulation::restore(const TimeState& state) {
   steps_ = state.steps;
   max_speed_ = state.max_speed;
   max_acceleration_ = state.max_acceleration;
+  settle_report_ = state.settle;
+  settled_ = true;  // a checkpoint holds the settled state
   prepared_ = false;  // the restored particles need sorting, lists and weights
 }
 
 void Simulation::step() {
+  if (!settled_ && !settling_) settle();
   const auto start = Clock::now();
   if (!prepared_) prepare();
   prepared_ = false;
@@ -615,15 +618,21 @@ void Simulation::step() {
   }
   const auto t = Clock::now();
   if (!velocities_done) integrate_velocities(dt);
+  if (settling_) damp_settling(dt);
   integrate_positions(dt);
   times_.integration += seconds_since(t);
   check_runaway(dt);
 
   for (std::size_t k = 0; k < pass_nanoseconds_.size(); ++k)
     pass_seconds_[k] = 1e-9 * double(pass_nanoseconds_[k]->load(std::memory_order_relaxed));
-  time_ += dt;
-  last_dt_ = dt;
-  ++steps_;
+  if (settling_) {  // the clock stands still
+    settle_report_.time += dt;
+    ++settle_report_.steps;
+  } else {
+    time_ += dt;
+    last_dt_ = dt;
+    ++steps_;
+  }
   const double duration = seconds_since(start);
   times_.total += duration;
   step_durations_.push_back(duration);

@@ -61,6 +61,23 @@ class Simulation {
   // "particle <id> of set '<name>' at (x, y, z), behaviors on it: <instance> (<type>) at weight w, ..."
   std::string describe_particle(uint32_t index) const;
 
+  // What settling did (time.settle): the relaxation's steps and time, the largest speed of the
+  // settling particles over its last tenth, the kinetic-damping resets, and whether the speed
+  // stayed below the tolerance for a tenth of the duration, which ends it early.
+  struct SettleReport {
+    uint64_t steps = 0;
+    double time = 0;
+    double max_speed = 0;
+    uint64_t resets = 0;
+    bool converged = false;
+  };
+  // Relaxes the particles as time.settle says, before the clock starts: the behaviors run as at
+  // t = 0 with damped velocities, the clock stands still, other integrated sets are held; then
+  // the settled particles start at rest. Runs once (step() calls it first if needed; a
+  // restored checkpoint is settled already); without time.settle it does nothing.
+  const SettleReport& settle();
+  const SettleReport& settle_report() const { return settle_report_; }
+
   // What a checkpoint needs besides the particle fields to continue bit for bit.
   struct TimeState {
     double time = 0;
@@ -68,8 +85,9 @@ class Simulation {
     uint64_t steps = 0;
     float max_speed = 0;
     float max_acceleration = 0;
+    SettleReport settle;  // for the statistics of a resumed run
   };
-  TimeState time_state() const { return {time_, last_dt_, steps_, max_speed_, max_acceleration_}; }
+  TimeState time_state() const { return {time_, last_dt_, steps_, max_speed_, max_acceleration_, settle_report_}; }
   // Restores a checkpoint's time state; the particle fields must have been restored already.
   void restore(const TimeState& state);
   // Everything a step needs before its passes: particles sorted by cell, neighbor lists,
@@ -103,6 +121,10 @@ class Simulation {
   void run_group_checked(const PassGroup& group);
   void check_overlaps();
   void check_runaway(double dt);
+  // settle.cpp: holding the sets not settled, and damping the settling particles' velocities.
+  void hold_unsettled_sets(bool hold);
+  void damp_settling(double dt);
+  void start_settled_at_rest();
 
   SceneDesc scene_;
   ParticleStore particles_;
@@ -150,6 +172,13 @@ class Simulation {
   float max_speed_ = 0;
   float max_acceleration_ = 0;
   uint64_t steps_ = 0;
+  // Settling (settle.cpp): while `settling_`, steps relax the particles and the clock stands still.
+  bool settled_ = false;
+  bool settling_ = false;
+  SettleReport settle_report_;
+  double previous_kinetic_energy_ = 0;
+  double window_start_ = 0;  // the tolerance window: a tenth of the duration
+  float window_peak_ = 0, last_window_peak_ = 0;
   StepTimes times_;
   std::vector<double> step_durations_;
 };

@@ -55,6 +55,20 @@ mkdir -p "$work/foreign" && cp "$work"/whole/checkpoint_*.usph "$work/foreign/"
 "$usph" run "$src/scenes/hydrostatic.json" --out "$work/foreign" --resume -q >/dev/null 2>"$work/foreign.err" && fail "resumed a foreign checkpoint" || ok
 grep -q "written for another scene" "$work/foreign.err" && ok || fail "message: $(cat "$work/foreign.err")"
 
+# A settled scene: frame 0 is the settled state; a run stopped partway and resumed does not
+# settle again and writes the same frames; --stats reports the settling.
+settle=("$usph" run "$src/tests/cli/settle_tank.json" --threads 2 --checkpoint-every 2)
+"${settle[@]}" --out "$work/settle_whole" --stats "$work/settle_stats.json" >"$work/settle_whole.log" 2>&1 || fail "settled run"
+grep -q "settled water for" "$work/settle_whole.log" && ok || fail "no settle line: $(cat "$work/settle_whole.log")"
+grep -q '"stopped_early"' "$work/settle_stats.json" && ! grep -q '"steps": 0,' <(sed -n '/"settle"/,/}/p' "$work/settle_stats.json") \
+  && ok || fail "settle statistics: $(cat "$work/settle_stats.json")"
+"${settle[@]}" --out "$work/settle_cut" --end-time 0.1 >/dev/null 2>&1 || fail "settled run to 0.1 s"
+"${settle[@]}" --out "$work/settle_cut" --resume >"$work/settle_resume.log" 2>&1 || fail "settled resume"
+grep -q "settled" "$work/settle_resume.log" && fail "a resumed run settled again" || ok
+for f in "$work"/settle_whole/frame_*.ply; do
+  cmp -s "$f" "$work/settle_cut/$(basename "$f")" && ok || fail "frame $(basename "$f") differs after a settled resume"
+done
+
 # A scene too large for memory is refused before anything is allocated.
 "$usph" validate "$src/tests/cli/huge_scene.json" >/dev/null 2>"$work/huge.err" && fail "huge scene accepted" || ok
 grep -q "GiB are available" "$work/huge.err" && ok || fail "message: $(cat "$work/huge.err")"
