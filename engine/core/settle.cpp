@@ -71,8 +71,8 @@ const Simulation::SettleReport& Simulation::settle() {
     while (settle_report_.time < desc.duration && !settle_report_.converged) step();
   } catch (const SimulationError& e) {
     settling_ = false;
-    throw SimulationError(fmt::format("while settling ({} steps, {:.4g} s of relaxation): {}", settle_report_.steps,
-                                      settle_report_.time, e.what()));
+    throw SimulationError(fmt::format("while settling, in its step {} after {:.4g} s of relaxation: {}",
+                                      settle_report_.steps + 1, settle_report_.time, e.what()));
   }
   settling_ = false;
   settled_ = true;

@@ -59,6 +59,10 @@ fails_with "bad thread count" "--threads" "$usph" run "$src/scenes/hydrostatic.j
 fails_with "box_walls narrower than the support" \
   "narrow_box_walls.json:/behaviors/2) failed: the box is 0.010000 m along x; it must be at least twice the support radius" \
   "$usph" run "$src/tests/cli/narrow_box_walls.json" --out "$work/narrow_frames" -q
+# A step that fails while settling says so: settling, its step, the relaxation so far.
+sed 's/"max_step": 0.001,/"fixed_step": 0.005,/' "$src/tests/cli/settle_tank.json" >"$work/settle_runaway.json"
+fails_with "runaway while settling" "while settling, in its step 1 after 0 s of relaxation: step 0 at t = 0 s: runaway velocity" \
+  "$usph" run "$work/settle_runaway.json" --out "$work/settle_runaway" -q
 
 echo "$passes passed, $failures failed"
 [ "$failures" -eq 0 ]
