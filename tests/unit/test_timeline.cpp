@@ -252,3 +252,32 @@ TEST_CASE("scheduling: walls keyed out leave no wall volume behind (shared field
   CHECK(particles.at_initial(wall));
   CHECK(field_of_set(sim, USPH_FIELD_WALL_VOLUME, 0) == 0.0f);
 }
+
+// time.settle as read: the defaults (kinetic damping, no tolerance, every set not fixed) and
+// the values given.
+TEST_CASE("settle: defaults settle every integrated set with kinetic damping; given values are kept") {
+  const std::string sets = R"("particle_sets": [ { "name": "water", "box": { "min": [0, 0], "max": [0.2, 0.2] } },
+    { "name": "ball", "sphere": { "center": [1, 1], "radius": 0.1 } },
+    { "name": "tank", "container": { "min": [2, 0], "max": [2.2, 0.2] }, "fixed": true } ],
+    "behaviors": [] })";
+  engine::SceneErrors errors("settle.json");
+  const auto defaults = engine::read_scene_text(
+      R"({ "dimension": 2, "spacing": 0.05, "time": { "settle": { "duration": 2 } }, )" + sets, "settle.json", errors);
+  INFO(errors.joined());
+  REQUIRE(errors.empty());
+  CHECK(defaults.settle.enabled());
+  CHECK(defaults.settle.duration == 2);
+  CHECK(defaults.settle.damping_rate == 0);
+  CHECK(defaults.settle.tolerance == 0);
+  CHECK(defaults.settle.sets == std::vector<bool>{true, true, false});
+  const auto given = engine::read_scene_text(
+      R"({ "dimension": 2, "spacing": 0.05, "time": { "settle": { "duration": 1, "damping": 30, "tolerance": 0.002, "sets": ["ball"] } }, )" + sets,
+      "settle.json", errors);
+  REQUIRE(errors.empty());
+  CHECK(given.settle.damping_rate == 30);
+  CHECK(given.settle.tolerance == 0.002);
+  CHECK(given.settle.sets == std::vector<bool>{false, true, false});
+  const auto none = engine::read_scene_text(R"({ "dimension": 2, "spacing": 0.05, )" + sets, "settle.json", errors);
+  REQUIRE(errors.empty());
+  CHECK(!none.settle.enabled());
+}
