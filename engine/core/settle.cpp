@@ -112,9 +112,9 @@ void Simulation::start_settled_at_rest() {
 // After the velocity update and the UPDATE passes, before positions move. Kinetic damping
 // (dynamic relaxation, Cundall 1987): once the kinetic energy has passed a peak, the particles
 // are near the bottom of the potential they oscillate in, so every velocity is set to zero
-// there; no parameter, and it converges in a few periods of the slowest motion. A damping rate
-// gives viscous damping instead, v *= exp(-rate dt). Tolerance: the largest speed over each
-// tenth of the duration; one wholly below it ends the settling.
+// there; no rate to match to the scene (physics_settle: about ten periods of the slowest
+// motion). A damping rate gives viscous damping instead, v *= exp(-rate dt). Tolerance: the
+// largest speed over each tenth of the duration; a tenth wholly below it ends the settling.
 void Simulation::damp_settling(double dt) {
   const uint32_t n = particles_.size();
   float* v[3] = {particles_.floats(velocity_, 0), particles_.floats(velocity_, 1), particles_.floats(velocity_, 2)};
