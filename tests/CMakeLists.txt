@@ -34,7 +34,7 @@ add_test(NAME unit COMMAND usph_unit_tests)
 # they run in parallel.
 add_executable(usph_physics_tests physics/main.cpp physics/test_hydrostatic.cpp physics/test_dam_break.cpp
   physics/test_dam_break_3d.cpp physics/test_shear_decay.cpp physics/test_timeline_scenes.cpp
-  physics/test_rest_density.cpp physics/test_settle.cpp)
+  physics/test_rest_density.cpp physics/test_settle.cpp physics/test_fade.cpp)
 target_link_libraries(usph_physics_tests PRIVATE usph_engine doctest::doctest)
 target_compile_definitions(usph_physics_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 target_include_directories(usph_physics_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -46,6 +46,7 @@ add_test(NAME physics_dam_break COMMAND usph_physics_tests "--test-case=dam brea
 add_test(NAME physics_dam_break_3d COMMAND usph_physics_tests "--test-case=dam break 3D*")
 add_test(NAME physics_shear_decay COMMAND usph_physics_tests "--test-case=shear decay*")
 add_test(NAME physics_rest_density COMMAND usph_physics_tests "--test-case=rest density at walls*")
+add_test(NAME physics_fade COMMAND usph_physics_tests "--test-case=fade between fluids*")
 add_test(NAME physics_settle COMMAND usph_physics_tests "--test-case=settling: *")
 add_test(NAME physics_settle_holds COMMAND usph_physics_tests "--test-case=settling holds*")
 add_test(NAME scene_densities COMMAND usph_physics_tests "--test-case=densities*")

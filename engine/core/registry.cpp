@@ -205,6 +205,8 @@ const std::vector<SharedField>& shared_fields() {
   static const std::vector<SharedField> fields = {
       {USPH_FIELD_WALL_VOLUME, USPH_FIELD_FLOAT},
       {USPH_FIELD_WALL_GRADIENT, USPH_FIELD_VEC3},
+      {USPH_FIELD_WALL_MOMENT, USPH_FIELD_VEC3},
+      {USPH_FIELD_WALL_MOMENT_CROSS, USPH_FIELD_VEC3},
   };
   return fields;
 }

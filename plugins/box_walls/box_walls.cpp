@@ -100,7 +100,8 @@ bool out_of_reach(const float* x, const float* low, const float* high, float h) 
   return kSide == kInside ? inside : beyond;
 }
 
-// wall_volume += w V and wall_gradient += w grad V: walls of several behaviors add up.
+// wall_volume += w V, wall_gradient += w grad V, wall_moment(_cross) += w M: walls of several
+// behaviors add up.
 template <Side kSide, std::size_t D>
 void volume_pass(const usph::Pass& pass) {
   const float h = pass.support_radius(), s = pass.particle_spacing(), inv_s = 1.0f / s;
@@ -108,6 +109,8 @@ void volume_pass(const usph::Pass& pass) {
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto volume = pass.write(USPH_FIELD_WALL_VOLUME);
   const auto gradient = pass.write_vec3(USPH_FIELD_WALL_GRADIENT);
+  const auto moment = pass.write_vec3(USPH_FIELD_WALL_MOMENT);
+  const auto cross = pass.write_vec3(USPH_FIELD_WALL_MOMENT_CROSS);
   const Box box(pass);
   const auto weight = pass.weights();
   if (box.lo.uniform() && box.hi.uniform()) check_box(box.lo[0], box.hi[0], D, h);
@@ -115,13 +118,16 @@ void volume_pass(const usph::Pass& pass) {
     const float w = weight[i];
     if (w == 0.0f) continue;
     if (!box.lo.uniform() || !box.hi.uniform()) check_box(box.lo[i], box.hi[i], D, h);
-    float low[3], high[3], g[3];
+    float low[3], high[3];
     box.at(i, low, high);
     const usph::Vec3 p = x[i];
     const float at[3] = {p.x, p.y, p.z};
     if (out_of_reach<kSide, D>(at, low, high, h)) continue;  // adds 0: most particles of a tank
-    volume[i] += w * usph_walls::box_wall_volume(tables, at, low, high, inv_s, g);
-    gradient.add(i, usph::Vec3(w * g[0], w * g[1], w * g[2]));
+    const usph_walls::WallSums sums = usph_walls::box_wall_sums(tables, at, low, high, inv_s);
+    volume[i] += w * sums.volume;
+    gradient.add(i, usph::Vec3(sums.gradient[0], sums.gradient[1], sums.gradient[2]) * w);
+    moment.add(i, usph::Vec3(sums.moment[0], sums.moment[1], sums.moment[2]) * w);
+    cross.add(i, usph::Vec3(sums.cross[0], sums.cross[1], sums.cross[2]) * w);
   }
 }
 
@@ -308,8 +314,10 @@ usph::Behavior declare_box(const char* id, const char* doc, const char* max_doc,
       .reads(USPH_FIELD_POSITION)
       .accumulates(USPH_FIELD_WALL_VOLUME)
       .accumulates(USPH_FIELD_WALL_GRADIENT)
+      .accumulates(USPH_FIELD_WALL_MOMENT)
+      .accumulates(USPH_FIELD_WALL_MOMENT_CROSS)
       .doc("wall_volume += the kernel sum over dummy particles continuing the rest lattice into the solid, "
-           "wall_gradient += its gradient (tabulated per scene).")
+           "wall_gradient += its gradient, wall_moment(_cross) += their moment (tabulated per scene).")
       .run<by_dimension<volume_pass<kSide, 3>, volume_pass<kSide, 2>>>();
   b.pass("friction", USPH_PASS_PARTICLE, USPH_STAGE_FORCE)
       .weight_linear()

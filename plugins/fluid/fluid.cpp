@@ -97,7 +97,7 @@ void density(const usph::Pass& pass) {
 
 // Views and per-batch constants of the force pass, taken once per batch.
 struct ForceInput {
-  usph::Vec3ReadView x, v, wall_gradient;
+  usph::Vec3ReadView x, v, wall_gradient, wall_moment, wall_cross;
   usph::ReadView<float> m, volume, rho, p;
   usph::PropertyView<float> weight, rho0, nu, alpha, c;
   float h;             // support radius
@@ -112,14 +112,17 @@ struct Own {
   float rho, rho0, p_over_rho2, nu, alpha, c;
 };
 
-// Fluid-fluid pair: pressure, laminar and artificial viscosity. Returns the acceleration of i.
+// Fluid-fluid pair: pressure, laminar and artificial viscosity. Returns the acceleration of i
+// and adds its pressure part to `pressure`.
 inline usph::Vec3 fluid_pair(const ForceInput& in, const Own& i, uint32_t j, usph::Vec3 xij,
-                             float r2, usph::Vec3 grad) {
+                             float r2, usph::Vec3 grad, usph::Vec3& pressure) {
   const float mj = in.m[j];
   const float rhoj = in.rho[j];
   const float inv_rhoj = safe_inverse(rhoj);
   const float pj_over_rho2 = in.p[j] * inv_rhoj * inv_rhoj;
-  float s = -mj * (i.p_over_rho2 + pj_over_rho2) / in.gradient;  // pressure (viscous terms: calibrated)
+  const float ps = -mj * (i.p_over_rho2 + pj_over_rho2) / in.gradient;  // (viscous terms: calibrated)
+  pressure += ps * grad;
+  float s = ps;
 
   const float vx = (i.v - in.v[j]).dot(xij);
   const float mu = vx / (r2 + in.eta2);
@@ -140,9 +143,11 @@ inline usph::Vec3 fluid_pair(const ForceInput& in, const Own& i, uint32_t j, usp
 // viscosity against the solid's velocity — no slip in proportion to viscosity, so water slides
 // along walls and honey is held back by them.
 inline usph::Vec3 solid_pair(const ForceInput& in, const Own& i, uint32_t j, usph::Vec3 xij, float r2,
-                             usph::Vec3 grad) {
+                             usph::Vec3 grad, usph::Vec3& pressure) {
   const float psi = i.rho0 * in.volume[j];
-  float s = -2.0f * psi * i.p_over_rho2 / in.gradient;
+  const float ps = -2.0f * psi * i.p_over_rho2 / in.gradient;
+  pressure += ps * grad;
+  float s = ps;
   const float mu = (i.v - in.v[j]).dot(xij) / (r2 + in.eta2);
   s += in.laminar_factor * i.nu * psi * safe_inverse(i.rho) * mu;
   return s * grad;
@@ -156,15 +161,23 @@ usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, cons
                 in.nu[i], in.alpha[i], in.c[i]};
   // Walls without particles: the mirrored pressure (p_wall = p_i), so a uniform pressure
   // field is in balance at a wall as it is inside the fluid.
-  usph::Vec3 a = in.wall_gradient[i] * (-2.0f * own.rho0 * own.p_over_rho2 / in.gradient);
+  usph::Vec3 pressure = in.wall_gradient[i] * (-2.0f * own.rho0 * own.p_over_rho2 / in.gradient);
+  usph::Vec3 a = pressure;
   for (const uint32_t j : pass.neighbors(i)) {
     const usph::Vec3 xij = own.x - in.x[j];
     const float r2 = xij.squared_norm();
     const usph::Vec3 grad = W.gradient_factor(std::sqrt(r2)) * xij;
     if (in.weight[j] > 0.0f)
-      a += fluid_pair(in, own, j, xij, r2, grad);
+      a += fluid_pair(in, own, j, xij, r2, grad, pressure);
     else
-      a += solid_pair(in, own, j, xij, r2, grad);
+      a += solid_pair(in, own, j, xij, r2, grad, pressure);
+  }
+  const usph::Vec3 m = in.wall_moment[i], cross = in.wall_cross[i];
+  if (m.x + m.y + m.z > 0.0f) {  // walls in reach: their pressure follows the particle's gradient
+    const float diagonal[3] = {m.x, m.y, m.z}, off[3] = {cross.x, cross.y, cross.z};
+    float p[3] = {pressure.x, pressure.y, pressure.z};
+    extrapolate_into_walls(own.rho0 * inv_rho / in.gradient, diagonal, off, pass.dimension(), p);
+    a += usph::Vec3(p[0], p[1], p[2]) - pressure;
   }
   return a;
 }
@@ -173,7 +186,8 @@ void pressure_viscosity(const usph::Pass& pass) {
   const float h = pass.support_radius();
   const usph::LatticeConstants& lattice = usph::lattice_constants(pass);
   const ForceInput in{pass.read_vec3(USPH_FIELD_POSITION), pass.read_vec3(USPH_FIELD_VELOCITY),
-                      pass.read_vec3(USPH_FIELD_WALL_GRADIENT), pass.read(USPH_FIELD_MASS), pass.read(USPH_FIELD_VOLUME), pass.read(kDensity),
+                      pass.read_vec3(USPH_FIELD_WALL_GRADIENT), pass.read_vec3(USPH_FIELD_WALL_MOMENT),
+                      pass.read_vec3(USPH_FIELD_WALL_MOMENT_CROSS), pass.read(USPH_FIELD_MASS), pass.read(USPH_FIELD_VOLUME), pass.read(kDensity),
                       pass.read(kPressure), pass.weights(), pass.scalar_property(USPH_PROP_REST_DENSITY),
                       pass.scalar_property(USPH_PROP_VISCOSITY),
                       pass.scalar_property("artificial_viscosity"),
@@ -188,7 +202,8 @@ void pressure_viscosity(const usph::Pass& pass) {
     const bool uniform = in.nu.uniform() && in.alpha.uniform() && in.c.uniform();
     bool artificial = in.alpha.uniform() ? in.alpha[0] > 0.0f : true;
     cell_paths().force(ForceCells{cells_of(pass), in.x.x, in.x.y, in.x.z, in.v.x, in.v.y, in.v.z, in.rho.data,
-                                  in.p.data, in.wall_gradient.x, in.wall_gradient.y, in.wall_gradient.z, cx.x, cx.y, cx.z, cv.x, cv.y, cv.z, pass.candidates(USPH_FIELD_MASS),
+                                  in.p.data, in.wall_gradient.x, in.wall_gradient.y, in.wall_gradient.z, in.wall_moment.x, in.wall_moment.y,
+                                  in.wall_moment.z, in.wall_cross.x, in.wall_cross.y, in.wall_cross.z, cx.x, cx.y, cx.z, cv.x, cv.y, cv.z, pass.candidates(USPH_FIELD_MASS),
                                   pass.candidates(USPH_FIELD_VOLUME), pass.candidates(kDensity),
                                   pass.candidates(kPressure), pass.candidate_weights(), pass.candidate_indices(),
                                   acceleration.x, acceleration.y, acceleration.z, in.weight, in.rho0, in.nu,
@@ -280,6 +295,8 @@ usph::Behavior declare() {
       .reads_neighbors(kDensity)
       .reads_neighbors(kPressure)
       .reads(USPH_FIELD_WALL_GRADIENT)
+      .reads(USPH_FIELD_WALL_MOMENT)
+      .reads(USPH_FIELD_WALL_MOMENT_CROSS)
       .accumulates(USPH_FIELD_ACCELERATION)
       .cell_batches()
       .doc("Pressure force, laminar and artificial viscosity; Akinci pressure and laminar friction from solids, "

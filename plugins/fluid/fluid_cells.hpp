@@ -39,6 +39,45 @@ inline float tait_pressure(float rho, float rho0, float c, float gamma) {
   return std::max(0.0f, b * (power - 1.0f));
 }
 
+// ---- pressure extrapolated into the walls ---------------------------------------------------
+
+// Walls extrapolate the particle's pressure along its own gradient, p_b = p + grad p . (x_b - x),
+// with grad p = -rho a_p (a_p: the pressure acceleration). Their term then holds
+// c M a_p (c = rho0 / (G rho), M the walls' moment), so a_p solves (I - c M) a_p = b, b the
+// pressure acceleration with the walls at the particle's own pressure. It restores the share of
+// the pressure gradient along a wall that the fluid's one-sided sum misses (without it the
+// layer at a side wall sinks, and a tank never comes to rest). The walls' share of the support
+// stays below one, so I - c M is well conditioned; c M is still capped at 0.9 (Gershgorin) for a
+// particle pressed into a corner. M: xx, yy, zz and xy, xz, yz.
+inline void extrapolate_into_walls(float c, const float* diagonal, const float* off, unsigned dimension, float* a) {
+  float m[3][3] = {{c * diagonal[0], c * off[0], c * off[1]},
+                   {c * off[0], c * diagonal[1], c * off[2]},
+                   {c * off[1], c * off[2], c * diagonal[2]}};
+  float bound = 0.0f;
+  for (unsigned k = 0; k < dimension; ++k) {
+    float row = 0.0f;
+    for (unsigned l = 0; l < dimension; ++l) row += std::abs(m[k][l]);
+    bound = std::max(bound, row);
+  }
+  const float scale = bound > 0.9f ? 0.9f / bound : 1.0f;
+  float A[3][3];
+  for (unsigned k = 0; k < 3; ++k)
+    for (unsigned l = 0; l < 3; ++l) A[k][l] = (k == l ? 1.0f : 0.0f) - (k < dimension && l < dimension ? scale * m[k][l] : 0.0f);
+  // Cramer's rule on the (at most) 3 x 3 system A x = a.
+  const float det = A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1]) - A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) +
+                    A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]);
+  float x[3];
+  for (unsigned k = 0; k < 3; ++k) {
+    float B[3][3];
+    for (unsigned r = 0; r < 3; ++r)
+      for (unsigned col = 0; col < 3; ++col) B[r][col] = col == k ? a[r] : A[r][col];
+    x[k] = (B[0][0] * (B[1][1] * B[2][2] - B[1][2] * B[2][1]) - B[0][1] * (B[1][0] * B[2][2] - B[1][2] * B[2][0]) +
+            B[0][2] * (B[1][0] * B[2][1] - B[1][1] * B[2][0])) /
+           det;
+  }
+  for (unsigned k = 0; k < 3; ++k) a[k] = x[k];
+}
+
 // ---- cell batches: what the vector loops of fluid_cells.inc read ----------------------------
 
 struct CellView {
@@ -69,6 +108,8 @@ struct ForceCells {
   CellView cells;
   const float *x, *y, *z, *vx, *vy, *vz, *rho, *p;  // own particles
   const float *wall_gx, *wall_gy, *wall_gz;        // own wall_gradient
+  const float *wall_mxx, *wall_myy, *wall_mzz;     // own wall_moment (diagonal)
+  const float *wall_mxy, *wall_mxz, *wall_myz;     // own wall_moment_cross
   const float *cx, *cy, *cz, *cvx, *cvy, *cvz, *cm, *cvolume, *crho, *cp, *cweight;  // candidates
   const uint32_t* cindex;
   float *ax, *ay, *az;

@@ -96,8 +96,9 @@ inline void gather_cell(usph::PropertyView<float> property, const uint32_t* inde
 
 // One particle's pressure and viscosity forces over the cell's candidates [first, last).
 // kUniform: nu, alpha and c the same on every particle (the three sources are then unused);
-// kArtificial: alpha is not 0 somewhere.
-template <bool kUniform, bool kArtificial, class Kernel, class Nu, class Alpha, class Sound>
+// kArtificial: alpha is not 0 somewhere; kWall: the particle has walls in reach, so its
+// pressure part is summed apart and extrapolated into them (extrapolate_into_walls).
+template <bool kUniform, bool kArtificial, bool kWall, class Kernel, class Nu, class Alpha, class Sound>
 void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
                     const Alpha& alpha_at, const Sound& c_at) {
   using F = typename S::F;
@@ -116,6 +117,7 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
   const F rho0 = S::set1(a.rho0[i]), own_p2 = own_p + own_p;
   const F solid_viscous = S::set1(a.laminar_factor * a.nu[i] * inv_rho_i);
   F ax = zero, ay = zero, az = zero;
+  [[maybe_unused]] F px = zero, py = zero, pz = zero;  // the pressure part (kWall)
   for (uint32_t k = first; k < last; k += S::width) {
     const F dx = xi - S::load(a.cx + k), dy = yi - S::load(a.cy + k), dz = zi - S::load(a.cz + k);
     const F r2 = S::fma(dz, dz, S::fma(dy, dy, dx * dx));
@@ -144,16 +146,47 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
     }
     const F psi = rho0 * S::load(a.cvolume + k);
     const F solid = psi * S::fma(solid_viscous, mu, -own_p2);
-    const F s = S::select(S::gt(S::load(a.cweight + k), zero), fluid, solid) * gradient;
+    const auto is_fluid = S::gt(S::load(a.cweight + k), zero);
+    const F s = S::select(is_fluid, fluid, solid) * gradient;
     ax = S::fma(s, dx, ax);
     ay = S::fma(s, dy, ay);
     az = S::fma(s, dz, az);
+    if constexpr (kWall) {
+      const F pressure = S::select(is_fluid, -(own_p + pj) * mj, -(psi * own_p2)) * gradient;
+      px = S::fma(pressure, dx, px);
+      py = S::fma(pressure, dy, py);
+      pz = S::fma(pressure, dz, pz);
+    }
   }
   const float wall = -2.0f * a.rho0[i] * a.p[i] * inv_rho_i * inv_rho_i;  // walls without particles
+  float total[3] = {S::sum(ax) + wall * a.wall_gx[i], S::sum(ay) + wall * a.wall_gy[i], S::sum(az) + wall * a.wall_gz[i]};
+  if constexpr (kWall) {
+    float pressure[3] = {S::sum(px) + wall * a.wall_gx[i], S::sum(py) + wall * a.wall_gy[i],
+                         S::sum(pz) + wall * a.wall_gz[i]};
+    const float diagonal[3] = {a.wall_mxx[i], a.wall_myy[i], a.wall_mzz[i]};
+    const float off[3] = {a.wall_mxy[i], a.wall_mxz[i], a.wall_myz[i]};
+    for (unsigned k = 0; k < 3; ++k) total[k] = (total[k] - pressure[k]) * a.inv_gradient;  // the viscous part
+    for (unsigned k = 0; k < 3; ++k) pressure[k] *= a.inv_gradient;
+    extrapolate_into_walls(a.rho0[i] * a.inv_gradient * inv_rho_i, diagonal, off, a.dimension, pressure);
+    a.ax[i] += weight * (total[0] + pressure[0]);
+    a.ay[i] += weight * (total[1] + pressure[1]);
+    a.az[i] += weight * (total[2] + pressure[2]);
+    return;
+  }
   const float scale = weight * a.inv_gradient;
-  a.ax[i] += scale * (S::sum(ax) + wall * a.wall_gx[i]);
-  a.ay[i] += scale * (S::sum(ay) + wall * a.wall_gy[i]);
-  a.az[i] += scale * (S::sum(az) + wall * a.wall_gz[i]);
+  a.ax[i] += scale * total[0];
+  a.ay[i] += scale * total[1];
+  a.az[i] += scale * total[2];
+}
+
+// force_particle for particle i, with its pressure extrapolated into walls where it has any.
+template <bool kUniform, bool kArtificial, class Kernel, class Nu, class Alpha, class Sound>
+inline void force_one(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
+                      const Alpha& alpha_at, const Sound& c_at) {
+  if (a.wall_mxx[i] + a.wall_myy[i] + a.wall_mzz[i] > 0.0f)
+    force_particle<kUniform, kArtificial, true>(a, W, i, first, last, nu_at, alpha_at, c_at);
+  else
+    force_particle<kUniform, kArtificial, false>(a, W, i, first, last, nu_at, alpha_at, c_at);
 }
 
 template <bool kUniform, bool kArtificial, class Kernel>
@@ -167,7 +200,7 @@ void force_loop(const ForceCells& a, const Kernel& W) {
     if (kUniform || last - first > std::min(a.gather_limit, kCellSlots)) {
       const ByIndex nu{a.nu, a.cindex}, alpha{a.alpha, a.cindex}, sound{a.c, a.cindex};
       for (uint32_t i = begin; i < end; ++i)
-        if (a.weight[i] != 0.0f) force_particle<kUniform, kArtificial>(a, W, i, first, last, nu, alpha, sound);
+        if (a.weight[i] != 0.0f) force_one<kUniform, kArtificial>(a, W, i, first, last, nu, alpha, sound);
       continue;
     }
     if constexpr (!kUniform) {
@@ -178,7 +211,7 @@ void force_loop(const ForceCells& a, const Kernel& W) {
       }
       const FromCell nu{cell_nu, first}, alpha{cell_alpha, first}, sound{cell_c, first};
       for (uint32_t i = begin; i < end; ++i)
-        if (a.weight[i] != 0.0f) force_particle<kUniform, kArtificial>(a, W, i, first, last, nu, alpha, sound);
+        if (a.weight[i] != 0.0f) force_one<kUniform, kArtificial>(a, W, i, first, last, nu, alpha, sound);
     }
   }
 }

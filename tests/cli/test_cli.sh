@@ -61,8 +61,10 @@ fails_with "box_walls narrower than the support" \
   "$usph" run "$src/tests/cli/narrow_box_walls.json" --out "$work/narrow_frames" -q
 # A step that fails while settling says so: settling, its step, the relaxation so far.
 sed 's/"max_step": 0.001,/"fixed_step": 0.005,/' "$src/tests/cli/settle_tank.json" >"$work/settle_runaway.json"
-fails_with "runaway while settling" "while settling, in its step 1 after 0 s of relaxation: step 0 at t = 0 s: runaway velocity" \
-  "$usph" run "$work/settle_runaway.json" --out "$work/settle_runaway" -q
+# (--force past the stable-step check; the rest lattice starts at rest density, so the runaway
+# comes once gravity has compressed it.)
+fails_with "runaway while settling" "while settling, in its step 3 after 0.01 s of relaxation: step 0 at t = 0 s: runaway velocity" \
+  "$usph" run "$work/settle_runaway.json" --out "$work/settle_runaway" -q --force
 
 # A fixed step above a behavior's stable step: exit status 1 and this one line, from run and
 # validate alike; found mid-run when a key lowers the bound; --force runs it, warns once and

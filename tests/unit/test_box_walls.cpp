@@ -12,8 +12,9 @@
 #include <cmath>
 #include <numbers>
 #include <random>
+#include <type_traits>
 
-using usph_walls::box_wall_volume;
+using usph_walls::box_wall_sums;
 using usph_walls::kInside;
 using usph_walls::kOutside;
 
@@ -24,18 +25,30 @@ namespace {
 constexpr float kLo[3] = {0, 0, 0}, kHi[3] = {30, 30, 30};
 constexpr float kBlockLo[3] = {10, 10, 10}, kBlockHi[3] = {20, 20, 20};
 
+// V at x and grad V into g.
+template <std::size_t D>
+float box_wall_volume(const usph_walls::WallTables<D>& tables, const float* x, const float* lo, const float* hi,
+                      float inv_s, float* g) {
+  const usph_walls::WallSums sums = box_wall_sums(tables, x, lo, hi, inv_s);
+  for (int k = 0; k < 3; ++k) g[k] = sums.gradient[k];
+  return sums.volume;
+}
+
 bool inside(const float* x, const float* lo, const float* hi, unsigned d) {
   for (unsigned k = 0; k < d; ++k)
     if (x[k] < lo[k] || x[k] > hi[k]) return false;
   return true;
 }
 
-// The kernel sum and its gradient at x over the rest lattice's nodes for which `keep` holds.
+// The kernel sum, its gradient and its moment sum grad W (x_j - x)^T (row-major 3 x 3) at x over
+// the rest lattice's nodes for which `keep` holds.
 template <std::size_t D, class Kernel, class Keep>
-double particle_sum(const Kernel& W, float f, const float* x, Keep keep, double* gradient) {
+double particle_sum(const Kernel& W, float f, const float* x, Keep keep, double* gradient, double* moment = nullptr) {
   const int reach = static_cast<int>(std::ceil(f)) + 1;
   double sum = 0.0;
   for (unsigned k = 0; k < 3; ++k) gradient[k] = 0.0;
+  if (moment)
+    for (unsigned k = 0; k < 9; ++k) moment[k] = 0.0;
   int lo[3], hi[3];
   for (unsigned k = 0; k < 3; ++k) {
     lo[k] = k < D ? static_cast<int>(std::floor(x[k])) - reach : 0;
@@ -51,29 +64,40 @@ double particle_sum(const Kernel& W, float f, const float* x, Keep keep, double*
         const float r = static_cast<float>(std::sqrt(r2));
         sum += W.value(r);
         for (unsigned k = 0; k < D; ++k) gradient[k] += W.gradient_factor(r) * dx[k];
+        if (moment)
+          for (unsigned k = 0; k < D; ++k)
+            for (unsigned l = 0; l < D; ++l) moment[3 * k + l] -= W.gradient_factor(r) * dx[k] * dx[l];
       }
   return sum;
 }
 
 // Every rest-lattice particle within three spacings of the tank's lower faces, and every one
-// within three spacings around the obstacle: fluid sum + wall sum = the bulk's sum, and the
-// gradients cancel.
+// within three spacings around the obstacle: fluid sum + wall sum = the bulk's sum, the
+// gradients cancel, and the fluid's moment + the walls' = the bulk's (G times the identity).
 template <std::size_t D, class Kernel>
 void check_rest_lattice(const Kernel& W, float f) {
   const usph_walls::WallTables<D> tank(W, f, kInside), block(W, f, kOutside);
   double bulk_gradient[3];
   const float centre[3] = {15.5f, 15.5f, 15.5f};
   const double bulk = particle_sum<D>(W, f, centre, [](const float*) { return true; }, bulk_gradient);
-  double worst_density = 0.0, worst_balance = 0.0;
+  double bulk_moment[9];
+  particle_sum<D>(W, f, centre, [](const float*) { return true; }, bulk_gradient, bulk_moment);
+  double worst_density = 0.0, worst_balance = 0.0, worst_moment = 0.0;
   const auto check = [&](const float* x, bool in_tank) {
-    double fluid_gradient[3];
-    float g[3];
+    double fluid_gradient[3], fluid_moment[9];
     const double fluid = particle_sum<D>(W, f, x, [&](const float* y) {
       return in_tank ? inside(y, kLo, kHi, D) : !inside(y, kBlockLo, kBlockHi, D);
-    }, fluid_gradient);
-    const float v = in_tank ? box_wall_volume(tank, x, kLo, kHi, 1.0f, g) : box_wall_volume(block, x, kBlockLo, kBlockHi, 1.0f, g);
-    worst_density = std::max(worst_density, std::abs(fluid + v - bulk) / bulk);
-    for (unsigned k = 0; k < D; ++k) worst_balance = std::max(worst_balance, std::abs(fluid_gradient[k] + g[k]));
+    }, fluid_gradient, fluid_moment);
+    const usph_walls::WallSums w =
+        in_tank ? box_wall_sums(tank, x, kLo, kHi, 1.0f) : box_wall_sums(block, x, kBlockLo, kBlockHi, 1.0f);
+    worst_density = std::max(worst_density, std::abs(fluid + w.volume - bulk) / bulk);
+    for (unsigned k = 0; k < D; ++k) worst_balance = std::max(worst_balance, std::abs(fluid_gradient[k] + w.gradient[k]));
+    const int off[3][3] = {{-1, 0, 1}, {0, -1, 2}, {1, 2, -1}};  // xy, xz, yz in WallSums::cross
+    for (unsigned k = 0; k < D; ++k)
+      for (unsigned l = 0; l < D; ++l) {
+        const double wall = k == l ? w.moment[k] : w.cross[off[k][l]];
+        worst_moment = std::max(worst_moment, std::abs(fluid_moment[3 * k + l] + wall - bulk_moment[3 * k + l]));
+      }
   };
   const int n = D == 3 ? 4 : 6;
   for (int i = 0; i < n; ++i)
@@ -91,6 +115,13 @@ void check_rest_lattice(const Kernel& W, float f) {
   CHECK(worst_density < 1e-5);
   // The gradient sums are of order 1 per spacing: they cancel to float round-off.
   CHECK(worst_balance < 1e-5);
+  CHECK(worst_moment < 1e-5);
+  CHECK(bulk_moment[0] == doctest::Approx(usph::lattice_sums(std::is_same_v<Kernel, usph::CubicSplineKernel>
+                                                                 ? USPH_KERNEL_CUBIC_SPLINE
+                                                                 : USPH_KERNEL_WENDLAND_C2,
+                                                             D, 1.0f, f)
+                                              .gradient)
+                              .epsilon(1e-5));
 }
 
 }  // namespace
@@ -121,8 +152,7 @@ TEST_CASE("box walls: the tables agree with direct sums between nodes and with t
     unsigned m = 0;
     for (int k = 0; k < 3; ++k)
       if (at[k] < f) u[m++] = at[k];
-    double derivative;
-    const double exact = usph_walls::dummy_sum<3>(W, f, kInside, u, m, derivative);
+    const double exact = usph_walls::dummy_sum<3>(W, f, kInside, u, m).value;
     worst_value[m - 1] = std::max(worst_value[m - 1], std::abs(v - exact));
     const float step = 1e-2f;
     for (int k = 0; k < 3; ++k) {

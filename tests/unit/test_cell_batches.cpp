@@ -244,10 +244,16 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
     c_varied[i] = c * (1.0f + float(i % 3) / 6.0f);
   }
   // Walls without particles (wall_volume and its gradient), nonzero on some particles.
+  // Walls without particles (wall_volume, its gradient and the walls' moment), nonzero on some
+  // particles, so the wall-extrapolated pressure path runs too.
   std::vector<float> wall(n, 0.0f), wall_gx(n, 0.0f), wall_gy(n, 0.0f), wall_gz(n, 0.0f);
+  std::vector<float> wall_m[6];
+  for (auto& m : wall_m) m.assign(n, 0.0f);
   for (uint32_t i = 0; i < n; i += 3) {
     wall[i] = 0.1f * float(i % 4);
     wall_gx[i] = 3.0f, wall_gy[i] = -20.0f * float(i % 2), wall_gz[i] = 1.5f;
+    const float moment[6] = {0.2f, 0.3f * float(i % 2), 0.1f, 0.05f, -0.02f, 0.01f};
+    for (int k = 0; k < 6; ++k) wall_m[k][i] = moment[k];
   }
   enum class Props { uniform, per_particle_equal, per_particle_varied };
   const auto run = [&](usph::simd::Level level, Props props = Props::uniform,
@@ -292,7 +298,9 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
       const auto col = [&](int s) { return reinterpret_cast<const float*>(k.columns[s]); };
       const usph_fluid::CellView cells{last - first, search.cell_starts() + first, k.slot_begin};
       paths.force(usph_fluid::ForceCells{cells, p.x.data(), p.y.data(), p.z.data(), u.data(), v.data(), q.data(),
-                                         r.rho.data(), r.pressure.data(), wall_gx.data(), wall_gy.data(), wall_gz.data(), col(0), col(1), col(2), col(3), col(4), col(5),
+                                         r.rho.data(), r.pressure.data(), wall_gx.data(), wall_gy.data(), wall_gz.data(), wall_m[0].data(),
+                                         wall_m[1].data(), wall_m[2].data(), wall_m[3].data(), wall_m[4].data(),
+                                         wall_m[5].data(), col(0), col(1), col(2), col(3), col(4), col(5),
                                          col(6), col(7), col(8), col(9), col(10), k.index, r.ax.data(), r.ay.data(),
                                          r.az.data(), weights, rest, nu_view, alpha_view, c_view, uniform, true,
                                          USPH_KERNEL_CUBIC_SPLINE, h, 0.01f * h * h, 10.0f, h, 1.0f, 3, gather_limit});

@@ -509,6 +509,9 @@ inline void declare_wall_fields(Behavior& b) {
   b.field(USPH_FIELD_WALL_VOLUME, USPH_FIELD_FLOAT, 0.0, "1",
           "Share of the kernel support inside solid walls (integral of W over them), times the walls' weight.");
   b.field(USPH_FIELD_WALL_GRADIENT, USPH_FIELD_VEC3, 0.0, "1/m", "Gradient of wall_volume.");
+  b.field(USPH_FIELD_WALL_MOMENT, USPH_FIELD_VEC3, 0.0, "1",
+          "Walls' moment sum V_b grad W (x_b - x)^T, diagonal (xx, yy, zz), times the walls' weight.");
+  b.field(USPH_FIELD_WALL_MOMENT_CROSS, USPH_FIELD_VEC3, 0.0, "1", "Walls' moment, off-diagonal (xy, xz, yz).");
 }
 
 // The plugin: a library with one or more behaviors.

@@ -25,6 +25,12 @@
  * (volume maps) accumulate into them, so several walls add up; fluids read them. */
 #define USPH_FIELD_WALL_VOLUME "wall_volume"     /* float, 1: integral of W over the solid within the support */
 #define USPH_FIELD_WALL_GRADIENT "wall_gradient" /* vec3, 1/m: gradient of wall_volume */
+/* The walls' moment M = sum over the wall's (virtual) particles b of V_b grad W(x - x_b) (x_b - x)^T,
+ * a symmetric tensor: its diagonal (xx, yy, zz) and off-diagonal (xy, xz, yz). With it a fluid
+ * extrapolates its pressure into the wall along its own gradient (p_b = p + grad p . (x_b - x)),
+ * so a wall supports a pressure that varies along it, as the hydrostatic one does. */
+#define USPH_FIELD_WALL_MOMENT "wall_moment"             /* vec3, 1 */
+#define USPH_FIELD_WALL_MOMENT_CROSS "wall_moment_cross" /* vec3, 1 */
 
 /* Shared property names; each must be declared with the type and unit listed below. */
 #define USPH_PROP_REST_DENSITY "rest_density"
