@@ -24,6 +24,7 @@ void plan_candidate_packing(const GraphNode& node, const std::vector<usph_field_
       source.data = views[k].data[c];
       source.pad_with_value = is_position;
       source.pad = std::bit_cast<uint32_t>(USPH_PADDING_POSITION);
+      source.position_axis = static_cast<int8_t>(is_position ? c : -1);  // periodic images shift it
       packing.sources.push_back(source);
       packing.columns.emplace_back(static_cast<uint32_t>(k), static_cast<uint32_t>(c));
     }

@@ -17,6 +17,7 @@
 
 #include "neighbor_search.hpp"
 
+#include <fmt/format.h>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 #include <tbb/parallel_reduce.h>
@@ -48,6 +49,9 @@ constexpr std::size_t kParticleGrain = 4096;
 constexpr std::size_t kCellGrain = 16;
 constexpr uint32_t kSimdWidth = 16;  // candidates are padded to whole AVX-512 vectors
 constexpr float kInfinity = std::numeric_limits<float>::infinity();
+constexpr uint8_t kNoImage = 13;  // image code of (0, 0, 0) periods
+constexpr int kImageStride[3] = {1, 3, 9};
+constexpr float kNoShift[3] = {0.0f, 0.0f, 0.0f};
 
 // Spreads the low 21 bits of v to every third bit (bit b goes to bit 3b).
 constexpr uint64_t spread_bits(uint32_t v) {
@@ -191,17 +195,21 @@ Bounds compute_bounds(const PositionArrays& p, unsigned dimension) {
 struct detail::CellGrid {
   unsigned dimension = 3;
   double origin[3] = {0, 0, 0};
-  double inverse_cell_size = 1;
-  uint32_t cells[3] = {1, 1, 1};  // occupied extent per axis
+  double inverse_cell_size[3] = {1, 1, 1};  // 1 / radius, or cells / period along periodic axes
+  uint32_t cells[3] = {1, 1, 1};  // occupied extent per axis (the whole period along periodic ones)
+  bool periodic[3] = {false, false, false};
+  float period[3] = {0, 0, 0};
+  uint32_t top[3] = {kMaxCoord, kMaxCoord, kMaxCoord};  // largest coordinate: cells - 1 along periodic axes
+  bool any_periodic() const { return periodic[0] || periodic[1] || periodic[2]; }
   // Dense keys: the row-major index (z ny + y) nx + x of the cell, used when the grid is
   // compact; else Morton keys. Row-major order makes a cell's 3^d neighbors 3^(d-1) runs of
   // three consecutive cells, found by direct lookup.
   bool dense = false;
 
   uint32_t coord(float x, int axis) const {
-    const double q = (static_cast<double>(x) - origin[axis]) * inverse_cell_size;
+    const double q = (static_cast<double>(x) - origin[axis]) * inverse_cell_size[axis];
     if (!(q >= 0.0)) return 0;  // NaN
-    return q >= kMaxCoord ? kMaxCoord : static_cast<uint32_t>(q);
+    return q >= top[axis] ? top[axis] : static_cast<uint32_t>(q);  // periodic: rounding at the far face
   }
   uint64_t key(const PositionArrays& p, uint32_t i) const {
     const uint32_t c[3] = {coord(p.x[i], 0), coord(p.y[i], 1), dimension == 3 ? coord(p.z[i], 2) : 0u};
@@ -226,16 +234,38 @@ namespace {
 
 using detail::CellGrid;
 
-CellGrid make_cell_grid(const PositionArrays& p, float radius, unsigned dimension) {
+const char* const kAxisNames[3] = {"x", "y", "z"};
+
+// Along a periodic axis the cells tile the period exactly, each at least the radius wide.
+void make_periodic_axis(CellGrid& grid, const PeriodicDomain& domain, unsigned a, float radius) {
+  const double period = static_cast<double>(domain.max[a]) - domain.min[a];
+  const double cells = std::floor(period / radius);
+  if (!(cells >= 2.0))
+    throw std::invalid_argument(fmt::format(
+        "neighbor search: the periodic extent along {} ({:g}) is below twice the search radius ({:g})",
+        kAxisNames[a], period, radius));
+  grid.periodic[a] = true;
+  grid.period[a] = static_cast<float>(period);
+  grid.origin[a] = domain.min[a];
+  grid.cells[a] = static_cast<uint32_t>(std::min(cells, double{kMaxCoord}));
+  grid.inverse_cell_size[a] = grid.cells[a] / period;
+  grid.top[a] = grid.cells[a] - 1;
+}
+
+CellGrid make_cell_grid(const PositionArrays& p, float radius, unsigned dimension, const PeriodicDomain& domain) {
   if (dimension != 2 && dimension != 3)
     throw std::invalid_argument("neighbor search: dimension must be 2 or 3");
   if (!(radius > 0.0f) || !std::isfinite(radius))
     throw std::invalid_argument("neighbor search: radius must be positive and finite");
   CellGrid grid;
   grid.dimension = dimension;
-  grid.inverse_cell_size = 1.0 / static_cast<double>(radius);
+  for (double& inverse : grid.inverse_cell_size) inverse = 1.0 / static_cast<double>(radius);
   const Bounds bounds = compute_bounds(p, dimension);
   for (unsigned a = 0; a < dimension; ++a) {
+    if (domain.periodic[a]) {
+      make_periodic_axis(grid, domain, a, radius);
+      continue;
+    }
     grid.origin[a] = bounds.lo[a] <= bounds.hi[a] ? bounds.lo[a] : 0.0f;  // else no number at all
     grid.cells[a] = grid.coord(bounds.hi[a], static_cast<int>(a)) + 1;
   }
@@ -326,6 +356,8 @@ struct CellJob {
   uint32_t candidates;    // particles in the ranges
   uint32_t first, count;  // the cell's own particles
   uint64_t* masks;        // count x mask_words(candidates)
+  const uint8_t* images;  // per range its periodic image (nullptr: no periodic axis)
+  const float (*image_shift)[3];
 };
 
 // Per-thread buffers, each with room for round_up(candidates, 64) + kSimdWidth, 64-byte aligned.
@@ -370,6 +402,23 @@ void keys_portable(const CellGrid& grid, const PositionArrays& p, uint32_t begin
   for (uint32_t i = begin; i < end; ++i) keys[i] = grid.key(p, i);
 }
 
+// Periodic grids: the gathered positions of ranges across a face moved to their image.
+void shift_gathered_images(const CellJob& job, const CandidateBuffers& b) {
+  if (!job.images) return;
+  uint32_t k = 0;
+  for (uint32_t r = 0; r < job.range_count; ++r) {
+    const uint32_t n = job.ranges[r].end - job.ranges[r].begin;
+    if (job.images[r] != kNoImage) {
+      const float* shift = job.image_shift[job.images[r]];
+      float* axes[3] = {b.x, b.y, job.positions.z ? b.z : nullptr};
+      for (int a = 0; a < 3; ++a)
+        if (axes[a] && shift[a] != 0.0f)
+          for (uint32_t q = k; q < k + n; ++q) axes[a][q] += shift[a];
+    }
+    k += n;
+  }
+}
+
 // Positions of the candidates, then +inf (never within the radius) up to a whole vector.
 void gather_portable(const CellJob& job, const CandidateBuffers& b) {
   const PositionArrays& p = job.positions;
@@ -385,6 +434,7 @@ void gather_portable(const CellJob& job, const CandidateBuffers& b) {
     b.x[pad] = b.y[pad] = kInfinity;
     if (p.z) b.z[pad] = kInfinity;
   }
+  shift_gathered_images(job, b);
 }
 
 template <unsigned Dim>
@@ -484,7 +534,7 @@ __attribute__((target("avx512f"))) inline __m512i spread_bits_avx512(__m512i x) 
 __attribute__((target("avx512f"))) void keys_avx512(const CellGrid& grid, const PositionArrays& p,
                                                     uint32_t begin, uint32_t end, uint64_t* keys) {
   const float* axes[3] = {p.x, p.y, p.z};
-  const __m512d inverse = _mm512_set1_pd(grid.inverse_cell_size);
+  const __m512d inverse = _mm512_set1_pd(grid.inverse_cell_size[0]);  // equal on every axis (not periodic)
   const __m512d top = _mm512_set1_pd(kMaxCoord);
   uint32_t i = begin;
   for (; i + 8 <= end; i += 8) {
@@ -532,6 +582,7 @@ __attribute__((target("avx512f"))) void gather_avx512(const CellJob& job, const 
   _mm512_storeu_ps(b.x + k, infinity);
   _mm512_storeu_ps(b.y + k, infinity);
   if (p.z) _mm512_storeu_ps(b.z + k, infinity);
+  shift_gathered_images(job, b);
 }
 
 // Candidates k .. k + 15 closer than the radius to the query (qx, qy, qz).
@@ -742,7 +793,7 @@ void exclusive_scan_counts(uint32_t* counts, uint32_t n) {
 // ---- public -----------------------------------------------------------------------------------
 
 void NeighborSearch::compute_sort_order(const PositionArrays& p, float radius, unsigned dimension) {
-  Grid grid = make_cell_grid(p, radius, dimension);
+  Grid grid = make_cell_grid(p, radius, dimension, domain_);
   grid.dense = grid.can_be_dense(p.count);
   compute_keys(p, grid);
   if (!grid.dense || !counting_sort(keys_, order_, grid.dense_size())) sort_by_key(keys_, order_, grid.key_bits());
@@ -752,7 +803,7 @@ void NeighborSearch::compute_sort_order(const PositionArrays& p, float radius, u
 }
 
 void NeighborSearch::build(const PositionArrays& p, float radius, unsigned dimension) {
-  Grid grid = make_cell_grid(p, radius, dimension);
+  Grid grid = make_cell_grid(p, radius, dimension, domain_);
   grid.dense = sort_dense_ && radius == sort_cell_size_ && grid.can_be_dense(p.count);
   offsets_.resize(std::size_t{p.count} + 1);
   offsets_[0] = 0;
@@ -769,7 +820,7 @@ void NeighborSearch::build(const PositionArrays& p, float radius, unsigned dimen
   if (sort_cell_size_ > 0.0f) {
     float cell_size = sort_cell_size_;
     while (cell_size < radius) cell_size *= 2.0f;
-    const Grid coarse = make_cell_grid(p, cell_size, dimension);
+    const Grid coarse = make_cell_grid(p, cell_size, dimension, domain_);
     if (std::isfinite(cell_size) && compute_keys(p, coarse)) return build_sorted(p, coarse, radius);
     compute_keys(p, grid);
   }
@@ -804,7 +855,8 @@ std::size_t NeighborSearch::bytes() const {
 
 // Fills keys_ and tells whether they are already in ascending order.
 bool NeighborSearch::compute_keys(const PositionArrays& p, const Grid& grid) {
-  const KeyKernel kernel = select_kernels(grid.dimension).keys;
+  // Periodic grids: per-axis cell sizes and clamps, which only the portable kernel handles.
+  const KeyKernel kernel = grid.any_periodic() ? keys_portable : select_kernels(grid.dimension).keys;
   keys_.resize(p.count);
   std::atomic<bool> sorted{true};
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, p.count, kParticleGrain), [&](const auto& r) {
@@ -899,6 +951,17 @@ void NeighborSearch::build_sorted(const PositionArrays& p, const Grid& grid, flo
   compute_neighbor_masks(p, radius, grid.dimension);
   sum_neighbor_counts(p.count);
   fill_neighbor_indices(p, grid.dimension);
+  // With two cells along a periodic axis, the other cell is a candidate twice (two images), so
+  // its neighbors come after the ranges between: restore ascending order.
+  bool two_cells = false;
+  for (int a = 0; a < 3; ++a) two_cells |= grid.periodic[a] && grid.cells[a] == 2;
+  if (two_cells) sort_each_list(p.count);
+}
+
+void NeighborSearch::sort_each_list(uint32_t count) {
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, count, 1024), [&](const auto& r) {
+    for (uint32_t i = r.begin(); i < r.end(); ++i) std::sort(indices_.data() + offsets_[i], indices_.data() + offsets_[i + 1]);
+  });
 }
 
 // Correct for any input order: sorts a private copy of the positions, builds on it and maps the
@@ -959,12 +1022,20 @@ uint32_t NeighborSearch::find_cell_by_key(const uint32_t coords[3]) const {
 
 void NeighborSearch::find_candidate_ranges(const Grid& grid) {
   const auto cells = static_cast<uint32_t>(cell_keys_.size());
-  range_stride_ = grid.dense ? kDenseRanges : kMaxRanges;
+  images_ = grid.any_periodic();
+  range_stride_ = grid.dense && !images_ ? kDenseRanges : kMaxRanges;
   cell_ranges_.resize(std::size_t{cells} * range_stride_);
   cell_range_count_.resize(cells);
   cell_candidates_.resize(cells);
+  if (images_) {
+    cell_images_.resize(std::size_t{cells} * range_stride_);
+    for (int code = 0; code < 27; ++code)
+      for (int a = 0; a < 3; ++a) image_shift_[code][a] = static_cast<float>(code / kImageStride[a] % 3 - 1) * grid.period[a];
+  }
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, cells, kCellGrain), [&](const auto& r) {
-    if (grid.dense)
+    if (images_)
+      for (uint32_t c = r.begin(); c < r.end(); ++c) collect_periodic_ranges(grid, c);
+    else if (grid.dense)
       for (uint32_t c = r.begin(); c < r.end(); ++c) collect_dense_ranges(grid, c);
     else
       for (uint32_t c = r.begin(); c < r.end(); ++c) collect_neighbor_ranges(grid, c);
@@ -1003,6 +1074,74 @@ void NeighborSearch::collect_dense_ranges(const Grid& grid, uint32_t cell) {
       else out[count++] = {begin, end};
     }
   cell_range_count_[cell] = static_cast<uint8_t>(count);
+  cell_candidates_[cell] = candidates;
+}
+
+// Periodic grids: the particle ranges of the cell's 3^d neighbor cells, each with its image —
+// the period is added along an axis where the neighbor lies across the face — ordered by first
+// index (ascending per image), touching ranges of the same image merged.
+void NeighborSearch::collect_periodic_ranges(const Grid& grid, uint32_t cell) {
+  uint32_t center[3];
+  if (grid.dense) {
+    const auto key = static_cast<uint32_t>(cell_keys_[cell]);
+    center[0] = key % grid.cells[0];
+    center[1] = key / grid.cells[0] % grid.cells[1];
+    center[2] = key / grid.cells[0] / grid.cells[1];
+  } else {
+    morton_decode(cell_keys_[cell], center);
+  }
+  struct Piece {
+    Range range;
+    uint8_t image;
+  };
+  Piece pieces[kMaxRanges];
+  uint32_t count = 0;
+  const int reach_z = grid.dimension == 3 ? 1 : 0;
+  for (int dz = -reach_z; dz <= reach_z; ++dz)
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx) {
+        const int offset[3] = {dx, dy, dz};
+        uint32_t coords[3];
+        int image = 0;
+        bool inside = true;
+        for (int a = 0; a < 3; ++a) {
+          int64_t c = int64_t{center[a]} + offset[a];
+          int wrap = 0;
+          if (c < 0 || c >= grid.cells[a]) {
+            inside &= grid.periodic[a];
+            wrap = c < 0 ? -1 : 1;
+            c -= wrap * int64_t{grid.cells[a]};
+          }
+          coords[a] = static_cast<uint32_t>(c);
+          image += (wrap + 1) * kImageStride[a];
+        }
+        if (!inside) continue;
+        Range range{0, 0};
+        if (grid.dense) {
+          const uint64_t k = grid.dense_index(coords);
+          range = {dense_start_[k], dense_start_[k + 1]};
+        } else {
+          const uint32_t found = cell_lookup_.empty() ? find_cell_by_key(coords) : cell_lookup_[grid.dense_index(coords)];
+          if (found != kNoCell) range = {cell_start_[found], cell_start_[found + 1]};
+        }
+        if (range.begin != range.end) pieces[count++] = {range, static_cast<uint8_t>(image)};
+      }
+  std::sort(pieces, pieces + count, [](const Piece& a, const Piece& b) {
+    return a.range.begin != b.range.begin ? a.range.begin < b.range.begin : a.image < b.image;
+  });
+  Range* out = &cell_ranges_[std::size_t{cell} * range_stride_];
+  uint8_t* images = &cell_images_[std::size_t{cell} * range_stride_];
+  uint32_t merged = 0, candidates = 0;
+  for (uint32_t k = 0; k < count; ++k) {
+    candidates += pieces[k].range.end - pieces[k].range.begin;
+    if (merged > 0 && out[merged - 1].end == pieces[k].range.begin && images[merged - 1] == pieces[k].image) {
+      out[merged - 1].end = pieces[k].range.end;
+      continue;
+    }
+    out[merged] = pieces[k].range;
+    images[merged++] = pieces[k].image;
+  }
+  cell_range_count_[cell] = static_cast<uint8_t>(merged);
   cell_candidates_[cell] = candidates;
 }
 
@@ -1122,7 +1261,8 @@ void NeighborSearch::for_each_cell(const PositionArrays& p, F&& f) {
                                    align_to_vector(scratch_indices_.data()) + slot};
     for (uint32_t c = r.begin(); c < r.end(); ++c)
       f(CellJob{p, &cell_ranges_[std::size_t{c} * range_stride_], cell_range_count_[c], cell_candidates_[c],
-                cell_start_[c], cell_start_[c + 1] - cell_start_[c], &masks_[mask_offset_[c]]},
+                cell_start_[c], cell_start_[c + 1] - cell_start_[c], &masks_[mask_offset_[c]],
+                images_ ? &cell_images_[std::size_t{c} * range_stride_] : nullptr, image_shift_},
         buffers);
   });
 }
@@ -1181,10 +1321,22 @@ inline float axis_gap(float x, float lo, float hi) {
   return g * g;
 }
 
+// The box moved by -shift (when given): candidates shifted by +shift are within the radius of
+// the box exactly when they are within the radius of this one.
+Box shifted(Box b, const float* shift) {
+  if (shift)
+    for (int a = 0; a < 3; ++a) {
+      b.lo[a] -= shift[a];
+      b.hi[a] -= shift[a];
+    }
+  return b;
+}
+
 // Masks of one cell's ranges: bit k of word t of a range: candidate begin + 16 t + k is within
-// the radius of the box. Returns the number of set bits.
+// the radius of the box of particles [first, end) (moved by -box_shift, when given: the ranges
+// are of one periodic image). Returns the number of set bits.
 using PruneKernel = uint32_t (*)(const PositionArrays& p, const IndexRange* ranges, uint32_t range_count,
-                                 uint32_t first, uint32_t end, float r2, uint16_t* masks);
+                                 uint32_t first, uint32_t end, float r2, uint16_t* masks, const float* box_shift);
 using PackKernel = void (*)(const IndexRange* ranges, uint32_t range_count, const uint16_t* masks,
                             const NeighborSearch::PackSource* sources, uint32_t source_count, uint32_t particles,
                             uint32_t* const* columns, uint32_t at);
@@ -1199,8 +1351,8 @@ void index_portable(const IndexRange* ranges, uint32_t range_count, const uint16
 }
 
 uint32_t prune_portable(const PositionArrays& p, const IndexRange* ranges, uint32_t range_count, uint32_t first,
-                        uint32_t end, float r2, uint16_t* masks) {
-  const Box box = cell_box(p, first, end);
+                        uint32_t end, float r2, uint16_t* masks, const float* box_shift) {
+  const Box box = shifted(cell_box(p, first, end), box_shift);
   uint32_t kept = 0;
   for (uint32_t r = 0; r < range_count; ++r) {
     const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
@@ -1266,8 +1418,8 @@ __attribute__((target("avx512f"))) Box cell_box_avx512(const PositionArrays& p, 
 
 __attribute__((target("avx512f,popcnt"))) uint32_t prune_avx512(const PositionArrays& p, const IndexRange* ranges,
                                                                 uint32_t range_count, uint32_t first, uint32_t end,
-                                                                float r2, uint16_t* masks) {
-  const Box box = cell_box_avx512(p, first, end);
+                                                                float r2, uint16_t* masks, const float* box_shift) {
+  const Box box = shifted(cell_box_avx512(p, first, end), box_shift);
   uint32_t kept = 0;
   const __m512 limit = _mm512_set1_ps(r2);
   for (uint32_t r = 0; r < range_count; ++r) {
@@ -1395,8 +1547,8 @@ __attribute__((target("avx2"))) inline __m256 gap2_avx2(__m256 x, float lo, floa
 
 __attribute__((target("avx2,popcnt"))) uint32_t prune_avx2(const PositionArrays& p, const IndexRange* ranges,
                                                           uint32_t range_count, uint32_t first, uint32_t end, float r2,
-                                                          uint16_t* masks) {
-  const Box box = cell_box(p, first, end);
+                                                          uint16_t* masks, const float* box_shift) {
+  const Box box = shifted(cell_box(p, first, end), box_shift);
   const __m256 limit = _mm256_set1_ps(r2);
   uint32_t kept = 0;
   for (uint32_t r = 0; r < range_count; ++r) {
@@ -1511,7 +1663,7 @@ CellKernels select_cell_kernels() {
 }  // namespace
 
 void NeighborSearch::build_cells(const PositionArrays& p, float radius, unsigned dimension) {
-  Grid grid = make_cell_grid(p, radius, dimension);
+  Grid grid = make_cell_grid(p, radius, dimension, domain_);
   grid.dense = sort_dense_ && radius == sort_cell_size_ && grid.can_be_dense(p.count);
   cells_valid_ = true;
   cell_positions_ = {p.x, p.y, dimension == 3 ? p.z : nullptr, p.count};
@@ -1541,6 +1693,44 @@ void NeighborSearch::build_cells(const PositionArrays& p, float radius, unsigned
                                      0);
 }
 
+// A cell's prune masks; on a periodic grid range by range, each against the box moved by
+// -shift of its image.
+uint32_t NeighborSearch::prune_cell(const PositionArrays& p, uint32_t cell, float r2, const void* kernel) {
+  const auto prune = reinterpret_cast<PruneKernel>(const_cast<void*>(kernel));
+  const Range* ranges = &cell_ranges_[std::size_t{cell} * range_stride_];
+  uint16_t* masks = &prune_masks_[prune_offset_[cell]];
+  const uint32_t first = cell_start_[cell], end = cell_start_[cell + 1];
+  if (!images_) return prune(p, ranges, cell_range_count_[cell], first, end, r2, masks, nullptr);
+  uint32_t kept = 0;
+  for (uint32_t r = 0; r < cell_range_count_[cell]; ++r) {
+    const uint8_t image = cell_images_[std::size_t{cell} * range_stride_ + r];
+    kept += prune(p, ranges + r, 1, first, end, r2, masks, image == kNoImage ? nullptr : image_shift_[image]);
+    masks += (ranges[r].end - ranges[r].begin + 15) / 16;
+  }
+  return kept;
+}
+
+// Periodic grids: the packed positions of a cell's candidates across a face (slots from `at`,
+// range by range) moved to their image.
+void NeighborSearch::shift_packed_images(uint32_t cell, const PackSource* sources, uint32_t source_count,
+                                         uint32_t* const* columns, uint32_t at) const {
+  const Range* ranges = &cell_ranges_[std::size_t{cell} * range_stride_];
+  const uint16_t* masks = &prune_masks_[prune_offset_[cell]];
+  for (uint32_t r = 0; r < cell_range_count_[cell]; ++r) {
+    uint32_t packed = 0;
+    for (uint32_t t = 0, n = ranges[r].end - ranges[r].begin; t < n; t += 16) packed += std::popcount(uint32_t{*masks++});
+    const uint8_t image = cell_images_[std::size_t{cell} * range_stride_ + r];
+    if (image != kNoImage)
+      for (uint32_t s = 0; s < source_count; ++s) {
+        const int axis = sources[s].position_axis;
+        if (axis < 0 || !sources[s].data || image_shift_[image][axis] == 0.0f) continue;
+        float* column = reinterpret_cast<float*>(columns[s]);
+        for (uint32_t k = at; k < at + packed; ++k) column[k] += image_shift_[image][axis];
+      }
+    at += packed;
+  }
+}
+
 void NeighborSearch::compute_prune_masks(const PositionArrays& p, float radius, unsigned /*dimension*/) {
   const auto cells = static_cast<uint32_t>(cell_keys_.size());
   prune_offset_.resize(std::size_t{cells} + 1);
@@ -1559,8 +1749,7 @@ void NeighborSearch::compute_prune_masks(const PositionArrays& p, float radius, 
       tbb::blocked_range<uint32_t>(0, cells, kCellGrain), uint64_t{0},
       [&](const tbb::blocked_range<uint32_t>& r, uint64_t slots) {
         for (uint32_t c = r.begin(); c < r.end(); ++c) {
-          cell_pruned_[c] = prune(p, &cell_ranges_[std::size_t{c} * range_stride_], cell_range_count_[c],
-                                  cell_start_[c], cell_start_[c + 1], r2, &prune_masks_[prune_offset_[c]]);
+          cell_pruned_[c] = prune_cell(p, c, r2, reinterpret_cast<const void*>(prune));
           slots += padded_candidate_count(c);
         }
         return slots;
@@ -1639,6 +1828,7 @@ NeighborSearch::PackedCells NeighborSearch::pack(uint32_t first, uint32_t last, 
     if (at == end) continue;  // left out (or no candidates)
     kernel(&cell_ranges_[std::size_t{c} * range_stride_], cell_range_count_[c], &prune_masks_[prune_offset_[c]], sources,
            source_count, particles, buffer.columns.data(), at);
+    if (images_) shift_packed_images(c, sources, source_count, buffer.columns.data(), at);
     const uint32_t filled = at + cell_pruned_[c];
     for (uint32_t s = 0; s < source_count; ++s)  // constant sources: the value, then the padding
       if (!sources[s].data)
@@ -1663,11 +1853,14 @@ uint64_t NeighborSearch::count_cell_pairs(const PositionArrays& p, float radius)
         for (uint32_t c = r.begin(); c < r.end(); ++c) {
           const Range* ranges = &cell_ranges_[std::size_t{c} * range_stride_];
           for (uint32_t i = cell_start_[c]; i < cell_start_[c + 1]; ++i)
-            for (uint32_t q = 0; q < cell_range_count_[c]; ++q)
+            for (uint32_t q = 0; q < cell_range_count_[c]; ++q) {
+              const float* shift = images_ ? image_shift_[cell_images_[std::size_t{c} * range_stride_ + q]] : kNoShift;
               for (uint32_t j = ranges[q].begin; j < ranges[q].end; ++j) {
-                const float dx = p.x[j] - p.x[i], dy = p.y[j] - p.y[i], dz = p.z ? p.z[j] - p.z[i] : 0.0f;
+                const float dx = p.x[j] + shift[0] - p.x[i], dy = p.y[j] + shift[1] - p.y[i];
+                const float dz = p.z ? p.z[j] + shift[2] - p.z[i] : 0.0f;
                 pairs += (j != i && dx * dx + dy * dy + dz * dz < r2) ? 1 : 0;
               }
+            }
         }
         return pairs;
       },

@@ -23,8 +23,25 @@ struct PositionArrays {
   uint32_t count;
 };
 
+// Axes along which space repeats: along axis a with periodic[a], x and x + (max[a] - min[a])
+// are the same place. Positions must lie in [min[a], max[a]) along those axes (the simulation
+// wraps them after every step). Cells span the period exactly (floor(period / radius) of
+// them, at least 2), and candidates across a periodic face are *images*: their positions are
+// shifted by the period wherever the search hands positions out (cell batches' packed
+// positions; the lists hold indices only, see build()).
+struct PeriodicDomain {
+  bool periodic[3] = {false, false, false};
+  float min[3] = {0, 0, 0};
+  float max[3] = {0, 0, 0};
+  bool any() const { return periodic[0] || periodic[1] || periodic[2]; }
+};
+
 class NeighborSearch {
  public:
+  // Applies from the next compute_sort_order(); the default is no periodic axis.
+  void set_periodic(const PeriodicDomain& domain) { domain_ = domain; }
+  const PeriodicDomain& periodic() const { return domain_; }
+
   // Computes the order that sorts the particles by cell (cell size = radius). Particle i of the
   // sorted set is particle sort_order()[i] of the input. Call, permute the storage, then build().
   void compute_sort_order(const PositionArrays& p, float radius, unsigned dimension);
@@ -32,6 +49,9 @@ class NeighborSearch {
 
   // Builds the neighbor lists of all particles: j is a neighbor of i (i != j) when
   // |x_i - x_j| < radius. Parallel (oneTBB). Each list is in ascending index order.
+  // Periodic axes: the distance is to the nearest image of j (the period is at least twice the
+  // radius, so at most one image is that close); x[j] itself is not shifted, so a pass that
+  // takes lists gets the right neighbors but must not compute x_i - x_j from them.
   // Fast on storage permuted by sort_order() of the same positions at this radius; with Morton
   // keys (sparse domains) also at any sort radius r: it searches cells of the radius when
   // radius = r * 2^k (k >= 0), else the smallest such cells larger than the radius (more
@@ -52,7 +72,9 @@ class NeighborSearch {
   // compute_sort_order() at this radius (std::logic_error otherwise). Cell c holds particles
   // [cell_starts()[c], cell_starts()[c + 1]); its candidates are the particles of its 3^d
   // neighbor cells that lie within the radius of the bounding box of the cell's particles
-  // (a superset of every member's neighbors, the members themselves included), ascending.
+  // (a superset of every member's neighbors, the members themselves included), ascending
+  // (across a periodic face: ascending per image; with two cells along a periodic axis the
+  // other cell's particles come twice, as two images).
   void build_cells(const PositionArrays& p, float radius, unsigned dimension);
   bool has_cells() const { return cells_valid_; }
   uint32_t cell_count() const { return cells_valid_ ? static_cast<uint32_t>(cell_keys_.size()) : 0; }
@@ -71,6 +93,7 @@ class NeighborSearch {
     uint32_t value = 0;          // bits of that value
     bool pad_with_value = false; // padding slots get `pad` rather than the last candidate's value
     uint32_t pad = 0;
+    int8_t position_axis = -1;   // 0, 1, 2: the position's component, shifted for periodic images
   };
   // The candidates of cells [first, last), packed in the calling thread's buffers (valid until
   // that thread packs again): cell first + c has slots [slot_begin[c], slot_begin[c + 1]),
@@ -102,6 +125,12 @@ class NeighborSearch {
   void build_cell_lookup(const Grid& grid);
   void build_dense_starts(const Grid& grid, uint32_t count);
   void collect_dense_ranges(const Grid& grid, uint32_t cell);
+  void collect_periodic_ranges(const Grid& grid, uint32_t cell);
+  // `kernel`: the prune kernel (a function pointer of the source file's own type).
+  uint32_t prune_cell(const PositionArrays& p, uint32_t cell, float r2, const void* kernel);
+  void shift_packed_images(uint32_t cell, const PackSource* sources, uint32_t source_count, uint32_t* const* columns,
+                           uint32_t at) const;
+  void sort_each_list(uint32_t count);
   uint32_t find_cell_by_key(const uint32_t coords[3]) const;
   void find_candidate_ranges(const Grid& grid);
   void size_neighbor_masks();
@@ -135,6 +164,12 @@ class NeighborSearch {
   std::vector<Range> cell_ranges_;     // range_stride_ per cell: neighbor particle ranges, ascending
   uint32_t range_stride_ = kMaxRanges;
   std::vector<uint8_t> cell_range_count_;
+  // Periodic grids: per range (range_stride_ per cell) its image, (ix + 1) + 3 (iy + 1) +
+  // 9 (iz + 1) with i in {-1, 0, 1} periods along each axis, and that image's shift.
+  PeriodicDomain domain_;
+  bool images_ = false;  // the last build's grid has a periodic axis
+  std::vector<uint8_t> cell_images_;
+  float image_shift_[27][3] = {};
   std::vector<uint32_t> cell_candidates_;  // candidates per cell
   std::vector<std::size_t> mask_offset_;   // per cell: first mask word of its particles
   std::vector<uint64_t> masks_;            // per particle: one bit per candidate of its cell

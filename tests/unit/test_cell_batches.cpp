@@ -128,6 +128,95 @@ TEST_CASE("cell candidates hold every neighbor, packed by slot with padding") {
   }
 }
 
+namespace {
+
+// Periodic axes: every candidate's packed position is its own plus -L, 0 or +L along each
+// periodic axis (0 along the others), and every minimum-image neighbor of a member is among its
+// cell's candidates at exactly that image.
+void check_periodic_cells(const Cloud& cloud, unsigned dimension, float radius, const engine::PeriodicDomain& domain) {
+  NeighborSearch search;
+  search.set_periodic(domain);
+  search.compute_sort_order(cloud.view(dimension), radius, dimension);
+  const Cloud sorted = cloud.permuted(search.sort_order());
+  search.build_cells(sorted.view(dimension), radius, dimension);
+  const std::vector<float>* axes[3] = {&sorted.x, &sorted.y, &sorted.z};
+  NeighborSearch::PackSource sources[4];
+  for (unsigned a = 0; a < dimension; ++a) {
+    sources[a].data = axes[a]->data();
+    sources[a].pad_with_value = true;
+    sources[a].pad = bits(USPH_PADDING_POSITION);
+    sources[a].position_axis = static_cast<int8_t>(a);
+  }
+  sources[dimension].value = bits(1.0f);
+  const float r2 = radius * radius;
+  const uint32_t n = sorted.size(), cells = search.cell_count();
+  uint64_t pairs = 0, across = 0;
+  for (uint32_t first = 0; first < cells; first += 5) {
+    const uint32_t last = std::min(cells, first + 5);
+    const NeighborSearch::PackedCells packed = search.pack(first, last, sources, dimension + 1);
+    for (uint32_t c = first; c < last; ++c) {
+      const uint32_t begin = packed.slot_begin[c - first], real = search.candidate_count(c);
+      for (uint32_t k = begin; k < begin + real; ++k)
+        for (unsigned a = 0; a < dimension; ++a) {
+          const float own = (*axes[a])[packed.index[k]], period = domain.max[a] - domain.min[a];
+          const float got = std::bit_cast<float>(packed.columns[a][k]);
+          const bool image = got == own || (domain.periodic[a] && (got == own + period || got == own - period));
+          if (!image) FAIL_CHECK("slot " << k << " axis " << a << ": " << got << " is no image of " << own);
+        }
+      for (uint32_t i = search.cell_starts()[c]; i < search.cell_starts()[c + 1]; ++i)
+        for (uint32_t k = begin; k < begin + real; ++k) {
+          const uint32_t j = packed.index[k];
+          float delta[3] = {0, 0, 0};
+          for (unsigned a = 0; a < dimension; ++a) delta[a] = std::bit_cast<float>(packed.columns[a][k]) - (*axes[a])[i];
+          const bool shifted = std::bit_cast<float>(packed.columns[0][k]) != sorted.x[j] ||
+                               std::bit_cast<float>(packed.columns[1][k]) != sorted.y[j] ||
+                               (dimension == 3 && std::bit_cast<float>(packed.columns[2][k]) != sorted.z[j]);
+          const bool close = i != j && delta[0] * delta[0] + delta[1] * delta[1] + delta[2] * delta[2] < r2;
+          pairs += close;
+          across += close && shifted;
+        }
+    }
+  }
+  // The pairs the candidates give equal the minimum-image pairs counted by brute force.
+  uint64_t expected = 0;
+  for (uint32_t i = 0; i < n; ++i)
+    for (uint32_t j = 0; j < n; ++j) {
+      if (i == j) continue;
+      float d2 = 0;
+      for (unsigned a = 0; a < dimension; ++a) {
+        const float xj = (*axes[a])[j], xi = (*axes[a])[i], period = domain.max[a] - domain.min[a];
+        float dx = std::fabs(xj - xi);  // as the candidates give it: (x_j + shift) - x_i
+        if (domain.periodic[a]) dx = std::min({dx, std::fabs((xj + period) - xi), std::fabs((xj - period) - xi)});
+        d2 += dx * dx;
+      }
+      expected += d2 < r2;
+    }
+  CHECK(pairs == expected);
+  CHECK(across > 0);
+  CHECK(search.mean_neighbors() == doctest::Approx(double(expected) / n));
+}
+
+engine::PeriodicDomain periodic_unit_box(bool px, bool py, bool pz) {
+  engine::PeriodicDomain d;
+  const bool axes[3] = {px, py, pz};
+  for (int a = 0; a < 3; ++a) d.periodic[a] = axes[a], d.min[a] = 0.0f, d.max[a] = 1.0f;
+  return d;
+}
+
+}  // namespace
+
+TEST_CASE("periodic cell candidates are minimum images, packed at their shifted positions") {
+  for (const char* level : {"portable", "avx2", "avx512f", "best"}) {
+    const SimdLevel simd(level);
+    INFO("SIMD " << std::string(level));
+    SUBCASE("2D, periodic x") { check_periodic_cells(random_cloud(1500, 2, 0.0f, 1.0f, 11, false), 2, 0.07f, periodic_unit_box(true, false, false)); }
+    SUBCASE("2D, periodic x and y") { check_periodic_cells(random_cloud(1500, 2, 0.0f, 1.0f, 12, false), 2, 0.1f, periodic_unit_box(true, true, false)); }
+    SUBCASE("3D, periodic x and z") { check_periodic_cells(random_cloud(2000, 3, 0.0f, 1.0f, 13, false), 3, 0.15f, periodic_unit_box(true, false, true)); }
+    SUBCASE("3D, all periodic, three cells") { check_periodic_cells(random_cloud(1500, 3, 0.0f, 1.0f, 14, false), 3, 0.3f, periodic_unit_box(true, true, true)); }
+    SUBCASE("3D, two cells per period") { check_periodic_cells(random_cloud(800, 3, 0.0f, 1.0f, 15, true), 3, 0.45f, periodic_unit_box(true, true, false)); }
+  }
+}
+
 TEST_CASE("build_cells refuses storage not sorted at its radius") {
   const Cloud cloud = random_cloud(2000, 3, 0.0f, 1.0f, 6, false);
   NeighborSearch search;

@@ -334,3 +334,120 @@ TEST_CASE("invalid arguments are refused") {
                   std::invalid_argument);
   CHECK_THROWS_AS(search.compute_sort_order(cloud.view(3), 0.5f, 4), std::invalid_argument);
 }
+
+// ---- periodic axes ------------------------------------------------------------------------------
+
+namespace {
+
+using usph::engine::PeriodicDomain;
+
+PeriodicDomain periodic_box(float lo, float hi, bool px, bool py, bool pz) {
+  PeriodicDomain d;
+  const bool axes[3] = {px, py, pz};
+  for (int a = 0; a < 3; ++a) d.periodic[a] = axes[a], d.min[a] = lo, d.max[a] = hi;
+  return d;
+}
+
+// Minimum image by the search's own arithmetic: d2 of (x_j + shift) - x_i over the shifts
+// {-L, 0, L} along periodic axes, the smallest kept.
+Lists brute_force_periodic(const Cloud& c, float radius, unsigned dimension, const PeriodicDomain& d) {
+  const float r2 = radius * radius;
+  const std::vector<float>* axes[3] = {&c.x, &c.y, &c.z};
+  Lists lists(c.size());
+  for (uint32_t i = 0; i < c.size(); ++i)
+    for (uint32_t j = 0; j < c.size(); ++j) {
+      if (i == j) continue;
+      float best = std::numeric_limits<float>::infinity();
+      for (int sz = -1; sz <= 1; ++sz)
+        for (int sy = -1; sy <= 1; ++sy)
+          for (int sx = -1; sx <= 1; ++sx) {
+            const int s[3] = {sx, sy, sz};
+            bool allowed = true;
+            float delta[3] = {0, 0, 0};
+            for (unsigned a = 0; a < dimension; ++a) {
+              allowed &= s[a] == 0 || d.periodic[a];
+              const float shift = static_cast<float>(s[a]) * (d.max[a] - d.min[a]);
+              delta[a] = ((*axes[a])[j] + shift) - (*axes[a])[i];
+            }
+            if (!allowed) continue;
+            float d2 = std::fma(delta[1], delta[1], delta[0] * delta[0]);
+            if (dimension == 3) d2 = std::fma(delta[2], delta[2], d2);
+            best = std::min(best, d2);
+          }
+      if (best < r2) lists[i].push_back(j);
+    }
+  return lists;
+}
+
+// Uniform in [lo, hi)^3, half of it within `band` of the faces of the periodic axes.
+Cloud cloud_at_faces(uint32_t n, unsigned seed, float lo, float hi, float band) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(lo, hi), near(0.0f, band);
+  Cloud c;
+  for (uint32_t i = 0; i < n; ++i) {
+    float p[3] = {u(rng), u(rng), u(rng)};
+    if (i % 2 == 1) {
+      const int axis = static_cast<int>(i / 2 % 3);
+      p[axis] = (i / 6) % 2 ? lo + near(rng) : std::nextafter(hi - near(rng), lo);
+    }
+    c.add(p[0], p[1], p[2]);
+  }
+  return c;
+}
+
+SortedResult sort_then_build_periodic(const Cloud& c, float radius, unsigned dimension, const PeriodicDomain& d) {
+  NeighborSearch search;
+  search.set_periodic(d);
+  search.compute_sort_order(c.view(dimension), radius, dimension);
+  SortedResult result{
+      {search.sort_order().begin(), search.sort_order().end()}, c.permuted(search.sort_order()), {}};
+  search.build(result.sorted.view(dimension), radius, dimension);
+  result.lists = lists_of(search, c.size());
+  return result;
+}
+
+}  // namespace
+
+TEST_CASE("periodic neighbor lists match minimum-image brute force") {
+  // Radii giving many cells, three cells and two cells (the other cell as two images) per period.
+  for (unsigned dimension : {2u, 3u})
+    for (float radius : {0.15f, 0.6f, 0.9f})
+      for (int axes = 1; axes < (dimension == 3 ? 8 : 4); ++axes) {
+        const PeriodicDomain d = periodic_box(-1.0f, 1.0f, axes & 1, axes & 2, axes & 4);
+        const Cloud cloud = cloud_at_faces(dimension == 3 ? 600 : 400, 100 + axes, -1.0f, 1.0f, radius);
+        const Lists expected = brute_force_periodic(cloud, radius, dimension, d);
+        REQUIRE(expected != brute_force(cloud, radius, dimension));  // pairs across the faces exist
+        for (const std::string& level : simd_levels()) {
+          const SimdLevel simd(level);
+          INFO("SIMD " << level << ", " << dimension << "D, radius " << radius << ", periodic axes mask " << axes);
+          const SortedResult sorted = sort_then_build_periodic(cloud, radius, dimension, d);
+          check_ascending(sorted.lists);
+          CHECK(to_original(sorted.lists, sorted.order) == expected);
+        }
+      }
+}
+
+TEST_CASE("periodic lists on unsorted input and on sparse (Morton) grids") {
+  const PeriodicDomain x_only = periodic_box(0.0f, 4.0f, true, false, false);
+  SUBCASE("unsorted input") {
+    const Cloud cloud = cloud_at_faces(800, 7, 0.0f, 4.0f, 0.5f);
+    NeighborSearch search;
+    search.set_periodic(x_only);
+    search.build(cloud.view(3), 0.5f, 3);
+    CHECK(lists_of(search, cloud.size()) == brute_force_periodic(cloud, 0.5f, 3, x_only));
+  }
+  SUBCASE("sparse in y and z, periodic in x") {
+    Cloud cloud = cloud_at_faces(600, 8, 0.0f, 4.0f, 0.5f);
+    for (uint32_t i = 0; i < cloud.size(); i += 2) cloud.y[i] *= 25.0f, cloud.z[i] *= 25.0f;  // up to 100 wide
+    const SortedResult sorted = sort_then_build_periodic(cloud, 0.5f, 3, x_only);
+    CHECK(sorted.lists == brute_force_periodic(sorted.sorted, 0.5f, 3, x_only));
+  }
+}
+
+TEST_CASE("a period below twice the radius is refused") {
+  const Cloud cloud = cloud_at_faces(50, 9, 0.0f, 1.0f, 0.1f);
+  NeighborSearch search;
+  search.set_periodic(periodic_box(0.0f, 1.0f, false, true, false));
+  CHECK_THROWS_AS(search.compute_sort_order(cloud.view(2), 0.6f, 2), std::invalid_argument);
+  CHECK_NOTHROW(search.compute_sort_order(cloud.view(2), 0.5f, 2));
+}
