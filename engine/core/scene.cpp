@@ -242,6 +242,64 @@ void read_shape(ObjectReader& set, ParticleSetDesc& out, int dimension, SceneErr
   }
 }
 
+const char* const kAxisNames[3] = {"x", "y", "z"};
+
+// `periodic`: one bool per axis. `domain`: {min, max}, required when an axis is periodic, and
+// along such an axis at least two support radii wide (so at most one image of a particle is
+// within reach, and the search has two cells to wrap over).
+void read_periodic(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
+  if (scene.has("periodic")) {
+    const json& v = scene.at("periodic");
+    if (!v.is_array() || v.size() != std::size_t(out.dimension) ||
+        !std::all_of(v.begin(), v.end(), [](const json& x) { return x.is_boolean(); }))
+      errors.add("/periodic", fmt::format("expected an array of {} true or false values (the scene is {}D)", out.dimension,
+                                          out.dimension));
+    else
+      for (int a = 0; a < out.dimension; ++a) out.periodic[a] = v[a].get<bool>();
+  }
+  if (!scene.has("domain")) {
+    if (out.any_periodic()) errors.add("/", "missing required key 'domain': periodic axes repeat over the domain's extent");
+    return;
+  }
+  ObjectReader domain(scene.at("domain"), scene.at_pointer("domain"), errors);
+  if (!domain.valid()) return;
+  const std::size_t errors_before = errors.size();
+  out.domain_min = domain.vec("min", {0, 0, 0}, out.dimension, true);
+  out.domain_max = domain.vec("max", {0, 0, 0}, out.dimension, true);
+  domain.reject_unknown_keys();
+  if (errors.size() != errors_before) return;
+  const double radius = out.support_radius();
+  for (int a = 0; a < out.dimension; ++a) {
+    const double extent = out.domain_max[a] - out.domain_min[a];
+    if (!(out.domain_min[a] < out.domain_max[a]))
+      domain.error(domain.pointer(), fmt::format("empty extent: min[{}] = {} is not below max[{}] = {}", a,
+                                                 out.domain_min[a], a, out.domain_max[a]));
+    else if (out.periodic[a] && extent < 2 * radius)
+      domain.error(domain.pointer(), fmt::format("extent {:g} along periodic axis {} is below twice the support radius "
+                                                 "({:g}); periodic axes need at least {:g}",
+                                                 extent, kAxisNames[a], radius, 2 * radius));
+  }
+}
+
+// Along a periodic axis every set lies inside the domain: outside, its particles would wrap
+// onto others.
+void check_sets_in_domain(const SceneDesc& out, SceneErrors& errors) {
+  for (const ParticleSetDesc& set : out.sets) {
+    Vec3d lo = set.min, hi = set.max;
+    for (int a = 0; a < out.dimension; ++a) {
+      if (set.shape == ShapeKind::sphere) lo[a] = set.center[a] - set.radius, hi[a] = set.center[a] + set.radius;
+      if (set.shape == ShapeKind::container) {  // walls outside the inner extent, none on an open top
+        lo[a] -= set.layers * out.spacing;
+        hi[a] += a == 1 && set.open_top ? 0.0 : set.layers * out.spacing;
+      }
+      if (out.periodic[a] && (lo[a] < out.domain_min[a] || hi[a] > out.domain_max[a]))
+        errors.add(set.pointer, fmt::format("set '{}' spans [{:g}, {:g}] along periodic axis {}, outside the domain "
+                                            "[{:g}, {:g}]",
+                                            set.name, lo[a], hi[a], kAxisNames[a], out.domain_min[a], out.domain_max[a]));
+    }
+  }
+}
+
 void read_sets(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
   if (!scene.has("particle_sets")) {
     scene.error(scene.pointer().empty() ? "/" : scene.pointer(), "missing required key 'particle_sets'");
@@ -617,6 +675,8 @@ SceneDesc read_scene_text(const std::string& text, const std::filesystem::path& 
   read_time(scene, out, errors);
   read_output(scene, out, errors);
   read_sets(scene, out, errors);
+  read_periodic(scene, out, errors);
+  if (out.any_periodic() && errors.empty()) check_sets_in_domain(out, errors);
   read_behaviors(scene, out, errors);
   scene.reject_unknown_keys();
   return out;

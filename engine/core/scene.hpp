@@ -87,6 +87,10 @@ struct SceneDesc {
   std::filesystem::path output_folder = "out";
   std::vector<ParticleSetDesc> sets;
   std::vector<BehaviorInstanceDesc> behaviors;
+  // Periodic axes (`periodic`) and the domain they repeat over (`domain`, needed by them).
+  bool periodic[3] = {false, false, false};
+  Vec3d domain_min{0, 0, 0}, domain_max{0, 0, 0};
+  bool any_periodic() const { return periodic[0] || periodic[1] || periodic[2]; }
 
   double support_radius() const { return support_factor * spacing; }
 };

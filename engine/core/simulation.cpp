@@ -44,6 +44,20 @@ bool fusing_requested() {
   return env == nullptr || std::strcmp(env, "0") == 0;
 }
 
+void refuse_list_positions(const PassGraph& graph, bool lists_forced, const ParticleStore& particles,
+                           const SceneDesc& scene);
+bool lists_requested();
+
+PeriodicDomain periodic_domain(const SceneDesc& scene) {
+  PeriodicDomain domain;
+  for (int a = 0; a < scene.dimension; ++a) {
+    domain.periodic[a] = scene.periodic[a];
+    domain.min[a] = static_cast<float>(scene.domain_min[a]);
+    domain.max[a] = static_cast<float>(scene.domain_max[a]);
+  }
+  return domain;
+}
+
 }  // namespace
 
 Simulation::Simulation(const SceneDesc& scene) : scene_(scene) {
@@ -61,7 +75,9 @@ Simulation::Simulation(const SceneDesc& scene) : scene_(scene) {
   acceleration_ = particles_.find(USPH_FIELD_ACCELERATION);
   fixed_ = particles_.find(USPH_FIELD_FIXED);
   set_ = particles_.find(USPH_FIELD_SET);
+  search_.set_periodic(periodic_domain(scene_));
   engine::spawn_particles(scene_, particles_);
+  wrap_periodic_positions();
   check_overlaps();
   blender_ = std::make_unique<Blender>(scene_, particles_);
   step_durations_.reserve(1 << 16);
@@ -75,6 +91,7 @@ void Simulation::check_overlaps() {
   const PositionArrays p{particles_.floats(position_, 0), particles_.floats(position_, 1), particles_.floats(position_, 2),
                          particles_.size()};
   NeighborSearch search;
+  search.set_periodic(search_.periodic());
   search.compute_sort_order(p, radius, dim);
   search.build(p, radius, dim);
   const int32_t* set = particles_.ints(set_);
@@ -130,6 +147,7 @@ void Simulation::evaluate_behaviors() {
   } catch (const std::invalid_argument& e) {
     throw std::invalid_argument(fmt::format("{}:/behaviors: {}", scene_.file.string(), e.what()));
   }
+  if (scene_.any_periodic()) refuse_list_positions(graph_, lists_requested(), particles_, scene_);
   scheduled_types_ = active;
   graph_built_ = true;
   reset_unwritten_shared_fields(types);
@@ -182,6 +200,23 @@ NeighborNeeds neighbor_needs(const PassGraph& graph, bool lists_forced) {
   for (const GraphNode& node : graph.nodes())
     if (node.pass->kind == USPH_PASS_NEIGHBOR) (takes_cells(node, lists_forced) ? needs.cells : needs.lists) = true;
   return needs;
+}
+
+// Lists hold indices, not images: a pass that takes them and computes x_i - x_j would use the
+// far copy across a periodic face, so periodic scenes refuse it (cell batches shift positions).
+void refuse_list_positions(const PassGraph& graph, bool lists_forced, const ParticleStore& particles,
+                           const SceneDesc& scene) {
+  const int position = particles.find(USPH_FIELD_POSITION);
+  for (const GraphNode& node : graph.nodes()) {
+    if (node.pass->kind != USPH_PASS_NEIGHBOR || takes_cells(node, lists_forced)) continue;
+    for (std::size_t k = 0; k < node.field_ids.size(); ++k)
+      if (node.field_ids[k] == position && node.pass->accesses[k].access == USPH_READ_NEIGHBORS)
+        throw std::invalid_argument(fmt::format(
+            "{}:/periodic: pass '{}' of behavior '{}' reads neighbors' positions from neighbor lists, which are not "
+            "shifted to periodic images; periodic scenes need passes with cell batches{}",
+            scene.file.string(), node.pass->name, node.type->id,
+            lists_forced ? " (unset USPH_NEIGHBOR_LISTS)" : ""));
+  }
 }
 
 // Builds what is needed and missing on storage sorted at `radius`; lists first, as building
@@ -516,6 +551,25 @@ void Simulation::integrate_positions(double dt) {
     for (int c = 0; c < dims; ++c)
       for (uint32_t i = r.begin(); i < r.end(); ++i) x[c][i] += fixed[i] ? 0.0f : h * v[c][i];
   });
+  wrap_periodic_positions();
+}
+
+// Along periodic axes positions go back into [min, max), where the neighbor search expects
+// them (a particle moves less than a support radius per step, so one period at most).
+void Simulation::wrap_periodic_positions() {
+  const PeriodicDomain& domain = search_.periodic();
+  for (int a = 0; a < scene_.dimension; ++a) {
+    if (!domain.periodic[a]) continue;
+    float* x = particles_.floats(position_, a);
+    const float lo = domain.min[a], hi = domain.max[a], period = hi - lo;
+    tbb::parallel_for(tbb::blocked_range<uint32_t>(0, particles_.size(), 4096), [&](const tbb::blocked_range<uint32_t>& r) {
+      for (uint32_t i = r.begin(); i < r.end(); ++i) {
+        float v = x[i];
+        if (v < lo || v >= hi) v -= period * std::floor((v - lo) / period);
+        x[i] = v < hi ? (v < lo ? lo : v) : lo;  // rounding can land exactly on hi or just below lo
+      }
+    });
+  }
 }
 
 // --debug: every pass on its own, and its written fields checked for NaN and Inf after it,

@@ -99,6 +99,7 @@ class Simulation {
   void prepare_contexts(double dt);
   void integrate_velocities(double dt);
   void integrate_positions(double dt);
+  void wrap_periodic_positions();
   [[noreturn]] void fail_pass(const GraphNode& node, const std::string& message) const;
   void run_group_checked(const PassGroup& group);
   void check_overlaps();
