@@ -33,7 +33,8 @@ add_test(NAME unit COMMAND usph_unit_tests)
 # Physics checks against analytic and experimental results; one CTest entry per case so
 # they run in parallel.
 add_executable(usph_physics_tests physics/main.cpp physics/test_hydrostatic.cpp physics/test_dam_break.cpp
-  physics/test_dam_break_3d.cpp physics/test_shear_decay.cpp physics/test_timeline_scenes.cpp)
+  physics/test_dam_break_3d.cpp physics/test_shear_decay.cpp physics/test_timeline_scenes.cpp
+  physics/test_poiseuille.cpp)
 target_link_libraries(usph_physics_tests PRIVATE usph_engine doctest::doctest)
 target_compile_definitions(usph_physics_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 target_include_directories(usph_physics_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -44,6 +45,7 @@ add_test(NAME physics_hydrostatic_obstacle COMMAND usph_physics_tests "--test-ca
 add_test(NAME physics_dam_break COMMAND usph_physics_tests "--test-case=dam break:*")
 add_test(NAME physics_dam_break_3d COMMAND usph_physics_tests "--test-case=dam break 3D*")
 add_test(NAME physics_shear_decay COMMAND usph_physics_tests "--test-case=shear decay*")
+add_test(NAME physics_poiseuille COMMAND usph_physics_tests "--test-case=poiseuille*")
 add_test(NAME scene_densities COMMAND usph_physics_tests "--test-case=densities*")
 add_test(NAME scene_water_to_honey COMMAND usph_physics_tests "--test-case=water to honey*")
 add_test(NAME scene_temperature_fade COMMAND usph_physics_tests "--test-case=temperature fade*")

@@ -233,7 +233,7 @@ usph::Behavior declare() {
   usph::Behavior b("fluid", "1.2.0", "Weakly compressible SPH fluid (Tait equation of state).");
   b.scalar(USPH_PROP_REST_DENSITY, 1000).range(1, 1e5).unit("kg/m^3")
       .doc("Density of the fluid at rest.");
-  b.scalar(USPH_PROP_SPEED_OF_SOUND, 30).range(0.1, 1e4).unit("m/s")
+  b.scalar(USPH_PROP_SPEED_OF_SOUND, 30).range(1e-4, 1e4).unit("m/s")
       .doc("Numerical speed of sound; about 10x the largest flow speed keeps density errors ~1%.");
   b.scalar("exponent", 7).range(1, 10).unit("1")
       .doc("Tait exponent gamma of the equation of state.");
