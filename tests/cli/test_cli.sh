@@ -55,6 +55,8 @@ check "  stats has pairs per second" grep -q '"pairs_per_second"' "$work/stats.j
 check "  PLY header has every field" bash -c "head -c 2000 '$work/frames/frame_00001.ply' | grep -aq 'property float pressure'"
 fails_with "unwritable output folder" "cannot create the output folder" "$usph" run "$src/scenes/hydrostatic.json" --out /proc/usph_frames -q
 fails_with "bad thread count" "--threads" "$usph" run "$src/scenes/hydrostatic.json" --threads 0
+fails_with "periodic scene refuses list positions" "not shifted to periodic images" env USPH_NEIGHBOR_LISTS=1 "$usph" run "$src/scenes/poiseuille.json" --out "$work/poiseuille" --end-time 0.01 -q
+check "periodic scene runs" "$usph" run "$src/scenes/poiseuille.json" --out "$work/poiseuille" --end-time 0.01 -q
 # A property value a plugin refuses at run time: the error names the scene's instance.
 fails_with "box_walls narrower than the support" \
   "narrow_box_walls.json:/behaviors/2) failed: the box is 0.010000 m along x; it must be at least twice the support radius" \

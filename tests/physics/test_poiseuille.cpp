@@ -115,9 +115,9 @@ TEST_CASE("poiseuille flow: transient and steady profile against the series solu
     MESSAGE("s = " << f.spacing << " m, nu = " << f.viscosity << " m^2/s, F = " << f.force << " m/s^2: profile error / u_max "
                    << r.errors[0] << ", " << r.errors[1] << ", " << r.errors[2] << " at t = 0.05, 0.1, 0.2 L^2/nu; steady "
                    << r.steady_error << ", centre u / series " << r.steady_ratio);
-    // Tolerances: 3% of u_max for the profile (measured 0.6-1.5%: the first rows sit half a
-    // spacing from the wall, where the walls' friction integral is exact only on the face) and
-    // 2% for u_max (measured +0.9%).
+    // Tolerances: 3% of u_max for the profile and 2% for the centre (measured: profile 0.6-1.9%
+    // at 20 particles across, 0.3-0.7% at 40; centre +1.2%, +0.3%, +1.6% for the three flows).
+    // The error halves with the spacing: it is the walls' discretisation, not the transient.
     for (double e : r.errors) CHECK(e < 0.03);
     CHECK(r.steady_error < 0.03);
     CHECK(r.steady_ratio == doctest::Approx(1.0).epsilon(0.02));
