@@ -12,6 +12,7 @@ add_executable(usph_unit_tests
   unit/test_pass_graph.cpp
   unit/test_timeline.cpp
   unit/test_box_walls.cpp
+  unit/test_periodic_scene.cpp
 )
 target_link_libraries(usph_unit_tests PRIVATE usph_engine doctest::doctest)
 

@@ -816,8 +816,8 @@ void NeighborSearch::build(const PositionArrays& p, float radius, unsigned dimen
   if (compute_keys(p, grid)) return build_sorted(p, grid, radius);
   // Storage sorted by cells of the last sort's size s is sorted by cells of s * 2^k as well
   // (scaling by a power of two is exact): search with the smallest such cells >= radius, larger
-  // than needed, rather than sorting again.
-  if (sort_cell_size_ > 0.0f) {
+  // than needed, rather than sorting again. Not along a period, whose cells are not nested so.
+  if (sort_cell_size_ > 0.0f && !domain_.any()) {
     float cell_size = sort_cell_size_;
     while (cell_size < radius) cell_size *= 2.0f;
     const Grid coarse = make_cell_grid(p, cell_size, dimension, domain_);

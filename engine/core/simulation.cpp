@@ -248,7 +248,11 @@ void Simulation::sort_and_search() {
   const float factor = std::max(1.0f, graph_.max_radius_factor());
   const float radius = static_cast<float>(scene_.support_radius()) * factor;
   const unsigned dim = static_cast<unsigned>(scene_.dimension);
-  search_.compute_sort_order(positions, radius, dim);
+  try {
+    search_.compute_sort_order(positions, radius, dim);
+  } catch (const std::invalid_argument& e) {  // a period below twice a behavior's wider search radius
+    throw std::invalid_argument(fmt::format("{}:/domain: {}", scene_.file.string(), e.what()));
+  }
   particles_.permute(search_.sort_order());
   searched_radius_factor_ = factor;
   lists_built_ = cells_built_ = false;

@@ -436,6 +436,15 @@ TEST_CASE("periodic lists on unsorted input and on sparse (Morton) grids") {
     search.build(cloud.view(3), 0.5f, 3);
     CHECK(lists_of(search, cloud.size()) == brute_force_periodic(cloud, 0.5f, 3, x_only));
   }
+  SUBCASE("build radius above the sort radius") {
+    const Cloud cloud = cloud_at_faces(800, 10, 0.0f, 4.0f, 0.8f);
+    NeighborSearch search;
+    search.set_periodic(x_only);
+    search.compute_sort_order(cloud.view(3), 0.5f, 3);
+    const Cloud sorted = cloud.permuted(search.sort_order());
+    search.build(sorted.view(3), 0.8f, 3);
+    CHECK(lists_of(search, sorted.size()) == brute_force_periodic(sorted, 0.8f, 3, x_only));
+  }
   SUBCASE("sparse in y and z, periodic in x") {
     Cloud cloud = cloud_at_faces(600, 8, 0.0f, 4.0f, 0.5f);
     for (uint32_t i = 0; i < cloud.size(); i += 2) cloud.y[i] *= 25.0f, cloud.z[i] *= 25.0f;  // up to 100 wide
