@@ -1693,23 +1693,6 @@ void NeighborSearch::build_cells(const PositionArrays& p, float radius, unsigned
                                      0);
 }
 
-// A cell's prune masks; on a periodic grid range by range, each against the box moved by
-// -shift of its image.
-uint32_t NeighborSearch::prune_cell(const PositionArrays& p, uint32_t cell, float r2, const void* kernel) {
-  const auto prune = reinterpret_cast<PruneKernel>(const_cast<void*>(kernel));
-  const Range* ranges = &cell_ranges_[std::size_t{cell} * range_stride_];
-  uint16_t* masks = &prune_masks_[prune_offset_[cell]];
-  const uint32_t first = cell_start_[cell], end = cell_start_[cell + 1];
-  if (!images_) return prune(p, ranges, cell_range_count_[cell], first, end, r2, masks, nullptr);
-  uint32_t kept = 0;
-  for (uint32_t r = 0; r < cell_range_count_[cell]; ++r) {
-    const uint8_t image = cell_images_[std::size_t{cell} * range_stride_ + r];
-    kept += prune(p, ranges + r, 1, first, end, r2, masks, image == kNoImage ? nullptr : image_shift_[image]);
-    masks += (ranges[r].end - ranges[r].begin + 15) / 16;
-  }
-  return kept;
-}
-
 // Periodic grids: the packed positions of a cell's candidates across a face (slots from `at`,
 // range by range) moved to their image.
 void NeighborSearch::shift_packed_images(uint32_t cell, const PackSource* sources, uint32_t source_count,
@@ -1745,11 +1728,25 @@ void NeighborSearch::compute_prune_masks(const PositionArrays& p, float radius, 
   cell_pruned_.resize(cells);
   const PruneKernel prune = select_cell_kernels().prune;
   const float r2 = radius * radius;
+  // On a periodic grid range by range, each against the cell's box moved by -shift of its image.
+  const auto prune_cell = [&](uint32_t c) {
+    const Range* ranges = &cell_ranges_[std::size_t{c} * range_stride_];
+    uint16_t* masks = &prune_masks_[prune_offset_[c]];
+    const uint32_t first = cell_start_[c], end = cell_start_[c + 1];
+    if (!images_) return prune(p, ranges, cell_range_count_[c], first, end, r2, masks, nullptr);
+    uint32_t kept = 0;
+    for (uint32_t r = 0; r < cell_range_count_[c]; ++r) {
+      const uint8_t image = cell_images_[std::size_t{c} * range_stride_ + r];
+      kept += prune(p, ranges + r, 1, first, end, r2, masks, image == kNoImage ? nullptr : image_shift_[image]);
+      masks += (ranges[r].end - ranges[r].begin + 15) / 16;
+    }
+    return kept;
+  };
   candidate_slots_ = tbb::parallel_reduce(
       tbb::blocked_range<uint32_t>(0, cells, kCellGrain), uint64_t{0},
       [&](const tbb::blocked_range<uint32_t>& r, uint64_t slots) {
         for (uint32_t c = r.begin(); c < r.end(); ++c) {
-          cell_pruned_[c] = prune_cell(p, c, r2, reinterpret_cast<const void*>(prune));
+          cell_pruned_[c] = prune_cell(c);
           slots += padded_candidate_count(c);
         }
         return slots;

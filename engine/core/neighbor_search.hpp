@@ -126,8 +126,6 @@ class NeighborSearch {
   void build_dense_starts(const Grid& grid, uint32_t count);
   void collect_dense_ranges(const Grid& grid, uint32_t cell);
   void collect_periodic_ranges(const Grid& grid, uint32_t cell);
-  // `kernel`: the prune kernel (a function pointer of the source file's own type).
-  uint32_t prune_cell(const PositionArrays& p, uint32_t cell, float r2, const void* kernel);
   void shift_packed_images(uint32_t cell, const PackSource* sources, uint32_t source_count, uint32_t* const* columns,
                            uint32_t at) const;
   void sort_each_list(uint32_t count);

@@ -568,9 +568,10 @@ void Simulation::wrap_periodic_positions() {
     const float lo = domain.min[a], hi = domain.max[a], period = hi - lo;
     tbb::parallel_for(tbb::blocked_range<uint32_t>(0, particles_.size(), 4096), [&](const tbb::blocked_range<uint32_t>& r) {
       for (uint32_t i = r.begin(); i < r.end(); ++i) {
-        float v = x[i];
-        if (v < lo || v >= hi) v -= period * std::floor((v - lo) / period);
-        x[i] = v < hi ? (v < lo ? lo : v) : lo;  // rounding can land exactly on hi or just below lo
+        const float v = x[i];
+        if (v >= lo && v < hi) continue;
+        const float wrapped = v - period * std::floor((v - lo) / period);
+        x[i] = wrapped >= hi || wrapped < lo ? lo : wrapped;  // rounding can land on hi; NaN stays NaN
       }
     });
   }
