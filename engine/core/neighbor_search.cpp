@@ -14,6 +14,10 @@
 // the masked candidates of each source array into the thread's buffers.
 // Passes run in parallel over cells, without locks, and the vector kernels exist for AVX-512,
 // AVX2 and portable C++ (chosen at run time, capped by USPH_SIMD).
+// Periodic axes: cells tile the period, a cell's neighbor ranges wrap around it, each tagged
+// with its image (the shift by the period that brings it next to the cell); the lists' gathered
+// positions, the prune boxes and the packed position columns take that shift, so every
+// distance is the minimum image's. Grids without a periodic axis skip all of it per cell.
 
 #include "neighbor_search.hpp"
 
