@@ -25,7 +25,7 @@ std::string block_scene(unsigned dimension, bool periodic) {
   const std::string drift = dimension == 3 ? fmt::format("[{}, {}, {}]", kDrift[0], kDrift[1], kDrift[2])
                                            : fmt::format("[{}, {}]", kDrift[0], kDrift[1]);
   return fmt::format(R"({{ "usph_scene": 1, "dimension": {0}, "spacing": 0.1, "periodic": {1},
-      "domain": {{ "min": {2}, "max": {3} }}, "time": {{ "end": 0.5, "fixed_step": 0.01 }},
+      "domain": {{ "min": {2}, "max": {3} }}, "time": {{ "end": 0.5, "fixed_step": 0.004 }},
       "particle_sets": [ {{ "name": "water", "box": {{ "min": {2}, "max": {3} }}, "velocity": {4} }} ],
       "behaviors": [ {{ "type": "fluid", "particles": ["water"], "properties": {{ "speed_of_sound": 10 }} }} ] }})",
                      dimension, flags, zeros, ones, drift);
