@@ -34,7 +34,7 @@ add_test(NAME unit COMMAND usph_unit_tests)
 # they run in parallel.
 add_executable(usph_physics_tests physics/main.cpp physics/test_hydrostatic.cpp physics/test_dam_break.cpp
   physics/test_dam_break_3d.cpp physics/test_shear_decay.cpp physics/test_timeline_scenes.cpp
-  physics/test_rest_density.cpp)
+  physics/test_rest_density.cpp physics/test_dam_break_convergence.cpp)
 target_link_libraries(usph_physics_tests PRIVATE usph_engine doctest::doctest)
 target_compile_definitions(usph_physics_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 target_include_directories(usph_physics_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -43,6 +43,11 @@ add_test(NAME physics_hydrostatic COMMAND usph_physics_tests "--test-case=hydros
 add_test(NAME physics_hydrostatic_box_walls COMMAND usph_physics_tests "--test-case=hydrostatic column with box walls*")
 add_test(NAME physics_hydrostatic_obstacle COMMAND usph_physics_tests "--test-case=hydrostatic column around*")
 add_test(NAME physics_dam_break COMMAND usph_physics_tests "--test-case=dam break:*")
+add_test(NAME physics_dam_break_convergence COMMAND usph_physics_tests "--test-case=dam break convergence: box walls")
+add_test(NAME physics_dam_break_convergence_alpha_c COMMAND usph_physics_tests
+  "--test-case=dam break convergence: box walls with alpha c fixed")
+add_test(NAME physics_dam_break_convergence_particles COMMAND usph_physics_tests
+  "--test-case=dam break convergence: wall particles")
 add_test(NAME physics_dam_break_3d COMMAND usph_physics_tests "--test-case=dam break 3D*")
 add_test(NAME physics_shear_decay COMMAND usph_physics_tests "--test-case=shear decay*")
 add_test(NAME physics_rest_density COMMAND usph_physics_tests "--test-case=rest density at walls*")
