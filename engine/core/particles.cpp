@@ -99,7 +99,7 @@ void ParticleStore::permute(std::span<const uint32_t> order) {
     });
   };
   for (Column& column : fields_) {
-    if (column.at_initial) continue;  // every value the same: nothing to move
+    if (column.at_initial || column.recomputed) continue;  // every value the same, or overwritten before use
     if (column.info.type == USPH_FIELD_INT) {
       gather(column.i, scratch_i_);
       column.i.swap(scratch_i_);
@@ -110,6 +110,11 @@ void ParticleStore::permute(std::span<const uint32_t> order) {
       column.f[c].swap(scratch_f_);
     }
   }
+}
+
+void ParticleStore::set_recomputed(const std::vector<int>& fields) {
+  for (Column& column : fields_) column.recomputed = false;
+  for (const int field : fields) fields_.at(field).recomputed = true;
 }
 
 std::size_t ParticleStore::bytes() const {

@@ -54,8 +54,11 @@ class ParticleStore {
 
   // Reorders all particles: particle i becomes the old particle order[i]. No allocation once
   // the scratch buffers have grown to the particle count. Parallel; the data pointers of the
-  // fields change (take them again after a permute).
+  // fields change (take them again after a permute). Columns marked recomputed are left as
+  // they are: their values are overwritten before anything reads them again.
   void permute(std::span<const uint32_t> order);
+  // Marks the columns every step zeroes and accumulates anew (set_recomputed replaces the set).
+  void set_recomputed(const std::vector<int>& fields);
 
   // Bytes held by particle data (for the stats).
   std::size_t bytes() const;
@@ -66,6 +69,7 @@ class ParticleStore {
     std::vector<float> f[3];
     std::vector<int32_t> i;
     bool at_initial = true;
+    bool recomputed = false;  // zeroed and accumulated anew every step: a re-sort need not move it
   };
   static int components(usph_field_type type) { return type == USPH_FIELD_VEC3 ? 3 : 1; }
   void fill_new(Column& column, uint32_t from, uint32_t to);

@@ -116,6 +116,21 @@ void Simulation::prepare() {
   prepared_ = true;
 }
 
+// The re-sort at the start of a step need not move what that step zeroes before anything reads
+// it: the acceleration and the accumulated shared fields (wall_volume, ...). Those are the
+// accumulated fields that stay safe if the next graph no longer accumulates them: a shared
+// field no active behavior writes goes back to its initial value. A behavior's own accumulated
+// field keeps what it last accumulated when the behavior goes inactive, so it is moved.
+void Simulation::mark_recomputed_fields() {
+  std::vector<int> recomputed;
+  for (const int field : accumulated_) {
+    const bool shared = std::any_of(shared_fields().begin(), shared_fields().end(),
+                                    [&](const SharedField& f) { return particles_.find(f.name) == field; });
+    if (field == acceleration_ || shared) recomputed.push_back(field);
+  }
+  particles_.set_recomputed(recomputed);
+}
+
 // A shared field no active behavior writes any more goes back to its initial value (see
 // shared_fields()); other fields keep what an inactive behavior last wrote (state, such as a
 // temperature).
@@ -155,6 +170,7 @@ void Simulation::evaluate_behaviors() {
   accumulated_ = graph_.accumulated_fields();
   if (std::find(accumulated_.begin(), accumulated_.end(), acceleration_) == accumulated_.end())
     accumulated_.push_back(acceleration_);
+  mark_recomputed_fields();
   const std::size_t nodes = graph_.nodes().size();
   contexts_.assign(nodes, usph_pass_context{});
   field_views_.assign(nodes, {});

@@ -120,6 +120,7 @@ class Simulation {
   void spawn_particles();
   void sort_and_search();
   void evaluate_behaviors();
+  void mark_recomputed_fields();
   void reset_unwritten_shared_fields(const std::vector<const BehaviorType*>& active);
   struct StepBound {
     double value = 0;
