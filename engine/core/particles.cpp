@@ -87,6 +87,17 @@ void ParticleStore::reset_to_initial(int field) {
   column.at_initial = true;
 }
 
+void ParticleStore::zero(const std::vector<int>& fields) {
+  for (const int field : fields) fields_.at(field).at_initial = false;
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, size_, 8192), [&](const tbb::blocked_range<uint32_t>& r) {
+    for (const int field : fields) {
+      Column& column = fields_[field];
+      for (int c = 0; c < components(column.info.type); ++c)
+        std::fill(column.f[c].begin() + r.begin(), column.f[c].begin() + r.end(), 0.0f);
+    }
+  });
+}
+
 // Each column is gathered into the scratch buffer in parallel, then swapped with it: no copy
 // back, so the column's storage (and its data pointer) changes.
 void ParticleStore::permute(std::span<const uint32_t> order) {

@@ -51,6 +51,9 @@ class ParticleStore {
   bool at_initial(int field) const { return fields_.at(field).at_initial; }
   // Sets every particle's value of the field back to the initial value (parallel).
   void reset_to_initial(int field);
+  // Sets the float fields to 0 for every particle, all in one parallel sweep over blocks of
+  // particles (the accumulated fields, before a step accumulates into them).
+  void zero(const std::vector<int>& fields);
 
   // Reorders all particles: particle i becomes the old particle order[i]. No allocation once
   // the scratch buffers have grown to the particle count. Parallel; the data pointers of the

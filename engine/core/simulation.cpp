@@ -729,14 +729,7 @@ void Simulation::step() {
 
   const double dt = choose_time_step();
   prepare_contexts(dt);
-  const uint32_t n = particles_.size();
-  for (int field : accumulated_) {
-    const int components = particles_.info(field).type == USPH_FIELD_VEC3 ? 3 : 1;
-    for (int c = 0; c < components; ++c) {
-      float* values = particles_.floats(field, c);
-      std::fill(values, values + n, 0.0f);
-    }
-  }
+  particles_.zero(accumulated_);
 
   bool velocities_done = false;
   for (std::size_t g = 0; g < graph_.groups().size(); ++g) {
