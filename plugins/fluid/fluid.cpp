@@ -12,8 +12,11 @@
 // pressure mirrored (p_j = p_i: the pair term of a fluid neighbor at that pressure, so a
 // neighbor fading out of the fluid changes its push continuously), and hold it back by its
 // own laminar viscosity. Walls without particles (volume maps, such as box_walls) act through
-// the shared fields wall_volume V and wall_gradient: rho += rho0_i V / S,
-// a -= 2 rho0_i (p_i / rho_i^2) grad V / G, the same mirrored term summed over the wall.
+// the shared fields wall_volume V, wall_gradient and the walls' moment M: rho += rho0_i V / S,
+// a_p = (I - c M)^-1 b with b the pressure acceleration with the walls at the particle's own
+// pressure (-2 rho0_i (p_i / rho_i^2) grad V / G from them): the walls' pressure extrapolated
+// along the particle's own gradient (extrapolate_into_walls), so a wall carries a pressure that
+// varies along it, as the hydrostatic one does.
 #include "fluid_cells.hpp"
 
 #include <usph/kernels.hpp>

@@ -85,8 +85,10 @@ struct SortedResult {
   Cloud sorted;
   Lists lists;
 };
-SortedResult sort_then_build(const Cloud& c, float radius, unsigned dimension) {
+SortedResult sort_then_build(const Cloud& c, float radius, unsigned dimension,
+                             const usph::engine::PeriodicDomain* periodic = nullptr) {
   NeighborSearch search;
+  if (periodic) search.set_periodic(*periodic);
   search.compute_sort_order(c.view(dimension), radius, dimension);
   SortedResult result{
       {search.sort_order().begin(), search.sort_order().end()}, c.permuted(search.sort_order()), {}};
@@ -400,14 +402,7 @@ Cloud cloud_at_faces(uint32_t n, unsigned seed, float lo, float hi, float band) 
 }
 
 SortedResult sort_then_build_periodic(const Cloud& c, float radius, unsigned dimension, const PeriodicDomain& d) {
-  NeighborSearch search;
-  search.set_periodic(d);
-  search.compute_sort_order(c.view(dimension), radius, dimension);
-  SortedResult result{
-      {search.sort_order().begin(), search.sort_order().end()}, c.permuted(search.sort_order()), {}};
-  search.build(result.sorted.view(dimension), radius, dimension);
-  result.lists = lists_of(search, c.size());
-  return result;
+  return sort_then_build(c, radius, dimension, &d);
 }
 
 }  // namespace
