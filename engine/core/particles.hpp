@@ -18,6 +18,8 @@ struct FieldInfo {
   std::string unit;
   std::string doc;
   std::string owner;  // "engine" or the behavior id that declared it
+  uint32_t components = 1;  // FLOATS, INTS, LIST: values (words) per particle or entry
+  uint32_t capacity = 1;    // LIST: entries per particle
 };
 
 class ParticleStore {

@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <set>
 #include <stdexcept>
 
@@ -34,11 +35,29 @@ const T& element(const T* array, uint32_t i) {
   return *reinterpret_cast<const T*>(reinterpret_cast<const char*>(array) + std::size_t(i) * stride);
 }
 
+// The size of each plugin-written struct in ABI 1.0: the least the loader accepts.
 template <class T>
-void require_size(const T& s, const char* what, const std::string& where) {
-  if (s.struct_size < sizeof(T))
-    refuse(LoadRule::abi, "{}: {} struct_size {} is smaller than the {} bytes of ABI {}.{}", where, what,
-           s.struct_size, sizeof(T), USPH_ABI_MAJOR, USPH_ABI_MINOR);
+constexpr std::size_t abi_1_0_size();
+template <> constexpr std::size_t abi_1_0_size<usph_plugin>() { return sizeof(usph_plugin); }
+template <> constexpr std::size_t abi_1_0_size<usph_property_decl>() { return sizeof(usph_property_decl); }
+template <> constexpr std::size_t abi_1_0_size<usph_field_access>() { return sizeof(usph_field_access); }
+template <> constexpr std::size_t abi_1_0_size<usph_field_decl>() { return offsetof(usph_field_decl, components); }
+template <> constexpr std::size_t abi_1_0_size<usph_pass_decl>() { return offsetof(usph_pass_decl, after); }
+template <> constexpr std::size_t abi_1_0_size<usph_behavior_decl>() { return offsetof(usph_behavior_decl, iterations); }
+// Added in 1.1: the least is the whole struct of the minor that added it.
+template <> constexpr std::size_t abi_1_0_size<usph_iteration_decl>() { return sizeof(usph_iteration_decl); }
+
+// A plugin's struct as this host knows it: the members inside the plugin's struct_size, and the
+// zero value ("as in 1.0") for members appended after the minor the plugin was built against.
+// A struct smaller than its first version is refused.
+template <class T>
+T read_struct(const T& s, const char* what, const std::string& where) {
+  if (s.struct_size < abi_1_0_size<T>())
+    refuse(LoadRule::abi, "{}: {} struct_size {} is smaller than the {} bytes of its first ABI version", where, what,
+           s.struct_size, abi_1_0_size<T>());
+  T copy{};
+  std::memcpy(&copy, &s, std::min<std::size_t>(s.struct_size, sizeof(T)));
+  return copy;
 }
 
 std::string text(const char* s) { return s ? std::string(s) : std::string(); }
@@ -60,8 +79,8 @@ void require_unique(const std::vector<Item>& items, const std::string& where, co
     if (!seen.insert(item.name).second) refuse(LoadRule::identifiers, "{}: duplicate {} name '{}'", where, what, item.name);
 }
 
-PropertyDecl read_property(const usph_property_decl& p, const std::string& where) {
-  require_size(p, "property", where);
+PropertyDecl read_property(const usph_property_decl& declared, const std::string& where) {
+  const usph_property_decl p = read_struct(declared, "property", where);
   PropertyDecl d;
   d.name = text(p.name);
   require_id(d.name, where + ": property");
@@ -101,14 +120,22 @@ PropertyDecl read_property(const usph_property_decl& p, const std::string& where
   return d;
 }
 
-FieldInfo read_field(const usph_field_decl& f, const std::string& where, const std::string& owner) {
-  require_size(f, "field", where);
+FieldInfo read_field(const usph_field_decl& declared, const std::string& where, const std::string& owner) {
+  const usph_field_decl f = read_struct(declared, "field", where);
   FieldInfo info;
   info.name = text(f.name);
   require_id(info.name, where + ": field");
-  if (f.type < USPH_FIELD_FLOAT || f.type > USPH_FIELD_INT)
+  if (f.type < USPH_FIELD_FLOAT || f.type > USPH_FIELD_LIST)
     refuse(LoadRule::types, "{}: field '{}' has unknown type {}", where, info.name, f.type);
   info.type = static_cast<usph_field_type>(f.type);
+  const bool multi = info.type == USPH_FIELD_FLOATS || info.type == USPH_FIELD_INTS || info.type == USPH_FIELD_LIST;
+  info.components = multi ? f.components : info.type == USPH_FIELD_VEC3 ? 3 : 1;
+  info.capacity = info.type == USPH_FIELD_LIST ? f.capacity : 1;
+  if (multi && (info.components < 1 || info.components > 64))
+    refuse(LoadRule::types, "{}: field '{}' has {} components; a {} field has 1 to 64", where, info.name, f.components,
+           to_string(info.type));
+  if (info.type == USPH_FIELD_LIST && (info.capacity < 1 || info.capacity > 256))
+    refuse(LoadRule::types, "{}: list field '{}' has capacity {}; a list holds 1 to 256 entries", where, info.name, f.capacity);
   info.initial_value = f.initial_value;
   info.unit = text(f.unit);
   info.doc = text(f.doc);
@@ -124,17 +151,53 @@ FieldInfo read_field(const usph_field_decl& f, const std::string& where, const s
   return info;
 }
 
-PassDecl read_pass(const usph_pass_decl& p, const std::string& where) {
-  require_size(p, "pass", where);
+constexpr uint32_t kKnownPassFlags = USPH_PASS_ANTISYMMETRIC | USPH_PASS_WEIGHT_LINEAR | USPH_PASS_CELL_BATCHES |
+                                     USPH_PASS_ON_WEIGHT_RISE | USPH_PASS_ON_WEIGHT_FALL;
+
+// "behavior_id" or "behavior_id.pass_name", each part lower_snake_case.
+void require_order_target(const std::string& target, const std::string& at) {
+  const std::size_t dot = target.find('.');
+  const std::string behavior = target.substr(0, dot);
+  if (!well_formed_id(behavior) || (dot != std::string::npos && !well_formed_id(target.substr(dot + 1))))
+    refuse(LoadRule::identifiers, "{}: runs after '{}', which is not 'behavior_id' or 'behavior_id.pass_name'", at, target);
+}
+
+void read_pass_1_1(const usph_pass_decl& p, PassDecl& d, const std::string& at) {
+  for (uint32_t k = 0; k < p.after_count; ++k) {
+    const std::string target = text(p.after ? p.after[k] : nullptr);
+    require_order_target(target, at);
+    d.after.push_back(target);
+  }
+  d.emit = p.emit;
+  d.reduction_count = p.reduction_count;
+  d.cluster_state_count = p.cluster_state_count;
+  d.reduce = p.reduce;
+  d.update = p.update;
+  if (d.kind == USPH_PASS_EMIT && !d.emit) refuse(LoadRule::types, "{}: emit pass without an emit function", at);
+  if ((d.flags & (USPH_PASS_ON_WEIGHT_RISE | USPH_PASS_ON_WEIGHT_FALL)) && d.kind != USPH_PASS_PARTICLE &&
+      d.kind != USPH_PASS_NEIGHBOR)
+    refuse(LoadRule::types, "{}: only particle and neighbor passes run on weight transitions", at);
+  if (d.kind != USPH_PASS_CLUSTER && (d.reduction_count || d.cluster_state_count || d.reduce || d.update))
+    refuse(LoadRule::types, "{}: reductions and cluster state are for cluster passes", at);
+  if (d.reduction_count > 64 || d.cluster_state_count > 256)
+    refuse(LoadRule::types, "{}: {} reduction doubles and {} cluster state doubles; at most 64 and 256", at,
+           d.reduction_count, d.cluster_state_count);
+  if ((d.reduction_count > 0) != (d.reduce != nullptr))
+    refuse(LoadRule::types, "{}: a cluster reduction needs both reduction_count and a reduce function", at);
+  if (d.update && d.reduction_count == 0 && d.cluster_state_count == 0)
+    refuse(LoadRule::types, "{}: a cluster update without reduction or cluster state", at);
+}
+
+PassDecl read_pass(const usph_pass_decl& declared, const std::string& where) {
+  const usph_pass_decl p = read_struct(declared, "pass", where);
   PassDecl d;
   d.name = text(p.name);
   require_id(d.name, where + ": pass");
   const std::string at = where + ": pass '" + d.name + "'";
-  if (p.kind < USPH_PASS_PARTICLE || p.kind > USPH_PASS_CLUSTER) refuse(LoadRule::types, "{}: unknown pass kind {}", at, p.kind);
+  if (p.kind < USPH_PASS_PARTICLE || p.kind > USPH_PASS_EMIT) refuse(LoadRule::types, "{}: unknown pass kind {}", at, p.kind);
   if (p.stage < USPH_STAGE_STATE || p.stage > USPH_STAGE_UPDATE) refuse(LoadRule::types, "{}: unknown stage {}", at, p.stage);
   if (!p.run) refuse(LoadRule::types, "{}: no run function", at);
-  if (p.flags & ~(USPH_PASS_ANTISYMMETRIC | USPH_PASS_WEIGHT_LINEAR | USPH_PASS_CELL_BATCHES))
-    refuse(LoadRule::types, "{}: unknown pass flags {:#x}", at, p.flags);
+  if (p.flags & ~kKnownPassFlags) refuse(LoadRule::types, "{}: unknown pass flags {:#x}", at, p.flags);
   if ((p.flags & USPH_PASS_CELL_BATCHES) && p.kind != USPH_PASS_NEIGHBOR)
     refuse(LoadRule::types, "{}: only neighbor passes take cell batches", at);
   d.kind = static_cast<usph_pass_kind>(p.kind);
@@ -148,21 +211,64 @@ PassDecl read_pass(const usph_pass_decl& p, const std::string& where) {
     refuse(LoadRule::types, "{}: radius factor {} is outside (0, 8]", at, d.radius_factor);
   if (d.kind == USPH_PASS_CLUSTER && d.cluster_field.empty()) refuse(LoadRule::types, "{}: cluster pass without cluster field", at);
   for (uint32_t k = 0; k < p.access_count; ++k) {
-    const usph_field_access& a = element(p.accesses, k);
-    require_size(a, "field access", at);
+    const usph_field_access a = read_struct(element(p.accesses, k), "field access", at);
     FieldAccess access{text(a.field), static_cast<usph_access>(a.access)};
-    if (a.access < USPH_READ || a.access > USPH_ACCUMULATE)
+    if (a.access < USPH_READ || a.access > USPH_READ_PREVIOUS_WRITE)
       refuse(LoadRule::types, "{}: field '{}' has unknown access mode {}", at, access.field, a.access);
     if (access.field.empty()) refuse(LoadRule::types, "{}: field access without a field name", at);
     for (const FieldAccess& other : d.accesses)
       if (other.field == access.field) refuse(LoadRule::identifiers, "{}: field '{}' is listed twice", at, access.field);
     d.accesses.push_back(std::move(access));
   }
+  read_pass_1_1(p, d, at);
   return d;
 }
 
-std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& b, const std::string& where) {
-  require_size(b, "behavior", where);
+IterationDecl read_iteration(const usph_iteration_decl& declared, const BehaviorType& type, const std::string& where) {
+  const usph_iteration_decl it = read_struct(declared, "iteration", where);
+  IterationDecl d;
+  d.name = text(it.name);
+  require_id(d.name, where + ": iteration");
+  const std::string at = where + ": iteration '" + d.name + "'";
+  d.doc = text(it.doc);
+  if (!it.converged) refuse(LoadRule::types, "{}: no converged function", at);
+  d.converged = it.converged;
+  if (it.reduction_count < 1 || it.reduction_count > 16)
+    refuse(LoadRule::types, "{}: {} reduction doubles; an iteration reduces 1 to 16", at, it.reduction_count);
+  d.reduction_count = it.reduction_count;
+  d.min_rounds = std::max(1u, it.min_rounds);
+  d.max_rounds = it.max_rounds ? it.max_rounds : 100;
+  if (d.min_rounds > d.max_rounds) refuse(LoadRule::defaults_in_range, "{}: at least {} rounds but at most {}", at, d.min_rounds, d.max_rounds);
+  d.max_rounds_property = text(it.max_rounds_property);
+  if (!d.max_rounds_property.empty()) {
+    const int k = type.find_property(d.max_rounds_property);
+    if (k < 0 || type.properties[k].type != USPH_PROP_INT)
+      refuse(LoadRule::types, "{}: max_rounds_property '{}' is not an int property of the behavior", at, d.max_rounds_property);
+  }
+  if (it.pass_count == 0) refuse(LoadRule::types, "{}: repeats no pass", at);
+  const PassDecl* first = nullptr;
+  for (uint32_t k = 0; k < it.pass_count; ++k) {
+    const std::string name = text(it.passes ? it.passes[k] : nullptr);
+    const auto pass = std::find_if(type.passes.begin(), type.passes.end(), [&](const PassDecl& p) { return p.name == name; });
+    if (pass == type.passes.end()) refuse(LoadRule::identifiers, "{}: no pass '{}' in the behavior", at, name);
+    if (pass->kind != USPH_PASS_PARTICLE && pass->kind != USPH_PASS_NEIGHBOR)
+      refuse(LoadRule::types, "{}: pass '{}' is a {} pass; iterations repeat particle and neighbor passes", at, name,
+             to_string(pass->kind));
+    if (pass->flags & (USPH_PASS_ON_WEIGHT_RISE | USPH_PASS_ON_WEIGHT_FALL))
+      refuse(LoadRule::types, "{}: pass '{}' runs on weight transitions, not in rounds", at, name);
+    if (first && pass->stage != first->stage)
+      refuse(LoadRule::types, "{}: passes '{}' ({}) and '{}' ({}) are in different stages", at, first->name,
+             to_string(first->stage), name, to_string(pass->stage));
+    if (std::find(d.passes.begin(), d.passes.end(), name) != d.passes.end())
+      refuse(LoadRule::identifiers, "{}: pass '{}' is listed twice", at, name);
+    first = first ? first : &*pass;
+    d.passes.push_back(name);
+  }
+  return d;
+}
+
+std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& declared, const std::string& where) {
+  const usph_behavior_decl b = read_struct(declared, "behavior", where);
   auto type = std::make_shared<BehaviorType>();
   type->id = text(b.id);
   require_id(type->id, where + ": behavior id");
@@ -178,6 +284,14 @@ std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& b, const s
   require_unique(type->passes, at, "pass");
   if (type->passes.empty()) refuse(LoadRule::types, "{}: declares no pass", at);
   type->time_step_bound = b.time_step_bound;
+  for (uint32_t k = 0; k < b.iteration_count; ++k) type->iterations.push_back(read_iteration(element(b.iterations, k), *type, at));
+  require_unique(type->iterations, at, "iteration");
+  for (std::size_t k = 0; k < type->iterations.size(); ++k)
+    for (std::size_t j = 0; j < k; ++j)
+      for (const std::string& pass : type->iterations[k].passes)
+        if (std::count(type->iterations[j].passes.begin(), type->iterations[j].passes.end(), pass))
+          refuse(LoadRule::identifiers, "{}: pass '{}' is in iterations '{}' and '{}'", at, pass, type->iterations[j].name,
+                 type->iterations[k].name);
   return type;
 }
 
@@ -252,13 +366,15 @@ bool Registry::load_file(const std::filesystem::path& file) {
     const usph_plugin* plugin = entry(USPH_ABI_MAJOR, USPH_ABI_MINOR);
     if (!plugin) refuse(LoadRule::abi, "the plugin declined ABI {}.{} (its entry point returned no plugin)", USPH_ABI_MAJOR, USPH_ABI_MINOR);
     if (plugin->struct_size < sizeof(uint32_t) * 3) refuse(LoadRule::abi, "plugin struct_size {} is too small", plugin->struct_size);
+    const usph_plugin* declared = plugin;
     if (plugin->abi_major != USPH_ABI_MAJOR)
       refuse(LoadRule::abi, "ABI major version {} (plugin) differs from {} (engine); rebuild the plugin against this SDK",
              plugin->abi_major, USPH_ABI_MAJOR);
     if (plugin->abi_minor > USPH_ABI_MINOR)
       refuse(LoadRule::abi, "ABI {}.{} is newer than this engine's {}.{}; update usph", plugin->abi_major, plugin->abi_minor,
              USPH_ABI_MAJOR, USPH_ABI_MINOR);
-    require_size(*plugin, "plugin", where);
+    const usph_plugin plugin_copy = read_struct(*declared, "plugin", where);
+    plugin = &plugin_copy;
 
     auto info = std::make_shared<PluginInfo>();
     info->file = file;
@@ -321,6 +437,7 @@ std::string to_string(usph_pass_kind kind) {
     case USPH_PASS_PARTICLE: return "PARTICLE";
     case USPH_PASS_NEIGHBOR: return "NEIGHBOR";
     case USPH_PASS_CLUSTER: return "CLUSTER";
+    case USPH_PASS_EMIT: return "EMIT";
   }
   return "?";
 }
@@ -340,6 +457,7 @@ std::string to_string(usph_access access) {
     case USPH_READ_NEIGHBORS: return "read_neighbors";
     case USPH_WRITE: return "write";
     case USPH_ACCUMULATE: return "accumulate";
+    case USPH_READ_PREVIOUS_WRITE: return "read_previous_write";
   }
   return "?";
 }
@@ -361,6 +479,9 @@ std::string to_string(usph_field_type type) {
     case USPH_FIELD_FLOAT: return "float";
     case USPH_FIELD_VEC3: return "vec3";
     case USPH_FIELD_INT: return "int";
+    case USPH_FIELD_FLOATS: return "floats";
+    case USPH_FIELD_INTS: return "ints";
+    case USPH_FIELD_LIST: return "list";
   }
   return "?";
 }

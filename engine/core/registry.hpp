@@ -48,6 +48,25 @@ struct PassDecl {
   std::string cluster_field;
   std::vector<FieldAccess> accesses;
   usph_pass_fn run = nullptr;
+  // ABI 1.1 (defaults: as in 1.0)
+  std::vector<std::string> after;  // "behavior_id" or "behavior_id.pass_name"
+  usph_emit_fn emit = nullptr;
+  uint32_t reduction_count = 0;
+  uint32_t cluster_state_count = 0;
+  usph_pass_fn reduce = nullptr;
+  usph_cluster_update_fn update = nullptr;
+};
+
+// ABI 1.1: passes of a behavior repeated until converged.
+struct IterationDecl {
+  std::string name;
+  std::string doc;
+  std::vector<std::string> passes;  // names of the behavior's passes, in order
+  uint32_t reduction_count = 1;
+  uint32_t min_rounds = 1;
+  uint32_t max_rounds = 100;
+  std::string max_rounds_property;  // an int property, or empty
+  usph_converged_fn converged = nullptr;
 };
 
 struct PluginInfo {
@@ -67,6 +86,7 @@ struct BehaviorType {
   std::vector<FieldInfo> fields;
   std::vector<PassDecl> passes;
   usph_time_step_fn time_step_bound = nullptr;
+  std::vector<IterationDecl> iterations;  // ABI 1.1
   std::shared_ptr<const PluginInfo> plugin;
   std::shared_ptr<boost::dll::shared_library> library;  // keeps the code of `passes` loaded
 

@@ -14,6 +14,13 @@
  *     the engine keeps the library loaded while anything made from it exists.
  *   - Nothing crosses per particle or per pair: passes receive batches (ranges of particles,
  *     with neighbor lists, cells with packed candidates, or cluster members) and loop themselves.
+ *   - Members marked "1.1" were appended in ABI 1.1. The host reads a plugin's struct only up to
+ *     the struct_size it declares and gives the missing members their zero value, which always
+ *     means "as in 1.0". A plugin reads a host struct's 1.1 members only when the struct_size the
+ *     host wrote covers them (USPH_HAS_MEMBER).
+ *   - Arrays the host hands out (field views, property views, packed candidate fields) keep their
+ *     element layout for the whole major version, because a plugin indexes them with its own
+ *     sizeof; what a later minor has to say per element comes as a parallel array.
  *
  * Numbers: particle fields are float32 (vec3 fields as three component arrays) or int32.
  * Property defaults and ranges are declared in double; blended values reach passes as float32.
@@ -29,12 +36,17 @@ extern "C" {
 #endif
 
 #define USPH_ABI_MAJOR 1u
-#define USPH_ABI_MINOR 0u
+#define USPH_ABI_MINOR 1u
 
 /* Set by usph_add_behavior_plugin(): headers of another ABI major than the package's. */
 #if defined(USPH_EXPECTED_ABI_MAJOR) && (USPH_EXPECTED_ABI_MAJOR != USPH_ABI_MAJOR)
 #error "usph SDK headers do not match the ABI major version of the usph package"
 #endif
+
+/* True when `object` (a pointer to a struct starting with struct_size) was written by a side that
+ * knew `member`: the member lies inside the struct_size it declared. */
+#define USPH_HAS_MEMBER(object, type, member) \
+  ((object)->struct_size >= offsetof(type, member) + sizeof(((const type*)0)->member))
 
 /* Name of the one symbol a plugin exports. */
 #define USPH_ENTRY_POINT_NAME "usph_plugin_entry"
@@ -50,20 +62,37 @@ extern "C" {
 typedef enum usph_field_type {
   USPH_FIELD_FLOAT = 1, /* one float per particle */
   USPH_FIELD_VEC3 = 2,  /* three float arrays (x, y, z); z is 0 in 2D scenes */
-  USPH_FIELD_INT = 3    /* one int32 per particle */
+  USPH_FIELD_INT = 3,   /* one int32 per particle */
+  /* 1.1: per-particle state of several values, stored particle after particle (data[0]) */
+  USPH_FIELD_FLOATS = 4, /* `components` floats per particle: value c of particle i is at i * components + c */
+  USPH_FIELD_INTS = 5,   /* `components` int32 per particle, the same layout */
+  /* 1.1: a list of up to `capacity` entries of `components` 32-bit words per particle (a reference
+   * neighborhood: ids and rest vectors). Word c of entry k of particle i is data[0][(i * capacity
+   * + k) * components + c] (uint32_t; floats by bit copy); data[1] holds the int32 entry count of
+   * each particle. */
+  USPH_FIELD_LIST = 6
 } usph_field_type;
 
 typedef enum usph_access {
   USPH_READ = 1,            /* reads the value of the batch's own particles */
   USPH_READ_NEIGHBORS = 2,  /* reads the value of neighbors or cluster members too */
   USPH_WRITE = 3,           /* sets the value of the batch's own particles */
-  USPH_ACCUMULATE = 4       /* adds to the value; the engine zeroes such fields once per step */
+  USPH_ACCUMULATE = 4,      /* adds to the value; the engine zeroes such fields once per step */
+  /* 1.1: reads every particle's value as it was when the pass's stage began (or, inside an
+   * iteration, when the iteration began: usph_field_view.previous), and writes the batch's own
+   * new values (data). The engine keeps the copy: an XSPH filter or a Jacobi step. */
+  USPH_READ_PREVIOUS_WRITE = 5
 } usph_access;
 
 typedef enum usph_pass_kind {
   USPH_PASS_PARTICLE = 1, /* batch: a range of particles */
   USPH_PASS_NEIGHBOR = 2, /* batch: a range of particles with their neighbor lists */
-  USPH_PASS_CLUSTER = 3   /* batch: the members of one cluster (reduce, then scatter) */
+  USPH_PASS_CLUSTER = 3,  /* batch: the members of one cluster (reduce, then scatter) */
+  /* 1.1: creates particles. Once per step, before the step's passes, the engine calls the pass's
+   * `emit` (no batch) for how many particles to create and in which set; it appends them (unique
+   * new ids, every field at its initial value, the set's fixed flag) and then calls `run` with a
+   * particle batch over the new particles, which sets their positions, velocities and fields. */
+  USPH_PASS_EMIT = 4
 } usph_pass_kind;
 
 typedef enum usph_stage {
@@ -108,6 +137,21 @@ typedef enum usph_status {
  * neighbor lists (cell_count 0, or a batch too small to hold the cell members): engines and
  * tools that do not make cell batches call it that way. */
 #define USPH_PASS_CELL_BATCHES 0x4u
+/* 1.1, weight transitions: the pass runs only on particles whose behavior weight turned positive
+ * (ON_WEIGHT_RISE) or returned to 0 (ON_WEIGHT_FALL) since the previous step, before the other
+ * passes of its stage, in batches (with neighbor lists for neighbor passes) of which
+ * usph_pass_context.transition tells the particles concerned: the moment to store a reference
+ * neighborhood or drop it. Particle and neighbor passes only. */
+#define USPH_PASS_ON_WEIGHT_RISE 0x8u
+#define USPH_PASS_ON_WEIGHT_FALL 0x10u
+
+/* usph_pass_context.transition values (1.1). */
+#define USPH_TRANSITION_NONE 0u
+#define USPH_TRANSITION_ROSE 1u /* weight was 0 at the previous step (or the particle is new), is > 0 now */
+#define USPH_TRANSITION_FELL 2u /* weight was > 0 at the previous step, is 0 now */
+
+/* usph_pass_context.index_of_id value of an id no particle has (any more). */
+#define USPH_NO_PARTICLE 0xffffffffu
 
 /* Cell batches: each cell's candidate slots start at a multiple of this count (and at a 64-byte
  * boundary), and padding fills the last slots up to the next multiple. */
@@ -136,9 +180,13 @@ typedef struct usph_field_decl {
   uint32_t struct_size;
   uint32_t type;          /* usph_field_type */
   const char* name;       /* a field this behavior adds to particles */
-  double initial_value;   /* value of new particles (every component for vec3) */
+  double initial_value;   /* value of new particles (every component for vec3; every word of FLOATS
+                             and INTS; LIST fields start with no entries) */
   const char* unit;
   const char* doc;
+  /* 1.1 */
+  uint32_t components;    /* FLOATS, INTS, LIST: values (words) per particle or entry, 1..64 */
+  uint32_t capacity;      /* LIST: the most entries one particle holds, 1..256 */
 } usph_field_decl;
 
 typedef struct usph_field_access {
@@ -160,6 +208,28 @@ typedef uint32_t (*usph_pass_fn)(const usph_pass_context* context, const usph_ba
  * (fields are not provided). Return a value <= 0 for "no bound". Called once per step. */
 typedef double (*usph_time_step_fn)(const usph_pass_context* context);
 
+/* 1.1, emit passes: how many particles to create this step, and in which particle set (the index
+ * of a set of the scene, usph_pass_context.set_names). Return 0 for none. No batch: properties
+ * hold one value for all (stride 0) or the first particle's. */
+typedef struct usph_emission {
+  uint32_t struct_size;
+  uint32_t count;
+  int32_t set;
+} usph_emission;
+typedef uint32_t (*usph_emit_fn)(const usph_pass_context* context, usph_emission* emission, usph_message* error);
+
+/* 1.1, cluster passes with per-cluster state: after the reduction over the cluster's members
+ * (batch.reduction holds the sum over all of them), updates the cluster's state (batch.cluster_state)
+ * once per cluster; then `run` scatters, member chunk by member chunk, with that state. */
+typedef uint32_t (*usph_cluster_update_fn)(const usph_pass_context* context, const usph_batch* batch,
+                                           usph_message* error);
+
+/* 1.1, iterations: after each round, whether the iteration has converged, given the sum over all
+ * batches of the round's reductions (reduction_count doubles) and the round number (1, 2, ...).
+ * Returns 1 to stop, 0 to run another round (the engine stops at max_iterations anyway). */
+typedef uint32_t (*usph_converged_fn)(const usph_pass_context* context, const double* reduction,
+                                      uint32_t round);
+
 typedef struct usph_pass_decl {
   uint32_t struct_size;
   uint32_t kind;          /* usph_pass_kind */
@@ -172,7 +242,41 @@ typedef struct usph_pass_decl {
   const usph_field_access* accesses;
   uint32_t access_count;
   usph_pass_fn run;
+  /* 1.1 */
+  /* Passes this one runs after, beyond what the fields it declares imply: "behavior_id" (all its
+   * passes of the stage) or "behavior_id.pass_name". Behaviors not in the scene are ignored; an
+   * order that contradicts another declaration or the fields is an error naming both. */
+  const char* const* after;
+  uint32_t after_count;
+  usph_emit_fn emit;                 /* USPH_PASS_EMIT: required */
+  /* Cluster passes: doubles each member chunk's `reduce` adds into batch.reduction (summed over
+   * the cluster in member order, so the same bits for any thread count), and doubles of state
+   * each cluster keeps across steps (batch.cluster_state, saved in checkpoints, zero for a
+   * cluster first seen). With reduction_count 0 a cluster pass runs as in 1.0: one batch a cluster. */
+  uint32_t reduction_count;
+  uint32_t cluster_state_count;
+  usph_pass_fn reduce;               /* member chunk by member chunk; required with reduction_count */
+  usph_cluster_update_fn update;     /* once per cluster after the reduction; may be NULL */
 } usph_pass_decl;
+
+/* 1.1: passes of one behavior repeated as a group until converged (an incompressible solver's
+ * pressure iteration). The passes are named in their order; they belong to one stage and run, each
+ * round, after the stage's other passes they depend on. Every batch of every pass of the group gets
+ * a zeroed batch.reduction of reduction_count doubles to add into (a density error, a count); after
+ * a round the engine sums them in batch order (the same bits for any thread count) and asks
+ * `converged`. usph graph shows the group; --stats counts its rounds per step. */
+typedef struct usph_iteration_decl {
+  uint32_t struct_size;
+  const char* name;
+  const char* doc;
+  const char* const* passes;
+  uint32_t pass_count;
+  uint32_t reduction_count;          /* 1..16 */
+  uint32_t min_rounds;               /* at least this many rounds (0 counts as 1) */
+  uint32_t max_rounds;               /* at most this many (0: 100); or the int property below */
+  const char* max_rounds_property;   /* an int property of the behavior giving the maximum; may be NULL */
+  usph_converged_fn converged;
+} usph_iteration_decl;
 
 typedef struct usph_behavior_decl {
   uint32_t struct_size;
@@ -186,6 +290,9 @@ typedef struct usph_behavior_decl {
   const usph_pass_decl* passes;
   uint32_t pass_count;
   usph_time_step_fn time_step_bound; /* may be NULL */
+  /* 1.1 */
+  const usph_iteration_decl* iterations;
+  uint32_t iteration_count;
 } usph_behavior_decl;
 
 typedef struct usph_plugin {
@@ -206,8 +313,18 @@ typedef struct usph_field_view {
   uint32_t type;          /* usph_field_type */
   uint32_t access;        /* usph_access, as declared by the pass */
   const char* name;
-  void* data[3];          /* float or int32 arrays indexed by particle; vec3 uses x, y, z */
+  void* data[3];          /* float or int32 arrays indexed by particle; vec3 uses x, y, z;
+                             FLOATS, INTS and LIST: see usph_field_type */
 } usph_field_view;
+
+/* 1.1: what a field view cannot say, in an array parallel to the context's fields (field views
+ * keep their 1.0 layout: plugins index arrays of them with their own sizeof). */
+typedef struct usph_field_extra {
+  uint32_t components;     /* FLOAT, INT: 1; VEC3: 3; FLOATS, INTS, LIST: as declared */
+  uint32_t capacity;       /* LIST: entries per particle; others 1 */
+  const void* previous[3]; /* USPH_READ_PREVIOUS_WRITE: the values when the stage (or iteration
+                              round) began, laid out as data; NULL for other access modes */
+} usph_field_extra;
 
 /* The blended value of one property for every particle: value(i) = data[i * stride]
  * (stride 0: one value for all particles). Element type: float (scalar), float[3] (vec3),
@@ -237,6 +354,19 @@ struct usph_pass_context {
   uint32_t property_count;
   const float* weight;        /* the behavior's weight on particle i: weight[i * weight_stride] */
   uint32_t weight_stride;     /* 0 or 1 */
+  /* 1.1 */
+  const usph_field_extra* field_extras;  /* parallel to fields */
+  uint64_t step;              /* steps taken before this one (0 at the first; settling steps count not) */
+  uint64_t seed;              /* the scene's seed: randomness as a function of (seed, id, step) */
+  /* Current index of each particle id (ids are stable; indices change as particles are re-sorted
+   * every step): index_of_id[id] for id < id_count, USPH_NO_PARTICLE for an id no particle has. */
+  const uint32_t* index_of_id;
+  uint32_t id_count;
+  uint32_t round;             /* passes of an iteration: the round, from 1; others 0 */
+  /* Passes with USPH_PASS_ON_WEIGHT_RISE/FALL: USPH_TRANSITION_* of particle i; NULL for others. */
+  const uint8_t* transition;
+  const char* const* set_names;  /* the scene's particle sets, by index (the `set` field) */
+  uint32_t set_count;
 };
 
 struct usph_batch {
@@ -275,6 +405,13 @@ struct usph_batch {
    * other fields have NULL data here (read them through the context, by particle index). */
   const usph_field_view* candidate_fields;
   const float* candidate_weight;       /* the behavior's weight on each slot's particle */
+
+  /* 1.1 */
+  /* Passes of an iteration, and cluster passes with reduction_count: the doubles this batch adds
+   * into (zeroed for it; a cluster's update and run get the cluster's sum here, read-only). */
+  double* reduction;
+  /* Cluster passes with cluster_state_count: the cluster's state (writable in update only). */
+  double* cluster_state;
 };
 
 struct usph_message {
@@ -286,6 +423,8 @@ struct usph_message {
 /* The entry point every plugin exports (see USPH_ENTRY_POINT_NAME). Returns NULL when the
  * plugin cannot serve a host of that ABI major version. */
 typedef const usph_plugin* (*usph_plugin_entry_fn)(uint32_t host_abi_major, uint32_t host_abi_minor);
+/* Its prototype, for plugins to define (C: `USPH_EXPORT const usph_plugin* usph_plugin_entry(...)`). */
+USPH_EXPORT const usph_plugin* usph_plugin_entry(uint32_t host_abi_major, uint32_t host_abi_minor);
 
 #ifdef __cplusplus
 }
