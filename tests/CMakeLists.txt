@@ -22,7 +22,10 @@ set(USPH_TEST_DEFINITIONS
   USPH_TEST_EXTRA_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/plugins"
   USPH_TEST_BAD_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/bad_plugins"
   USPH_TEST_SCENE_DIR="${PROJECT_SOURCE_DIR}/scenes"
-  USPH_TEST_BAD_SCENE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/bad_scenes")
+  USPH_TEST_BAD_SCENE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/bad_scenes"
+  USPH_TEST_ABI_1_0_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/abi_1_0/plugins"
+  USPH_TEST_ABI_1_0_HANDMADE_DIR="${CMAKE_CURRENT_BINARY_DIR}/abi_1_0/handmade"
+  USPH_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_compile_definitions(usph_unit_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 # test_cell_batches.cpp compiles the fluid's cell loops (fluid_cells.hpp and the loop file it names),
 # test_box_walls.cpp the box walls' kernel integrals.
@@ -62,6 +65,9 @@ add_test(NAME scene_temperature_fade COMMAND usph_physics_tests "--test-case=tem
 # Plugins the tests load: ones made to be refused, and test-only behaviors.
 add_subdirectory(bad_plugins)
 add_subdirectory(plugins)
+# Plugins of ABI 1.0 (frozen headers, and declarations of the 1.0 sizes made by hand).
+add_subdirectory(abi_1_0)
+add_dependencies(usph_unit_tests cohesion_abi_1_0 number_density_abi_1_0 sized_1_0)
 
 # The command line and the installed tree, as a user meets them.
 add_test(NAME cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.sh $<TARGET_FILE:usph>

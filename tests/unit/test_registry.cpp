@@ -2,7 +2,12 @@
 // with a message that names the fault, and the registry goes on.
 #include "support.hpp"
 
+#include <usph/standard_names.h>
+
 #include <doctest/doctest.h>
+#include <fmt/format.h>
+
+#include <cstddef>
 
 using namespace usph;
 
@@ -52,12 +57,16 @@ TEST_CASE("faulty plugins are refused with a message naming the fault") {
   CHECK(refusal_of("bad_unknown_access").find("unknown access mode 0") != std::string::npos);
   CHECK(refusal_of("bad_shared_field_type").find("shared field 'wall_volume' must be declared with type float") !=
         std::string::npos);
+  CHECK(refusal_of("bad_struct_size")
+            .find(fmt::format("plugin 'bad_struct_size': behavior 'bad_struct_size': pass struct_size {} is smaller than "
+                              "the {} bytes of its first ABI version",
+                              offsetof(usph_pass_decl, run), offsetof(usph_pass_decl, after))) != std::string::npos);
 }
 
 TEST_CASE("a folder of faulty plugins beside good ones: the good ones still load") {
   engine::Registry registry;
   registry.load_directories({test::bad_plugin_dir, test::plugin_dir});
-  CHECK(registry.failures().size() == 11);
+  CHECK(registry.failures().size() == 12);
   CHECK(registry.find("fluid") != nullptr);
   for (const auto& failure : registry.failures()) CHECK(failure.file.string().find("bad_") != std::string::npos);
 }
@@ -113,4 +122,101 @@ TEST_CASE("the library stays loaded while a behavior made from it lives") {
   REQUIRE(gravity->passes.at(0).run(&ctx, &batch, &message) == USPH_OK);
   CHECK(ay[0] == doctest::Approx(-9.81));
   CHECK(ay[1] == doctest::Approx(-9.81));
+}
+
+// ABI 1.0 plugins on this 1.1 host (tests/abi_1_0): the loader reads each struct only up to the
+// struct_size the plugin declared and gives the 1.1 members their defaults ("as in 1.0").
+namespace {
+
+const std::filesystem::path abi_1_0_plugin_dir = USPH_TEST_ABI_1_0_PLUGIN_DIR;
+const std::filesystem::path abi_1_0_handmade_dir = USPH_TEST_ABI_1_0_HANDMADE_DIR;
+
+// doctest cannot print function pointers: compare them here.
+template <class Function>
+bool absent(Function function) {
+  return function == nullptr;
+}
+
+void check_1_1_defaults(const engine::BehaviorType& type) {
+  CAPTURE(type.id);
+  CHECK(type.iterations.empty());
+  for (const auto& field : type.fields) {
+    CAPTURE(field.name);
+    CHECK(field.components == (field.type == USPH_FIELD_VEC3 ? 3u : 1u));
+    CHECK(field.capacity == 1);
+  }
+  for (const auto& pass : type.passes) {
+    CAPTURE(pass.name);
+    CHECK(pass.after.empty());
+    CHECK(absent(pass.emit));
+    CHECK(pass.reduction_count == 0);
+    CHECK(pass.cluster_state_count == 0);
+    CHECK(absent(pass.reduce));
+    CHECK(absent(pass.update));
+    CHECK((pass.flags & (USPH_PASS_ON_WEIGHT_RISE | USPH_PASS_ON_WEIGHT_FALL)) == 0);
+  }
+}
+
+}  // namespace
+
+TEST_CASE("test plugins built against the frozen 1.0 headers load as ABI 1.0 with the 1.1 members defaulted") {
+  engine::Registry registry;
+  registry.load_directories({abi_1_0_plugin_dir});
+  INFO((registry.failures().empty() ? "" : registry.failures()[0].reason));
+  REQUIRE(registry.failures().empty());
+  for (const char* id : {"cohesion", "number_density"}) {
+    const engine::BehaviorType* type = registry.find(id);
+    REQUIRE(type != nullptr);
+    CHECK(type->plugin->abi_major == 1);
+    CHECK(type->plugin->abi_minor == 0);
+    check_1_1_defaults(*type);
+  }
+  const engine::BehaviorType& number_density = *registry.find("number_density");
+  REQUIRE(number_density.passes.size() == 1);
+  CHECK((number_density.passes[0].flags & USPH_PASS_CELL_BATCHES) != 0);
+  REQUIRE(number_density.fields.size() == 1);
+  CHECK(number_density.fields[0].name == "number_density");
+}
+
+TEST_CASE("declarations of the 1.0 struct sizes made by hand load, walked at their stride, and run") {
+  engine::Registry registry;
+  REQUIRE(registry.load_file(abi_1_0_handmade_dir / "usph_sized_1_0.so"));
+  const engine::BehaviorType* type = registry.find("sized_1_0");
+  REQUIRE(type != nullptr);
+  CHECK(type->plugin->abi_minor == 0);
+  REQUIRE(type->fields.size() == 2);
+  CHECK(type->fields[1].name == "marked_twice");
+  CHECK(type->fields[1].doc == "2 * marked, set by `double_mark`.");
+  REQUIRE(type->passes.size() == 2);
+  CHECK(type->passes[1].name == "double_mark");
+  REQUIRE(type->passes[1].accesses.size() == 2);
+  CHECK(type->passes[1].accesses[1].field == "marked_twice");
+  check_1_1_defaults(*type);
+
+  // One step of a scene with the behavior on one of two sets: both passes ran where it is on.
+  const auto scene = test::write_temp("sized_1_0.json", R"({ "usph_scene": 1, "dimension": 2, "spacing": 0.1,
+      "time": { "end": 0.01, "fixed_step": 0.001 },
+      "particle_sets": [ { "name": "on", "box": { "min": [0, 0], "max": [0.3, 0.3] } },
+                         { "name": "off", "box": { "min": [1, 0], "max": [1.3, 0.3] } } ],
+      "behaviors": [ { "type": "sized_1_0", "particles": ["on"] } ] })");
+  engine::SceneErrors errors(scene);
+  engine::SceneDesc desc = engine::read_scene(scene, errors);
+  if (errors.empty()) engine::resolve_behaviors(desc, registry, errors);
+  INFO(errors.joined());
+  REQUIRE(errors.empty());
+  engine::Simulation sim(desc);
+  sim.step();
+  const auto& p = sim.particles();
+  const int set = p.find(USPH_FIELD_SET), marked = p.find("marked"), twice = p.find("marked_twice");
+  REQUIRE(marked >= 0);
+  REQUIRE(twice >= 0);
+  std::size_t on = 0;
+  for (uint32_t i = 0; i < p.size(); ++i) {
+    const float want = p.ints(set)[i] == 0 ? 1.0f : 0.0f;
+    on += want == 1.0f;
+    CHECK(p.floats(marked)[i] == want);
+    CHECK(p.floats(twice)[i] == 2 * want);
+  }
+  CHECK(on > 0);
+  CHECK(on < p.size());
 }
