@@ -1,11 +1,12 @@
 # usph_add_behavior_plugin(<name> SOURCES <files>... [INSTALL_DIR <dir>] [OUTPUT_DIR <dir>] [NO_INSTALL])
 #
 # Builds a behavior plugin the way the engine expects: a MODULE library named usph_<name>,
-# C++20, hidden visibility (only usph_plugin_entry is exported), no undefined symbols, linked
-# against the SDK target only, installed into <prefix>/lib/usph/plugins (or INSTALL_DIR;
-# pass INSTALL_DIR ${USPH_INSTALLED_PLUGIN_DIR} to install beside usph's own plugins). The
-# plugin's source folder is on its include path, so <usph/simd_paths.inc> finds the loop file
-# it is given (USPH_SIMD_PATHS_FILE) there.
+# C++20 (or C from .c sources: usph/abi.h alone is C11), hidden visibility (only
+# usph_plugin_entry is exported), no undefined symbols, linked against the SDK target only,
+# installed into <prefix>/lib/usph/plugins (or INSTALL_DIR; pass INSTALL_DIR
+# ${USPH_INSTALLED_PLUGIN_DIR} to install beside usph's own plugins). The plugin's source folder
+# is on its include path, so <usph/simd_paths.inc> finds the loop file it is given
+# (USPH_SIMD_PATHS_FILE) there.
 include_guard(GLOBAL)
 
 function(usph_add_behavior_plugin name)
@@ -20,6 +21,7 @@ function(usph_add_behavior_plugin name)
   set_target_properties(${name} PROPERTIES
     PREFIX ""
     OUTPUT_NAME "usph_${name}"
+    C_VISIBILITY_PRESET hidden
     CXX_VISIBILITY_PRESET hidden
     VISIBILITY_INLINES_HIDDEN ON)
   if(ARG_OUTPUT_DIR)

@@ -9,3 +9,10 @@ foreach(name probe thrower nan_source cohesion number_density hold_centre)
 endforeach()
 usph_add_behavior_plugin(template_drag SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/../../sdk/template/drag.cpp
   OUTPUT_DIR ${CMAKE_CURRENT_BINARY_DIR} NO_INSTALL)
+# A plugin in plain C11 (usph/abi.h only, no C++ layer). It and the template are built with
+# warnings as errors, so usph/abi.h (with its entry point prototype) stays clean C11 and, with
+# USPH_PLUGIN, clean C++20.
+usph_add_behavior_plugin(buoyancy SOURCES buoyancy.c OUTPUT_DIR ${CMAKE_CURRENT_BINARY_DIR} NO_INSTALL)
+set_target_properties(buoyancy PROPERTIES C_STANDARD 11 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+target_compile_options(buoyancy PRIVATE -Wall -Wextra -Wpedantic -Werror)
+target_compile_options(template_drag PRIVATE -Wall -Wextra -Wpedantic -Werror)
