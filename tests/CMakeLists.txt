@@ -68,6 +68,8 @@ add_subdirectory(plugins)
 # Plugins of ABI 1.0 (frozen headers, and declarations of the 1.0 sizes made by hand).
 add_subdirectory(abi_1_0)
 add_dependencies(usph_unit_tests cohesion_abi_1_0 number_density_abi_1_0 sized_1_0)
+# docs/scene-format.md against the scene reader's keys.
+target_sources(usph_unit_tests PRIVATE unit/test_scene_format.cpp)
 
 # The command line and the installed tree, as a user meets them.
 add_test(NAME cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.sh $<TARGET_FILE:usph>

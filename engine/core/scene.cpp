@@ -117,6 +117,7 @@ class ObjectReader {
   // Call last: every key not asked for is an error.
   void reject_unknown_keys() {
     if (!valid_) return;
+    errors_.note_known_keys(pointer_, known_);
     std::vector<std::string> known(known_.begin(), known_.end());
     for (const auto& [key, value] : node_.items())
       if (!known_.count(key))
@@ -658,6 +659,19 @@ void check_named_fields(const SceneDesc& scene, SceneErrors& errors) {
 
 void SceneErrors::add(const std::string& where, const std::string& message) {
   lines_.push_back(fmt::format("{}:{}: {}", file_.string(), where.empty() ? "/" : where, message));
+}
+
+void SceneErrors::note_known_keys(const std::string& object, const std::set<std::string>& keys) {
+  std::string pattern;
+  for (std::size_t start = 1; start <= object.size(); ) {  // each "/segment" of the pointer
+    const std::size_t end = std::min(object.find('/', start), object.size());
+    const std::string segment = object.substr(start, end - start);
+    const bool index =
+        !segment.empty() && std::all_of(segment.begin(), segment.end(), [](char c) { return c >= '0' && c <= '9'; });
+    pattern += "/" + (index ? std::string("*") : segment);
+    start = end + 1;
+  }
+  known_keys_[pattern.empty() ? "/" : pattern].insert(keys.begin(), keys.end());
 }
 
 std::string SceneErrors::joined() const { return fmt::format("{}", fmt::join(lines_, "\n")); }

@@ -10,6 +10,8 @@
 
 #include <array>
 #include <filesystem>
+#include <map>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -28,9 +30,16 @@ class SceneErrors {
   std::string joined() const;  // one error per line
   const std::filesystem::path& file() const { return file_; }
 
+  // Every key the reader knows in each object it read, given there or not, by the object's JSON
+  // pointer with array indices as '*' ("/particle_sets/*/box"): what docs/scene-format.md must
+  // document (tests/unit/test_scene_format.cpp).
+  void note_known_keys(const std::string& object, const std::set<std::string>& keys);
+  const std::map<std::string, std::set<std::string>>& known_keys() const { return known_keys_; }
+
  private:
   std::filesystem::path file_;
   std::vector<std::string> lines_;
+  std::map<std::string, std::set<std::string>> known_keys_;
 };
 
 enum class ShapeKind { box, sphere, container };
