@@ -35,3 +35,5 @@ endif()
 usph_sanitize_finish()
 
 install(DIRECTORY scenes/ DESTINATION ${CMAKE_INSTALL_DATADIR}/usph/scenes)
+# The references for plugin and scene authors, beside the template (share/doc/usph).
+install(FILES docs/plugin-guide.md docs/behaviors.md docs/scene-format.md DESTINATION ${CMAKE_INSTALL_DOCDIR})

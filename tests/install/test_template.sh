@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # A third party's whole path, from the installed tree alone: copy the installed template, build
-# it out of tree against find_package(usph), list it, pass usph conform, run its scene.
+# it out of tree against find_package(usph) (Release by default), list it, pass usph conform —
+# directly and through the template's own ctest (usph::usph) —, run its scene.
 # Usage: test_template.sh <build dir> <work dir> <cmake> <generator> <C++ compiler>
 set -uo pipefail
 build=$1; work=$2; cmake=$3; generator=$4; cxx=$5
@@ -17,6 +18,7 @@ cp -r "$prefix/share/usph/template" "$work/my_plugin"
 cd "$work/my_plugin"
 "$cmake" -S . -B build -G "$generator" -DCMAKE_CXX_COMPILER="$cxx" -DCMAKE_PREFIX_PATH="$prefix" \
   >"$work/configure.log" 2>&1 || fail "configuring the template against the installed package" "$work/configure.log"
+grep -q "^CMAKE_BUILD_TYPE:STRING=Release$" build/CMakeCache.txt || fail "the template does not build Release by default"
 "$cmake" --build build >"$work/build.log" 2>&1 || fail "building the template" "$work/build.log"
 [ -f build/usph_drag.so ] || fail "no build/usph_drag.so"
 nm -D --defined-only build/usph_drag.so | awk '$2 ~ /^[TDBW]$/ { print $3 }' >"$work/exports.txt"
@@ -27,7 +29,15 @@ grep -q "^drag 1.0.0" "$work/plugins.txt" || fail "usph plugins --plugin-path bu
 grep -q "^gravity " "$work/plugins.txt" || fail "the installed plugins are not listed beside it" "$work/plugins.txt"
 env -u USPH_PLUGIN_PATH "$usph" conform build/usph_drag.so >"$work/conform.txt" 2>&1 || fail "usph conform" "$work/conform.txt"
 grep -q "0 failed" "$work/conform.txt" || fail "usph conform report" "$work/conform.txt"
+# The template's own test: usph conform through the package's usph::usph, the installed usph.
+ctest=$(dirname "$cmake")/ctest
+env -u USPH_PLUGIN_PATH "$ctest" --test-dir build -N -V >"$work/ctest_list.txt" 2>&1
+grep -q "Test command: $usph \"*conform" "$work/ctest_list.txt" ||
+  fail "the template's test does not run the installed usph conform" "$work/ctest_list.txt"
+env -u USPH_PLUGIN_PATH "$ctest" --test-dir build --output-on-failure >"$work/ctest.txt" 2>&1 ||
+  fail "the template's ctest" "$work/ctest.txt"
+grep -q "100% tests passed, 0 tests failed out of 1" "$work/ctest.txt" || fail "the template's ctest report" "$work/ctest.txt"
 env -u USPH_PLUGIN_PATH "$usph" run scene.json --end-time 0.1 --out frames -q >"$work/run.txt" 2>&1 ||
   fail "usph run scene.json" "$work/run.txt"
 [ -s frames/frame_00003.ply ] || fail "no frames from the template's scene" "$work/run.txt"
-echo "template installed, built against the package, listed, conformed and run: 1 passed, 0 failed"
+echo "template installed, built against the package, listed, conformed (also by its ctest) and run: 1 passed, 0 failed"
