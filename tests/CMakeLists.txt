@@ -94,8 +94,10 @@ endforeach()
 foreach(plugin cohesion number_density hold_centre template_drag)
   add_test(NAME conform_example_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
 endforeach()
-# A plugin in plain C (tests/plugins/buoyancy.c: usph/abi.h only).
+# A plugin in plain C (tests/plugins/buoyancy.c: usph/abi.h only): conform, and Archimedes.
 add_test(NAME conform_c_buoyancy COMMAND usph conform $<TARGET_FILE:buoyancy>)
+target_sources(usph_unit_tests PRIVATE unit/test_buoyancy.cpp)
+add_dependencies(usph_unit_tests buoyancy)
 # Passes that do nothing at the defaults, checked with property values that switch them on.
 add_test(NAME conform_box_walls_friction COMMAND usph conform $<TARGET_FILE:box_walls> --set wall_viscosity=0.01)
 
