@@ -53,14 +53,12 @@ static uint32_t upthrust(const usph_pass_context* context, const usph_batch* bat
   return USPH_OK;
 }
 
-static const double kEarthGravity[3] = {0.0, -9.81, 0.0};
-
 static const usph_property_decl kProperties[] = {
     {.struct_size = sizeof(usph_property_decl), .type = USPH_PROP_SCALAR, .blend = USPH_BLEND_MEAN,
      .name = "ambient_density", .default_value = {1000.0, 0.0, 0.0}, .min_value = 0.0, .max_value = 1e5,
      .unit = "kg/m^3", .doc = "Density of the fluid the particles are immersed in (not simulated)."},
     {.struct_size = sizeof(usph_property_decl), .type = USPH_PROP_VEC3, .blend = USPH_BLEND_MEAN,
-     .name = "gravity", .default_value = {kEarthGravity[0], kEarthGravity[1], kEarthGravity[2]},
+     .name = "gravity", .default_value = {0.0, -9.81, 0.0},
      .min_value = -1e3, .max_value = 1e3, .unit = "m/s^2",
      .doc = "Gravity the ambient fluid is under; give a gravity behavior the same."}};
 
