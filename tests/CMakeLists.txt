@@ -109,7 +109,8 @@ add_test(NAME docs COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/docs/check_docs.sh $
 # A third party's whole path: install, copy the template, build it against the installed
 # package, list it, conform it, run its scene.
 add_test(NAME install_template COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/test_template.sh ${CMAKE_BINARY_DIR}
-  ${CMAKE_CURRENT_BINARY_DIR}/template_work ${CMAKE_COMMAND} ${CMAKE_GENERATOR} ${CMAKE_CXX_COMPILER})
+  ${CMAKE_CURRENT_BINARY_DIR}/template_work ${CMAKE_COMMAND} ${CMAKE_GENERATOR} ${CMAKE_CXX_COMPILER} ${CMAKE_C_COMPILER}
+  ${PROJECT_SOURCE_DIR})
 add_test(NAME conform_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_conform_cli.sh $<TARGET_FILE:usph>
   ${USPH_PLUGIN_OUTPUT_DIR} ${CMAKE_CURRENT_BINARY_DIR}/conform_plugins ${CMAKE_CURRENT_BINARY_DIR}/conform_cli_work)
 add_test(NAME resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_resume.sh $<TARGET_FILE:usph>

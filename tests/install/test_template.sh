@@ -2,9 +2,11 @@
 # A third party's whole path, from the installed tree alone: copy the installed template, build
 # it out of tree against find_package(usph) (Release by default), list it, pass usph conform —
 # directly and through the template's own ctest (usph::usph) —, run its scene.
-# Usage: test_template.sh <build dir> <work dir> <cmake> <generator> <C++ compiler>
+# Then a plugin in plain C (tests/plugins/buoyancy.c) in a project of the C language alone, against
+# the same package: it builds without a C++ compiler and passes usph conform.
+# Usage: test_template.sh <build dir> <work dir> <cmake> <generator> <C++ compiler> <C compiler> <source dir>
 set -uo pipefail
-build=$1; work=$2; cmake=$3; generator=$4; cxx=$5
+build=$1; work=$2; cmake=$3; generator=$4; cxx=$5; cc=$6; src=$7
 rm -rf "$work" && mkdir -p "$work"
 prefix="$work/prefix"
 usph="$prefix/bin/usph"
@@ -40,4 +42,18 @@ grep -q "100% tests passed, 0 tests failed out of 1" "$work/ctest.txt" || fail "
 env -u USPH_PLUGIN_PATH "$usph" run scene.json --end-time 0.1 --out frames -q >"$work/run.txt" 2>&1 ||
   fail "usph run scene.json" "$work/run.txt"
 [ -s frames/frame_00003.ply ] || fail "no frames from the template's scene" "$work/run.txt"
-echo "template installed, built against the package, listed, conformed (also by its ctest) and run: 1 passed, 0 failed"
+
+mkdir -p "$work/c_plugin" && cd "$work/c_plugin"
+cp "$src/tests/plugins/buoyancy.c" .
+cat >CMakeLists.txt <<'CMAKE'
+cmake_minimum_required(VERSION 3.25)
+project(c_plugin LANGUAGES C)
+find_package(usph 0.1 REQUIRED)
+usph_add_behavior_plugin(buoyancy SOURCES buoyancy.c)
+CMAKE
+"$cmake" -S . -B build -G "$generator" -DCMAKE_C_COMPILER="$cc" -DCMAKE_PREFIX_PATH="$prefix" \
+  >"$work/c_configure.log" 2>&1 || fail "configuring a C-only plugin project against the package" "$work/c_configure.log"
+"$cmake" --build build >"$work/c_build.log" 2>&1 || fail "building the C plugin" "$work/c_build.log"
+env -u USPH_PLUGIN_PATH "$usph" conform build/usph_buoyancy.so >"$work/c_conform.txt" 2>&1 ||
+  fail "usph conform on the C plugin" "$work/c_conform.txt"
+echo "template installed, built against the package, listed, conformed (also by its ctest) and run; a C-only plugin project built and conformed: 1 passed, 0 failed"
