@@ -19,6 +19,7 @@ add_library(usph_engine STATIC
   core/blending.cpp
   core/pass_graph.cpp
   core/cell_batches.cpp
+  core/cluster_passes.cpp
   core/simulation.cpp
   core/settle.cpp
   core/runner.cpp

@@ -13,6 +13,8 @@ add_executable(usph_unit_tests
   unit/test_timeline.cpp
   unit/test_box_walls.cpp
   unit/test_periodic_scene.cpp
+  unit/test_rigid_cluster.cpp
+  unit/test_field_clash.cpp
 )
 target_link_libraries(usph_unit_tests PRIVATE usph_engine doctest::doctest)
 
@@ -31,7 +33,7 @@ target_compile_definitions(usph_unit_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 # test_box_walls.cpp the box walls' kernel integrals.
 target_include_directories(usph_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/plugins/fluid
   ${PROJECT_SOURCE_DIR}/plugins/box_walls)
-add_dependencies(usph_unit_tests gravity fluid boundary heat_source probe thrower nan_source)
+add_dependencies(usph_unit_tests gravity fluid boundary heat_source probe thrower nan_source rigid_cluster grams_density)
 add_test(NAME unit COMMAND usph_unit_tests)
 
 # Physics checks against analytic and experimental results; one CTest entry per case so
@@ -83,7 +85,8 @@ add_subdirectory(conform_plugins)
 target_sources(usph_unit_tests PRIVATE unit/test_conform.cpp)
 target_compile_definitions(usph_unit_tests PRIVATE
   USPH_TEST_CONFORM_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/conform_plugins")
-add_dependencies(usph_unit_tests ${USPH_FAULTY_PLUGIN_TARGETS} cohesion number_density hold_centre template_drag)
+add_dependencies(usph_unit_tests ${USPH_FAULTY_PLUGIN_TARGETS} cohesion number_density hold_centre template_drag
+  rigid_cluster compression grams_density)
 get_property(usph_plugin_folders DIRECTORY ${PROJECT_SOURCE_DIR}/plugins PROPERTY SUBDIRECTORIES)
 foreach(folder ${usph_plugin_folders})
   get_property(usph_folder_targets DIRECTORY ${folder} PROPERTY BUILDSYSTEM_TARGETS)
@@ -91,13 +94,17 @@ foreach(folder ${usph_plugin_folders})
     add_test(NAME conform_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
   endforeach()
 endforeach()
-foreach(plugin cohesion number_density hold_centre template_drag)
+foreach(plugin cohesion number_density hold_centre rigid_cluster template_drag)
   add_test(NAME conform_example_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
 endforeach()
 # A plugin in plain C (tests/plugins/buoyancy.c: usph/abi.h only): conform, and Archimedes.
 add_test(NAME conform_c_buoyancy COMMAND usph conform $<TARGET_FILE:buoyancy>)
 target_sources(usph_unit_tests PRIVATE unit/test_buoyancy.cpp)
 add_dependencies(usph_unit_tests buoyancy)
+# compression reads fluid's density: checked with fluid loaded; tests/cli/test_conform_cli.sh
+# runs it alone (fails, naming --with fluid), with fluid's file, and grams_density with fluid (refused).
+add_test(NAME conform_example_compression_with_fluid COMMAND usph conform $<TARGET_FILE:compression> --with fluid
+  --plugin-path ${USPH_PLUGIN_OUTPUT_DIR})
 # Passes that do nothing at the defaults, checked with property values that switch them on.
 add_test(NAME conform_box_walls_friction COMMAND usph conform $<TARGET_FILE:box_walls> --set wall_viscosity=0.01)
 
@@ -112,7 +119,8 @@ add_test(NAME install_template COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/
   ${CMAKE_CURRENT_BINARY_DIR}/template_work ${CMAKE_COMMAND} ${CMAKE_GENERATOR} ${CMAKE_CXX_COMPILER} ${CMAKE_C_COMPILER}
   ${PROJECT_SOURCE_DIR})
 add_test(NAME conform_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_conform_cli.sh $<TARGET_FILE:usph>
-  ${USPH_PLUGIN_OUTPUT_DIR} ${CMAKE_CURRENT_BINARY_DIR}/conform_plugins ${CMAKE_CURRENT_BINARY_DIR}/conform_cli_work)
+  ${USPH_PLUGIN_OUTPUT_DIR} ${CMAKE_CURRENT_BINARY_DIR}/conform_plugins ${CMAKE_CURRENT_BINARY_DIR}/conform_cli_work
+  ${CMAKE_CURRENT_BINARY_DIR}/plugins)
 add_test(NAME resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_resume.sh $<TARGET_FILE:usph>
   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/resume_work)
 

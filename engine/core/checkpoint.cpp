@@ -4,6 +4,8 @@
 #include <nlohmann/json.hpp>
 
 #include <algorithm>
+#include <bit>
+#include <charconv>
 #include <cstring>
 #include <fstream>
 #include <sstream>
@@ -28,6 +30,38 @@ void append(std::string& out, const T& value) {
 
 [[noreturn]] void refuse(const std::filesystem::path& file, const std::string& why) {
   throw CheckpointError(fmt::format("checkpoint '{}' refused: {}", file.string(), why));
+}
+
+// ---- section "cluster_state": the state cluster passes keep (ABI 1.1), bit for bit as hex ----
+
+nlohmann::json cluster_state_section(const Simulation& simulation) {
+  nlohmann::json section = nlohmann::json::array();
+  for (const ClusterState& state : simulation.cluster_states()) {
+    std::string hex;
+    hex.reserve(state.values.size() * 16);
+    for (const double v : state.values) hex += fmt::format("{:016x}", std::bit_cast<uint64_t>(v));
+    section.push_back({{"pass", state.pass}, {"doubles", state.doubles}, {"values", hex}});
+  }
+  return section;
+}
+
+void restore_cluster_state(const nlohmann::json& header, const std::filesystem::path& file, Simulation& simulation) {
+  std::vector<ClusterState> states;
+  for (const nlohmann::json& entry : header.value("cluster_state", nlohmann::json::array())) {
+    ClusterState& state = states.emplace_back();
+    state.pass = entry.at("pass").get<std::string>();
+    state.doubles = entry.at("doubles").get<uint32_t>();
+    const std::string hex = entry.at("values").get<std::string>();
+    if (state.doubles == 0 || hex.size() % (16 * std::size_t(state.doubles)) != 0)
+      refuse(file, fmt::format("cluster state of pass '{}' is not whole clusters of {} doubles", state.pass, state.doubles));
+    for (std::size_t k = 0; k < hex.size(); k += 16) {
+      uint64_t bits = 0;
+      const auto [end, error] = std::from_chars(hex.data() + k, hex.data() + k + 16, bits, 16);
+      if (error != std::errc() || end != hex.data() + k + 16) refuse(file, fmt::format("cluster state of pass '{}' is not hex", state.pass));
+      state.values.push_back(std::bit_cast<double>(bits));
+    }
+  }
+  simulation.restore_cluster_states(std::move(states));
 }
 
 }  // namespace
@@ -65,7 +99,8 @@ void write_checkpoint(const std::filesystem::path& file, const Simulation& simul
       {"settle", {{"steps", state.settle.steps}, {"time", state.settle.time}, {"max_speed", state.settle.max_speed},
                   {"resets", state.settle.resets}, {"converged", state.settle.converged}}},
       {"particles", p.size()},
-      {"fields", fields}};
+      {"fields", fields},
+      {"cluster_state", cluster_state_section(simulation)}};
   const std::string header_text = header.dump();
   std::string out(kMagic, sizeof kMagic);
   append(out, static_cast<uint32_t>(header_text.size()));
@@ -143,6 +178,7 @@ uint64_t read_checkpoint(const std::filesystem::path& file, Simulation& simulati
   state.settle.max_speed = settle.value("max_speed", 0.0);
   state.settle.resets = settle.value("resets", uint64_t{0});
   state.settle.converged = settle.value("converged", false);
+  restore_cluster_state(header, file, simulation);
   simulation.restore(state);
   return header.at("frames").get<uint64_t>();
 }

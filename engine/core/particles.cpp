@@ -10,8 +10,8 @@ namespace usph::engine {
 
 int ParticleStore::add_field(const FieldInfo& info) {
   if (int k = find(info.name); k >= 0) {
-    if (fields_[k].info.type != info.type)
-      throw std::invalid_argument("field '" + info.name + "' declared with two different types (by '" +
+    if (fields_[k].info.type != info.type || fields_[k].info.unit != info.unit)
+      throw std::invalid_argument("field '" + info.name + "' declared with two different types or units (by '" +
                                   fields_[k].info.owner + "' and '" + info.owner + "')");
     return k;
   }

@@ -315,6 +315,33 @@ int BehaviorType::find_property(std::string_view name) const {
   return -1;
 }
 
+namespace {
+
+std::string field_declaration(const FieldInfo& f, const BehaviorType& type) {
+  std::string shape = to_string(f.type);
+  if (f.type == USPH_FIELD_FLOATS || f.type == USPH_FIELD_INTS) shape += fmt::format(" of {}", f.components);
+  if (f.type == USPH_FIELD_LIST) shape += fmt::format(" of {} x {}", f.capacity, f.components);
+  return fmt::format("{} in '{}' by behavior '{}' (plugin '{}', {})", shape, f.unit, type.id, type.plugin ? type.plugin->name : "?",
+                     type.plugin ? type.plugin->file.string() : "?");
+}
+
+bool same_declaration(const FieldInfo& a, const FieldInfo& b) {
+  return a.type == b.type && a.unit == b.unit && a.components == b.components && a.capacity == b.capacity;
+}
+
+}  // namespace
+
+void check_field_declarations(const std::vector<const BehaviorType*>& types) {
+  for (std::size_t t = 0; t < types.size(); ++t)
+    for (const FieldInfo& field : types[t]->fields)
+      for (std::size_t u = 0; u < t; ++u)
+        for (const FieldInfo& earlier : types[u]->fields)
+          if (earlier.name == field.name && !same_declaration(earlier, field))
+            throw std::invalid_argument(fmt::format(
+                "field '{}' is declared as {} and as {}; behaviors that share a field must declare one type and one unit",
+                field.name, field_declaration(earlier, *types[u]), field_declaration(field, *types[t])));
+}
+
 const std::vector<SharedField>& shared_fields() {
   static const std::vector<SharedField> fields = {
       {USPH_FIELD_WALL_VOLUME, USPH_FIELD_FLOAT},

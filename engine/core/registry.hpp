@@ -122,6 +122,11 @@ struct SharedField {
 };
 const std::vector<SharedField>& shared_fields();
 
+// Behaviors that declare the same field name must agree on its type (components, capacity) and
+// unit: the engine keeps one column. Throws std::invalid_argument naming the field, both
+// behaviors and both plugins (name and file).
+void check_field_declarations(const std::vector<const BehaviorType*>& types);
+
 class Registry {
  public:
   // Loads every shared library in each folder (not recursive), in name order. Earlier folders

@@ -1,6 +1,7 @@
 #include "simulation.hpp"
 
 #include "cell_batches.hpp"
+#include "cluster_passes.hpp"
 #include "spawn.hpp"
 
 #include <usph/standard_names.h>
@@ -61,6 +62,7 @@ PeriodicDomain periodic_domain(const SceneDesc& scene) {
 }  // namespace
 
 Simulation::Simulation(const SceneDesc& scene) : scene_(scene) {
+  refuse_field_clashes();
   for (const FieldInfo& f : standard_fields()) particles_.add_field(f);
   for (const auto& b : scene_.behaviors)
     for (const FieldInfo& f : b.type->fields) {
@@ -82,6 +84,18 @@ Simulation::Simulation(const SceneDesc& scene) : scene_(scene) {
   blender_ = std::make_unique<Blender>(scene_, particles_);
   step_durations_.reserve(1 << 16);
   prepare();
+}
+
+// One column per field name: its declarations must agree (the field is shared, not merged).
+void Simulation::refuse_field_clashes() const {
+  std::vector<const BehaviorType*> types;
+  for (const auto& b : scene_.behaviors)
+    if (std::find(types.begin(), types.end(), b.type) == types.end()) types.push_back(b.type);
+  try {
+    check_field_declarations(types);
+  } catch (const std::invalid_argument& e) {
+    throw std::invalid_argument(fmt::format("{}:/behaviors: {}", scene_.file.string(), e.what()));
+  }
 }
 
 // Two sets sharing space put particles on top of each other, which no SPH force resolves.
@@ -529,44 +543,32 @@ void Simulation::run_group(const PassGroup& group) {
 }
 
 void Simulation::run_cluster_group(const PassGroup& group) {
-  const GraphNode& node = graph_.nodes()[group.nodes.front()];
-  const int field = particles_.find(node.pass->cluster_field);
-  const int32_t* cluster = particles_.ints(field);
-  const uint32_t n = particles_.size();
-  // Counting sort of particle indices by cluster id (ids < 0: in no cluster).
-  int32_t max_id = -1;
-  for (uint32_t i = 0; i < n; ++i) max_id = std::max(max_id, cluster[i]);
-  cluster_offsets_.assign(std::size_t(max_id) + 2, 0);
-  for (uint32_t i = 0; i < n; ++i)
-    if (cluster[i] >= 0) ++cluster_offsets_[cluster[i] + 1];
-  for (std::size_t c = 1; c < cluster_offsets_.size(); ++c) cluster_offsets_[c] += cluster_offsets_[c - 1];
-  cluster_members_.resize(cluster_offsets_.back());
-  cluster_ids_.assign(cluster_offsets_.begin(), cluster_offsets_.end() - 1);  // fill cursor per cluster
-  for (uint32_t i = 0; i < n; ++i)
-    if (cluster[i] >= 0) cluster_members_[cluster_ids_[cluster[i]]++] = i;
-
-  std::mutex error_mutex;
-  std::string error;
+  const int node_index = group.nodes.front();
+  const GraphNode& node = graph_.nodes()[node_index];
+  cluster_membership_.build(particles_.ints(particles_.find(node.pass->cluster_field)), particles_.size());
   const auto start = Clock::now();
-  tbb::parallel_for(int32_t(0), max_id + 1, [&](int32_t c) {
-    const uint32_t begin = cluster_offsets_[c], end = cluster_offsets_[c + 1];
-    if (begin == end) return;
-    usph_batch batch{};
-    batch.struct_size = sizeof(usph_batch);
-    batch.members = cluster_members_.data() + begin;
-    batch.member_count = end - begin;
-    batch.cluster_id = c;
-    char text[512] = {0};
-    usph_message message{sizeof(usph_message), sizeof(text), text};
-    if (node.pass->run(&contexts_[group.nodes.front()], &batch, &message) != USPH_OK) {
-      std::lock_guard lock(error_mutex);
-      if (error.empty()) error = text[0] ? text : "unspecified error";
-    }
-  });
-  pass_nanoseconds_[group.nodes.front()]->fetch_add(
+  const auto failure = run_cluster_pass(*node.pass, contexts_[node_index], cluster_membership_, cluster_scratch_,
+                                        cluster_state_of(node));
+  pass_nanoseconds_[node_index]->fetch_add(
       std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count());
-  if (!error.empty()) fail_pass(node, error);
+  if (failure) fail_pass(node, fmt::format("{}: {}", failure->batch, failure->message));
 }
+
+// The pass's persistent state, made (empty) the first time the pass runs; NULL without state.
+ClusterState* Simulation::cluster_state_of(const GraphNode& node) {
+  if (node.pass->cluster_state_count == 0) return nullptr;
+  const std::string& id = node.type->id;
+  for (ClusterState& state : cluster_states_)  // "id.name", compared without building it (no allocation)
+    if (state.pass.size() == id.size() + 1 + node.pass->name.size() && state.pass.starts_with(id) &&
+        state.pass[id.size()] == '.' && state.pass.ends_with(node.pass->name))
+      return &state;
+  ClusterState& state = cluster_states_.emplace_back();
+  state.pass = cluster_state_key(id, *node.pass);
+  state.doubles = node.pass->cluster_state_count;
+  return &state;
+}
+
+void Simulation::restore_cluster_states(std::vector<ClusterState> states) { cluster_states_ = std::move(states); }
 
 // Branch free, eight lanes of extremes at a time, so the compiler vectorizes it; a non-finite
 // value (NaN or Inf, which a product by zero turns into NaN) sends the block to a scalar rescan.

@@ -7,6 +7,7 @@
 
 #include "blending.hpp"
 #include "cell_batches.hpp"
+#include "cluster_passes.hpp"
 #include "neighbor_search.hpp"
 #include "pass_graph.hpp"
 #include "particles.hpp"
@@ -100,6 +101,9 @@ class Simulation {
   TimeState time_state() const { return {time_, last_dt_, steps_, max_speed_, max_acceleration_, settle_report_}; }
   // Restores a checkpoint's time state; the particle fields must have been restored already.
   void restore(const TimeState& state);
+  // The state of the cluster passes that keep one (ABI 1.1), for checkpoints.
+  const std::vector<ClusterState>& cluster_states() const { return cluster_states_; }
+  void restore_cluster_states(std::vector<ClusterState> states);
   // Everything a step needs before its passes: particles sorted by cell, neighbor lists,
   // weights and blended properties at the current time, the graph of the active behaviors.
   // step() calls it; call it directly to inspect the state (usph graph).
@@ -132,6 +136,7 @@ class Simulation {
   double choose_time_step();
   void run_group(const PassGroup& group);
   void run_cluster_group(const PassGroup& group);
+  ClusterState* cluster_state_of(const GraphNode& node);
   void prepare_contexts(double dt);
   void integrate_velocities(double dt);
   void integrate_positions(double dt);
@@ -139,6 +144,7 @@ class Simulation {
   [[noreturn]] void fail_pass(const GraphNode& node, const std::string& message) const;
   void run_group_checked(const PassGroup& group);
   void check_overlaps();
+  void refuse_field_clashes() const;
   void check_runaway(double dt);
   // settle.cpp: holding the sets not settled, and damping the settling particles' velocities.
   void hold_unsettled_sets(bool hold);
@@ -176,10 +182,11 @@ class Simulation {
   std::vector<CandidatePacking> packing_;
   std::vector<std::vector<usph_field_view>> candidate_views_;  // per arena thread
 
-  // Cluster membership, rebuilt per step for each cluster pass: members sorted by cluster.
-  std::vector<uint32_t> cluster_members_;
-  std::vector<uint32_t> cluster_offsets_;
-  std::vector<int32_t> cluster_ids_;
+  // Cluster passes: membership rebuilt for each (members sorted by cluster), the chunks and
+  // partial sums of reductions, and the state of each pass that keeps one (by pass key).
+  ClusterMembership cluster_membership_;
+  ClusterScratch cluster_scratch_;
+  std::vector<ClusterState> cluster_states_;
 
   int position_ = -1, velocity_ = -1, acceleration_ = -1, fixed_ = -1, set_ = -1;
   double time_ = 0;

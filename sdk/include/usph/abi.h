@@ -219,8 +219,10 @@ typedef struct usph_emission {
 typedef uint32_t (*usph_emit_fn)(const usph_pass_context* context, usph_emission* emission, usph_message* error);
 
 /* 1.1, cluster passes with per-cluster state: after the reduction over the cluster's members
- * (batch.reduction holds the sum over all of them), updates the cluster's state (batch.cluster_state)
- * once per cluster; then `run` scatters, member chunk by member chunk, with that state. */
+ * (batch.reduction holds the sum over all of them; batch.members all of them), updates the
+ * cluster's state (batch.cluster_state) once per cluster, clusters in parallel; then `run`
+ * scatters, member chunk by member chunk, with that state. Without a reduction (reduction_count
+ * 0) the update runs once per cluster before the one `run` of the cluster, reduction NULL. */
 typedef uint32_t (*usph_cluster_update_fn)(const usph_pass_context* context, const usph_batch* batch,
                                            usph_message* error);
 
@@ -249,10 +251,12 @@ typedef struct usph_pass_decl {
   const char* const* after;
   uint32_t after_count;
   usph_emit_fn emit;                 /* USPH_PASS_EMIT: required */
-  /* Cluster passes: doubles each member chunk's `reduce` adds into batch.reduction (summed over
-   * the cluster in member order, so the same bits for any thread count), and doubles of state
-   * each cluster keeps across steps (batch.cluster_state, saved in checkpoints, zero for a
-   * cluster first seen). With reduction_count 0 a cluster pass runs as in 1.0: one batch a cluster. */
+  /* Cluster passes: doubles each member chunk's `reduce` adds into batch.reduction (chunks of a
+   * fixed member count, ascending particle index, reduced in parallel and summed in chunk order,
+   * so the same bits for any thread count), and doubles of state each cluster keeps across steps
+   * (batch.cluster_state, saved in checkpoints, zero for a cluster first seen; `reduce` and `run`
+   * see it read-only, `reduce` as the previous step's update left it). With reduction_count 0 a
+   * cluster pass runs as in 1.0: one batch a cluster. */
   uint32_t reduction_count;
   uint32_t cluster_state_count;
   usph_pass_fn reduce;               /* member chunk by member chunk; required with reduction_count */
@@ -379,7 +383,8 @@ struct usph_batch {
    * list may hold some farther ones, which kernels weigh 0). NULL for other kinds. */
   const uint32_t* neighbor_offsets;
   const uint32_t* neighbor_indices;
-  /* Cluster passes: the particle indices of one cluster, and its id. NULL for other kinds. */
+  /* Cluster passes: the particle indices of one cluster (ascending), and its id; with a
+   * reduction, `reduce` and `run` get one chunk of them, `update` all. NULL for other kinds. */
   const uint32_t* members;
   uint32_t member_count;
   int32_t cluster_id;
@@ -410,7 +415,8 @@ struct usph_batch {
   /* Passes of an iteration, and cluster passes with reduction_count: the doubles this batch adds
    * into (zeroed for it; a cluster's update and run get the cluster's sum here, read-only). */
   double* reduction;
-  /* Cluster passes with cluster_state_count: the cluster's state (writable in update only). */
+  /* Cluster passes with cluster_state_count: the cluster's state, cluster_state_count doubles
+   * (writable in update only). */
   double* cluster_state;
 };
 

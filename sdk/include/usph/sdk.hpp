@@ -172,9 +172,22 @@ class Pass {
             static_cast<const float*>(f.data[2])};
   }
 
-  // Cluster passes: the members of this batch's cluster.
+  // Cluster passes: the members of this batch's cluster (with a reduction: of this chunk of it).
   std::span<const uint32_t> members() const { return {batch_->members, batch_->member_count}; }
   int32_t cluster_id() const { return batch_->cluster_id; }
+  // Cluster passes with reduction(): in `reduce`, this chunk's zeroed doubles to add into; in
+  // `update` and `run`, the sum over the whole cluster (read it only). Empty from a 1.0 host.
+  std::span<double> reduction() const {
+    if (!batch_ || !USPH_HAS_MEMBER(batch_, usph_batch, reduction) || !batch_->reduction) return {};
+    return {batch_->reduction, reduction_count_of()};
+  }
+  // Cluster passes with cluster_state(): the cluster's state, writable in `update` only.
+  std::span<double> cluster_state() const {
+    if (!batch_ || !USPH_HAS_MEMBER(batch_, usph_batch, cluster_state) || !batch_->cluster_state) return {};
+    return {batch_->cluster_state, cluster_state_count_};
+  }
+  // Set by the cluster trampolines from the pass's declaration (the batch does not carry counts).
+  void set_cluster_counts(uint32_t reduction, uint32_t state) { reduction_count_ = reduction, cluster_state_count_ = state; }
 
   ReadView<float> read(const char* name) const { return {float_data(name, false)}; }
   WriteView<float> write(const char* name) const { return {float_data(name, true)}; }
@@ -248,8 +261,12 @@ class Pass {
     throw PassError(std::string("property '") + name + "' is not declared by this behavior");
   }
 
+  uint32_t reduction_count_of() const { return reduction_count_; }
+
   const usph_pass_context& ctx_;
   const usph_batch* batch_;
+  uint32_t reduction_count_ = 0;
+  uint32_t cluster_state_count_ = 0;
 };
 
 // The scene's lattice constants — usph::laminar_factor() and usph::lattice_sums()
@@ -294,6 +311,23 @@ uint32_t pass_trampoline(const usph_pass_context* context, const usph_batch* bat
                          usph_message* error) noexcept {
   try {
     Fn(Pass(*context, batch));
+    return USPH_OK;
+  } catch (const std::exception& e) {
+    copy_message(error, e.what());
+  } catch (...) {
+    copy_message(error, "unknown exception");
+  }
+  return USPH_ERROR;
+}
+
+// Cluster passes with a reduction or state: the counts come from the declaration (template
+// arguments), since a batch carries pointers only.
+template <void (*Fn)(const Pass&), uint32_t Reduction, uint32_t State>
+uint32_t cluster_trampoline(const usph_pass_context* context, const usph_batch* batch, usph_message* error) noexcept {
+  try {
+    Pass pass(*context, batch);
+    pass.set_cluster_counts(Reduction, State);
+    Fn(pass);
     return USPH_OK;
   } catch (const std::exception& e) {
     copy_message(error, e.what());
@@ -363,6 +397,23 @@ class PassBuilder {
   PassBuilder& doc(std::string text) { d_.doc = pool_.keep(std::move(text)); return *this; }
   template <void (*Fn)(const Pass&)>
   PassBuilder& run() { d_.run = &detail::pass_trampoline<Fn>; return *this; }
+
+  // Cluster passes (ABI 1.1), declared together: `Reduce` adds Reduction doubles per member
+  // chunk into pass.reduction(); `Update` (may be nullptr) runs once per cluster with their sum
+  // and pass.cluster_state() (State doubles kept per cluster across steps, in checkpoints)
+  // writable; `Run` then scatters chunk by chunk with both read-only. Reduction 0 (and Reduce
+  // nullptr): no reduction, `Update` then `Run` once per cluster on all its members.
+  template <void (*Reduce)(const Pass&), void (*Update)(const Pass&), void (*Run)(const Pass&), uint32_t Reduction,
+            uint32_t State>
+  PassBuilder& cluster_reduction() {
+    static_assert((Reduction > 0) == (Reduce != nullptr), "a reduction needs both a count and a reduce function");
+    d_.reduction_count = Reduction;
+    d_.cluster_state_count = State;
+    if constexpr (Reduce != nullptr) d_.reduce = &detail::cluster_trampoline<Reduce, Reduction, State>;
+    if constexpr (Update != nullptr) d_.update = &detail::cluster_trampoline<Update, Reduction, State>;
+    d_.run = &detail::cluster_trampoline<Run, Reduction, State>;
+    return *this;
+  }
 
  private:
   PassBuilder& access(uint32_t mode, std::string field) {
