@@ -184,15 +184,17 @@ struct ConformArguments {
   bool json = false;
   int threads = 2;
   std::vector<std::string> settings;  // NAME=VALUE
+  std::vector<std::string> with;      // plugin files or behavior ids
+  std::vector<std::string> fields;    // NAME=VALUE
 };
 
-// --set NAME=VALUE: VALUE as JSON (a number, [x, y, z], true) or else as a string.
-nlohmann::json property_settings(const std::vector<std::string>& settings) {
+// --set (--field) NAME=VALUE: VALUE as JSON (a number, [x, y, z], true) or else as a string.
+nlohmann::json property_settings(const std::vector<std::string>& settings, const char* option = "--set") {
   nlohmann::json properties = nlohmann::json::object();
   for (const std::string& setting : settings) {
     const auto equals = setting.find('=');
     if (equals == std::string::npos || equals == 0)
-      throw std::invalid_argument(fmt::format("--set {}: expected NAME=VALUE", setting));
+      throw std::invalid_argument(fmt::format("{} {}: expected NAME=VALUE", option, setting));
     const std::string value = setting.substr(equals + 1);
     nlohmann::json parsed = nlohmann::json::parse(value, nullptr, false);
     properties[setting.substr(0, equals)] = parsed.is_discarded() ? nlohmann::json(value) : parsed;
@@ -201,12 +203,15 @@ nlohmann::json property_settings(const std::vector<std::string>& settings) {
 }
 
 // Exit 0 only when every check held.
-int command_conform(const ConformArguments& args) {
+int command_conform(const ConformArguments& args, const std::vector<fs::path>& plugin_path) {
   conform::Options options;
   options.behavior = args.behavior;
   options.threads = args.threads;
+  options.with = args.with;
+  options.plugin_path = plugin_path;
   try {
     options.properties = property_settings(args.settings);
+    options.fields = property_settings(args.fields, "--field");
     const conform::Report report = conform::check_plugin_in_child(args.plugin, options);
     if (args.json) fmt::print("{}\n", report.json().dump(2));
     else fmt::print("{}", report.text());
@@ -269,6 +274,10 @@ int main(int argc, char** argv) {
   conform_command->add_option("--threads", conform_args.threads, "N of the 1-thread vs N-thread check (default 2)")
       ->check(CLI::Range(2, 1024));
   conform_command->add_option("--set", conform_args.settings, "Check with this property value instead of the default: NAME=VALUE (repeatable)");
+  conform_command->add_option("--with", conform_args.with,
+                              "Also load this plugin (a file, or a behavior id on the plugin path) and run its passes with the checked ones (repeatable)");
+  conform_command->add_option("--field", conform_args.fields, "Start every particle with this field value: NAME=VALUE (repeatable)");
+  conform_command->add_option("--plugin-path", plugin_path, "Folder to look up --with behavior ids in (repeatable)");
 
   CLI11_PARSE(app, argc, argv);
   spdlog::set_pattern("[%H:%M:%S] %^%l%$ %v");
@@ -278,6 +287,6 @@ int main(int argc, char** argv) {
   if (*run_command) return command_run(run, plugin_path);
   if (*graph) return command_graph(scene, plugin_path, time, dot);
   if (*validate) return command_validate(scene, plugin_path);
-  if (*conform_command) return command_conform(conform_args);
+  if (*conform_command) return command_conform(conform_args, plugin_path);
   return kFailure;
 }

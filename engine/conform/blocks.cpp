@@ -116,15 +116,20 @@ std::vector<Block> standard_blocks() {
   return blocks;
 }
 
-SceneDesc default_scene(const BehaviorType& type, const Registry& registry, const nlohmann::json& properties) {
+SceneDesc default_scene(const BehaviorType& type, const Registry& registry, const nlohmann::json& properties,
+                        const std::vector<const BehaviorType*>& dependencies) {
   SceneDesc scene;
   scene.sets.emplace_back().name = "block";
-  BehaviorInstanceDesc& instance = scene.behaviors.emplace_back();
-  instance.name = instance.type_id = type.id;
-  instance.tracks.emplace_back();  // every particle, weight 1
-  instance.properties = nlohmann::json::object();
-  for (const auto& [name, value] : properties.items())
-    if (type.find_property(name) >= 0) instance.properties[name] = value;
+  auto add = [&](const BehaviorType& t, const nlohmann::json& values) {
+    BehaviorInstanceDesc& instance = scene.behaviors.emplace_back();
+    instance.name = instance.type_id = t.id;
+    instance.tracks.emplace_back();  // every particle, weight 1
+    instance.properties = nlohmann::json::object();
+    for (const auto& [name, value] : values.items())
+      if (t.find_property(name) >= 0) instance.properties[name] = value;
+  };
+  add(type, properties);
+  for (const BehaviorType* dependency : dependencies) add(*dependency, nlohmann::json::object());
   SceneErrors errors("--set");
   resolve_behaviors(scene, registry, errors);
   if (!errors.empty()) throw std::invalid_argument(errors.joined());
@@ -139,17 +144,22 @@ std::string RunSettings::label() const {
   return fmt::format("{}, {} thread{}, {}", weights, threads, threads == 1 ? "" : "s", batches);
 }
 
-Bench::Bench(const BehaviorType& type, const std::vector<FieldInfo>& fields, const SceneDesc& defaults, const Block& block)
+Bench::Bench(const BehaviorType& type, const std::vector<FieldInfo>& fields, const SceneDesc& defaults, const Block& block,
+             const std::vector<const BehaviorType*>& dependencies, const nlohmann::json& field_values)
     : type_(&type), block_(block), scene_(defaults) {
+  types_.push_back(type_);
+  types_.insert(types_.end(), dependencies.begin(), dependencies.end());
   scene_.dimension = static_cast<int>(block.dimension);
   scene_.spacing = block.spacing;
   scene_.kernel = block.kernel;
   scene_.support_factor = kSupportFactor;
   fill(fields);
-  blender_ = std::make_unique<Blender>(scene_, initial_);  // adds the instance's weight field
-  graph_ = PassGraph::build({type_}, initial_);
-  for (const PassDecl& pass : type.passes)
-    if (pass.kind == USPH_PASS_CLUSTER) assign_clusters(initial_.find(pass.cluster_field));
+  set_field_values(field_values);
+  blender_ = std::make_unique<Blender>(scene_, initial_);  // adds the instances' weight fields
+  graph_ = PassGraph::build(types_, initial_);
+  for (const BehaviorType* t : types_)
+    for (const PassDecl& pass : t->passes)
+      if (pass.kind == USPH_PASS_CLUSTER) assign_clusters(initial_.find(pass.cluster_field));
   sort_and_search();
   blender_->evaluate(0.0, initial_);
   schedule();
@@ -209,14 +219,32 @@ void Bench::fill(const std::vector<FieldInfo>& fields) {
   for (uint32_t i = 0; i < n; ++i) id[i] = static_cast<int32_t>(i);
 }
 
+// usph conform --field NAME=VALUE: every particle starts with VALUE (each component of a vec3
+// from [x, y, z], or all three from one number).
+void Bench::set_field_values(const nlohmann::json& values) {
+  const uint32_t n = initial_.size();
+  for (const auto& [name, value] : values.items()) {
+    const int f = initial_.find(name);
+    if (f < 0) throw std::invalid_argument(fmt::format("--field {}: no standard field and no field of the loaded plugins has this name", name));
+    const usph_field_type type = initial_.info(f).type;
+    if (type == USPH_FIELD_INT) {
+      std::fill_n(initial_.ints(f), n, value.get<int32_t>());
+      continue;
+    }
+    for (int c = 0; c < (type == USPH_FIELD_VEC3 ? 3 : 1); ++c)
+      std::fill_n(initial_.floats(f, c), n, value.is_array() ? value.at(c).get<float>() : value.get<float>());
+  }
+}
+
 // A cluster field no pass writes would hold its initial value (usually -1: no cluster), which
 // would test nothing: the block gives it four spatially contiguous clusters instead, with every
 // seventh particle in none.
 void Bench::assign_clusters(int field) {
   const std::string& name = initial_.info(field).name;
-  for (const PassDecl& pass : type_->passes)
-    for (const FieldAccess& a : pass.accesses)
-      if (a.field == name && (a.access == USPH_WRITE || a.access == USPH_ACCUMULATE)) return;
+  for (const BehaviorType* t : types_)
+    for (const PassDecl& pass : t->passes)
+      for (const FieldAccess& a : pass.accesses)
+        if (a.field == name && (a.access == USPH_WRITE || a.access == USPH_ACCUMULATE)) return;
   const uint32_t n = initial_.size();
   int32_t* cluster = initial_.ints(field);
   for (uint32_t i = 0; i < n; ++i) cluster[i] = (i % 7 == 6) ? -1 : static_cast<int32_t>(uint64_t(i) * 4 / n);
@@ -261,6 +289,9 @@ bool Bench::takes_cells(int pass) const {
   return passes_[pass]->kind == USPH_PASS_NEIGHBOR && (passes_[pass]->flags & USPH_PASS_CELL_BATCHES) != 0;
 }
 
+bool Bench::under_test(int pass) const { return &type_of(pass) == type_; }
+const BehaviorType& Bench::type_of(int pass) const { return *graph_.nodes()[nodes_[pass]].type; }
+
 void Bench::prepare_contexts(const RunSettings& settings) {
   const uint32_t n = particles_.size();
   uniform_weight_ = settings.weight;
@@ -292,14 +323,16 @@ void Bench::prepare_contexts(const RunSettings& settings) {
     ctx.dt = dt_;
     ctx.support_radius = kSupportFactor * block_.spacing;
     ctx.particle_spacing = block_.spacing;
-    ctx.behavior_id = type_->id.c_str();
+    const int slot = node.slot;  // the blender's type slot: types_ order, as the scene's instances
+    const bool tested = slot == 0;
+    ctx.behavior_id = node.type->id.c_str();
     ctx.pass_name = node.pass->name.c_str();
     ctx.fields = field_views_[k].data();
     ctx.field_count = static_cast<uint32_t>(field_views_[k].size());
-    ctx.properties = blender_->property_views(0).data();
-    ctx.property_count = static_cast<uint32_t>(blender_->property_views(0).size());
-    ctx.weight = settings.holes ? weights_.data() : &uniform_weight_;
-    ctx.weight_stride = settings.holes ? 1 : 0;
+    ctx.properties = blender_->property_views(slot).data();
+    ctx.property_count = static_cast<uint32_t>(blender_->property_views(slot).size());
+    ctx.weight = !tested ? &dependency_weight_ : settings.holes ? weights_.data() : &uniform_weight_;
+    ctx.weight_stride = tested && settings.holes ? 1 : 0;
   }
 }
 
@@ -383,6 +416,8 @@ void Bench::run_pass(int k, const RunSettings& settings, std::vector<PassFailure
 // candidates of the cells the behavior is on packed; fixed blocks (simple partitioner).
 void Bench::run_cell_pass(int k, std::vector<PassFailure>& failures) {
   const uint8_t in_group[2] = {1, 1};
+  // A dependency is on every cell: the second slot.
+  const uint8_t* active = cell_active_.data() + (under_test(k) ? 0 : 1);
   split_cell_blocks(search_, cell_active_.data(), 2, in_group, cell_block_slots_, cell_blocks_);
   std::mutex mutex;
   const auto blocks = static_cast<uint32_t>(cell_blocks_.size() / 2);
@@ -392,9 +427,8 @@ void Bench::run_cell_pass(int k, std::vector<PassFailure>& failures) {
         std::vector<usph_field_view> views(field_views_[k].size());  // per block: the kit may allocate
         for (uint32_t b = r.begin(); b < r.end(); ++b) {
           const uint32_t first = cell_blocks_[2 * b], last = cell_blocks_[2 * b + 1];
-          if (!any_cell_active(cell_active_.data(), 2, first, last)) continue;  // as the engine: no call
-          const usph_batch batch =
-              cell_batch(search_, first, last, packing_[k], field_views_[k], views.data(), cell_active_.data(), 2);
+          if (!any_cell_active(active, 2, first, last)) continue;  // as the engine: no call
+          const usph_batch batch = cell_batch(search_, first, last, packing_[k], field_views_[k], views.data(), active, 2);
           if (auto message = call_pass(*passes_[k], contexts_[k], batch)) {
             std::lock_guard lock(mutex);
             failures.push_back({k, fmt::format("cells [{}, {}) (particles [{}, {}))", first, last, batch.begin, batch.end), *message});
@@ -404,30 +438,17 @@ void Bench::run_cell_pass(int k, std::vector<PassFailure>& failures) {
       tbb::simple_partitioner());
 }
 
-// As Simulation::run_cluster_group: one batch per cluster (same non-negative cluster id), the
-// members in ascending index order.
+// As Simulation::run_cluster_group, through the same function: one batch per cluster (same
+// non-negative cluster id), members in ascending index order; with a reduction, chunks, the
+// update and the scatter. Every run starts a step from the block's state, so the clusters' state
+// starts at zero (a cluster first seen).
 void Bench::run_clusters(int k, std::vector<PassFailure>& failures) {
   const PassDecl& pass = *passes_[k];
-  const int32_t* cluster = particles_.ints(particles_.find(pass.cluster_field));
-  const uint32_t n = particles_.size();
-  int32_t max_id = -1;
-  for (uint32_t i = 0; i < n; ++i) max_id = std::max(max_id, cluster[i]);
-  std::vector<std::vector<uint32_t>> members(std::size_t(max_id + 1));
-  for (uint32_t i = 0; i < n; ++i)
-    if (cluster[i] >= 0) members[cluster[i]].push_back(i);
-  std::mutex mutex;
-  tbb::parallel_for(int32_t(0), max_id + 1, [&](int32_t c) {
-    if (members[c].empty()) return;
-    usph_batch batch{};
-    batch.struct_size = sizeof(usph_batch);
-    batch.members = members[c].data();
-    batch.member_count = static_cast<uint32_t>(members[c].size());
-    batch.cluster_id = c;
-    if (auto message = call_pass(pass, contexts_[k], batch)) {
-      std::lock_guard lock(mutex);
-      failures.push_back({k, fmt::format("cluster {}", c), *message});
-    }
-  });
+  membership_.build(particles_.ints(particles_.find(pass.cluster_field)), particles_.size());
+  ClusterState state;
+  state.doubles = pass.cluster_state_count;
+  if (auto failure = run_cluster_pass(pass, contexts_[k], membership_, cluster_scratch_, &state))
+    failures.push_back({k, failure->batch, failure->message});
 }
 
 Snapshot Bench::snapshot() const {

@@ -7,6 +7,7 @@
 
 #include "blending.hpp"
 #include "cell_batches.hpp"
+#include "cluster_passes.hpp"
 #include "neighbor_search.hpp"
 #include "particles.hpp"
 #include "pass_graph.hpp"
@@ -39,8 +40,11 @@ std::vector<Block> standard_blocks();
 // scene file's instance is: at its defaults but for `properties` (a scene's "properties"
 // object; those `type` does not declare are left out). Throws std::invalid_argument when a
 // value is refused.
+// `dependencies` (usph conform --with) get an instance each after it, at their defaults, on every
+// particle at weight 1 whatever the run's weights of `type`.
 SceneDesc default_scene(const BehaviorType& type, const Registry& registry,
-                        const nlohmann::json& properties = nlohmann::json::object());
+                        const nlohmann::json& properties = nlohmann::json::object(),
+                        const std::vector<const BehaviorType*>& dependencies = {});
 
 // How the passes are called in one run.
 struct RunSettings {
@@ -85,7 +89,12 @@ class Bench {
   // and one instance of the behavior, on every particle, with its default property values.
   // Throws std::invalid_argument when the passes cannot be scheduled on those fields (a field
   // nobody declares, a cycle).
-  Bench(const BehaviorType& type, const std::vector<FieldInfo>& fields, const SceneDesc& defaults, const Block& block);
+  // `dependencies`: behaviors whose passes run in the graph with those of `type`, as in a scene
+  // with both (their instances in `defaults`); `field_values`: NAME -> initial value of every
+  // particle (a number, or [x, y, z] for vec3 fields), set before the passes run.
+  Bench(const BehaviorType& type, const std::vector<FieldInfo>& fields, const SceneDesc& defaults, const Block& block,
+        const std::vector<const BehaviorType*>& dependencies = {},
+        const nlohmann::json& field_values = nlohmann::json::object());
   Bench(const Bench&) = delete;
   Bench& operator=(const Bench&) = delete;
 
@@ -106,9 +115,13 @@ class Bench {
   bool has_zero_weight(uint32_t i, const RunSettings& settings) const;
   // Whether pass k takes cell batches when a run asks for them.
   bool takes_cells(int pass) const;
+  // Whether pass k is one of `type`'s (the checks judge those) or of a dependency's.
+  bool under_test(int pass) const;
+  const BehaviorType& type_of(int pass) const;
 
  private:
   void fill(const std::vector<FieldInfo>& fields);
+  void set_field_values(const nlohmann::json& values);
   void assign_clusters(int field);
   void schedule();
   void list_columns();
@@ -125,6 +138,7 @@ class Bench {
   Snapshot snapshot() const;
 
   const BehaviorType* type_;
+  std::vector<const BehaviorType*> types_;  // type_, then the dependencies (blender slots in this order)
   Block block_;
   SceneDesc scene_;
   std::unique_ptr<Blender> blender_;  // the default property views, blended as in a scene
@@ -140,6 +154,7 @@ class Bench {
 
   std::vector<float> weights_;
   float uniform_weight_ = 1.0f;
+  float dependency_weight_ = 1.0f;
   std::vector<usph_pass_context> contexts_;
   std::vector<std::vector<usph_field_view>> field_views_;
 
@@ -150,6 +165,8 @@ class Bench {
   std::vector<uint8_t> cell_active_;
   std::vector<uint32_t> cell_blocks_;
   uint32_t cell_block_slots_ = kCellBlockSlots;
+  ClusterMembership membership_;
+  ClusterScratch cluster_scratch_;
 };
 
 }  // namespace usph::engine::conform

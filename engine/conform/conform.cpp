@@ -131,9 +131,18 @@ bool is_semantic_version(const std::string& v) {
   return std::regex_match(v, pattern);
 }
 
+// The behaviors of the plugin under test (the registry's first plugin), not its dependencies'.
+std::vector<const BehaviorType*> tested_behaviors(const Registry& registry) {
+  std::vector<const BehaviorType*> tested;
+  for (const auto& b : registry.behaviors())
+    if (b->plugin == registry.plugins().front()) tested.push_back(b.get());
+  return tested;
+}
+
 void check_loaded_plugin(const Registry& registry, Report& report) {
   const PluginInfo& plugin = *registry.plugins().front();
-  std::vector<std::string> ids = registry.ids();
+  std::vector<std::string> ids;
+  for (const BehaviorType* b : tested_behaviors(registry)) ids.push_back(b->id);
   report.results.push_back({"loading.entry_point", "", Status::pass, fmt::format("exports usph_plugin_entry: plugin '{}'", plugin.name)});
   report.results.push_back({"loading.abi", "", Status::pass,
                             fmt::format("plugin ABI {}.{}, host ABI {}.{}", plugin.abi_major, plugin.abi_minor, USPH_ABI_MAJOR, USPH_ABI_MINOR)});
@@ -143,7 +152,7 @@ void check_loaded_plugin(const Registry& registry, Report& report) {
   version.judged();
   if (!is_semantic_version(plugin.version))
     version.fail(fmt::format("plugin '{}' has version '{}', not MAJOR.MINOR.PATCH", plugin.name, plugin.version));
-  for (const auto& b : registry.behaviors())
+  for (const BehaviorType* b : tested_behaviors(registry))
     if (!is_semantic_version(b->version))
       version.fail(fmt::format("behavior '{}' has version '{}', not MAJOR.MINOR.PATCH", b->id, b->version));
   report.results.push_back(version.result("loading.version", "", fmt::format("plugin {} {}; every behavior MAJOR.MINOR.PATCH", plugin.name, plugin.version), ""));
@@ -293,7 +302,7 @@ std::string value_text(const Column& column, uint32_t bits) {
   return column.type == USPH_FIELD_INT ? fmt::format("{}", std::bit_cast<int32_t>(bits)) : fmt::format("{:g}", as_float(bits));
 }
 
-std::string pass_name(const Bench& bench, int k) { return bench.type().id + "." + bench.passes()[k]->name; }
+std::string pass_name(const Bench& bench, int k) { return bench.type_of(k).id + "." + bench.passes()[k]->name; }
 
 struct Difference {
   int pass;
@@ -349,7 +358,7 @@ void inspect_finite(const Bench& bench, const Trace& trace, const RunSettings& s
     verdict.fail(fmt::format("{}.time_step_bound on {} ({}) returned {}", bench.type().id, bench.block().name,
                              settings.label(), trace.time_step_bound));
   for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k)
-    for (std::size_t c = 0; c < bench.columns().size(); ++c) {
+    for (std::size_t c = 0; c < bench.columns().size() && bench.under_test(k); ++c) {
       const Column& column = bench.columns()[c];
       if (column.type == USPH_FIELD_INT || !produces(bench.access(k, int(c)))) continue;
       const std::vector<uint32_t>& values = trace.states[k + 1][c];
@@ -365,7 +374,7 @@ void inspect_finite(const Bench& bench, const Trace& trace, const RunSettings& s
 void inspect_declared_writes(const Bench& bench, const Trace& trace, const RunSettings& settings, Verdict& verdict) {
   verdict.judged();
   for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k)
-    for (std::size_t c = 0; c < bench.columns().size(); ++c) {
+    for (std::size_t c = 0; c < bench.columns().size() && bench.under_test(k); ++c) {
       if (produces(bench.access(k, int(c)))) continue;
       const std::vector<uint32_t>&before = trace.states[k][c], &after = trace.states[k + 1][c];
       if (before == after) continue;
@@ -379,18 +388,19 @@ void inspect_declared_writes(const Bench& bench, const Trace& trace, const RunSe
 
 void inspect_errors(const Bench& bench, const Trace& trace, const RunSettings& settings, Verdict& verdict) {
   verdict.judged();
-  const PluginInfo& plugin = *bench.type().plugin;
-  for (const PassFailure& f : trace.failures)
+  for (const PassFailure& f : trace.failures) {
+    const PluginInfo& plugin = *bench.type_of(f.pass).plugin;
     verdict.fail(fmt::format("pass '{}' of behavior '{}' (plugin '{}' {}) failed on {}, {} ({}): {}; reported, and the kit went on",
-                             bench.passes()[f.pass]->name, bench.type().id, plugin.name, plugin.version, bench.block().name,
-                             f.batch, settings.label(), f.message));
+                             bench.passes()[f.pass]->name, bench.type_of(f.pass).id, plugin.name, plugin.version,
+                             bench.block().name, f.batch, settings.label(), f.message));
+  }
 }
 
 // Every particle of weight 0 must come out of every pass as it went in.
 void inspect_zero_weight(const Bench& bench, const Trace& trace, const RunSettings& settings, Verdict& verdict) {
   verdict.judged();
   for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k)
-    for (std::size_t c = 0; c < bench.columns().size(); ++c)
+    for (std::size_t c = 0; c < bench.columns().size() && bench.under_test(k); ++c)
       for (uint32_t i = 0; i < bench.size(); ++i) {
         const uint32_t before = trace.states[k][c][i], after = trace.states[k + 1][c][i];
         if (before == after || !bench.has_zero_weight(i, settings)) continue;
@@ -412,7 +422,7 @@ std::vector<double> accumulated(const Trace& trace, int k, std::size_t c) {
 
 void inspect_linear(const Bench& bench, const PathRuns& runs, Verdict& verdict) {
   for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k) {
-    if (!(bench.passes()[k]->flags & USPH_PASS_WEIGHT_LINEAR)) continue;
+    if (!(bench.passes()[k]->flags & USPH_PASS_WEIGHT_LINEAR) || !bench.under_test(k)) continue;
     for (std::size_t c = 0; c < bench.columns().size(); ++c) {
       if (bench.access(k, int(c)) != USPH_ACCUMULATE || bench.columns()[c].type == USPH_FIELD_INT) continue;
       const std::vector<double> full = accumulated(runs.reference, k, c), half = accumulated(runs.half_weight, k, c);
@@ -438,7 +448,7 @@ void inspect_linear(const Bench& bench, const PathRuns& runs, Verdict& verdict) 
 void inspect_momentum(const Bench& bench, const Trace& trace, Verdict& verdict, double& worst) {
   const int mass = bench.column(USPH_FIELD_MASS);
   for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k) {
-    if (!(bench.passes()[k]->flags & USPH_PASS_ANTISYMMETRIC)) continue;
+    if (!(bench.passes()[k]->flags & USPH_PASS_ANTISYMMETRIC) || !bench.under_test(k)) continue;
     for (std::size_t c = 0; c + 2 < bench.columns().size(); ++c) {
       const Column& column = bench.columns()[c];
       if (column.type != USPH_FIELD_VEC3 || column.component != 0 || bench.access(k, int(c)) != USPH_ACCUMULATE) continue;
@@ -617,23 +627,58 @@ void report_verdicts(const BehaviorType& type, const Verdicts& v, int threads, R
   report.results.push_back(v.errors.result("robustness.errors_reported", id, fmt::format("{}: no pass reported an error or threw", id), no_particles));
 }
 
+// What the passes access that neither the engine nor a loaded plugin declares, and which
+// behaviors on the plugin path declare it: the --with that would let them be checked.
+std::string missing_field_advice(const std::vector<const BehaviorType*>& types, const std::vector<FieldInfo>& fields,
+                                 const Options& options) {
+  std::vector<std::string> missing;
+  for (const BehaviorType* type : types)
+    for (const PassDecl& pass : type->passes)
+      for (const FieldAccess& a : pass.accesses) {
+        const auto declares = [&](const FieldInfo& f) { return f.name == a.field; };
+        if (std::any_of(standard_fields().begin(), standard_fields().end(), declares) ||
+            std::any_of(fields.begin(), fields.end(), declares) ||
+            std::find(missing.begin(), missing.end(), a.field) != missing.end())
+          continue;
+        missing.push_back(a.field);
+      }
+  if (missing.empty()) return "";
+  Registry path;
+  path.load_directories(plugin_search_path(options.plugin_path, {}));
+  std::vector<std::string> advice;
+  for (const std::string& field : missing) {
+    std::vector<std::string> by;
+    for (const auto& b : path.behaviors())
+      if (std::any_of(b->fields.begin(), b->fields.end(), [&](const FieldInfo& f) { return f.name == field; }))
+        by.push_back(fmt::format("--with {}", b->id));
+    advice.push_back(by.empty() ? fmt::format("'{}' is declared by no behavior on the plugin path: load its plugin with --with FILE.so", field)
+                                : fmt::format("'{}' is declared on the plugin path by: {}", field, fmt::join(by, ", ")));
+  }
+  return fmt::format("; load the plugins that declare what it reads ({})", fmt::join(advice, "; "));
+}
+
 void check_behavior(const BehaviorType& type, const std::vector<FieldInfo>& plugin_fields, const Registry& registry,
-                    const Options& options, Report& report) {
+                    const std::vector<const BehaviorType*>& dependencies, const Options& options, Report& report) {
   report.results.push_back(check_units_docs(type));
   report.results.push_back(check_standard_names(type));
 
-  const SceneDesc scene = default_scene(type, registry, options.properties);
+  const SceneDesc scene = default_scene(type, registry, options.properties, dependencies);
   std::vector<std::unique_ptr<Bench>> benches;
   try {
     for (const Block& block : standard_blocks())
-      benches.push_back(std::make_unique<Bench>(type, plugin_fields, scene, block));
+      benches.push_back(std::make_unique<Bench>(type, plugin_fields, scene, block, dependencies, options.fields));
   } catch (const std::invalid_argument& e) {
-    report.results.push_back({"declarations.fields_produced", type.id, Status::fail, fmt::format("{}: {}", type.id, e.what())});
+    std::vector<const BehaviorType*> types{&type};
+    types.insert(types.end(), dependencies.begin(), dependencies.end());
+    report.results.push_back({"declarations.fields_produced", type.id, Status::fail,
+                              fmt::format("{}: {}{}", type.id, e.what(), missing_field_advice(types, plugin_fields, options))});
     skip_pass_checks(type.id, "not run: the passes cannot be scheduled (declarations.fields_produced)", report);
     return;
   }
   std::vector<std::string> order;
-  for (const PassDecl* pass : benches.front()->passes()) order.push_back(pass->name);
+  const Bench& first = *benches.front();
+  for (int k = 0; k < static_cast<int>(first.passes().size()); ++k)
+    order.push_back(first.under_test(k) ? first.passes()[k]->name : pass_name(first, k));
   report.results.push_back({"declarations.fields_produced", type.id, Status::pass,
                             fmt::format("{}: every field accessed exists; passes run {}", type.id, fmt::join(order, " -> "))});
   const Settings settings(options.threads);
@@ -646,6 +691,58 @@ std::vector<FieldInfo> fields_of(const Registry& registry) {
   std::vector<FieldInfo> fields;
   for (const auto& b : registry.behaviors()) fields.insert(fields.end(), b->fields.begin(), b->fields.end());
   return fields;
+}
+
+bool names_a_file(const std::string& with) {
+  return with.find('/') != std::string::npos || with.ends_with(".so") || with.ends_with(".dylib") || with.ends_with(".dll");
+}
+
+// --with: plugin files, or behavior ids looked up on the plugin path; loaded after the plugin
+// under test. A file brings all its behaviors, an id that behavior.
+std::vector<const BehaviorType*> load_dependencies(Registry& registry, const Options& options) {
+  std::vector<const BehaviorType*> dependencies;
+  std::unique_ptr<Registry> path;  // loaded once, at the first id
+  for (const std::string& with : options.with) {
+    std::filesystem::path file = with;
+    std::string id;
+    if (!names_a_file(with)) {
+      if (!path) {
+        path = std::make_unique<Registry>();
+        path->load_directories(plugin_search_path(options.plugin_path, {}));
+      }
+      const BehaviorType* found = path->find(with);
+      if (!found)
+        throw std::invalid_argument(fmt::format("--with {}: no behavior '{}' on the plugin path (--plugin-path, USPH_PLUGIN_PATH, "
+                                                "the install folder); it has: {}", with, with, fmt::join(path->ids(), ", ")));
+      file = found->plugin->file, id = with;
+    }
+    const std::size_t before = registry.plugins().size();
+    if (!registry.load_file(file) || registry.plugins().size() == before)
+      throw std::invalid_argument(fmt::format("--with {}: plugin '{}' was refused: {}", with, file.string(),
+                                              registry.failures().empty() ? "it provides no new behavior" : registry.failures().back().reason));
+    for (const auto& b : registry.behaviors())
+      if (b->plugin == registry.plugins().back() && (id.empty() || b->id == id)) dependencies.push_back(b.get());
+  }
+  return dependencies;
+}
+
+// --field NAME=VALUE: a field some loaded behavior (or the engine) declares, with a value of its shape.
+void check_field_values(const nlohmann::json& values, const std::vector<FieldInfo>& fields) {
+  for (const auto& [name, value] : values.items()) {
+    const auto named = [&](const FieldInfo& f) { return f.name == name; };
+    const auto declared = std::find_if(fields.begin(), fields.end(), named);
+    const auto standard = std::find_if(standard_fields().begin(), standard_fields().end(), named);
+    const FieldInfo* f = declared != fields.end() ? &*declared : standard != standard_fields().end() ? &*standard : nullptr;
+    if (!f)
+      throw std::invalid_argument(fmt::format("--field {}: no standard field and no field of the loaded plugins has this name", name));
+    const bool vec3 = f->type == USPH_FIELD_VEC3;
+    const bool shaped = value.is_number() || (vec3 && value.is_array() && value.size() == 3 &&
+                                              std::all_of(value.begin(), value.end(), [](const auto& v) { return v.is_number(); }));
+    if (!shaped || (f->type == USPH_FIELD_INT && !value.is_number_integer()) ||
+        (f->type != USPH_FIELD_FLOAT && f->type != USPH_FIELD_VEC3 && f->type != USPH_FIELD_INT))
+      throw std::invalid_argument(fmt::format("--field {}={}: the field is {}; expected {}", name, value.dump(), engine::to_string(f->type),
+                                              f->type == USPH_FIELD_INT ? "an integer" : vec3 ? "a number or [x, y, z]" : "a number"));
+  }
 }
 
 }  // namespace
@@ -681,10 +778,16 @@ Report check_plugin(const std::filesystem::path& file, const Options& options) {
       declared = declared || ((options.behavior.empty() || type->id == options.behavior) && type->find_property(name) >= 0);
     if (!declared) throw std::invalid_argument(fmt::format("--set {}: no checked behavior of plugin '{}' has this property", name, plugin.name));
   }
-  check_loaded_plugin(registry, report);
+  const std::vector<const BehaviorType*> dependencies = load_dependencies(registry, options);
+  std::vector<const BehaviorType*> all = tested_behaviors(registry);
+  all.insert(all.end(), dependencies.begin(), dependencies.end());
+  check_field_declarations(all);
   const std::vector<FieldInfo> fields = fields_of(registry);
-  for (const auto& type : registry.behaviors())
-    if (options.behavior.empty() || type->id == options.behavior) check_behavior(*type, fields, registry, options, report);
+  check_field_values(options.fields, fields);
+  check_loaded_plugin(registry, report);
+  for (const BehaviorType* type : tested_behaviors(registry))
+    if (options.behavior.empty() || type->id == options.behavior)
+      check_behavior(*type, fields, registry, dependencies, options, report);
   report.results.push_back({"robustness.no_crash", "", Status::pass, kRanToTheEnd});
   // Report order: by check, then behavior in declaration order.
   std::stable_sort(report.results.begin(), report.results.end(), [](const CheckResult& a, const CheckResult& b) {

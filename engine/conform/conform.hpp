@@ -28,6 +28,14 @@ struct Options {
   // pass that does nothing at the defaults is exercised too); each behavior takes the names it
   // declares, and a name no checked behavior declares is an error.
   nlohmann::json properties = nlohmann::json::object();
+  // Plugins whose behaviors run in the graph with the checked ones, as in a scene with both
+  // (a plugin reading a field another declares): plugin files, or behavior ids looked up on
+  // `plugin_path` (then USPH_PLUGIN_PATH and the install folder). Only the checked plugin's
+  // passes are judged.
+  std::vector<std::string> with;
+  std::vector<std::filesystem::path> plugin_path;
+  // Initial value of fields on every particle: NAME -> a number, or [x, y, z] for vec3 fields.
+  nlohmann::json fields = nlohmann::json::object();
 };
 
 struct Report {

@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # usph conform as a plugin author drives it: exit status 0 only when every check holds, a FAIL
-# line naming the check for each faulty plugin, --json, --behavior, a bad command line.
-# Usage: test_conform_cli.sh <usph> <in-tree plugin dir> <faulty plugin dir> <work dir>
+# line naming the check for each faulty plugin, --json, --behavior, --with, --field, a bad
+# command line.
+# Usage: test_conform_cli.sh <usph> <in-tree plugin dir> <faulty plugin dir> <work dir> <test plugin dir>
 set -uo pipefail
-usph=$1; plugins=$2; faulty=$3; work=$4
+usph=$1; plugins=$2; faulty=$3; work=$4; examples=$5
 rm -rf "$work" && mkdir -p "$work"
 failures=0; passes=0
 expect_status() {  # expect_status <status | nonzero> <description> <command...>
@@ -36,6 +37,20 @@ expect_status 1 "--set out of range" "$usph" conform "$plugins/usph_box_walls.so
 expect "  gives the range" "-1 is outside the range [0, 1000] of property 'wall_viscosity'"
 expect_status 1 "--set without =" "$usph" conform "$plugins/usph_box_walls.so" --set wall_viscosity
 expect "  says what it expected" "expected NAME=VALUE"
+# A behavior reading a field another plugin declares (compression reads fluid's density).
+expect_status 1 "a plugin reading another plugin's field, alone" "$usph" conform "$examples/usph_compression.so" --plugin-path "$plugins"
+expect "  names the field and the --with that loads it" "reads field 'density', which neither the engine nor any behavior of the scene declares; load the plugins that declare what it reads ('density' is declared on the plugin path by: --with fluid)"
+expect_status 0 "--with a behavior id on the plugin path" "$usph" conform "$examples/usph_compression.so" --with fluid --plugin-path "$plugins"
+expect "  the dependency's passes run in the graph" "passes run fluid.mass -> fluid.density -> measure -> fluid.pressure_viscosity"
+expect_status 0 "--with a plugin file, and --field" "$usph" conform "$examples/usph_compression.so" --with "$plugins/usph_fluid.so" --field velocity=[0.1,0,0]
+expect_status 1 "--with of no such behavior" "$usph" conform "$examples/usph_compression.so" --with fluidd --plugin-path "$plugins"
+expect "  names what the path has" "--with fluidd: no behavior 'fluidd' on the plugin path"
+expect_status 1 "--field of no such field" "$usph" conform "$examples/usph_compression.so" --with fluid --plugin-path "$plugins" --field densty=1
+expect "  names it" "--field densty: no standard field and no field of the loaded plugins has this name"
+expect_status 1 "--field of the wrong shape" "$usph" conform "$examples/usph_compression.so" --with fluid --plugin-path "$plugins" --field compression=[1,2,3]
+expect "  says what it expected" "--field compression=[1,2,3]: the field is float; expected a number"
+expect_status 1 "--with a plugin declaring a field in another unit" "$usph" conform "$examples/usph_grams_density.so" --with "$plugins/usph_fluid.so"
+expect "  names both behaviors, plugins and units" "field 'density' is declared as float in 'g/cm^3' by behavior 'grams_density' (plugin 'grams_density', $examples/usph_grams_density.so) and as float in 'kg/m^3' by behavior 'fluid' (plugin 'fluid', $plugins/usph_fluid.so)"
 expect_status nonzero "--threads 1 (no second thread count to compare)" "$usph" conform "$plugins/usph_gravity.so" --threads 1
 expect "  says so" "--threads"
 

@@ -122,7 +122,7 @@ TEST_CASE("the in-tree plugins and the guide's examples pass every check") {
   const std::vector<std::pair<std::filesystem::path, std::string>> good = {
       {test::plugin_dir, "gravity"},         {test::plugin_dir, "fluid"},           {test::plugin_dir, "boundary"},
       {test::test_plugin_dir, "cohesion"},   {test::test_plugin_dir, "hold_centre"}, {test::test_plugin_dir, "template_drag"},
-      {test::test_plugin_dir, "number_density"}};
+      {test::test_plugin_dir, "number_density"}, {test::test_plugin_dir, "rigid_cluster"}};
   for (const auto& [folder, name] : good) {
     CAPTURE(name);
     const auto report = conform(library(folder, name));
@@ -301,4 +301,74 @@ TEST_CASE("a cluster pass runs once per cluster of the kit's clusters: hold_cent
   CHECK(momentum.size() == 4);
   for (const auto& [id, p] : momentum)
     for (int c = 0; c < 3; ++c) CHECK(std::abs(p[c] / p[3]) < 1e-6);
+}
+
+TEST_CASE("--with: a behavior that reads another plugin's field is checked with that plugin's passes") {
+  const auto compression = library(test::test_plugin_dir, "compression");
+  engine::conform::Options alone;
+  alone.plugin_path = {test::plugin_dir};
+  const auto refused = engine::conform::check_plugin(compression, alone);
+  CHECK(failed_checks(refused) == std::set<std::string>{"declarations.fields_produced"});
+  CHECK(result_of(refused, "declarations.fields_produced").detail.find(
+            "reads field 'density', which neither the engine nor any behavior of the scene declares; load the plugins "
+            "that declare what it reads ('density' is declared on the plugin path by: --with fluid)") != std::string::npos);
+  for (const std::string with : {std::string("fluid"), library(test::plugin_dir, "fluid").string()}) {
+    CAPTURE(with);
+    engine::conform::Options options = alone;
+    options.with = {with};
+    const auto report = engine::conform::check_plugin(compression, options);
+    for (const auto& r : report.results) {
+      CAPTURE(r.detail);
+      CHECK(r.status != Status::fail);
+      CHECK((r.behavior.empty() || r.behavior == "compression"));  // the dependency is run, not judged
+    }
+    CHECK(result_of(report, "declarations.fields_produced").detail.find("fluid.density -> measure") != std::string::npos);
+  }
+  engine::conform::Options unknown = alone;
+  unknown.with = {"no_such_behavior"};
+  CHECK_THROWS_WITH_AS(engine::conform::check_plugin(compression, unknown),
+                       doctest::Contains("--with no_such_behavior: no behavior 'no_such_behavior' on the plugin path"),
+                       std::invalid_argument);
+}
+
+TEST_CASE("--with: a field declared with another unit by the dependency is refused, naming both plugins") {
+  engine::conform::Options options;
+  options.with = {library(test::plugin_dir, "fluid").string()};
+  const std::string expected = "field 'density' is declared as float in 'g/cm^3' by behavior 'grams_density' (plugin 'grams_density', " +
+                               library(test::test_plugin_dir, "grams_density").string() +
+                               ") and as float in 'kg/m^3' by behavior 'fluid' (plugin 'fluid', " +
+                               library(test::plugin_dir, "fluid").string() + ")";
+  CHECK_THROWS_WITH_AS(engine::conform::check_plugin(library(test::test_plugin_dir, "grams_density"), options),
+                       doctest::Contains(expected.c_str()), std::invalid_argument);
+}
+
+TEST_CASE("--field: every particle starts with the value, and the dependency's passes run before the checked one") {
+  engine::Registry registry;
+  REQUIRE(registry.load_file(library(test::test_plugin_dir, "compression")));
+  REQUIRE(registry.load_file(library(test::plugin_dir, "fluid")));
+  const engine::BehaviorType& type = *registry.find("compression");
+  const engine::BehaviorType* fluid = registry.find("fluid");
+  std::vector<engine::FieldInfo> fields = type.fields;
+  fields.insert(fields.end(), fluid->fields.begin(), fluid->fields.end());
+  const auto block = engine::conform::standard_blocks().front();
+  engine::conform::Bench bench(type, fields, engine::conform::default_scene(type, registry, nlohmann::json::object(), {fluid}),
+                               block, {fluid}, nlohmann::json{{"velocity", {0.25, 0, 0}}, {"compression", 7}});
+  const auto trace = bench.run(engine::conform::RunSettings{});
+  int measure = -1;
+  for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k)
+    if (bench.under_test(k)) measure = k;
+  REQUIRE(measure > 0);
+  CHECK(bench.type_of(measure - 1).id == "fluid");
+  CHECK(bench.passes()[measure - 1]->name == "density");
+  const auto at = [&](int state, const char* field, int component, uint32_t i) {
+    return std::bit_cast<float>(trace.states[state][bench.column(field, component)][i]);
+  };
+  for (uint32_t i = 0; i < bench.size(); ++i) {
+    CHECK(at(0, "velocity", 0, i) == 0.25f);
+    CHECK(at(0, "velocity", 1, i) == 0.0f);
+    CHECK(at(0, "compression", 0, i) == 7.0f);
+    CHECK(at(measure + 1, "compression", 0, i) == at(measure, "density", 0, i) / 1000.0f - 1.0f);
+    CHECK(at(0, "density", 0, i) == 0.0f);  // its initial value, until fluid's density pass ...
+    CHECK(at(measure, "density", 0, i) > 500.0f);  // ... sums the neighbors' masses
+  }
 }
