@@ -560,8 +560,12 @@ ClusterState* Simulation::cluster_state_of(const GraphNode& node) {
   const std::string& id = node.type->id;
   for (ClusterState& state : cluster_states_)  // "id.name", compared without building it (no allocation)
     if (state.pass.size() == id.size() + 1 + node.pass->name.size() && state.pass.starts_with(id) &&
-        state.pass[id.size()] == '.' && state.pass.ends_with(node.pass->name))
+        state.pass[id.size()] == '.' && state.pass.ends_with(node.pass->name)) {
+      if (state.doubles != node.pass->cluster_state_count)  // a checkpoint of another declaration
+        throw SimulationError(fmt::format("pass '{}' of behavior '{}' keeps {} doubles of cluster state; the restored state has {}",
+                                          node.pass->name, id, node.pass->cluster_state_count, state.doubles));
       return &state;
+    }
   ClusterState& state = cluster_states_.emplace_back();
   state.pass = cluster_state_key(id, *node.pass);
   state.doubles = node.pass->cluster_state_count;
