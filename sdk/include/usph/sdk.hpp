@@ -179,7 +179,7 @@ class Pass {
   // `update` and `run`, the sum over the whole cluster (read it only). Empty from a 1.0 host.
   std::span<double> reduction() const {
     if (!batch_ || !USPH_HAS_MEMBER(batch_, usph_batch, reduction) || !batch_->reduction) return {};
-    return {batch_->reduction, reduction_count_of()};
+    return {batch_->reduction, reduction_count_};
   }
   // Cluster passes with cluster_state(): the cluster's state, writable in `update` only.
   std::span<double> cluster_state() const {
@@ -260,8 +260,6 @@ class Pass {
     }
     throw PassError(std::string("property '") + name + "' is not declared by this behavior");
   }
-
-  uint32_t reduction_count_of() const { return reduction_count_; }
 
   const usph_pass_context& ctx_;
   const usph_batch* batch_;
