@@ -47,7 +47,7 @@ bool read_field(const std::string& data, std::size_t end, std::size_t& offset, P
   const std::size_t n = p.size();
   const auto take = [&](void* target, std::size_t bytes) {
     if (offset + bytes > end) return false;
-    std::memcpy(target, data.data() + offset, bytes);
+    if (bytes > 0) std::memcpy(target, data.data() + offset, bytes);  // no particles: target may be null
     offset += bytes;
     return true;
   };

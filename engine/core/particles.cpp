@@ -185,9 +185,8 @@ void gather_rows(std::vector<T>& values, std::vector<uint32_t>& scratch, std::sp
   static_assert(sizeof(T) == sizeof(uint32_t));
   scratch.resize(order.size() * words);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), kGrain / 8), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t k = r.begin(); k < r.end(); ++k) {
+    for (std::size_t k = r.begin(); k < r.end(); ++k)
       std::memcpy(scratch.data() + k * words, values.data() + order[k] * words, used(k) * sizeof(uint32_t));
-    }
   });
   values.resize(order.size() * words);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), kGrain / 8), [&](const tbb::blocked_range<std::size_t>& r) {
