@@ -14,7 +14,8 @@ namespace usph::engine {
 namespace {
 
 // The last byte is the format version. 2: state fields (floats, ints, lists: counts, then each
-// particle's entries back to back) and each field's components and capacity in the header.
+// particle's entries back to back), each field's components and capacity, and the cluster
+// passes' state, in the header.
 constexpr char kMagic[8] = {'U', 'S', 'P', 'H', 'C', 'K', 'P', '2'};
 constexpr std::size_t kVersionByte = sizeof kMagic - 1;
 
