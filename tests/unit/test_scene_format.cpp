@@ -81,9 +81,9 @@ TEST_CASE("docs/scene-format.md documents every key the scene reader knows, and 
     REQUIRE_MESSAGE(it != documented.end(), "docs/scene-format.md has no section for the object " << section);
     for (const std::string& key : keys)
       CHECK_MESSAGE(it->second.count(key) == 1, "docs/scene-format.md does not document key '" << key << "' of " << section);
-    // Documented keys the reader does not know yet (a key documented ahead of the reader).
+    // Documented keys the reader does not know (a key removed from the reader, or misspelled here).
     for (const std::string& key : it->second)
-      WARN_MESSAGE(keys.count(key) == 1, "docs/scene-format.md documents key '" << key << "' of " << section
+      CHECK_MESSAGE(keys.count(key) == 1, "docs/scene-format.md documents key '" << key << "' of " << section
                                                                                    << ", which the reader does not know");
   }
   for (const auto& [section, keys] : documented)
