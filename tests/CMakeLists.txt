@@ -85,8 +85,8 @@ add_subdirectory(conform_plugins)
 target_sources(usph_unit_tests PRIVATE unit/test_conform.cpp)
 target_compile_definitions(usph_unit_tests PRIVATE
   USPH_TEST_CONFORM_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/conform_plugins")
-add_dependencies(usph_unit_tests ${USPH_FAULTY_PLUGIN_TARGETS} cohesion number_density hold_centre template_drag
-  rigid_cluster compression grams_density)
+add_dependencies(usph_unit_tests ${USPH_FAULTY_PLUGIN_TARGETS} cohesion cohesion_cells number_density hold_centre
+  template_drag rigid_cluster compression grams_density)
 get_property(usph_plugin_folders DIRECTORY ${PROJECT_SOURCE_DIR}/plugins PROPERTY SUBDIRECTORIES)
 foreach(folder ${usph_plugin_folders})
   get_property(usph_folder_targets DIRECTORY ${folder} PROPERTY BUILDSYSTEM_TARGETS)
@@ -105,6 +105,8 @@ add_dependencies(usph_unit_tests buoyancy)
 # runs it alone (fails, naming --with fluid), with fluid's file, and grams_density with fluid (refused).
 add_test(NAME conform_example_compression_with_fluid COMMAND usph conform $<TARGET_FILE:compression> --with fluid
   --plugin-path ${USPH_PLUGIN_OUTPUT_DIR})
+# The benchmark's cell-batch cohesion (scenes/bench/dam_break_100k_extra_neighbor_passes.json).
+add_test(NAME conform_cohesion_cells COMMAND usph conform $<TARGET_FILE:cohesion_cells>)
 # Passes that do nothing at the defaults, checked with property values that switch them on.
 add_test(NAME conform_box_walls_friction COMMAND usph conform $<TARGET_FILE:box_walls> --set wall_viscosity=0.01)
 

@@ -5,6 +5,8 @@
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
+#include <tbb/task_arena.h>
+
 #include <bit>
 
 namespace usph::engine {
@@ -14,6 +16,7 @@ void plan_candidate_packing(const GraphNode& node, const std::vector<usph_field_
                             CandidatePacking& packing) {
   packing.sources.clear();
   packing.columns.clear();
+  packing.shared.clear();
   const int position = particles.find(USPH_FIELD_POSITION);
   for (std::size_t k = 0; k < node.field_ids.size(); ++k) {
     if (node.pass->accesses[k].access != USPH_READ_NEIGHBORS) continue;
@@ -52,6 +55,12 @@ void mark_active_cells(const NeighborSearch& search, const float* weight, uint32
       active[c * stride] = any;
     }
   });
+}
+
+bool all_cells_active(const uint8_t* active, std::size_t stride, uint32_t first, uint32_t last) {
+  bool all = true;
+  for (uint32_t c = first; c < last; ++c) all &= active[c * stride] != 0;
+  return all;
 }
 
 bool any_cell_active(const uint8_t* active, std::size_t stride, uint32_t first, uint32_t last) {
@@ -108,6 +117,90 @@ usph_batch cell_batch(const NeighborSearch& search, uint32_t first, uint32_t las
   batch.candidate_index = packed.index;
   batch.candidate_fields = views;
   batch.candidate_weight = reinterpret_cast<const float*>(packed.columns[sources - 1]);
+  return batch;
+}
+
+namespace {
+
+// Sources that pack the same values into the same slots.
+bool same_source(const NeighborSearch::PackSource& a, const NeighborSearch::PackSource& b) {
+  return a.data == b.data && (a.data || a.value == b.value) && a.pad_with_value == b.pad_with_value &&
+         (!a.pad_with_value || a.pad == b.pad) && a.position_axis == b.position_axis;
+}
+
+}  // namespace
+
+void SharedCandidates::plan(const PassGraph& graph, std::vector<CandidatePacking>& packing,
+                            const std::vector<uint8_t>& takes) {
+  const auto& groups = graph.groups();
+  groups_.resize(groups.size());
+  for (std::size_t g = 0; g < groups.size(); ++g) {
+    std::vector<NeighborSearch::PackSource>& sources = groups_[g];
+    sources.clear();
+    for (int node : groups[g].nodes) {
+      if (!takes[node]) continue;
+      CandidatePacking& p = packing[node];
+      p.shared.resize(p.sources.size());
+      for (std::size_t s = 0; s < p.sources.size(); ++s) {
+        std::size_t u = 0;
+        while (u < sources.size() && !same_source(sources[u], p.sources[s])) ++u;
+        if (u == sources.size()) sources.push_back(p.sources[s]);
+        p.shared[s] = static_cast<uint32_t>(u);
+      }
+    }
+  }
+  const auto threads = static_cast<std::size_t>(tbb::this_task_arena::max_concurrency());
+  if (blocks_.size() < threads) blocks_.resize(threads);
+}
+
+void SharedCandidates::pack_block(const NeighborSearch& search, std::size_t group, const std::vector<int>& full,
+                                  const std::vector<CandidatePacking>& packing, uint32_t first, uint32_t last) {
+  Block& b = blocks_[static_cast<std::size_t>(tbb::this_task_arena::current_thread_index())];
+  const std::vector<NeighborSearch::PackSource>& sources = groups_[group];
+  b.needed.assign(sources.size(), 0);
+  for (int node : full)
+    for (uint32_t u : packing[node].shared) b.needed[u] = 1;
+  b.sources.clear();
+  b.which.clear();
+  for (std::size_t u = 0; u < sources.size(); ++u)
+    if (b.needed[u]) {
+      b.sources.push_back(sources[u]);
+      b.which.push_back(static_cast<uint32_t>(u));
+    }
+  // Every cell of the block gets its candidates (all are active for these passes), in the
+  // second buffer: a pass of the group packing its own with cell_batch uses the first.
+  const NeighborSearch::PackedCells packed =
+      search.pack(first, last, b.sources.data(), static_cast<uint32_t>(b.sources.size()), nullptr, 0, 1);
+  b.column.assign(sources.size(), nullptr);
+  for (std::size_t i = 0; i < b.which.size(); ++i) b.column[b.which[i]] = packed.columns[i];
+  b.slot_begin = packed.slot_begin;
+  b.index = packed.index;
+  b.first = first;
+  b.last = last;
+}
+
+usph_batch SharedCandidates::batch(const NeighborSearch& search, const CandidatePacking& packing,
+                                   const std::vector<usph_field_view>& pass_views, usph_field_view* views) const {
+  const Block& b = blocks_[static_cast<std::size_t>(tbb::this_task_arena::current_thread_index())];
+  for (std::size_t k = 0; k < pass_views.size(); ++k) {
+    views[k] = pass_views[k];
+    views[k].data[0] = views[k].data[1] = views[k].data[2] = nullptr;
+  }
+  const std::size_t sources = packing.sources.size();
+  for (std::size_t s = 0; s + 1 < sources; ++s)
+    views[packing.columns[s].first].data[packing.columns[s].second] = const_cast<uint32_t*>(b.column[packing.shared[s]]);
+  const uint32_t* start = search.cell_starts();
+  usph_batch batch{};
+  batch.struct_size = sizeof(usph_batch);
+  batch.begin = start[b.first];
+  batch.end = start[b.last];
+  batch.cluster_id = -1;
+  batch.cell_count = b.last - b.first;
+  batch.cell_begin = start + b.first;
+  batch.candidate_begin = b.slot_begin;
+  batch.candidate_index = b.index;
+  batch.candidate_fields = views;
+  batch.candidate_weight = reinterpret_cast<const float*>(b.column[packing.shared[sources - 1]]);
   return batch;
 }
 

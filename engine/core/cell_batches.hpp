@@ -24,9 +24,11 @@ constexpr uint32_t kCellBlockSlots = 2048;
 // What one pass's candidates are packed from: each component of the fields it reads from
 // neighbors (padding far away for the position), then its type's weight (0 on padding); and
 // the pass's field view and component each source but the last fills.
+// SharedCandidates::plan sets `shared`: each source's place among its group's.
 struct CandidatePacking {
   std::vector<NeighborSearch::PackSource> sources;
   std::vector<std::pair<uint32_t, uint32_t>> columns;
+  std::vector<uint32_t> shared;
 };
 
 // Fills `packing` for `node`, whose field views (`views`, data set) and context (weights set)
@@ -56,5 +58,45 @@ void split_cell_blocks(const NeighborSearch& search, const uint8_t* active, std:
 usph_batch cell_batch(const NeighborSearch& search, uint32_t first, uint32_t last, const CandidatePacking& packing,
                       const std::vector<usph_field_view>& pass_views, usph_field_view* views, const uint8_t* active,
                       std::size_t stride);
+
+// Whether every cell of [first, last) is active (active[c * stride]).
+bool all_cells_active(const uint8_t* active, std::size_t stride, uint32_t first, uint32_t last);
+
+// One packing of a block's candidates for the cell-batch passes of a fused group whose behavior
+// has weight on every cell of the block: each source (a field component read from neighbors, a
+// behavior's weight) once, however many of them read it, so each pass sees the batch cell_batch
+// would give it alone. A pass with weight on part of the block only packs its own with
+// cell_batch (its other cells come without candidates). Sources are not kept from one group to
+// the next: at 97k particles a step's candidates are tens of MB, and reading them back costs
+// more than packing them again from the particle arrays in cache (README, Performance).
+class SharedCandidates {
+ public:
+  // For the step: each group's sources from its nodes' `packing` (taking cells: takes[node]),
+  // and each node's place among them (CandidatePacking::shared).
+  void plan(const PassGraph& graph, std::vector<CandidatePacking>& packing, const std::vector<uint8_t>& takes);
+  // Packs block [first, last) of group `group` for its nodes `full` (each takes cells and has
+  // weight on every cell of the block), in the calling thread's second pack buffer.
+  void pack_block(const NeighborSearch& search, std::size_t group, const std::vector<int>& full,
+                  const std::vector<CandidatePacking>& packing, uint32_t first, uint32_t last);
+  // The batch of that block for one of those nodes, as cell_batch would make it (`views` as
+  // there). Valid until the thread packs its next block.
+  usph_batch batch(const NeighborSearch& search, const CandidatePacking& packing,
+                   const std::vector<usph_field_view>& pass_views, usph_field_view* views) const;
+  // Sources of the group, each once (what a block of it packs when all its passes share).
+  std::size_t source_count(std::size_t group) const { return groups_[group].size(); }
+
+ private:
+  struct Block {  // what the thread packed last
+    std::vector<NeighborSearch::PackSource> sources;
+    std::vector<uint32_t> which;          // the group source of each packed one
+    std::vector<uint8_t> needed;          // per group source
+    std::vector<const uint32_t*> column;  // per group source: slot 0 of the block
+    const uint32_t* slot_begin = nullptr;
+    const uint32_t* index = nullptr;
+    uint32_t first = 0, last = 0;
+  };
+  std::vector<std::vector<NeighborSearch::PackSource>> groups_;
+  std::vector<Block> blocks_;  // per arena thread
+};
 
 }  // namespace usph::engine

@@ -1689,7 +1689,7 @@ void NeighborSearch::build_cells(const PositionArrays& p, float radius, unsigned
   find_candidate_ranges(grid);
   compute_prune_masks(cell_positions_, radius, dimension);
   const auto threads = static_cast<std::size_t>(tbb::this_task_arena::max_concurrency());
-  if (pack_buffers_.size() < threads) pack_buffers_.resize(threads);
+  if (pack_buffers_.size() < threads * kPackBufferSets) pack_buffers_.resize(threads * kPackBufferSets);
   pack_level_ = static_cast<uint8_t>(
 #ifdef USPH_NSEARCH_X86
       has_avx512() ? 2 : has_avx2() ? 1 :
@@ -1786,11 +1786,12 @@ void NeighborSearch::compute_prune_masks(const PositionArrays& p, float radius, 
 
 NeighborSearch::PackedCells NeighborSearch::pack(uint32_t first, uint32_t last, const PackSource* sources,
                                                  uint32_t source_count, const uint8_t* active,
-                                                 std::size_t active_stride) const {
+                                                 std::size_t active_stride, unsigned buffer_set) const {
   const auto thread = static_cast<std::size_t>(tbb::this_task_arena::current_thread_index());
-  if (pack_buffers_.size() <= thread)
+  const std::size_t slot = thread * kPackBufferSets + buffer_set;
+  if (buffer_set >= kPackBufferSets || pack_buffers_.size() <= slot)
     throw std::logic_error("neighbor search: pack called from a thread outside the arena of build_cells");
-  PackBuffer& buffer = pack_buffers_[thread];
+  PackBuffer& buffer = pack_buffers_[slot];
   buffer.slot_begin.resize(std::size_t{last - first} + 1);
   uint32_t slots = 0;
   for (uint32_t c = first; c < last; ++c) {

@@ -100,15 +100,18 @@ class NeighborSearch {
   // each a multiple of kCandidatePadding, 64-byte aligned; index[k] is the particle of slot k,
   // columns[s][k] the value of source s. Padding repeats the last candidate (index and values)
   // unless the source says otherwise. With `active`, cells c with active[c * active_stride]
-  // == 0 get no slots. Safe to call from several threads at once.
+  // == 0 get no slots. Each thread has kPackBufferSets buffers (`buffer` picks one), so
+  // columns packed in one stay valid while another is packed. Safe to call from several
+  // threads at once.
   struct PackedCells {
     const uint32_t* slot_begin;
     const uint32_t* index;
     uint32_t* const* columns;
     uint32_t slots;
   };
+  static constexpr unsigned kPackBufferSets = 2;
   PackedCells pack(uint32_t first, uint32_t last, const PackSource* sources, uint32_t source_count,
-                   const uint8_t* active = nullptr, std::size_t active_stride = 0) const;
+                   const uint8_t* active = nullptr, std::size_t active_stride = 0, unsigned buffer = 0) const;
 
  private:
   using Grid = detail::CellGrid;
@@ -194,7 +197,7 @@ class NeighborSearch {
   uint64_t candidate_slots_ = 0;
   PositionArrays cell_positions_{};  // of the last build_cells, for mean_neighbors()
   float cell_radius_ = 0.0f;
-  // Per-thread pack buffers (one per arena slot), grown on demand.
+  // Per-thread pack buffers (kPackBufferSets per arena slot), grown on demand.
   struct PackBuffer {
     std::vector<uint32_t> words;
     std::vector<uint32_t> slot_begin;

@@ -18,6 +18,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
+#include <functional>
 #include <mutex>
 
 namespace usph::engine {
@@ -45,6 +46,13 @@ bool fusing_requested() {
   return env == nullptr || std::strcmp(env, "0") == 0;
 }
 
+// USPH_NO_SHARED_PACKING=1 has every cell-batch pass pack its own candidates (to measure what
+// sharing gains, and to check it changes nothing); read when the simulation is made.
+bool shared_packing_requested() {
+  const char* env = std::getenv("USPH_NO_SHARED_PACKING");
+  return env == nullptr || std::strcmp(env, "0") == 0;
+}
+
 void refuse_list_positions(const PassGraph& graph, bool lists_forced, const ParticleStore& particles,
                            const SceneDesc& scene);
 bool lists_requested();
@@ -61,7 +69,7 @@ PeriodicDomain periodic_domain(const SceneDesc& scene) {
 
 }  // namespace
 
-Simulation::Simulation(const SceneDesc& scene) : scene_(scene) {
+Simulation::Simulation(const SceneDesc& scene) : scene_(scene), share_candidates_(shared_packing_requested()) {
   refuse_field_clashes();
   for (const FieldInfo& f : standard_fields()) particles_.add_field(f);
   for (const auto& b : scene_.behaviors)
@@ -333,16 +341,20 @@ void Simulation::prepare_contexts(double dt) {
   const std::size_t nodes = contexts_.size();
   packing_.resize(nodes);
   std::size_t most_fields = 0;
+  cell_pass_.assign(nodes, 0);
   for (std::size_t n = 0; n < nodes; ++n) {
     packing_[n].sources.clear();
     packing_[n].columns.clear();
     most_fields = std::max(most_fields, field_views_[n].size());
-    if (takes_cells(graph_.nodes()[n], lists_forced_))
-      plan_candidate_packing(graph_.nodes()[n], field_views_[n], particles_, contexts_[n], packing_[n]);
+    cell_pass_[n] = takes_cells(graph_.nodes()[n], lists_forced_);
+    if (cell_pass_[n]) plan_candidate_packing(graph_.nodes()[n], field_views_[n], particles_, contexts_[n], packing_[n]);
   }
+  if (share_candidates_) shared_candidates_.plan(graph_, packing_, cell_pass_);
   const auto threads = static_cast<std::size_t>(tbb::this_task_arena::max_concurrency());
   if (candidate_views_.size() < threads) candidate_views_.resize(threads);
   for (auto& views : candidate_views_) views.resize(std::max(views.size(), most_fields));
+  if (full_nodes_.size() < threads) full_nodes_.resize(threads);
+  for (auto& full : full_nodes_) full.reserve(nodes);
 
   // On which cells each scheduled type has weight.
   const std::size_t types = scheduled_types_.size();
@@ -476,13 +488,32 @@ void Simulation::run_group(const PassGroup& group) {
     split_cell_blocks(search_, cell_active_.data(), types, group_slots_.data(), kCellBlockSlots, blocks_);
     const uint32_t* start = search_.cell_starts();
     const auto block_count = static_cast<uint32_t>(blocks_.size() / 2);
+    // The group's place in the graph: its shared candidates (a checked run's one-pass groups pack alone).
+    const PassGroup* groups = graph_.groups().data();
+    const bool shared = share_candidates_ && std::less_equal<>()(groups, &group) &&
+                        std::less<>()(&group, groups + graph_.groups().size());
+    const std::size_t group_index = shared ? static_cast<std::size_t>(&group - groups) : 0;
     const auto body = [&](const tbb::blocked_range<uint32_t>& r) {
-      std::vector<usph_field_view>& views =
-          candidate_views_[static_cast<std::size_t>(tbb::this_task_arena::current_thread_index())];
+      const auto thread = static_cast<std::size_t>(tbb::this_task_arena::current_thread_index());
+      std::vector<usph_field_view>& views = candidate_views_[thread];
+      std::vector<int>& full = full_nodes_[thread];
       char text[512] = {0};
       usph_message message{sizeof(usph_message), sizeof(text), text};
       for (uint32_t b = r.begin(); b < r.end(); ++b) {
         const uint32_t first = blocks_[2 * b], last = blocks_[2 * b + 1];
+        // The cell-batch passes with weight on every cell of the block share one packing.
+        full.clear();
+        if (shared)
+          for (int node : group.nodes)
+            if (cell_pass_[node] && all_cells_active(&cell_active_[graph_.nodes()[node].slot], types, first, last))
+              full.push_back(node);
+        if (!full.empty()) {  // timed as the first sharing pass's, as its own packing would be
+          const auto pack_start = Clock::now();
+          shared_candidates_.pack_block(search_, group_index, full, packing_, first, last);
+          pass_nanoseconds_[full.front()]->fetch_add(
+              std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - pack_start).count(),
+              std::memory_order_relaxed);
+        }
         for (int node : group.nodes) {
           const GraphNode& graph_node = graph_.nodes()[node];
           if (!any_cell_active(&cell_active_[graph_node.slot], types, first, last)) continue;
@@ -492,7 +523,9 @@ void Simulation::run_group(const PassGroup& group) {
           batch.begin = start[first];
           batch.end = start[last];
           batch.cluster_id = -1;
-          if (takes_cells(graph_node, lists_forced_)) {
+          if (std::find(full.begin(), full.end(), node) != full.end()) {
+            batch = shared_candidates_.batch(search_, packing_[node], field_views_[node], views.data());
+          } else if (cell_pass_[node]) {
             // Cells where the pass's type has no weight need no candidates (it skips their particles).
             batch = cell_batch(search_, first, last, packing_[node], field_views_[node], views.data(),
                                &cell_active_[graph_node.slot], types);

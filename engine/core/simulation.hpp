@@ -55,6 +55,8 @@ class Simulation {
   ParticleStore& particles() { return particles_; }
   const PassGraph& graph() const { return graph_; }
   const NeighborSearch& neighbors() const { return search_; }
+  // How the step's fused groups share their cell-batch passes' candidate packing.
+  const SharedCandidates& shared_candidates() const { return shared_candidates_; }
   // How often the pass graph was built: once, plus once per change of the active set.
   uint64_t graph_builds() const { return graph_builds_; }
   const Blender& blender() const { return *blender_; }
@@ -180,6 +182,10 @@ class Simulation {
   std::vector<uint32_t> blocks_;
   std::vector<uint8_t> group_slots_;  // run_group: which behavior slots the group has
   std::vector<CandidatePacking> packing_;
+  std::vector<uint8_t> cell_pass_;  // per graph node: takes cell batches
+  bool share_candidates_ = true;  // not USPH_NO_SHARED_PACKING=1
+  SharedCandidates shared_candidates_;
+  std::vector<std::vector<int>> full_nodes_;  // run_group, per arena thread: the block's sharing passes
   std::vector<std::vector<usph_field_view>> candidate_views_;  // per arena thread
 
   // Cluster passes: membership rebuilt for each (members sorted by cluster), the chunks and

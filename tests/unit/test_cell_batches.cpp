@@ -12,6 +12,7 @@
 #include <bit>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 #include <random>
 #include <string>
 #include <vector>
@@ -441,4 +442,66 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
     CHECK(max_relative(varied_reference.ay, fallback.ay) < 1e-4);
     CHECK(max_relative(varied_reference.az, fallback.az) < 1e-4);
   }
+}
+
+namespace {
+
+// Water with two more neighbor passes that read what the fluid's read: number_density (state
+// stage, neighbors' positions, on the set "left" only, so blocks at its edge are on part of
+// their cells) and cohesion_cells (force stage, positions and masses).
+constexpr const char* kSharedScene = R"({ "usph_scene": 1, "dimension": 3, "spacing": 0.05,
+  "time": { "end": 1, "fixed_step": 0.001 },
+  "particle_sets": [ { "name": "left", "box": { "min": [0, 0, 0], "max": [0.4, 0.6, 0.5] } },
+                     { "name": "right", "box": { "min": [0.4, 0, 0], "max": [0.8, 0.6, 0.5] } } ],
+  "behaviors": [ { "type": "gravity", "particles": ["left", "right"] },
+                 { "type": "box_walls", "particles": ["left", "right"],
+                   "properties": { "min": [0, 0, 0], "max": [1.5, 1, 0.5] } },
+                 { "type": "fluid", "particles": ["left", "right"], "properties": { "speed_of_sound": 20 } },
+                 { "type": "number_density", "particles": ["left"] },
+                 { "type": "cohesion_cells", "particles": ["left", "right"], "properties": { "strength": 5 } } ] })";
+
+engine::ParticleStore run_shared(bool shared, int steps) {
+  if (!shared) setenv("USPH_NO_SHARED_PACKING", "1", 1);
+  auto loaded = test::load_scene(test::write_temp("shared_packing.json", kSharedScene));
+  engine::Simulation sim(loaded.scene);
+  unsetenv("USPH_NO_SHARED_PACKING");
+  for (int k = 0; k < steps; ++k) sim.step();
+  if (shared) {
+    // Each source once per group. State: density's x, y, z, volume and weight (1 everywhere,
+    // handed over uniform), number_density's x, y, z and its own weight: 6 instead of 9. Force:
+    // pressure_viscosity's 11 (x, v, mass, volume, density, pressure, weight), cohesion_cells'
+    // x, mass and weight (the fluid's, 1): 11 instead of 16.
+    const auto& groups = sim.graph().groups();
+    REQUIRE(groups.size() == 3);
+    CHECK(sim.shared_candidates().source_count(0) == 6);
+    CHECK(sim.shared_candidates().source_count(1) == 11);
+  }
+  return sim.particles();
+}
+
+}  // namespace
+
+TEST_CASE("shared candidate packing changes no bit of the results") {
+  // Shared: one packing per block for the passes with weight on all its cells, positions,
+  // volumes and weights kept from the state group to the force group; not shared: each pass
+  // packs its own, as the conformance kit checks plugins.
+  const engine::ParticleStore shared = run_shared(true, 5), own = run_shared(false, 5);
+  REQUIRE(shared.size() == own.size());
+  for (const char* field : {USPH_FIELD_POSITION, USPH_FIELD_VELOCITY, USPH_FIELD_ACCELERATION})
+    for (int c = 0; c < 3; ++c) {
+      INFO(field << " " << c);
+      const float* a = shared.floats(shared.find(field), c);
+      const float* b = own.floats(own.find(field), c);
+      CHECK(std::memcmp(a, b, shared.size() * sizeof(float)) == 0);
+    }
+  for (const char* field : {"density", "number_density"}) {
+    INFO(field);
+    const float* a = shared.floats(shared.find(field));
+    const float* b = own.floats(own.find(field));
+    CHECK(std::memcmp(a, b, shared.size() * sizeof(float)) == 0);
+  }
+  // The scene does what it is for: number_density on the left set only, cohesion pulling.
+  const float* n = shared.floats(shared.find("number_density"));
+  CHECK(std::count_if(n, n + shared.size(), [](float x) { return x > 0; }) > 0);
+  CHECK(std::count(n, n + shared.size(), 0.0f) > 0);
 }

@@ -405,9 +405,9 @@ struct usph_batch {
   const uint32_t* cell_begin;          /* cell_count + 1 particle indices */
   const uint32_t* candidate_begin;     /* cell_count + 1 slot offsets, multiples of USPH_CANDIDATE_PADDING */
   const uint32_t* candidate_index;     /* particle index of each slot */
-  /* Parallel to the context's fields: for fields the pass declares USPH_READ_NEIGHBORS, data[]
-   * holds their values gathered by slot (data[c][k] is the value of particle candidate_index[k]);
-   * other fields have NULL data here (read them through the context, by particle index). */
+  /* Parallel to the context's fields: for USPH_READ_NEIGHBORS fields, data[c][k] is the value of
+   * particle candidate_index[k]; other fields' data are NULL (read them by particle index).
+   * Read-only, as all candidate arrays: passes of a fused group reading a field may share them. */
   const usph_field_view* candidate_fields;
   const float* candidate_weight;       /* the behavior's weight on each slot's particle */
 
