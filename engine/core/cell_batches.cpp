@@ -7,6 +7,7 @@
 
 #include <tbb/task_arena.h>
 
+#include <algorithm>
 #include <bit>
 
 namespace usph::engine {
@@ -135,10 +136,12 @@ void SharedCandidates::plan(const PassGraph& graph, std::vector<CandidatePacking
   const auto& groups = graph.groups();
   groups_.resize(groups.size());
   for (std::size_t g = 0; g < groups.size(); ++g) {
-    std::vector<NeighborSearch::PackSource>& sources = groups_[g];
+    std::vector<NeighborSearch::PackSource>& sources = groups_[g].sources;
     sources.clear();
+    groups_[g].cell_passes = 0;
     for (int node : groups[g].nodes) {
       if (!takes[node]) continue;
+      ++groups_[g].cell_passes;
       CandidatePacking& p = packing[node];
       p.shared.resize(p.sources.size());
       for (std::size_t s = 0; s < p.sources.size(); ++s) {
@@ -156,25 +159,33 @@ void SharedCandidates::plan(const PassGraph& graph, std::vector<CandidatePacking
 void SharedCandidates::pack_block(const NeighborSearch& search, std::size_t group, const std::vector<int>& full,
                                   const std::vector<CandidatePacking>& packing, uint32_t first, uint32_t last) {
   Block& b = blocks_[static_cast<std::size_t>(tbb::this_task_arena::current_thread_index())];
-  const std::vector<NeighborSearch::PackSource>& sources = groups_[group];
-  b.needed.assign(sources.size(), 0);
-  for (int node : full)
-    for (uint32_t u : packing[node].shared) b.needed[u] = 1;
-  b.sources.clear();
-  b.which.clear();
-  for (std::size_t u = 0; u < sources.size(); ++u)
-    if (b.needed[u]) {
-      b.sources.push_back(sources[u]);
-      b.which.push_back(static_cast<uint32_t>(u));
-    }
+  const std::vector<NeighborSearch::PackSource>& sources = groups_[group].sources;
+  b.column.resize(sources.size());
   // Every cell of the block gets its candidates (all are active for these passes), in the
   // second buffer: a pass of the group packing its own with cell_batch uses the first.
-  const NeighborSearch::PackedCells packed =
-      search.pack(first, last, b.sources.data(), static_cast<uint32_t>(b.sources.size()), nullptr, 0, 1);
-  b.column.assign(sources.size(), nullptr);
-  for (std::size_t i = 0; i < b.which.size(); ++i) b.column[b.which[i]] = packed.columns[i];
-  b.slot_begin = packed.slot_begin;
-  b.index = packed.index;
+  if (full.size() == groups_[group].cell_passes) {  // all of them share: every source
+    const NeighborSearch::PackedCells packed =
+        search.pack(first, last, sources.data(), static_cast<uint32_t>(sources.size()), nullptr, 0, 1);
+    std::copy(packed.columns, packed.columns + sources.size(), b.column.begin());
+    b.slot_begin = packed.slot_begin;
+    b.index = packed.index;
+  } else {  // the sources of those that share
+    b.needed.assign(sources.size(), 0);
+    for (int node : full)
+      for (uint32_t u : packing[node].shared) b.needed[u] = 1;
+    b.sources.clear();
+    b.which.clear();
+    for (std::size_t u = 0; u < sources.size(); ++u)
+      if (b.needed[u]) {
+        b.sources.push_back(sources[u]);
+        b.which.push_back(static_cast<uint32_t>(u));
+      }
+    const NeighborSearch::PackedCells packed =
+        search.pack(first, last, b.sources.data(), static_cast<uint32_t>(b.sources.size()), nullptr, 0, 1);
+    for (std::size_t i = 0; i < b.which.size(); ++i) b.column[b.which[i]] = packed.columns[i];
+    b.slot_begin = packed.slot_begin;
+    b.index = packed.index;
+  }
   b.first = first;
   b.last = last;
 }

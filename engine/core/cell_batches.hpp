@@ -83,7 +83,7 @@ class SharedCandidates {
   usph_batch batch(const NeighborSearch& search, const CandidatePacking& packing,
                    const std::vector<usph_field_view>& pass_views, usph_field_view* views) const;
   // Sources of the group, each once (what a block of it packs when all its passes share).
-  std::size_t source_count(std::size_t group) const { return groups_[group].size(); }
+  std::size_t source_count(std::size_t group) const { return groups_[group].sources.size(); }
 
  private:
   struct Block {  // what the thread packed last
@@ -95,7 +95,11 @@ class SharedCandidates {
     const uint32_t* index = nullptr;
     uint32_t first = 0, last = 0;
   };
-  std::vector<std::vector<NeighborSearch::PackSource>> groups_;
+  struct Group {
+    std::vector<NeighborSearch::PackSource> sources;  // each once
+    std::size_t cell_passes = 0;                      // its nodes that take cells
+  };
+  std::vector<Group> groups_;
   std::vector<Block> blocks_;  // per arena thread
 };
 
