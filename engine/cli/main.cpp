@@ -175,6 +175,10 @@ int command_run(const RunArguments& args, const std::vector<fs::path>& plugin_pa
     spdlog::info("done: {} steps, {} frames, {:.2f} s wall, {:.3f} ms per step", simulation->step_count(),
                  summary.frames, summary.wall_seconds,
                  1e3 * simulation->step_times().total / std::max<double>(1, double(simulation->step_durations().size())));
+  for (const auto& it : simulation->iteration_stats())
+    spdlog::info("iteration {}.{}: {:.2f} rounds per step (at most {}), {} of {} steps stopped at the maximum", it.behavior,
+                 it.iteration, it.steps ? double(it.rounds) / double(it.steps) : 0.0, it.most_rounds, it.unconverged_steps,
+                 it.steps);
   return status;
 }
 

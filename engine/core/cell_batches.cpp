@@ -16,12 +16,14 @@ void plan_candidate_packing(const GraphNode& node, const std::vector<usph_field_
   packing.columns.clear();
   const int position = particles.find(USPH_FIELD_POSITION);
   for (std::size_t k = 0; k < node.field_ids.size(); ++k) {
-    if (node.pass->accesses[k].access != USPH_READ_NEIGHBORS) continue;
+    // Fields read as previous values are gathered from the engine's copy (field_extras).
+    const bool previous = node.pass->accesses[k].access == USPH_READ_PREVIOUS_WRITE;
+    if (node.pass->accesses[k].access != USPH_READ_NEIGHBORS && !previous) continue;
     const bool is_position = node.field_ids[k] == position;
     const int components = particles.info(node.field_ids[k]).type == USPH_FIELD_VEC3 ? 3 : 1;
     for (int c = 0; c < components; ++c) {
       NeighborSearch::PackSource source;
-      source.data = views[k].data[c];
+      source.data = previous && context.field_extras ? context.field_extras[k].previous[c] : views[k].data[c];
       source.pad_with_value = is_position;
       source.pad = std::bit_cast<uint32_t>(USPH_PADDING_POSITION);
       source.position_axis = static_cast<int8_t>(is_position ? c : -1);  // periodic images shift it

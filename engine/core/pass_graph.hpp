@@ -1,7 +1,8 @@
-// The pass graph: the passes of the active behaviors, ordered by stage and by the fields they
-// declare, and cut into groups that run fused — block by block, every pass of the group on the
-// block before the next block — unless a pass reads neighbors' values of a field another pass
-// of the group produces (then a barrier: a new group).
+// The pass graph: the passes of the active behaviors, ordered by stage, by the fields they
+// declare and by the orders they declare (`after`), and cut into groups that run fused — block
+// by block, every pass of the group on the block before the next block — unless a pass reads
+// neighbors' values of a field another pass of the group produces (then a barrier: a new group).
+// The passes of an iteration run as consecutive groups of their own, repeated in rounds.
 #pragma once
 
 #include "particles.hpp"
@@ -17,44 +18,68 @@ struct GraphNode {
   const BehaviorType* type = nullptr;
   const PassDecl* pass = nullptr;
   std::vector<int> field_ids;    // particle-store field index of each access
+  int iteration = -1;            // index into PassGraph::iterations(), or -1
 };
 
 struct GraphEdge {
   int from = 0;
   int to = 0;
-  int field_id = 0;
+  int field_id = -1;             // -1: an order declared with `after` alone
   std::string field;
   bool barrier = false;          // the reader needs the field complete on all particles
+  bool declared = false;         // `to` declares it runs after `from`
+  bool next_round = false;       // inside an iteration, against its order: read from the previous round
 };
 
 struct PassGroup {
   usph_stage stage = USPH_STAGE_STATE;
   bool cluster = false;          // cluster passes run alone, one cluster per batch
   std::vector<int> nodes;        // in execution order
+  int iteration = -1;            // the iteration the group belongs to, or -1
+  // Fields a pass of the group reads as USPH_READ_PREVIOUS_WRITE: copied before the group runs.
+  std::vector<int> previous_fields;
+};
+
+// An iteration of a scheduled behavior: its passes, in its order, fill groups
+// [first_group, end_group), which run again round after round until converged.
+struct GraphIteration {
+  int slot = 0;
+  const BehaviorType* type = nullptr;
+  const IterationDecl* decl = nullptr;
+  std::vector<int> nodes;
+  std::size_t first_group = 0;
+  std::size_t end_group = 0;
 };
 
 class PassGraph {
  public:
   // `types` are the active behavior types, in scene order. Throws std::invalid_argument when a
-  // pass accesses a field nobody declares or the declared dependencies form a cycle. With
-  // `fuse` false every pass is a group of its own (to measure what fusing gains).
+  // pass accesses a field nobody declares, or the orders the fields imply and the passes
+  // declare contradict each other (naming the passes). With `fuse` false every pass is a group
+  // of its own (to measure what fusing gains).
   static PassGraph build(const std::vector<const BehaviorType*>& types, const ParticleStore& store, bool fuse = true);
 
   const std::vector<GraphNode>& nodes() const { return nodes_; }
   const std::vector<GraphEdge>& edges() const { return edges_; }
   const std::vector<PassGroup>& groups() const { return groups_; }
+  const std::vector<GraphIteration>& iterations() const { return iterations_; }
   // Largest neighbor search radius needed, in units of the support radius (0: no neighbor pass).
   float max_radius_factor() const;
   // Fields some pass accumulates into; the engine zeroes them at the start of every step.
   std::vector<int> accumulated_fields() const;
+  // Fields some pass reads as USPH_READ_PREVIOUS_WRITE (the engine keeps a copy of each).
+  std::vector<int> previous_fields() const;
 
   std::string text() const;
   std::string dot() const;
 
  private:
+  void order_stage(usph_stage stage, const ParticleStore& store, bool fuse);
+
   std::vector<GraphNode> nodes_;
   std::vector<GraphEdge> edges_;
   std::vector<PassGroup> groups_;
+  std::vector<GraphIteration> iterations_;
 };
 
 }  // namespace usph::engine

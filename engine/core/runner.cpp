@@ -170,6 +170,15 @@ nlohmann::json run_statistics(const Simulation& simulation, const RunSummary& su
                       {"stage", to_string(graph.groups()[g].stage)},
                       {"passes", graph.groups()[g].nodes.size()},
                       {"ms_per_step", 1e3 * simulation.group_seconds()[g] / steps}});
+  // Rounds per step of each iteration, over the steps that ran it.
+  json iterations = json::array();
+  for (const auto& it : simulation.iteration_stats())
+    iterations.push_back({{"behavior", it.behavior},
+                          {"iteration", it.iteration},
+                          {"steps", it.steps},
+                          {"rounds_per_step", {{"mean", it.steps ? double(it.rounds) / double(it.steps) : 0.0},
+                                               {"max", it.most_rounds}}},
+                          {"unconverged_steps", it.unconverged_steps}});
   const double particles = std::max<double>(1, simulation.particles().size());
   const double mean_ms = ms.empty() ? 0 : 1e3 * times.total / steps;
   // Ordered pairs within the search radius at the last step, per second of a median step: the
@@ -199,6 +208,7 @@ nlohmann::json run_statistics(const Simulation& simulation, const RunSummary& su
           {"bytes_per_particle", double(simulation.particles().bytes() + simulation.neighbors().bytes()) / particles},
           {"passes", passes},
           {"groups", groups},
+          {"iterations", iterations},
           // Steps run with --force at a fixed step above a behavior's stable step, and why.
           {"forced_unstable_steps", simulation.forced_unstable_steps()},
           {"stability_warnings", simulation.stability_warnings()}};

@@ -15,6 +15,7 @@
 
 #include <algorithm>
 #include <bit>
+#include <utility>
 #include <cmath>
 #include <cstdlib>
 #include <cstring>
@@ -156,7 +157,8 @@ void Simulation::reset_unwritten_shared_fields(const std::vector<const BehaviorT
     for (const BehaviorType* type : active)
       for (const PassDecl& pass : type->passes)
         for (const FieldAccess& a : pass.accesses)
-          written = written || (a.field == shared.name && (a.access == USPH_WRITE || a.access == USPH_ACCUMULATE));
+          written = written || (a.field == shared.name && (a.access == USPH_WRITE || a.access == USPH_ACCUMULATE ||
+                                                           a.access == USPH_READ_PREVIOUS_WRITE));
     if (!written) particles_.reset_to_initial(field);
   }
 }
@@ -203,6 +205,16 @@ void Simulation::evaluate_behaviors() {
       field_views_[n].push_back(view);
     }
   }
+  field_extras_.assign(nodes, {});
+  for (std::size_t n = 0; n < nodes; ++n)
+    for (const int field : graph_.nodes()[n].field_ids) {
+      const FieldInfo& info = particles_.info(field);
+      usph_field_extra extra{};
+      extra.components = info.type == USPH_FIELD_VEC3 ? 3 : info.type == USPH_FIELD_FLOAT || info.type == USPH_FIELD_INT ? 1 : info.components;
+      extra.capacity = info.type == USPH_FIELD_LIST ? info.capacity : 1;
+      field_extras_[n].push_back(extra);
+    }
+  prepare_iterations();
   spdlog::debug("pass graph rebuilt: {} passes in {} groups", nodes, graph_.groups().size());
 }
 
@@ -293,6 +305,7 @@ void Simulation::sort_and_search() {
 }
 
 void Simulation::prepare_contexts(double dt) {
+  allocate_previous_values();
   for (std::size_t n = 0; n < contexts_.size(); ++n) {
     const GraphNode& node = graph_.nodes()[n];
     const int type = scheduled_types_[node.slot];
@@ -317,6 +330,7 @@ void Simulation::prepare_contexts(double dt) {
     ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
     ctx.weight = blender_->weight_data(type);
     ctx.weight_stride = blender_->weight_stride(type);
+    ctx.field_extras = field_extras_[n].data();
   }
 
   // The neighbor data of a graph newer than the sort.
@@ -485,6 +499,7 @@ void Simulation::run_group(const PassGroup& group) {
         const uint32_t first = blocks_[2 * b], last = blocks_[2 * b + 1];
         for (int node : group.nodes) {
           const GraphNode& graph_node = graph_.nodes()[node];
+          double* reduction = batch_reduction(node, b);
           if (!any_cell_active(&cell_active_[graph_node.slot], types, first, last)) continue;
           const auto pass_start = Clock::now();
           usph_batch batch{};
@@ -500,6 +515,7 @@ void Simulation::run_group(const PassGroup& group) {
             batch.neighbor_offsets = search_.offsets();
             batch.neighbor_indices = search_.indices();
           }
+          batch.reduction = reduction;
           const uint32_t status = graph_node.pass->run(&contexts_[node], &batch, &message);
           pass_nanoseconds_[node]->fetch_add(
               std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - pass_start).count(),
@@ -512,30 +528,37 @@ void Simulation::run_group(const PassGroup& group) {
         }
       }
     };
+    count_reduction_batches(group, block_count);
     // The auto partitioner: measured as fast as simple and affinity, static slower (README).
     tbb::parallel_for(tbb::blocked_range<uint32_t>(0, block_count, 1), body);
     if (error_node >= 0) fail_pass(graph_.nodes()[error_node], error);
     return;
   }
-  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, n, kBlockSize), [&](const tbb::blocked_range<uint32_t>& r) {
-    usph_batch batch{};
-    batch.struct_size = sizeof(usph_batch);
-    batch.begin = r.begin();
-    batch.end = r.end();
-    batch.neighbor_offsets = search_.offsets();
-    batch.neighbor_indices = search_.indices();
-    batch.cluster_id = -1;
+  // Batches of kBlockSize particles, numbered, so reductions add up in batch order.
+  const uint32_t batches = (n + kBlockSize - 1) / kBlockSize;
+  count_reduction_batches(group, batches);
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, batches, 1), [&](const tbb::blocked_range<uint32_t>& r) {
     char text[512] = {0};
     usph_message message{sizeof(usph_message), sizeof(text), text};
-    for (int node : group.nodes) {
-      const auto start = Clock::now();
-      const uint32_t status = graph_.nodes()[node].pass->run(&contexts_[node], &batch, &message);
-      pass_nanoseconds_[node]->fetch_add(
-          std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count(), std::memory_order_relaxed);
-      if (status != USPH_OK) {
-        std::lock_guard lock(error_mutex);
-        if (error_node < 0) error_node = node, error = text[0] ? text : "unspecified error";
-        return;
+    for (uint32_t b = r.begin(); b < r.end(); ++b) {
+      usph_batch batch{};
+      batch.struct_size = sizeof(usph_batch);
+      batch.begin = b * kBlockSize;
+      batch.end = std::min(n, batch.begin + kBlockSize);
+      batch.neighbor_offsets = search_.offsets();
+      batch.neighbor_indices = search_.indices();
+      batch.cluster_id = -1;
+      for (int node : group.nodes) {
+        batch.reduction = batch_reduction(node, b);
+        const auto start = Clock::now();
+        const uint32_t status = graph_.nodes()[node].pass->run(&contexts_[node], &batch, &message);
+        pass_nanoseconds_[node]->fetch_add(
+            std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count(), std::memory_order_relaxed);
+        if (status != USPH_OK) {
+          std::lock_guard lock(error_mutex);
+          if (error_node < 0) error_node = node, error = text[0] ? text : "unspecified error";
+          return;
+        }
       }
     }
   });
@@ -573,6 +596,149 @@ ClusterState* Simulation::cluster_state_of(const GraphNode& node) {
 }
 
 void Simulation::restore_cluster_states(std::vector<ClusterState> states) { cluster_states_ = std::move(states); }
+
+// ---- previous values and iterations (ABI 1.1) ----------------------------------------------
+
+namespace {
+
+// Bytes of column c of a field of n particles (see usph_field_type).
+std::size_t column_bytes(const FieldInfo& info, int c, uint32_t n) {
+  const std::size_t words = std::size_t{n};
+  switch (info.type) {
+    case USPH_FIELD_VEC3: return 4 * words;
+    case USPH_FIELD_FLOATS:
+    case USPH_FIELD_INTS: return c == 0 ? 4 * words * info.components : 0;
+    case USPH_FIELD_LIST: return c == 0 ? 4 * words * info.capacity * info.components : c == 1 ? 4 * words : 0;
+    default: return c == 0 ? 4 * words : 0;
+  }
+}
+
+}  // namespace
+
+// Buffers for the fields some pass reads as previous values, grown to the particle count (no
+// allocation once grown), and the pointers the passes' field extras hand out.
+void Simulation::allocate_previous_values() {
+  const std::vector<int> fields = graph_.previous_fields();
+  if (fields.empty()) return;
+  previous_.resize(static_cast<std::size_t>(particles_.field_count()));
+  for (const int field : fields)
+    for (int c = 0; c < 3; ++c) {
+      const std::size_t words = column_bytes(particles_.info(field), c, particles_.size()) / 4;
+      if (previous_[field][c].size() < words) previous_[field][c].resize(words);
+    }
+  for (std::size_t n = 0; n < field_extras_.size(); ++n) {
+    const GraphNode& node = graph_.nodes()[n];
+    for (std::size_t k = 0; k < node.field_ids.size(); ++k) {
+      if (node.pass->accesses[k].access != USPH_READ_PREVIOUS_WRITE) continue;
+      for (int c = 0; c < 3; ++c)
+        field_extras_[n][k].previous[c] = previous_[node.field_ids[k]][c].empty() ? nullptr : previous_[node.field_ids[k]][c].data();
+    }
+  }
+}
+
+// The values when the group begins: after every pass before it, before any of its own.
+void Simulation::copy_previous_values(const PassGroup& group) {
+  for (const int field : group.previous_fields)
+    for (int c = 0; c < 3; ++c) {
+      const std::size_t bytes = column_bytes(particles_.info(field), c, particles_.size());
+      if (bytes) std::memcpy(previous_[field][c].data(), std::as_const(particles_).data(field, c), bytes);
+    }
+}
+
+void Simulation::run_groups(std::size_t first, std::size_t end) {
+  for (std::size_t g = first; g < end; ++g) {
+    const PassGroup& group = graph_.groups()[g];
+    const auto group_start = Clock::now();
+    copy_previous_values(group);
+    if (debug_) run_group_checked(group);
+    else if (group.cluster) run_cluster_group(group);
+    else run_group(group);
+    group_seconds_[g] += seconds_since(group_start);
+  }
+}
+
+// Statistics slots kept by behavior and iteration name, so they survive graph rebuilds.
+void Simulation::prepare_iterations() {
+  reduction_partials_.resize(graph_.nodes().size());
+  reduction_batches_.assign(graph_.nodes().size(), 0);
+  iteration_stats_slot_.clear();
+  for (const GraphIteration& it : graph_.iterations()) {
+    auto slot = std::find_if(iteration_stats_.begin(), iteration_stats_.end(), [&](const IterationStats& s) {
+      return s.behavior == it.type->id && s.iteration == it.decl->name;
+    });
+    if (slot == iteration_stats_.end()) {
+      iteration_stats_.push_back({it.type->id, it.decl->name});
+      slot = iteration_stats_.end() - 1;
+    }
+    iteration_stats_slot_.push_back(static_cast<std::size_t>(slot - iteration_stats_.begin()));
+  }
+}
+
+void Simulation::count_reduction_batches(const PassGroup& group, uint32_t batches) {
+  if (group.iteration < 0) return;
+  const uint32_t doubles = graph_.iterations()[group.iteration].decl->reduction_count;
+  for (const int node : group.nodes) {
+    if (reduction_partials_[node].size() < std::size_t{batches} * doubles) reduction_partials_[node].resize(std::size_t{batches} * doubles);
+    reduction_batches_[node] = batches;
+  }
+}
+
+// The zeroed reduction of batch `batch` of an iteration's pass; NULL for other passes.
+double* Simulation::batch_reduction(int node, uint32_t batch) {
+  const int it = graph_.nodes()[node].iteration;
+  if (it < 0) return nullptr;
+  const uint32_t doubles = graph_.iterations()[it].decl->reduction_count;
+  double* reduction = reduction_partials_[node].data() + std::size_t{batch} * doubles;
+  std::fill_n(reduction, doubles, 0.0);
+  return reduction;
+}
+
+// The declared maximum, or the int property's largest value on the particles the behavior is on.
+uint32_t Simulation::iteration_max_rounds(const GraphIteration& iteration) const {
+  const IterationDecl& decl = *iteration.decl;
+  if (decl.max_rounds_property.empty()) return decl.max_rounds;
+  const int type = scheduled_types_[iteration.slot];
+  const usph_property_view& view = blender_->property_views(type)[iteration.type->find_property(decl.max_rounds_property)];
+  const auto* value = static_cast<const int32_t*>(view.data);
+  const float* weight = blender_->weight_data(type);
+  const uint32_t weight_stride = blender_->weight_stride(type);
+  int32_t most = 0;
+  const uint32_t count = view.stride ? particles_.size() : 1;
+  for (uint32_t i = 0; i < count; ++i)
+    if (!view.stride || weight[i * weight_stride] > 0.0f) most = std::max(most, value[i]);
+  return std::max<uint32_t>(decl.min_rounds, static_cast<uint32_t>(std::max(most, 1)));
+}
+
+// Rounds of the iteration's groups until `converged` says so (from min_rounds on) or the
+// maximum; the batches' reductions are summed in pass and batch order (the same bits for any
+// thread count).
+void Simulation::run_iteration(std::size_t index) {
+  const GraphIteration& it = graph_.iterations()[index];
+  const IterationDecl& decl = *it.decl;
+  const uint32_t most = iteration_max_rounds(it);
+  usph_pass_context context = contexts_[it.nodes.front()];
+  context.pass_name = decl.name.c_str();
+  reduction_sum_.resize(decl.reduction_count);
+  uint32_t round = 0;
+  bool converged = false;
+  while (!converged && round < most) {
+    ++round;
+    for (const int node : it.nodes) contexts_[node].round = round;
+    run_groups(it.first_group, it.end_group);
+    std::fill(reduction_sum_.begin(), reduction_sum_.end(), 0.0);
+    for (const int node : it.nodes)
+      for (uint32_t b = 0; b < reduction_batches_[node]; ++b)
+        for (uint32_t k = 0; k < decl.reduction_count; ++k)
+          reduction_sum_[k] += reduction_partials_[node][std::size_t{b} * decl.reduction_count + k];
+    context.round = round;
+    converged = decl.converged(&context, reduction_sum_.data(), round) != 0 && round >= decl.min_rounds;
+  }
+  IterationStats& stats = iteration_stats_[iteration_stats_slot_[index]];
+  ++stats.steps;
+  stats.rounds += round;
+  stats.most_rounds = std::max(stats.most_rounds, round);
+  if (!converged) ++stats.unconverged_steps;
+}
 
 // Branch free, eight lanes of extremes at a time, so the compiler vectorizes it; a non-finite
 // value (NaN or Inf, which a product by zero turns into NaN) sends the block to a scalar rescan.
@@ -671,7 +837,7 @@ void Simulation::run_group_checked(const PassGroup& group) {
     const GraphNode& n = graph_.nodes()[node];
     for (std::size_t k = 0; k < n.field_ids.size(); ++k) {
       const usph_access access = n.pass->accesses[k].access;
-      if (access != USPH_WRITE && access != USPH_ACCUMULATE) continue;
+      if (access != USPH_WRITE && access != USPH_ACCUMULATE && access != USPH_READ_PREVIOUS_WRITE) continue;
       const int field = n.field_ids[k];
       if (particles_.info(field).type == USPH_FIELD_INT) continue;
       const int components = particles_.info(field).type == USPH_FIELD_VEC3 ? 3 : 1;
@@ -746,11 +912,12 @@ void Simulation::step() {
       velocities_done = true;
       times_.integration += seconds_since(t);
     }
-    const auto group_start = Clock::now();
-    if (debug_) run_group_checked(group);
-    else if (group.cluster) run_cluster_group(group);
-    else run_group(group);
-    group_seconds_[g] += seconds_since(group_start);
+    if (group.iteration >= 0) {
+      run_iteration(static_cast<std::size_t>(group.iteration));
+      g = graph_.iterations()[group.iteration].end_group - 1;
+    } else {
+      run_groups(g, g + 1);
+    }
   }
   const auto t = Clock::now();
   if (!velocities_done) integrate_velocities(dt);

@@ -13,6 +13,7 @@
 #include "particles.hpp"
 #include "scene.hpp"
 
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <memory>
@@ -115,6 +116,17 @@ class Simulation {
   const std::vector<double>& pass_seconds() const { return pass_seconds_; }
   const std::vector<double>& group_seconds() const { return group_seconds_; }
   const StepTimes& step_times() const { return times_; }
+  // Rounds the iterations ran, per behavior type and iteration, over every step that ran them
+  // (kept across graph rebuilds).
+  struct IterationStats {
+    std::string behavior;
+    std::string iteration;
+    uint64_t steps = 0;
+    uint64_t rounds = 0;
+    uint32_t most_rounds = 0;
+    uint64_t unconverged_steps = 0;  // stopped at the maximum without converging
+  };
+  const std::vector<IterationStats>& iteration_stats() const { return iteration_stats_; }
   const std::vector<double>& step_durations() const { return step_durations_; }
   // Forgets the timings so far (the steps counted stay): the runner calls it after the first
   // step, whose buffer growth is not what a step costs.
@@ -135,6 +147,15 @@ class Simulation {
   std::string unstable_step_message(const StepBound& bound) const;
   double choose_time_step();
   void run_group(const PassGroup& group);
+  // Runs groups [first, end): the previous values their passes read are copied first.
+  void run_groups(std::size_t first, std::size_t end);
+  void copy_previous_values(const PassGroup& group);
+  void allocate_previous_values();
+  void run_iteration(std::size_t iteration);
+  uint32_t iteration_max_rounds(const GraphIteration& iteration) const;
+  void prepare_iterations();
+  void count_reduction_batches(const PassGroup& group, uint32_t batches);
+  double* batch_reduction(int node, uint32_t batch);
   void run_cluster_group(const PassGroup& group);
   ClusterState* cluster_state_of(const GraphNode& node);
   void prepare_contexts(double dt);
@@ -165,6 +186,19 @@ class Simulation {
   // Per graph node: the context handed to the plugin and its field views.
   std::vector<usph_pass_context> contexts_;
   std::vector<std::vector<usph_field_view>> field_views_;
+  std::vector<std::vector<usph_field_extra>> field_extras_;  // parallel to field_views_ (ABI 1.1)
+
+  // READ_PREVIOUS_WRITE: per field id, a copy of its columns taken before the group that reads
+  // it runs (empty for fields no active pass reads so).
+  std::vector<std::array<std::vector<uint32_t>, 3>> previous_;
+  // Iterations: per graph node of an iteration, the reductions of its batches of the current
+  // round (batch index * reduction_count) and how many batches it ran; the statistics slot of
+  // each graph iteration.
+  std::vector<std::vector<double>> reduction_partials_;
+  std::vector<uint32_t> reduction_batches_;
+  std::vector<double> reduction_sum_;
+  std::vector<std::size_t> iteration_stats_slot_;
+  std::vector<IterationStats> iteration_stats_;
   std::vector<double> pass_seconds_;
   std::vector<double> group_seconds_;
   std::vector<std::unique_ptr<std::atomic<int64_t>>> pass_nanoseconds_;

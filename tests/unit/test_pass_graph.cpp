@@ -184,3 +184,198 @@ TEST_CASE("a runaway velocity stops the run with the particle named") {
   CHECK(message.find("runaway velocity") != std::string::npos);
   CHECK(message.find("more than the support radius") != std::string::npos);
 }
+
+// ---- declared order (`after`), previous values and iterations, on handmade declarations -------
+
+namespace {
+
+uint32_t no_op(const usph_pass_context*, const usph_batch*, usph_message*) { return USPH_OK; }
+
+// Behavior types built by hand, as the registry would store them, over the standard fields
+// and a float field "heat".
+struct Handmade {
+  std::vector<std::unique_ptr<engine::BehaviorType>> types;
+  engine::ParticleStore store;
+
+  Handmade() {
+    for (const auto& f : engine::standard_fields()) store.add_field(f);
+    engine::FieldInfo heat;
+    heat.name = "heat";
+    store.add_field(heat);
+  }
+  engine::BehaviorType& type(const std::string& id) {
+    for (auto& t : types)
+      if (t->id == id) return *t;
+    types.push_back(std::make_unique<engine::BehaviorType>());
+    types.back()->id = id;
+    return *types.back();
+  }
+  // "behavior.pass" with its accesses ("w:velocity", "r:heat", "n:position", "p:velocity").
+  engine::PassDecl& pass(const std::string& name, usph_stage stage, std::vector<std::string> accesses,
+                         std::vector<std::string> after = {}) {
+    const std::size_t dot = name.find('.');
+    engine::PassDecl p;
+    p.name = name.substr(dot + 1);
+    p.stage = stage;
+    p.kind = USPH_PASS_NEIGHBOR;
+    p.run = no_op;
+    p.after = std::move(after);
+    for (const std::string& a : accesses) {
+      const char mode = a[0];
+      p.accesses.push_back({a.substr(2), mode == 'w'   ? USPH_WRITE
+                                         : mode == 'r' ? USPH_READ
+                                         : mode == 'n' ? USPH_READ_NEIGHBORS
+                                                       : USPH_READ_PREVIOUS_WRITE});
+    }
+    auto& passes = type(name.substr(0, dot)).passes;
+    passes.push_back(std::move(p));
+    return passes.back();
+  }
+  engine::PassGraph build() const {
+    std::vector<const engine::BehaviorType*> active;
+    for (const auto& t : types) active.push_back(t.get());
+    return engine::PassGraph::build(active, store);
+  }
+};
+
+std::vector<std::string> order(const engine::PassGraph& g) {
+  std::vector<std::string> names;
+  for (std::size_t k = 0; k < g.groups().size(); ++k)
+    for (const auto& n : group_names(g, k)) names.push_back(n);
+  return names;
+}
+
+bool has_declared_edge(const engine::PassGraph& g, const std::string& from, const std::string& to) {
+  for (const auto& e : g.edges())
+    if (e.declared && name_of(g, e.from) == from && name_of(g, e.to) == to) return true;
+  return false;
+}
+
+std::string refusal(const Handmade& h) {
+  try {
+    h.build();
+  } catch (const std::invalid_argument& e) {
+    return e.what();
+  }
+  return "";
+}
+
+}  // namespace
+
+TEST_CASE("after: two writers of a field run in scene order unless one declares it runs after the other") {
+  Handmade h;
+  h.pass("a.push", USPH_STAGE_UPDATE, {"w:velocity"});
+  h.pass("b.pull", USPH_STAGE_UPDATE, {"w:velocity"});
+  CHECK(order(h.build()) == std::vector<std::string>{"a.push", "b.pull"});
+  h.types[0]->passes[0].after = {"b"};
+  const auto g = h.build();
+  CHECK(order(g) == std::vector<std::string>{"b.pull", "a.push"});
+  CHECK(has_declared_edge(g, "b.pull", "a.push"));
+  CHECK(has_edge(g, "b.pull", "a.push", "velocity", false));  // the writers' order, as it runs
+  CHECK(g.text().find("b.pull -> a.push  [declared after]") != std::string::npos);
+  CHECK(g.dot().find("style=dashed") != std::string::npos);
+  // A pass name narrows the target; behaviors and passes not in the scene are ignored.
+  h.types[0]->passes[0].after = {"b.pull", "absent", "b.absent"};
+  CHECK(order(h.build()) == std::vector<std::string>{"b.pull", "a.push"});
+}
+
+TEST_CASE("after: an order declared against a pass of another stage adds nothing") {
+  Handmade h;
+  h.pass("a.push", USPH_STAGE_FORCE, {"w:heat"}, {"b"});
+  h.pass("b.pull", USPH_STAGE_STATE, {"r:heat"});
+  const auto g = h.build();
+  CHECK(order(g) == std::vector<std::string>{"b.pull", "a.push"});
+  for (const auto& e : g.edges()) CHECK_FALSE(e.declared);
+}
+
+TEST_CASE("after: the order that pushes a later writer ahead moves what depends on it too") {
+  Handmade h;
+  h.pass("a.push", USPH_STAGE_UPDATE, {"w:velocity"}, {"c"});
+  h.pass("b.look", USPH_STAGE_UPDATE, {"n:velocity", "w:heat"});
+  h.pass("c.pull", USPH_STAGE_UPDATE, {"w:velocity"});
+  // c before a (declared); b reads the velocity both write, so after both.
+  CHECK(order(h.build()) == std::vector<std::string>{"c.pull", "a.push", "b.look"});
+}
+
+TEST_CASE("after: contradictory declarations are refused, naming both passes") {
+  Handmade h;
+  h.pass("a.push", USPH_STAGE_UPDATE, {"w:velocity"}, {"b"});
+  h.pass("b.pull", USPH_STAGE_UPDATE, {"w:velocity"}, {"a.push"});
+  const std::string message = refusal(h);
+  CAPTURE(message);
+  CHECK(message.find("the order of the UPDATE passes contradicts itself") != std::string::npos);
+  CHECK(message.find("'a.push' runs after 'b.pull' (it declares after 'b')") != std::string::npos);
+  CHECK(message.find("'b.pull' runs after 'a.push' (it declares after 'a.push')") != std::string::npos);
+}
+
+TEST_CASE("after: a declaration against the order the fields imply is refused, naming both passes") {
+  Handmade h;
+  h.pass("a.make", USPH_STAGE_STATE, {"w:heat"}, {"b"});
+  h.pass("b.use", USPH_STAGE_STATE, {"r:heat"});
+  const std::string message = refusal(h);
+  CAPTURE(message);
+  CHECK(message.find("'a.make' runs after 'b.use' (it declares after 'b')") != std::string::npos);
+  CHECK(message.find("'b.use' runs after 'a.make' (it reads 'heat', which 'a.make' writes)") != std::string::npos);
+}
+
+TEST_CASE("previous values: no barrier against the pass's own writes, one after earlier writers and before readers") {
+  Handmade h;
+  h.pass("a.push", USPH_STAGE_UPDATE, {"w:velocity"});
+  h.pass("x.filter", USPH_STAGE_UPDATE, {"n:position", "p:velocity"});
+  h.pass("b.look", USPH_STAGE_UPDATE, {"n:velocity", "w:heat"});
+  const auto g = h.build();
+  INFO(g.text());
+  REQUIRE(g.groups().size() == 3);
+  CHECK(group_names(g, 1) == std::vector<std::string>{"x.filter"});
+  const int velocity = h.store.find("velocity");
+  CHECK(g.groups()[1].previous_fields == std::vector<int>{velocity});
+  CHECK(g.groups()[0].previous_fields.empty());
+  CHECK(g.previous_fields() == std::vector<int>{velocity});
+  CHECK(has_edge(g, "a.push", "x.filter", "velocity", false));  // writers, in order
+  CHECK(has_edge(g, "x.filter", "b.look", "velocity", true));   // a writer for the others
+  CHECK(g.text().find("previous velocity") != std::string::npos);
+  // Alone, the filter fuses with a pass that does not touch the field.
+  Handmade alone;
+  alone.pass("x.filter", USPH_STAGE_UPDATE, {"n:position", "p:velocity"});
+  alone.pass("c.heat", USPH_STAGE_UPDATE, {"w:heat"});
+  CHECK(alone.build().groups().size() == 1);
+}
+
+TEST_CASE("iterations: their passes run as groups of their own, in the iteration's order, after what they read") {
+  Handmade h;
+  h.pass("s.start", USPH_STAGE_STATE, {"w:heat"});
+  h.pass("t.after", USPH_STAGE_STATE, {"n:mass"});
+  h.pass("s.relax", USPH_STAGE_STATE, {"r:heat", "p:mass"});
+  h.pass("s.check", USPH_STAGE_STATE, {"n:mass", "w:volume"});
+  engine::IterationDecl it;
+  it.name = "solve";
+  it.passes = {"relax", "check"};
+  h.type("s").iterations.push_back(it);
+  const auto g = h.build();
+  INFO(g.text());
+  REQUIRE(g.iterations().size() == 1);
+  const auto& iteration = g.iterations()[0];
+  CHECK(order(g) == std::vector<std::string>{"s.start", "s.relax", "s.check", "t.after"});
+  // relax writes mass, which check reads from neighbors: a barrier inside the iteration.
+  CHECK(iteration.end_group - iteration.first_group == 2);
+  for (std::size_t k = 0; k < g.groups().size(); ++k)
+    CHECK((g.groups()[k].iteration == 0) == (k >= iteration.first_group && k < iteration.end_group));
+  CHECK(g.text().find("s.solve: relax, check in groups 1..2, 1 to 100 rounds") != std::string::npos);
+  CHECK(g.text().find("iteration s.solve") != std::string::npos);
+  CHECK(g.dot().find("next round (s.solve)") != std::string::npos);
+}
+
+TEST_CASE("iterations: a pass that both feeds the iteration and reads from it is refused") {
+  Handmade h;
+  h.pass("s.relax", USPH_STAGE_STATE, {"w:heat"});
+  h.pass("t.between", USPH_STAGE_STATE, {"r:heat", "w:mass"});
+  h.pass("s.check", USPH_STAGE_STATE, {"r:mass", "w:volume"});
+  engine::IterationDecl it;
+  it.name = "solve";
+  it.passes = {"relax", "check"};
+  h.type("s").iterations.push_back(it);
+  const std::string message = refusal(h);
+  CAPTURE(message);
+  CHECK(message.find("'t.between' runs after 's.relax' (it reads 'heat', which 's.relax' writes)") != std::string::npos);
+  CHECK(message.find("'s.check' runs after 't.between' (it reads 'mass', which 't.between' writes)") != std::string::npos);
+}

@@ -172,6 +172,22 @@ class Pass {
             static_cast<const float*>(f.data[2])};
   }
 
+  // 1.1, fields declared reads_previous_writes(): every particle's value before the pass's
+  // group began (in an iteration, before this round's run of it); write() the new ones.
+  ReadView<float> read_previous(const char* name) const {
+    return {static_cast<const float*>(previous_data(name, USPH_FIELD_FLOAT)[0])};
+  }
+  Vec3ReadView read_previous_vec3(const char* name) const {
+    const void* const* d = previous_data(name, USPH_FIELD_VEC3);
+    return {static_cast<const float*>(d[0]), static_cast<const float*>(d[1]), static_cast<const float*>(d[2])};
+  }
+  // 1.1, passes of an iteration: the round (from 1), and the batch's zeroed reduction doubles
+  // (the iteration's reduction_count) to add into; NULL for other passes, or from a 1.0 host.
+  uint32_t round() const { return USPH_HAS_MEMBER(&ctx_, usph_pass_context, round) ? ctx_.round : 0; }
+  double* iteration_reduction() const {
+    return batch_ && USPH_HAS_MEMBER(batch_, usph_batch, reduction) ? batch_->reduction : nullptr;
+  }
+
   // Cluster passes: the members of this batch's cluster (with a reduction: of this chunk of it).
   std::span<const uint32_t> members() const { return {batch_->members, batch_->member_count}; }
   int32_t cluster_id() const { return batch_->cluster_id; }
@@ -234,17 +250,25 @@ class Pass {
       const usph_field_view& f = ctx_.fields[k];
       if (f.name[0] != name[0] || std::strcmp(f.name, name) != 0) continue;
       if (f.type != type) throw PassError(std::string("field '") + name + "' has another type");
-      if (writable && f.access != USPH_WRITE && f.access != USPH_ACCUMULATE)
+      if (writable && f.access != USPH_WRITE && f.access != USPH_ACCUMULATE && f.access != USPH_READ_PREVIOUS_WRITE)
         throw PassError(std::string("field '") + name + "' is declared read-only by this pass");
       return f;
     }
     throw PassError(std::string("field '") + name + "' is not declared by this pass");
   }
+  const void* const* previous_data(const char* name, uint32_t type) const {
+    const usph_field_view& f = find_field(name, type, false);
+    const bool has = USPH_HAS_MEMBER(&ctx_, usph_pass_context, field_extras) && ctx_.field_extras &&
+                     f.access == USPH_READ_PREVIOUS_WRITE;
+    if (!has) throw PassError(std::string("field '") + name + "' has no previous values (declare it reads_previous_writes())");
+    return ctx_.field_extras[&f - ctx_.fields].previous;
+  }
   const usph_field_view& candidate_field(const char* name, uint32_t type) const {
     const usph_field_view& f = find_field(name, type, false);
     const usph_field_view& packed = batch_->candidate_fields[&f - ctx_.fields];
     if (cell_count() == 0 || !packed.data[0])
-      throw PassError(std::string("field '") + name + "' has no packed candidates (declare it read_neighbors, and cell_batches())");
+      throw PassError(std::string("field '") + name +
+                      "' has no packed candidates (declare it read_neighbors or reads_previous_writes, and cell_batches())");
     return packed;
   }
   float* float_data(const char* name, bool writable) const {
@@ -344,6 +368,16 @@ double time_step_trampoline(const usph_pass_context* context) noexcept {
   }
 }
 
+// 1.1: `converged` of an iteration: Fn(pass, sum of the round's reductions, round).
+template <bool (*Fn)(const Pass&, const double*, uint32_t)>
+uint32_t converged_trampoline(const usph_pass_context* context, const double* reduction, uint32_t round) noexcept {
+  try {
+    return Fn(Pass(*context, nullptr), reduction, round) ? 1u : 0u;
+  } catch (...) {
+    return 1u;  // stop the rounds rather than run to the maximum; passes report real errors
+  }
+}
+
 // Stable storage for the strings a declaration hands across the ABI.
 class StringPool {
  public:
@@ -374,14 +408,24 @@ class PropertyBuilder {
 class PassBuilder {
  public:
   PassBuilder(usph_pass_decl& decl, std::vector<usph_field_access>& accesses,
-              detail::StringPool& pool)
-      : d_(decl), accesses_(accesses), pool_(pool) {}
+              detail::StringPool& pool, std::vector<const char*>* after = nullptr)
+      : d_(decl), accesses_(accesses), pool_(pool), after_(after) {}
   PassBuilder& reads(std::string field) { return access(USPH_READ, std::move(field)); }
   PassBuilder& reads_neighbors(std::string field) {
     return access(USPH_READ_NEIGHBORS, std::move(field));
   }
   PassBuilder& writes(std::string field) { return access(USPH_WRITE, std::move(field)); }
   PassBuilder& accumulates(std::string field) { return access(USPH_ACCUMULATE, std::move(field)); }
+  // 1.1: reads every particle's previous value (Pass::read_previous, and packed candidates)
+  // while it writes its own particles' new ones: a velocity filter, a Jacobi step.
+  PassBuilder& reads_previous_writes(std::string field) {
+    return access(USPH_READ_PREVIOUS_WRITE, std::move(field));
+  }
+  // 1.1: runs after "behavior_id" (its passes of the same stage) or "behavior_id.pass_name".
+  PassBuilder& after(std::string target) {
+    after_->push_back(pool_.keep(std::move(target)));
+    return *this;
+  }
   PassBuilder& radius_factor(float f) { d_.radius_factor = f; return *this; }
   PassBuilder& cluster_field(std::string field) {
     d_.cluster_field = pool_.keep(std::move(field));
@@ -424,6 +468,28 @@ class PassBuilder {
   }
   usph_pass_decl& d_;
   std::vector<usph_field_access>& accesses_;
+  detail::StringPool& pool_;
+  std::vector<const char*>* after_;
+};
+
+// 1.1: edits one iteration declaration in place; returned by Behavior::iteration().
+class IterationBuilder {
+ public:
+  IterationBuilder(usph_iteration_decl& decl, detail::StringPool& pool) : d_(decl), pool_(pool) {}
+  IterationBuilder& rounds(uint32_t at_least, uint32_t at_most) {
+    d_.min_rounds = at_least;
+    d_.max_rounds = at_most;
+    return *this;
+  }
+  // An int property of the behavior giving the maximum (its largest value where it is on).
+  IterationBuilder& max_rounds_property(std::string name) {
+    d_.max_rounds_property = pool_.keep(std::move(name));
+    return *this;
+  }
+  IterationBuilder& doc(std::string text) { d_.doc = pool_.keep(std::move(text)); return *this; }
+
+ private:
+  usph_iteration_decl& d_;
   detail::StringPool& pool_;
 };
 
@@ -490,7 +556,24 @@ class Behavior {
     p.name = pool_.keep(std::move(name));
     p.doc = pool_.keep("");
     p.radius_factor = 1.0f;
-    return PassBuilder(p, pass_accesses_.emplace_back(), pool_);
+    return PassBuilder(p, pass_accesses_.emplace_back(), pool_, &pass_afters_.emplace_back());
+  }
+
+  // 1.1: passes of this behavior (declared before, all of one stage) repeated in rounds until
+  // Converged(pass, sum of the round's reductions, round) returns true, with reduction_count
+  // doubles per batch (Pass::reduction()).
+  template <bool (*Converged)(const Pass&, const double*, uint32_t)>
+  IterationBuilder iteration(std::string name, std::initializer_list<const char*> passes, uint32_t reduction_count) {
+    auto& names = iteration_passes_.emplace_back();
+    for (const char* pass : passes) names.push_back(pool_.keep(pass));
+    usph_iteration_decl& it = iterations_.emplace_back();
+    it = usph_iteration_decl{};
+    it.struct_size = sizeof(usph_iteration_decl);
+    it.name = pool_.keep(std::move(name));
+    it.doc = pool_.keep("");
+    it.reduction_count = reduction_count;
+    it.converged = &detail::converged_trampoline<Converged>;
+    return IterationBuilder(it, pool_);
   }
 
   template <double (*Fn)(const Pass&)>
@@ -501,7 +584,14 @@ class Behavior {
     for (std::size_t k = 0; k < passes_.size(); ++k) {
       passes_[k].accesses = pass_accesses_[k].data();
       passes_[k].access_count = static_cast<uint32_t>(pass_accesses_[k].size());
+      passes_[k].after = pass_afters_[k].data();
+      passes_[k].after_count = static_cast<uint32_t>(pass_afters_[k].size());
     }
+    for (std::size_t k = 0; k < iterations_.size(); ++k) {
+      iterations_[k].passes = iteration_passes_[k].data();
+      iterations_[k].pass_count = static_cast<uint32_t>(iteration_passes_[k].size());
+    }
+    packed_iterations_.assign(iterations_.begin(), iterations_.end());
     packed_properties_.assign(properties_.begin(), properties_.end());
     packed_passes_.assign(passes_.begin(), passes_.end());
     decl_ = usph_behavior_decl{};
@@ -516,6 +606,8 @@ class Behavior {
     decl_.passes = packed_passes_.data();
     decl_.pass_count = static_cast<uint32_t>(packed_passes_.size());
     decl_.time_step_bound = time_step_bound_;
+    decl_.iterations = packed_iterations_.data();
+    decl_.iteration_count = static_cast<uint32_t>(packed_iterations_.size());
     return decl_;
   }
 
@@ -548,6 +640,10 @@ class Behavior {
   std::vector<usph_property_decl> packed_properties_;
   std::vector<usph_pass_decl> packed_passes_;
   std::deque<std::vector<usph_field_access>> pass_accesses_;
+  std::deque<std::vector<const char*>> pass_afters_;          // 1.1
+  std::deque<usph_iteration_decl> iterations_;                // 1.1
+  std::deque<std::vector<const char*>> iteration_passes_;
+  std::vector<usph_iteration_decl> packed_iterations_;
   usph_time_step_fn time_step_bound_ = nullptr;
   usph_behavior_decl decl_{};
 };
