@@ -272,13 +272,16 @@ PassGraph PassGraph::build(const std::vector<const BehaviorType*>& types, const 
           g.edges_.push_back({int(a), int(b), field, store.info(field).name, true, false, false});
       }
     }
+  std::set<int> all_previous;
   for (PassGroup& group : g.groups_) {
     std::set<int> fields;
     for (int n : group.nodes)
       for (std::size_t k = 0; k < g.nodes_[n].field_ids.size(); ++k)
         if (g.nodes_[n].pass->accesses[k].access == USPH_READ_PREVIOUS_WRITE) fields.insert(g.nodes_[n].field_ids[k]);
     group.previous_fields.assign(fields.begin(), fields.end());
+    all_previous.insert(fields.begin(), fields.end());
   }
+  g.previous_fields_.assign(all_previous.begin(), all_previous.end());
   return g;
 }
 
@@ -294,12 +297,6 @@ std::vector<int> PassGraph::accumulated_fields() const {
   for (const GraphNode& n : nodes_)
     for (std::size_t k = 0; k < n.field_ids.size(); ++k)
       if (n.pass->accesses[k].access == USPH_ACCUMULATE) fields.insert(n.field_ids[k]);
-  return {fields.begin(), fields.end()};
-}
-
-std::vector<int> PassGraph::previous_fields() const {
-  std::set<int> fields;
-  for (const PassGroup& group : groups_) fields.insert(group.previous_fields.begin(), group.previous_fields.end());
   return {fields.begin(), fields.end()};
 }
 

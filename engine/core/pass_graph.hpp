@@ -68,7 +68,7 @@ class PassGraph {
   // Fields some pass accumulates into; the engine zeroes them at the start of every step.
   std::vector<int> accumulated_fields() const;
   // Fields some pass reads as USPH_READ_PREVIOUS_WRITE (the engine keeps a copy of each).
-  std::vector<int> previous_fields() const;
+  const std::vector<int>& previous_fields() const { return previous_fields_; }
 
   std::string text() const;
   std::string dot() const;
@@ -80,6 +80,7 @@ class PassGraph {
   std::vector<GraphEdge> edges_;
   std::vector<PassGroup> groups_;
   std::vector<GraphIteration> iterations_;
+  std::vector<int> previous_fields_;
 };
 
 }  // namespace usph::engine

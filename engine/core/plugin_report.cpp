@@ -26,6 +26,7 @@ std::string pass_shape(const PassDecl& pass) {
   if (pass.flags & USPH_PASS_ANTISYMMETRIC) s += " antisymmetric";
   if (pass.flags & USPH_PASS_WEIGHT_LINEAR) s += " weight-linear";
   if (pass.flags & USPH_PASS_CELL_BATCHES) s += " cell-batches";
+  if (!pass.after.empty()) s += fmt::format(" after {}", fmt::join(pass.after, ", "));
   return s;
 }
 
@@ -68,6 +69,11 @@ std::string plugins_text(const Registry& registry, const std::vector<std::filesy
     out += "  passes:\n";
     for (const auto& pass : b->passes)
       out += fmt::format("    {:<22} {}\n      {}\n", pass.name, pass_shape(pass), accesses_text(pass));
+    if (!b->iterations.empty()) out += "  iterations:\n";
+    for (const auto& it : b->iterations)
+      out += fmt::format("    {:<22} repeats {}, {} reduction values, {} to {} rounds{}\n", it.name, fmt::join(it.passes, ", "),
+                         it.reduction_count, it.min_rounds, it.max_rounds,
+                         it.max_rounds_property.empty() ? "" : fmt::format(" (at most property {})", it.max_rounds_property));
     out += "\n";
   }
   if (registry.behaviors().empty()) out += "no behaviors found\n";

@@ -618,7 +618,7 @@ std::size_t column_bytes(const FieldInfo& info, int c, uint32_t n) {
 // Buffers for the fields some pass reads as previous values, grown to the particle count (no
 // allocation once grown), and the pointers the passes' field extras hand out.
 void Simulation::allocate_previous_values() {
-  const std::vector<int> fields = graph_.previous_fields();
+  const std::vector<int>& fields = graph_.previous_fields();
   if (fields.empty()) return;
   previous_.resize(static_cast<std::size_t>(particles_.field_count()));
   for (const int field : fields)
@@ -831,7 +831,7 @@ void Simulation::wrap_periodic_positions() {
 // so the first pass that produced a bad value is named.
 void Simulation::run_group_checked(const PassGroup& group) {
   for (int node : group.nodes) {
-    const PassGroup single{group.stage, group.cluster, {node}};
+    const PassGroup single{group.stage, group.cluster, {node}, group.iteration, {}};
     if (group.cluster) run_cluster_group(single);
     else run_group(single);
     const GraphNode& n = graph_.nodes()[node];

@@ -161,3 +161,19 @@ TEST_CASE("implicit diffusion: max_rounds caps the rounds; a step stopped there 
   CHECK(stats.rounds == 15);
   CHECK(stats.unconverged_steps == 5);
 }
+
+TEST_CASE("implicit diffusion: --debug (every pass on its own, checked) gives the same bits and rounds") {
+  auto run_steps = [](bool debug) {
+    auto loaded = test::load_scene(test::write_temp("implicit_diffusion_debug.json", bar_scene(0.04)));
+    engine::Simulation sim(loaded.scene);
+    sim.set_debug(debug);
+    auto& p = sim.particles();
+    float* t = p.floats(p.find("temperature"));
+    const float* x = p.floats(p.find(USPH_FIELD_POSITION), 0);
+    for (uint32_t i = 0; i < p.size(); ++i) t[i] = static_cast<float>(kAmplitude * std::sin(kWave * x[i]));
+    for (int k = 0; k < 5; ++k) sim.step();
+    const float* after = p.floats(p.find("temperature"));
+    return std::make_pair(std::vector<float>(after, after + p.size()), sim.iteration_stats()[0].rounds);
+  };
+  CHECK(run_steps(true) == run_steps(false));
+}

@@ -78,9 +78,12 @@ typedef enum usph_access {
   USPH_READ_NEIGHBORS = 2,  /* reads the value of neighbors or cluster members too */
   USPH_WRITE = 3,           /* sets the value of the batch's own particles */
   USPH_ACCUMULATE = 4,      /* adds to the value; the engine zeroes such fields once per step */
-  /* 1.1: reads every particle's value as it was when the pass's stage began (or, inside an
-   * iteration, when the iteration began: usph_field_view.previous), and writes the batch's own
-   * new values (data). The engine keeps the copy: an XSPH filter or a Jacobi step. */
+  /* 1.1: reads every particle's value as it was when the pass's group began (usph_field_extra.
+   * previous; cell batches pack neighbors' previous values) and writes the batch's own new
+   * values (data). The group starts after every pass ordered before it, so the copy holds what
+   * they wrote and nothing this pass or its group wrote; in an iteration it is taken again every
+   * round. To other passes it is a writer of the field. The engine keeps the copy, only for
+   * fields some active pass reads so: an XSPH filter or a Jacobi step. */
   USPH_READ_PREVIOUS_WRITE = 5
 } usph_access;
 
@@ -246,8 +249,9 @@ typedef struct usph_pass_decl {
   usph_pass_fn run;
   /* 1.1 */
   /* Passes this one runs after, beyond what the fields it declares imply: "behavior_id" (all its
-   * passes of the stage) or "behavior_id.pass_name". Behaviors not in the scene are ignored; an
-   * order that contradicts another declaration or the fields is an error naming both. */
+   * passes of the stage) or "behavior_id.pass_name". Behaviors not in the scene and passes of
+   * other stages are ignored; writers of one field that no order relates run in scene order.
+   * An order that contradicts another declaration or the fields is an error naming both. */
   const char* const* after;
   uint32_t after_count;
   usph_emit_fn emit;                 /* USPH_PASS_EMIT: required */
@@ -265,10 +269,13 @@ typedef struct usph_pass_decl {
 
 /* 1.1: passes of one behavior repeated as a group until converged (an incompressible solver's
  * pressure iteration). The passes are named in their order; they belong to one stage and run, each
- * round, after the stage's other passes they depend on. Every batch of every pass of the group gets
- * a zeroed batch.reduction of reduction_count doubles to add into (a density error, a count); after
- * a round the engine sums them in batch order (the same bits for any thread count) and asks
- * `converged`. usph graph shows the group; --stats counts its rounds per step. */
+ * round, in that order, after the stage's other passes they depend on and before those that
+ * depend on them, in groups of their own (a field one of them reads that a later one writes comes
+ * from the previous round). Every batch of every pass of the group gets a zeroed batch.reduction
+ * of reduction_count doubles to add into (a density error, a count); after a round the engine sums
+ * them pass by pass in batch order (the same bits for any thread count) and asks `converged`
+ * (context: the first pass's, pass_name the iteration's name, round set). usph graph shows the
+ * group; --stats counts its rounds per step. */
 typedef struct usph_iteration_decl {
   uint32_t struct_size;
   const char* name;
@@ -278,7 +285,8 @@ typedef struct usph_iteration_decl {
   uint32_t reduction_count;          /* 1..16 */
   uint32_t min_rounds;               /* at least this many rounds (0 counts as 1) */
   uint32_t max_rounds;               /* at most this many (0: 100); or the int property below */
-  const char* max_rounds_property;   /* an int property of the behavior giving the maximum; may be NULL */
+  const char* max_rounds_property;   /* an int property of the behavior giving the maximum (the largest
+                                        value among the particles it is on; at least min_rounds); may be NULL */
   usph_converged_fn converged;
 } usph_iteration_decl;
 
@@ -326,8 +334,9 @@ typedef struct usph_field_view {
 typedef struct usph_field_extra {
   uint32_t components;     /* FLOAT, INT: 1; VEC3: 3; FLOATS, INTS, LIST: as declared */
   uint32_t capacity;       /* LIST: entries per particle; others 1 */
-  const void* previous[3]; /* USPH_READ_PREVIOUS_WRITE: the values when the stage (or iteration
-                              round) began, laid out as data; NULL for other access modes */
+  const void* previous[3]; /* USPH_READ_PREVIOUS_WRITE: the values when the pass's group began
+                              (each round, in an iteration), laid out as data; NULL for other
+                              access modes */
 } usph_field_extra;
 
 /* The blended value of one property for every particle: value(i) = data[i * stride]
@@ -407,7 +416,8 @@ struct usph_batch {
   const uint32_t* candidate_index;     /* particle index of each slot */
   /* Parallel to the context's fields: for fields the pass declares USPH_READ_NEIGHBORS, data[]
    * holds their values gathered by slot (data[c][k] is the value of particle candidate_index[k]);
-   * other fields have NULL data here (read them through the context, by particle index). */
+   * for USPH_READ_PREVIOUS_WRITE (1.1), their previous values; other fields have NULL data here
+   * (read them through the context, by particle index). */
   const usph_field_view* candidate_fields;
   const float* candidate_weight;       /* the behavior's weight on each slot's particle */
 
