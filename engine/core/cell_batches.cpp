@@ -20,7 +20,9 @@ void plan_candidate_packing(const GraphNode& node, const std::vector<usph_field_
   packing.shared.clear();
   const int position = particles.find(USPH_FIELD_POSITION);
   for (std::size_t k = 0; k < node.field_ids.size(); ++k) {
-    if (node.pass->accesses[k].access != USPH_READ_NEIGHBORS) continue;
+    // Fields read as previous values are gathered from the engine's copy (field_extras).
+    const bool previous = node.pass->accesses[k].access == USPH_READ_PREVIOUS_WRITE;
+    if (node.pass->accesses[k].access != USPH_READ_NEIGHBORS && !previous) continue;
     if (ParticleStore::words_per_particle(particles.info(node.field_ids[k])) > 1 ||
         particles.info(node.field_ids[k]).type == USPH_FIELD_LIST)
       continue;  // multi-value state is read by candidate index, never packed
@@ -28,7 +30,7 @@ void plan_candidate_packing(const GraphNode& node, const std::vector<usph_field_
     const int components = particles.info(node.field_ids[k]).type == USPH_FIELD_VEC3 ? 3 : 1;
     for (int c = 0; c < components; ++c) {
       NeighborSearch::PackSource source;
-      source.data = views[k].data[c];
+      source.data = previous && context.field_extras ? context.field_extras[k].previous[c] : views[k].data[c];
       source.pad_with_value = is_position;
       source.pad = std::bit_cast<uint32_t>(USPH_PADDING_POSITION);
       source.position_axis = static_cast<int8_t>(is_position ? c : -1);  // periodic images shift it
