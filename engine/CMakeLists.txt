@@ -21,6 +21,7 @@ add_library(usph_engine STATIC
   core/cell_batches.cpp
   core/simulation.cpp
   core/settle.cpp
+  core/lifecycle.cpp
   core/runner.cpp
   core/checkpoint.cpp
   conform/blocks.cpp

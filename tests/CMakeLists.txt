@@ -13,6 +13,7 @@ add_executable(usph_unit_tests
   unit/test_timeline.cpp
   unit/test_box_walls.cpp
   unit/test_periodic_scene.cpp
+  unit/test_lifecycle.cpp
 )
 target_link_libraries(usph_unit_tests PRIVATE usph_engine doctest::doctest)
 
@@ -28,7 +29,7 @@ target_compile_definitions(usph_unit_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 # test_box_walls.cpp the box walls' kernel integrals.
 target_include_directories(usph_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/plugins/fluid
   ${PROJECT_SOURCE_DIR}/plugins/box_walls)
-add_dependencies(usph_unit_tests gravity fluid boundary heat_source probe thrower nan_source)
+add_dependencies(usph_unit_tests gravity fluid boundary heat_source probe thrower nan_source rest_position emitter)
 add_test(NAME unit COMMAND usph_unit_tests)
 
 # Physics checks against analytic and experimental results; one CTest entry per case so
@@ -36,11 +37,11 @@ add_test(NAME unit COMMAND usph_unit_tests)
 add_executable(usph_physics_tests physics/main.cpp physics/test_hydrostatic.cpp physics/test_dam_break.cpp
   physics/test_dam_break_3d.cpp physics/test_shear_decay.cpp physics/test_timeline_scenes.cpp
   physics/test_rest_density.cpp physics/test_settle.cpp physics/test_fade.cpp physics/test_poiseuille.cpp
-  physics/test_dam_break_convergence.cpp)
+  physics/test_dam_break_convergence.cpp physics/test_emitter.cpp)
 target_link_libraries(usph_physics_tests PRIVATE usph_engine doctest::doctest)
 target_compile_definitions(usph_physics_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 target_include_directories(usph_physics_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-add_dependencies(usph_physics_tests gravity fluid boundary box_walls heat_source)
+add_dependencies(usph_physics_tests gravity fluid boundary box_walls heat_source emitter)
 add_test(NAME physics_hydrostatic COMMAND usph_physics_tests "--test-case=hydrostatic column:*")
 add_test(NAME physics_hydrostatic_box_walls COMMAND usph_physics_tests "--test-case=hydrostatic column with box walls*")
 add_test(NAME physics_hydrostatic_obstacle COMMAND usph_physics_tests "--test-case=hydrostatic column around*")
@@ -55,6 +56,7 @@ add_test(NAME physics_fade COMMAND usph_physics_tests "--test-case=fade between 
 add_test(NAME physics_settle COMMAND usph_physics_tests "--test-case=settling: *")
 add_test(NAME physics_settle_holds COMMAND usph_physics_tests "--test-case=settling holds*")
 add_test(NAME physics_poiseuille COMMAND usph_physics_tests "--test-case=poiseuille*")
+add_test(NAME physics_emitter_flux COMMAND usph_physics_tests "--test-case=emitter:*")
 add_test(NAME scene_densities COMMAND usph_physics_tests "--test-case=densities*")
 add_test(NAME scene_water_to_honey COMMAND usph_physics_tests "--test-case=water to honey*")
 add_test(NAME scene_temperature_fade COMMAND usph_physics_tests "--test-case=temperature fade*")

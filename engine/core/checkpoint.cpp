@@ -65,6 +65,7 @@ void write_checkpoint(const std::filesystem::path& file, const Simulation& simul
       {"settle", {{"steps", state.settle.steps}, {"time", state.settle.time}, {"max_speed", state.settle.max_speed},
                   {"resets", state.settle.resets}, {"converged", state.settle.converged}}},
       {"particles", p.size()},
+      {"next_id", state.next_id},
       {"fields", fields}};
   const std::string header_text = header.dump();
   std::string out(kMagic, sizeof kMagic);
@@ -143,6 +144,7 @@ uint64_t read_checkpoint(const std::filesystem::path& file, Simulation& simulati
   state.settle.max_speed = settle.value("max_speed", 0.0);
   state.settle.resets = settle.value("resets", uint64_t{0});
   state.settle.converged = settle.value("converged", false);
+  state.next_id = header.value("next_id", uint64_t{count});  // before 1.1: ids were 0..count-1
   simulation.restore(state);
   return header.at("frames").get<uint64_t>();
 }

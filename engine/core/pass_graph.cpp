@@ -83,6 +83,7 @@ PassGraph PassGraph::build(const std::vector<const BehaviorType*>& types, const 
   PassGraph g;
   for (std::size_t s = 0; s < types.size(); ++s)
     for (const PassDecl& pass : types[s]->passes) {
+      if (pass.kind == USPH_PASS_EMIT) continue;  // called before the step (Simulation::emit_particles)
       GraphNode node{static_cast<int>(s), types[s], &pass, {}};
       for (const FieldAccess& a : pass.accesses) {
         const int field = store.find(a.field);
@@ -103,8 +104,11 @@ PassGraph PassGraph::build(const std::vector<const BehaviorType*>& types, const 
 
   for (usph_stage stage : {USPH_STAGE_STATE, USPH_STAGE_FORCE, USPH_STAGE_UPDATE}) {
     std::vector<int> members;
-    for (std::size_t n = 0; n < g.nodes_.size(); ++n)
-      if (g.nodes_[n].pass->stage == stage) members.push_back(static_cast<int>(n));
+    for (std::size_t n = 0; n < g.nodes_.size(); ++n) {
+      if (g.nodes_[n].pass->stage != stage) continue;
+      if (runs_on_transitions(*g.nodes_[n].pass)) g.groups_.push_back(PassGroup{stage, false, {int(n)}, true});
+      else members.push_back(static_cast<int>(n));
+    }
     std::vector<GraphEdge> edges = stage_edges(g.nodes_, members);
     const std::vector<int> order = topological_order(members, edges, g.nodes_);
     for (GraphEdge& e : edges) {
@@ -162,7 +166,8 @@ std::string PassGraph::text() const {
   for (std::size_t gi = 0; gi < groups_.size(); ++gi) {
     const PassGroup& group = groups_[gi];
     out += fmt::format("group {} [{}{}]\n", gi, to_string(group.stage),
-                       group.cluster ? ", cluster" : group.nodes.size() > 1 ? ", fused" : "");
+                       group.cluster ? ", cluster" : group.transition ? ", on weight transitions"
+                                                   : group.nodes.size() > 1 ? ", fused" : "");
     for (int n : group.nodes) {
       const GraphNode& node = nodes_[n];
       std::vector<std::string> fields;

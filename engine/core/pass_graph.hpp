@@ -1,5 +1,5 @@
-// The pass graph: the passes of the active behaviors, ordered by stage and by the fields they
-// declare, and cut into groups that run fused — block by block, every pass of the group on the
+// The pass graph: the passes of the active behaviors (emit passes aside: the engine calls them
+// before the step), ordered by stage and by the fields they declare, and cut into groups that run fused — block by block, every pass of the group on the
 // block before the next block — unless a pass reads neighbors' values of a field another pass
 // of the group produces (then a barrier: a new group).
 #pragma once
@@ -31,7 +31,15 @@ struct PassGroup {
   usph_stage stage = USPH_STAGE_STATE;
   bool cluster = false;          // cluster passes run alone, one cluster per batch
   std::vector<int> nodes;        // in execution order
+  // A pass with USPH_PASS_ON_WEIGHT_RISE/FALL, alone, at the start of its stage: it runs only on
+  // the batches holding a transition of its kind.
+  bool transition = false;
 };
+
+// Passes that run on weight transitions, not in the stage's regular order.
+inline bool runs_on_transitions(const PassDecl& pass) {
+  return (pass.flags & (USPH_PASS_ON_WEIGHT_RISE | USPH_PASS_ON_WEIGHT_FALL)) != 0;
+}
 
 class PassGraph {
  public:

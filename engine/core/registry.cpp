@@ -321,6 +321,7 @@ const std::vector<SharedField>& shared_fields() {
       {USPH_FIELD_WALL_GRADIENT, USPH_FIELD_VEC3},
       {USPH_FIELD_WALL_MOMENT, USPH_FIELD_VEC3},
       {USPH_FIELD_WALL_MOMENT_CROSS, USPH_FIELD_VEC3},
+      {USPH_FIELD_EXPIRED, USPH_FIELD_INT},
   };
   return fields;
 }

@@ -204,8 +204,15 @@ void read_shape(ObjectReader& set, ParticleSetDesc& out, int dimension, SceneErr
   const std::vector<std::string> shapes = {"box", "sphere", "container"};
   int found = 0;
   for (const auto& name : shapes) found += set.has(name) ? 1 : 0;
+  if (set.has("empty")) {  // a set that starts with no particle, for emit passes to fill
+    const bool empty = set.boolean("empty", false);
+    if (!empty && found == 0) set.error(set.at_pointer("empty"), "expected true (a set without particles at the start); give a shape otherwise");
+    else if (empty && found > 0) set.error(set.pointer(), "an empty set has no shape: give 'empty': true or a shape, not both");
+    if (empty) out.shape = ShapeKind::none;
+    if (empty || found == 0) return;
+  }
   if (found != 1) {
-    set.error(set.pointer(), found == 0 ? "missing shape: expected one of 'box', 'sphere', 'container'"
+    set.error(set.pointer(), found == 0 ? "missing shape: expected one of 'box', 'sphere', 'container' (or 'empty': true)"
                                         : "more than one shape: give one of 'box', 'sphere', 'container'");
     return;
   }
@@ -286,6 +293,7 @@ void read_periodic(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
 // onto others.
 void check_sets_in_domain(const SceneDesc& out, SceneErrors& errors) {
   for (const ParticleSetDesc& set : out.sets) {
+    if (set.shape == ShapeKind::none) continue;  // emitted particles: the emitter's business
     Vec3d lo = set.min, hi = set.max;
     for (int a = 0; a < out.dimension; ++a) {
       if (set.shape == ShapeKind::sphere) lo[a] = set.center[a] - set.radius, hi[a] = set.center[a] + set.radius;

@@ -33,7 +33,7 @@ class SceneErrors {
   std::vector<std::string> lines_;
 };
 
-enum class ShapeKind { box, sphere, container };
+enum class ShapeKind { box, sphere, container, none };  // none: `empty`, filled by emit passes
 
 struct ParticleSetDesc {
   std::string name;

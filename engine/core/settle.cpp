@@ -107,6 +107,7 @@ void Simulation::start_settled_at_rest() {
       for (int c = 0; c < 3; ++c) v[c][i] = 0.0f;
   max_speed_ = 0;
   max_acceleration_ = 0;
+  forget_transitions();
 }
 
 // After the velocity update and the UPDATE passes, before positions move. Kinetic damping

@@ -80,6 +80,7 @@ Simulation::Simulation(const SceneDesc& scene) : scene_(scene) {
   wrap_periodic_positions();
   check_overlaps();
   blender_ = std::make_unique<Blender>(scene_, particles_);
+  set_up_lifecycle();
   step_durations_.reserve(1 << 16);
   prepare();
 }
@@ -152,7 +153,7 @@ void Simulation::evaluate_behaviors() {
   std::vector<int>& active = active_scratch_;
   active.clear();
   for (int t = 0; t < blender_->type_count(); ++t)
-    if (blender_->active(t)) active.push_back(t);
+    if (blender_->active(t) || type_pending_fall(t)) active.push_back(t);
   if (graph_built_ && active == scheduled_types_) return;
   // The active set changed: rebuild the graph (rare; allocation is fine here).
   std::vector<const BehaviorType*> types;
@@ -207,14 +208,19 @@ bool lists_requested() {
   return env != nullptr && std::strcmp(env, "0") != 0;
 }
 
+// Passes on weight transitions take neighbor lists (Simulation::run_transition_group).
 bool takes_cells(const GraphNode& node, bool lists_forced) {
-  return node.pass->kind == USPH_PASS_NEIGHBOR && (node.pass->flags & USPH_PASS_CELL_BATCHES) != 0 && !lists_forced;
+  return node.pass->kind == USPH_PASS_NEIGHBOR && (node.pass->flags & USPH_PASS_CELL_BATCHES) != 0 && !lists_forced &&
+         !runs_on_transitions(*node.pass);
 }
 
+// Passes on weight transitions need lists only on the steps that have a transition for them
+// (Simulation::transition_lists_needed).
 NeighborNeeds neighbor_needs(const PassGraph& graph, bool lists_forced) {
   NeighborNeeds needs;
   for (const GraphNode& node : graph.nodes())
-    if (node.pass->kind == USPH_PASS_NEIGHBOR) (takes_cells(node, lists_forced) ? needs.cells : needs.lists) = true;
+    if (node.pass->kind == USPH_PASS_NEIGHBOR && !runs_on_transitions(*node.pass))
+      (takes_cells(node, lists_forced) ? needs.cells : needs.lists) = true;
   return needs;
 }
 
@@ -303,10 +309,12 @@ void Simulation::prepare_contexts(double dt) {
     ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
     ctx.weight = blender_->weight_data(type);
     ctx.weight_stride = blender_->weight_stride(type);
+    ctx.transition = runs_on_transitions(*node.pass) ? transitions_[transition_slot_[type]].transition.data() : nullptr;
   }
 
-  // The neighbor data of a graph newer than the sort.
-  const NeighborNeeds needs = neighbor_needs(graph_, lists_forced_);
+  // The neighbor data of a graph newer than the sort, and lists for this step's transitions.
+  NeighborNeeds needs = neighbor_needs(graph_, lists_forced_);
+  needs.lists = needs.lists || transition_lists_needed();
   if ((needs.lists && !lists_built_) || (needs.cells && !cells_built_)) {
     const auto start = Clock::now();
     build_neighbor_data(search_, particles_, position_, static_cast<float>(scene_.support_radius()) * searched_radius_factor_,
@@ -717,6 +725,7 @@ void Simulation::restore(const TimeState& state) {
   max_speed_ = state.max_speed;
   max_acceleration_ = state.max_acceleration;
   settle_report_ = state.settle;
+  next_id_ = state.next_id;
   settled_ = true;  // a checkpoint holds the settled state
   prepared_ = false;  // the restored particles need sorting, lists and weights
 }
@@ -724,8 +733,11 @@ void Simulation::restore(const TimeState& state) {
 void Simulation::step() {
   if (!settled_ && !settling_) settle();
   const auto start = Clock::now();
+  // The clock stands still while settling: nothing is emitted.
+  if (!emitters_.empty() && !settling_ && emit_particles()) prepared_ = false;
   if (!prepared_) prepare();
   prepared_ = false;
+  if (!transitions_.empty()) update_transitions();
 
   const double dt = choose_time_step();
   prepare_contexts(dt);
@@ -741,7 +753,8 @@ void Simulation::step() {
       times_.integration += seconds_since(t);
     }
     const auto group_start = Clock::now();
-    if (debug_) run_group_checked(group);
+    if (group.transition) run_transition_group(group);
+    else if (debug_) run_group_checked(group);
     else if (group.cluster) run_cluster_group(group);
     else run_group(group);
     group_seconds_[g] += seconds_since(group_start);
@@ -752,6 +765,7 @@ void Simulation::step() {
   integrate_positions(dt);
   times_.integration += seconds_since(t);
   check_runaway(dt);
+  remove_expired();
 
   for (std::size_t k = 0; k < pass_nanoseconds_.size(); ++k)
     pass_seconds_[k] = 1e-9 * double(pass_nanoseconds_[k]->load(std::memory_order_relaxed));

@@ -1,8 +1,10 @@
 // One simulation: particles, the scheduled passes of the active behaviors, and the step.
 //
-// A step: sort particles by cell and rebuild neighbor lists; evaluate weights and blended
-// properties; choose the time step; zero accumulated fields; run the STATE and FORCE groups;
-// integrate velocities; run the UPDATE groups; integrate positions.
+// A step: call the emit passes and append the particles they create; sort particles by cell and
+// rebuild neighbor lists; evaluate weights and blended properties, and which particles' weights
+// rose or fell; choose the time step; zero accumulated fields; run the STATE and FORCE groups
+// (each stage's weight-transition passes first); integrate velocities; run the UPDATE groups;
+// integrate positions; remove the particles marked expired.
 #pragma once
 
 #include "blending.hpp"
@@ -12,6 +14,7 @@
 #include "particles.hpp"
 #include "scene.hpp"
 
+#include <array>
 #include <atomic>
 #include <chrono>
 #include <memory>
@@ -89,6 +92,7 @@ class Simulation {
   const SettleReport& settle_report() const { return settle_report_; }
 
   // What a checkpoint needs besides the particle fields to continue bit for bit.
+  // next_id: the id the next created particle gets (ids are never given twice).
   struct TimeState {
     double time = 0;
     double last_dt = 0;
@@ -96,8 +100,11 @@ class Simulation {
     float max_speed = 0;
     float max_acceleration = 0;
     SettleReport settle;  // for the statistics of a resumed run
+    uint64_t next_id = 0;
   };
-  TimeState time_state() const { return {time_, last_dt_, steps_, max_speed_, max_acceleration_, settle_report_}; }
+  TimeState time_state() const {
+    return {time_, last_dt_, steps_, max_speed_, max_acceleration_, settle_report_, next_id_};
+  }
   // Restores a checkpoint's time state; the particle fields must have been restored already.
   void restore(const TimeState& state);
   // Everything a step needs before its passes: particles sorted by cell, neighbor lists,
@@ -112,6 +119,13 @@ class Simulation {
   const std::vector<double>& group_seconds() const { return group_seconds_; }
   const StepTimes& step_times() const { return times_; }
   const std::vector<double>& step_durations() const { return step_durations_; }
+  // Ids given so far: every id is below it, and an id is never given again (removed particles'
+  // ids stay unused), so it sizes an index-of-id table.
+  uint64_t next_id() const { return next_id_; }
+  // Particles created and removed so far in this run (usph run --stats).
+  uint64_t created_particles() const { return created_; }
+  uint64_t removed_particles() const { return removed_; }
+
   // Forgets the timings so far (the steps counted stay): the runner calls it after the first
   // step, whose buffer growth is not what a step costs.
   void reset_timings();
@@ -140,6 +154,16 @@ class Simulation {
   void run_group_checked(const PassGroup& group);
   void check_overlaps();
   void check_runaway(double dt);
+  // lifecycle.cpp: weight transitions, emit passes, expired particles.
+  void set_up_lifecycle();
+  bool type_pending_fall(int type) const;
+  void update_transitions();
+  bool transition_lists_needed() const;
+  void run_transition_group(const PassGroup& group);
+  bool emit_particles();
+  void emit_instance(std::size_t emitter);
+  void remove_expired();
+  void forget_transitions();
   // settle.cpp: holding the sets not settled, and damping the settling particles' velocities.
   void hold_unsettled_sets(bool hold);
   void damp_settling(double dt);
@@ -204,6 +228,42 @@ class Simulation {
   float window_peak_ = 0, last_window_peak_ = 0;
   StepTimes times_;
   std::vector<double> step_durations_;
+
+  // Weight transitions, per blender type with USPH_PASS_ON_WEIGHT_RISE/FALL passes: the hidden
+  // int field (moved with the particles, saved in checkpoints) holding whether the type had
+  // weight at the previous step, this step's transition of each particle, and which blocks of
+  // kTransitionBlock particles hold a rise (bit 0) or a fall (bit 1).
+  struct TransitionSlot {
+    int type = -1;
+    int had_field = -1;
+    bool has_neighbor_pass = false;
+    std::vector<uint8_t> transition;
+    std::vector<uint8_t> block_kinds;
+    uint8_t kinds = 0;  // this step: bit 0 some rose, bit 1 some fell
+  };
+  std::vector<TransitionSlot> transitions_;
+  std::vector<int> transition_slot_;  // blender type -> index in transitions_, or -1
+
+  // Emit passes, one per (instance, emit pass) of the scene: the instance's properties alone
+  // (stride 0), its weight per set, the pass's field views.
+  struct Emitter {
+    std::size_t instance = 0;  // scene behavior index
+    int type = -1;             // blender type
+    const PassDecl* pass = nullptr;
+    std::vector<int> field_ids;
+    std::vector<usph_field_view> views;
+    std::vector<usph_property_view> properties;
+    std::vector<std::array<float, 3>> floats;  // property storage
+    std::vector<int32_t> ints;
+    std::vector<const char*> strings;
+    std::vector<float> set_weight;
+    std::vector<const char*> set_names;
+  };
+  std::vector<Emitter> emitters_;
+  uint64_t next_id_ = 0;
+  uint64_t created_ = 0, removed_ = 0;
+  int expired_ = -1;                     // the shared field `expired`, when a behavior declares it
+  std::vector<uint32_t> survivors_;      // remove_expired: the kept particles, in order
 };
 
 }  // namespace usph::engine

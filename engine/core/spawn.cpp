@@ -51,6 +51,8 @@ void visit_set(const ParticleSetDesc& set, double s, int dim, const Visit& visit
       });
       return;
     }
+    case ShapeKind::none:
+      return;
     case ShapeKind::container: {
       // `layers` of particles outside the inner extent; y is up and an open top has no lid.
       const double t = set.layers * s;
@@ -84,6 +86,7 @@ double approximate_particle_count(const SceneDesc& scene) {
       case ShapeKind::box: count += inner; break;
       case ShapeKind::container: count += outer - inner; break;
       case ShapeKind::sphere: count += (d == 3 ? 4.18879 : 3.14159) * std::pow(set.radius / s, d); break;
+      case ShapeKind::none: break;
     }
   }
   return count;
@@ -113,14 +116,43 @@ double available_memory_bytes() {
   return 0;
 }
 
-void spawn_particles(const SceneDesc& scene, ParticleStore& particles) {
-  const int position = particles.find(USPH_FIELD_POSITION), velocity = particles.find(USPH_FIELD_VELOCITY);
-  const int mass = particles.find(USPH_FIELD_MASS), id = particles.find(USPH_FIELD_ID);
-  const int volume_field = particles.find(USPH_FIELD_VOLUME);
+void initialize_set_particles(const SceneDesc& scene, std::size_t k, ParticleStore& particles, uint32_t first,
+                              uint64_t first_id) {
+  const ParticleSetDesc& set = scene.sets[k];
+  const int velocity = particles.find(USPH_FIELD_VELOCITY), mass = particles.find(USPH_FIELD_MASS);
+  const int id = particles.find(USPH_FIELD_ID), volume_field = particles.find(USPH_FIELD_VOLUME);
   const int set_field = particles.find(USPH_FIELD_SET), fixed = particles.find(USPH_FIELD_FIXED);
   const double volume = std::pow(scene.spacing, scene.dimension);
+  for (uint32_t i = first; i < particles.size(); ++i) {
+    for (int c = 0; c < 3; ++c) particles.floats(velocity, c)[i] = static_cast<float>(set.velocity[c]);
+    particles.floats(mass)[i] = static_cast<float>(set.density * volume);
+    particles.floats(volume_field)[i] = static_cast<float>(volume);
+    particles.ints(id)[i] = static_cast<int32_t>(first_id + (i - first));
+    particles.ints(set_field)[i] = static_cast<int32_t>(k);
+    particles.ints(fixed)[i] = set.fixed ? 1 : 0;
+  }
+  for (const auto& [name, value] : set.field_values) {
+    const int field = particles.find(name);
+    if (field < 0 || name == USPH_FIELD_ID || name == USPH_FIELD_SET)
+      throw std::invalid_argument(fmt::format("{}:{}/fields/{}: no field '{}' on these particles (fields come from the engine and the scene's behaviors)",
+                                              scene.file.string(), set.pointer, name, name));
+    const int components = particles.info(field).type == USPH_FIELD_VEC3 ? 3 : 1;
+    for (uint32_t i = first; i < particles.size(); ++i)
+      for (int c = 0; c < components; ++c) {
+        if (particles.info(field).type == USPH_FIELD_INT) particles.ints(field)[i] = static_cast<int32_t>(value);
+        else particles.floats(field, c)[i] = static_cast<float>(value);
+      }
+  }
+}
+
+void spawn_particles(const SceneDesc& scene, ParticleStore& particles) {
+  const int position = particles.find(USPH_FIELD_POSITION);
   for (std::size_t k = 0; k < scene.sets.size(); ++k) {
     const ParticleSetDesc& set = scene.sets[k];
+    if (set.shape == ShapeKind::none) {  // filled by emit passes; its field values are checked now
+      initialize_set_particles(scene, k, particles, particles.size(), 0);
+      continue;
+    }
     const uint32_t first = particles.size();
     std::vector<Vec3d> points;
     visit_set(set, scene.spacing, scene.dimension, [&](const Vec3d& p) { points.push_back(p); });
@@ -128,30 +160,9 @@ void spawn_particles(const SceneDesc& scene, ParticleStore& particles) {
       throw std::invalid_argument(fmt::format("{}:{}: the shape holds no particle at spacing {}", scene.file.string(),
                                               set.pointer, scene.spacing));
     particles.resize(first + static_cast<uint32_t>(points.size()));
-    for (std::size_t p = 0; p < points.size(); ++p) {
-      const uint32_t i = first + static_cast<uint32_t>(p);
-      for (int c = 0; c < 3; ++c) {
-        particles.floats(position, c)[i] = static_cast<float>(points[p][c]);
-        particles.floats(velocity, c)[i] = static_cast<float>(set.velocity[c]);
-      }
-      particles.floats(mass)[i] = static_cast<float>(set.density * volume);
-      particles.floats(volume_field)[i] = static_cast<float>(volume);
-      particles.ints(id)[i] = static_cast<int32_t>(i);
-      particles.ints(set_field)[i] = static_cast<int32_t>(k);
-      particles.ints(fixed)[i] = set.fixed ? 1 : 0;
-    }
-    for (const auto& [name, value] : set.field_values) {
-      const int field = particles.find(name);
-      if (field < 0 || name == USPH_FIELD_ID || name == USPH_FIELD_SET)
-        throw std::invalid_argument(fmt::format("{}:{}/fields/{}: no field '{}' on these particles (fields come from the engine and the scene's behaviors)",
-                                                scene.file.string(), set.pointer, name, name));
-      const int components = particles.info(field).type == USPH_FIELD_VEC3 ? 3 : 1;
-      for (uint32_t i = first; i < particles.size(); ++i)
-        for (int c = 0; c < components; ++c) {
-          if (particles.info(field).type == USPH_FIELD_INT) particles.ints(field)[i] = static_cast<int32_t>(value);
-          else particles.floats(field, c)[i] = static_cast<float>(value);
-        }
-    }
+    for (std::size_t p = 0; p < points.size(); ++p)
+      for (int c = 0; c < 3; ++c) particles.floats(position, c)[first + p] = static_cast<float>(points[p][c]);
+    initialize_set_particles(scene, k, particles, first, first);
   }
 }
 

@@ -19,6 +19,13 @@ double available_memory_bytes();
 // Appends the particles of every set: positions on the lattice, velocity, mass = density *
 // spacing^dimension, id, set index, fixed flag, and the set's initial field values.
 // Throws std::invalid_argument ("file:pointer: message") for a field value naming no field.
+// Sets without a shape (`empty`) start with no particle.
 void spawn_particles(const SceneDesc& scene, ParticleStore& particles);
+
+// What a particle of set k gets besides its position, as spawn_particles gives it, for the
+// particles [first, size()): velocity, mass, volume, ids from first_id on, set index, fixed
+// flag, the set's field values.
+void initialize_set_particles(const SceneDesc& scene, std::size_t k, ParticleStore& particles, uint32_t first,
+                              uint64_t first_id);
 
 }  // namespace usph::engine

@@ -1,10 +1,10 @@
 # Test-only behaviors the engine tests load, and the worked examples of docs/plugin-guide.md
-# (cohesion, number_density, hold_centre, and the template's drag), which usph conform checks;
+# (cohesion, number_density, hold_centre, rest_position, and the template's drag), which usph conform checks;
 # built beside the tests, never installed.
 if(NOT TARGET usph::sdk)
   find_package(usph 0.1 REQUIRED)
 endif()
-foreach(name probe thrower nan_source cohesion number_density hold_centre)
+foreach(name probe thrower nan_source cohesion number_density hold_centre rest_position)
   usph_add_behavior_plugin(${name} SOURCES ${name}.cpp OUTPUT_DIR ${CMAKE_CURRENT_BINARY_DIR} NO_INSTALL)
 endforeach()
 usph_add_behavior_plugin(template_drag SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/../../sdk/template/drag.cpp

@@ -172,6 +172,26 @@ class Pass {
             static_cast<const float*>(f.data[2])};
   }
 
+  // Passes on weight transitions (on_weight_rise / on_weight_fall): what happened to particle i
+  // since the previous step, USPH_TRANSITION_ROSE, _FELL or _NONE (a batch holds particles of
+  // every kind: test each one).
+  uint32_t transition(uint32_t i) const {
+    return has_1_1() && ctx_.transition ? ctx_.transition[i] : USPH_TRANSITION_NONE;
+  }
+  bool rose(uint32_t i) const { return transition(i) == USPH_TRANSITION_ROSE; }
+  bool fell(uint32_t i) const { return transition(i) == USPH_TRANSITION_FELL; }
+
+  // The scene's particle sets (the `set` field's values index them); emit passes name the set
+  // they fill. In an emit call weight(s) is the behavior's weight on set s.
+  uint32_t set_count() const { return has_1_1() ? ctx_.set_count : 0; }
+  const char* set_name(uint32_t s) const { return ctx_.set_names[s]; }
+  // The index of the set named `name`, or -1.
+  int32_t find_set(const char* name) const {
+    for (uint32_t s = 0; s < set_count(); ++s)
+      if (std::strcmp(ctx_.set_names[s], name) == 0) return static_cast<int32_t>(s);
+    return -1;
+  }
+
   // Cluster passes: the members of this batch's cluster.
   std::span<const uint32_t> members() const { return {batch_->members, batch_->member_count}; }
   int32_t cluster_id() const { return batch_->cluster_id; }
@@ -216,6 +236,7 @@ class Pass {
   }
 
  private:
+  bool has_1_1() const { return USPH_HAS_MEMBER(&ctx_, usph_pass_context, set_count); }
   const usph_field_view& find_field(const char* name, uint32_t type, bool writable) const {
     for (uint32_t k = 0; k < ctx_.field_count; ++k) {
       const usph_field_view& f = ctx_.fields[k];
@@ -303,6 +324,32 @@ uint32_t pass_trampoline(const usph_pass_context* context, const usph_batch* bat
   return USPH_ERROR;
 }
 
+}  // namespace detail
+
+// What an emit pass's emit function returns: how many particles to create this step (0: none),
+// and in which set (an index of the scene's sets: Pass::find_set).
+struct Emission {
+  uint32_t count = 0;
+  int32_t set = -1;
+};
+
+namespace detail {
+
+template <Emission (*Fn)(const Pass&)>
+uint32_t emit_trampoline(const usph_pass_context* context, usph_emission* emission, usph_message* error) noexcept {
+  try {
+    const Emission e = Fn(Pass(*context, nullptr));
+    emission->count = e.count;
+    emission->set = e.set;
+    return USPH_OK;
+  } catch (const std::exception& e) {
+    copy_message(error, e.what());
+  } catch (...) {
+    copy_message(error, "unknown exception");
+  }
+  return USPH_ERROR;
+}
+
 template <double (*Fn)(const Pass&)>
 double time_step_trampoline(const usph_pass_context* context) noexcept {
   try {
@@ -363,6 +410,13 @@ class PassBuilder {
   PassBuilder& doc(std::string text) { d_.doc = pool_.keep(std::move(text)); return *this; }
   template <void (*Fn)(const Pass&)>
   PassBuilder& run() { d_.run = &detail::pass_trampoline<Fn>; return *this; }
+  // Runs only on particles whose weight turned positive / returned to 0 since the previous step
+  // (Pass::transition tells which), before the other passes of its stage.
+  PassBuilder& on_weight_rise() { d_.flags |= USPH_PASS_ON_WEIGHT_RISE; return *this; }
+  PassBuilder& on_weight_fall() { d_.flags |= USPH_PASS_ON_WEIGHT_FALL; return *this; }
+  // USPH_PASS_EMIT passes: how many particles to create, before the step; run<> then sets them.
+  template <Emission (*Fn)(const Pass&)>
+  PassBuilder& emit() { d_.emit = &detail::emit_trampoline<Fn>; return *this; }
 
  private:
   PassBuilder& access(uint32_t mode, std::string field) {
