@@ -1,4 +1,6 @@
 // Particle storage: structure of arrays, one array per field component, named typed fields.
+// Multi-value state (FLOATS, INTS, LIST) is one array per field, particle after particle, as the
+// plugins see it (abi.h); a LIST field has a second array with each particle's entry count.
 #pragma once
 
 #include <usph/abi.h>
@@ -33,11 +35,16 @@ class ParticleStore {
   int field_count() const { return static_cast<int>(fields_.size()); }
 
   uint32_t size() const { return size_; }
-  // Grows or shrinks; new particles get every field's initial value.
+  // Grows or shrinks; new particles get every field's initial value. Growing past the reserved
+  // count reserves half as much again, so particles appended a few at a time (emitters) do not
+  // reallocate every step.
   void resize(uint32_t n);
   void reserve(uint32_t n);
+  uint32_t reserved() const { return reserved_; }
 
-  // Component c (0..2) of a vec3 field, or the data of a float (c = 0) or int field.
+  // Component c (0..2) of a vec3 field, or the data of a float (c = 0) or int field. FLOATS and
+  // INTS: data(field, 0) is the particle-major array. LIST: data(field, 0) the particle-major
+  // entry words (uint32), data(field, 1) the int32 entry counts.
   // The mutable accessors count as a write (see at_initial); read through a const store.
   void* data(int field, int c = 0);
   const void* data(int field, int c = 0) const;
@@ -45,6 +52,16 @@ class ParticleStore {
   const float* floats(int field, int c = 0) const { return static_cast<const float*>(data(field, c)); }
   int32_t* ints(int field) { return static_cast<int32_t*>(data(field)); }
   const int32_t* ints(int field) const { return static_cast<const int32_t*>(data(field)); }
+  uint32_t* list_words(int field) { return static_cast<uint32_t*>(data(field, 0)); }
+  const uint32_t* list_words(int field) const { return static_cast<const uint32_t*>(data(field, 0)); }
+  int32_t* list_counts(int field) { return static_cast<int32_t*>(data(field, 1)); }
+  const int32_t* list_counts(int field) const { return static_cast<const int32_t*>(data(field, 1)); }
+  // 32-bit words each particle holds in data(field, 0): 1 (float, int, each vec3 component),
+  // components (FLOATS, INTS), capacity * components (LIST).
+  uint32_t words_per_particle(int field) const { return words_per_particle(fields_.at(field).info); }
+  static uint32_t words_per_particle(const FieldInfo& info);
+  // Arrays a field has: 3 for vec3, 2 for lists (words, counts), 1 otherwise.
+  static int arrays(usph_field_type type);
 
   // True while no mutable accessor has been called on the field since it was added: every
   // particle still holds the initial value (what an inactive behavior's fields and the weight
@@ -57,10 +74,11 @@ class ParticleStore {
   // particles (the accumulated fields, before a step accumulates into them).
   void zero(const std::vector<int>& fields);
 
-  // Reorders all particles: particle i becomes the old particle order[i]. No allocation once
-  // the scratch buffers have grown to the particle count. Parallel; the data pointers of the
-  // fields change (take them again after a permute). Columns marked recomputed are left as
-  // they are: their values are overwritten before anything reads them again.
+  // Reorders all particles: particle i becomes the old particle order[i]. An order shorter than
+  // size() keeps order.size() particles: the others are removed (their list entries with them).
+  // No allocation once the scratch buffers have grown to the particle count. Parallel; the data
+  // pointers of the fields change (take them again after a permute). Columns marked recomputed
+  // are left as they are: their values are overwritten before anything reads them again.
   void permute(std::span<const uint32_t> order);
   // Marks the columns every step zeroes and accumulates anew (set_recomputed replaces the set).
   void set_recomputed(const std::vector<int>& fields);
@@ -69,20 +87,27 @@ class ParticleStore {
   std::size_t bytes() const;
 
  private:
+  // float, vec3, floats: f (vec3: one array per component); int, ints: i; list: w (entry
+  // words) and i (counts).
   struct Column {
     FieldInfo info;
     std::vector<float> f[3];
     std::vector<int32_t> i;
+    std::vector<uint32_t> w;
     bool at_initial = true;
     bool recomputed = false;  // zeroed and accumulated anew every step: a re-sort need not move it
   };
-  static int components(usph_field_type type) { return type == USPH_FIELD_VEC3 ? 3 : 1; }
+  static int float_arrays(usph_field_type type);
   void fill_new(Column& column, uint32_t from, uint32_t to);
+  void reserve_column(Column& column, uint32_t n);
+  void permute_column(Column& column, std::span<const uint32_t> order);
 
   std::vector<Column> fields_;
   uint32_t size_ = 0;
+  uint32_t reserved_ = 0;
   std::vector<float> scratch_f_;
   std::vector<int32_t> scratch_i_;
+  std::vector<uint32_t> scratch_w_;  // rows of multi-word columns, copied back after the gather
 };
 
 }  // namespace usph::engine

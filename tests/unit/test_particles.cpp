@@ -162,3 +162,147 @@ TEST_CASE("fields never written stay at their initial value through permutes, an
   store.reset_to_initial(phase);
   CHECK(read.ints(phase)[3] == 7);
 }
+
+namespace {
+
+FieldInfo state_field(const char* name, usph_field_type type, uint32_t components, uint32_t capacity = 1,
+                      double initial = 0.0) {
+  FieldInfo info = field(name, type, initial, "elastic");
+  info.components = components;
+  info.capacity = capacity;
+  return info;
+}
+
+// Particle i's list gets i % 4 entries of (10 * i + k, k) words.
+void fill_list(ParticleStore& store, int list, uint32_t n, uint32_t capacity) {
+  for (uint32_t i = 0; i < n; ++i) {
+    store.list_counts(list)[i] = int32_t(i % 4);
+    for (uint32_t k = 0; k < i % 4; ++k) {
+      store.list_words(list)[(i * capacity + k) * 2 + 0] = 10 * i + k;
+      store.list_words(list)[(i * capacity + k) * 2 + 1] = k;
+    }
+  }
+}
+
+void check_list(const ParticleStore& store, int list, uint32_t i, uint32_t old, uint32_t capacity) {
+  REQUIRE(store.list_counts(list)[i] == int32_t(old % 4));
+  for (uint32_t k = 0; k < old % 4; ++k) {
+    REQUIRE(store.list_words(list)[(i * capacity + k) * 2 + 0] == 10 * old + k);
+    REQUIRE(store.list_words(list)[(i * capacity + k) * 2 + 1] == k);
+  }
+}
+
+}  // namespace
+
+TEST_CASE("floats, ints and list fields: new particles get the initial value, lists start empty") {
+  ParticleStore store;
+  const int gradient = store.add_field(state_field("gradient", USPH_FIELD_FLOATS, 9, 1, 1.5));
+  const int flags = store.add_field(state_field("flags", USPH_FIELD_INTS, 2, 1, 4.0));
+  const int list = store.add_field(state_field("reference", USPH_FIELD_LIST, 4, 8));
+  CHECK(store.words_per_particle(gradient) == 9);
+  CHECK(store.words_per_particle(flags) == 2);
+  CHECK(store.words_per_particle(list) == 32);
+  store.resize(5);
+  for (uint32_t w = 0; w < 5 * 9; ++w) CHECK(store.floats(gradient)[w] == 1.5f);
+  for (uint32_t w = 0; w < 5 * 2; ++w) CHECK(store.ints(flags)[w] == 4);
+  for (uint32_t i = 0; i < 5; ++i) CHECK(store.list_counts(list)[i] == 0);
+  // A clash of sizes is refused like a clash of types.
+  CHECK_THROWS_AS(store.add_field(state_field("gradient", USPH_FIELD_FLOATS, 4)), std::invalid_argument);
+  CHECK(store.add_field(state_field("gradient", USPH_FIELD_FLOATS, 9)) == gradient);
+}
+
+TEST_CASE("permute moves whole rows of floats, ints and lists") {
+  ParticleStore store;
+  const int id = store.add_field(field("id", USPH_FIELD_INT));
+  const int gradient = store.add_field(state_field("gradient", USPH_FIELD_FLOATS, 9));
+  const int flags = store.add_field(state_field("flags", USPH_FIELD_INTS, 3));
+  const uint32_t capacity = 5;
+  const int list = store.add_field(state_field("reference", USPH_FIELD_LIST, 2, capacity));
+  const uint32_t n = 7;
+  store.resize(n);
+  for (uint32_t i = 0; i < n; ++i) {
+    store.ints(id)[i] = int(i);
+    for (uint32_t c = 0; c < 9; ++c) store.floats(gradient)[i * 9 + c] = float(100 * i + c);
+    for (uint32_t c = 0; c < 3; ++c) store.ints(flags)[i * 3 + c] = int(-10 * i - c);
+  }
+  fill_list(store, list, n, capacity);
+  const std::vector<uint32_t> order = {3, 0, 6, 1, 5, 2, 4};
+  for (int round = 0; round < 3; ++round) {  // later rounds reuse the scratch buffers
+    const std::vector<int> before(store.ints(id), store.ints(id) + n);
+    store.permute(order);
+    for (uint32_t i = 0; i < n; ++i) {
+      const int old = before[order[i]];
+      REQUIRE(store.ints(id)[i] == old);
+      for (uint32_t c = 0; c < 9; ++c) REQUIRE(store.floats(gradient)[i * 9 + c] == float(100 * old + c));
+      for (uint32_t c = 0; c < 3; ++c) REQUIRE(store.ints(flags)[i * 3 + c] == int(-10 * old - int(c)));
+      check_list(store, list, i, uint32_t(old), capacity);
+    }
+  }
+}
+
+TEST_CASE("permute with a shorter order removes the particles it leaves out, their list entries with them") {
+  ParticleStore store;
+  const int id = store.add_field(field("id", USPH_FIELD_INT));
+  const int untouched = store.add_field(field("untouched", USPH_FIELD_FLOAT, 2.0));
+  const int gradient = store.add_field(state_field("gradient", USPH_FIELD_FLOATS, 4));
+  const uint32_t capacity = 3;
+  const int list = store.add_field(state_field("reference", USPH_FIELD_LIST, 2, capacity));
+  const uint32_t n = 9;
+  store.resize(n);
+  for (uint32_t i = 0; i < n; ++i) {
+    store.ints(id)[i] = int(i);
+    for (uint32_t c = 0; c < 4; ++c) store.floats(gradient)[i * 4 + c] = float(i);
+  }
+  fill_list(store, list, n, capacity);
+  const std::vector<uint32_t> kept = {8, 2, 5, 3};  // 0, 1, 4, 6 and 7 go
+  store.permute(kept);
+  REQUIRE(store.size() == 4);
+  for (uint32_t i = 0; i < 4; ++i) {
+    CHECK(store.ints(id)[i] == int(kept[i]));
+    CHECK(store.floats(untouched)[i] == 2.0f);
+    for (uint32_t c = 0; c < 4; ++c) CHECK(store.floats(gradient)[i * 4 + c] == float(kept[i]));
+    check_list(store, list, i, kept[i], capacity);
+  }
+  // Particles appended after the removal start fresh: no entries of the removed ones come back.
+  store.resize(9);
+  for (uint32_t i = 4; i < 9; ++i) {
+    CHECK(store.ints(id)[i] == 0);
+    CHECK(store.list_counts(list)[i] == 0);
+    CHECK(store.floats(gradient)[i * 4] == 0.0f);
+  }
+  CHECK_THROWS_AS(store.permute(std::vector<uint32_t>(10, 0)), std::invalid_argument);
+}
+
+TEST_CASE("appending particles a few at a time grows the storage geometrically") {
+  ParticleStore store;
+  const int value = store.add_field(field("value", USPH_FIELD_FLOAT));
+  const int list = store.add_field(state_field("reference", USPH_FIELD_LIST, 4, 16));
+  store.resize(1000);
+  int reallocations = 0;
+  const float* data = store.floats(value);
+  const uint32_t* words = store.list_words(list);
+  for (uint32_t n = 1001; n <= 3000; ++n) {
+    store.resize(n);
+    if (store.floats(value) != data || store.list_words(list) != words) ++reallocations;
+    data = store.floats(value);
+    words = store.list_words(list);
+  }
+  CHECK(store.reserved() >= 3000);
+  CHECK(reallocations <= 3);  // 1000 -> 1500 -> 2250 -> 3375
+}
+
+TEST_CASE("bytes counts state fields, and reset_to_initial and zero handle them") {
+  ParticleStore store;
+  const int gradient = store.add_field(state_field("gradient", USPH_FIELD_FLOATS, 9, 1, 1.0));
+  const int list = store.add_field(state_field("reference", USPH_FIELD_LIST, 4, 16));
+  store.resize(100);
+  CHECK(store.bytes() >= 100 * (9 + 4 * 16 + 1) * 4);
+  store.list_counts(list)[7] = 3;
+  store.floats(gradient)[7 * 9 + 8] = 5.0f;
+  store.reset_to_initial(list);
+  CHECK(store.list_counts(list)[7] == 0);
+  store.zero({gradient});
+  for (uint32_t w = 0; w < 100 * 9; ++w) REQUIRE(store.floats(gradient)[w] == 0.0f);
+  store.reset_to_initial(gradient);
+  for (uint32_t w = 0; w < 100 * 9; ++w) REQUIRE(store.floats(gradient)[w] == 1.0f);
+}
