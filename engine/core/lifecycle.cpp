@@ -251,7 +251,7 @@ void Simulation::emit_instance(std::size_t index) {
   const auto point_views = [&] {
     for (std::size_t k = 0; k < e.field_ids.size(); ++k)
       for (int c = 0; c < 3; ++c)
-        e.views[k].data[c] = (c == 0 || particles_.info(e.field_ids[k]).type == USPH_FIELD_VEC3)
+        e.views[k].data[c] = c < ParticleStore::arrays(particles_.info(e.field_ids[k]).type)
                                  ? particles_.data(e.field_ids[k], c)
                                  : nullptr;
   };
