@@ -3,6 +3,7 @@
 #include "blocks.hpp"
 #include "registry.hpp"
 #include "scene.hpp"
+#include "simulation.hpp"
 
 #include <usph/standard_names.h>
 
@@ -14,6 +15,7 @@
 #include <memory>
 #include <optional>
 #include <regex>
+#include <set>
 #include <tuple>
 #include <stdexcept>
 
@@ -62,6 +64,7 @@ const std::vector<CheckInfo> kChecks = {
     {"determinism.threads", true, "1 thread and N threads (and other batch boundaries) agree within the tolerance"},
     {"symmetry.momentum", true, "USPH_PASS_ANTISYMMETRIC passes conserve linear momentum to round-off"},
     {"robustness.errors_reported", true, "no pass reports an error or lets an exception out; any that does is named and the kit goes on"},
+    {"lifecycle.unique_ids", true, "every particle an emit pass creates keeps the unique id the engine gave it: no id held twice, none given again after its particle was removed"},
     {"robustness.no_crash", false, "the plugin does not crash the process; usph conform runs the checks in a child process and names what was running when it died"},
 };
 
@@ -470,7 +473,7 @@ bool any_pass_flagged(const BehaviorType& type, uint32_t flag) {
 
 void skip_pass_checks(const std::string& behavior, const std::string& reason, Report& report) {
   for (const CheckInfo& c : kChecks)
-    if (c.per_behavior && std::string(c.name).find("declarations.") != 0)
+    if (c.per_behavior && std::string(c.name).find("declarations.") != 0 && std::string(c.name).find("lifecycle.") != 0)
       report.results.push_back({c.name, behavior, Status::skip, reason});
 }
 
@@ -617,10 +620,74 @@ void report_verdicts(const BehaviorType& type, const Verdicts& v, int threads, R
   report.results.push_back(v.errors.result("robustness.errors_reported", id, fmt::format("{}: no pass reported an error or threw", id), no_particles));
 }
 
+// ---- created particles ----------------------------------------------------------------------
+
+constexpr int kEmitSteps = 40;
+constexpr double kEmitSpacing = 0.01;  // m, the standard blocks' spacing
+
+// A 2D scene of one empty set that the behavior fills, at the kit's spacing and a step in which
+// 1 m/s moves a tenth of a spacing; the --set properties apply.
+SceneDesc emit_scene(const BehaviorType& type, const Registry& registry, const nlohmann::json& properties) {
+  nlohmann::json own = nlohmann::json::object();
+  for (const auto& [name, value] : properties.items())
+    if (type.find_property(name) >= 0) own[name] = value;
+  const nlohmann::json scene = {
+      {"dimension", 2}, {"spacing", kEmitSpacing}, {"time", {{"fixed_step", 0.1 * kEmitSpacing}, {"end", 1.0}}},
+      {"particle_sets", {{{"name", "emitted"}, {"empty", true}}}},
+      {"behaviors", {{{"name", type.id}, {"type", type.id}, {"particles", {"emitted"}}, {"properties", own}}}}};
+  SceneErrors errors("conform emit scene");
+  SceneDesc out = read_scene_text(scene.dump(), "conform_emit_scene.json", errors);
+  if (errors.empty()) resolve_behaviors(out, registry, errors);
+  if (!errors.empty()) throw std::invalid_argument(errors.joined());
+  return out;
+}
+
+// Runs the behavior's emit passes for kEmitSteps steps and checks every id after each: held by
+// one particle, below the engine's counter, and not one whose particle has gone.
+CheckResult check_unique_ids(const BehaviorType& type, const Registry& registry, const Options& options) {
+  const char* check = "lifecycle.unique_ids";
+  std::vector<std::string> emit_passes;
+  for (const PassDecl& pass : type.passes)
+    if (pass.kind == USPH_PASS_EMIT) emit_passes.push_back(type.id + "." + pass.name);
+  if (emit_passes.empty()) return {check, type.id, Status::skip, type.id + ": no emit pass"};
+  const std::string passes = fmt::format("{}", fmt::join(emit_passes, ", "));
+  note_activity(fmt::format("{}: the emit passes, {} steps in an empty set", type.id, kEmitSteps));
+  try {
+    Simulation simulation(emit_scene(type, registry, options.properties));
+    std::set<int32_t> alive, gone;
+    for (int step = 1; step <= kEmitSteps; ++step) {
+      simulation.step();
+      const ParticleStore& p = simulation.particles();
+      const int32_t* id = p.ints(p.find(USPH_FIELD_ID));
+      std::set<int32_t> now;
+      for (uint32_t i = 0; i < p.size(); ++i) {
+        const auto where = fmt::format("{}: after step {}, particle {} has id {}", passes, step, i, id[i]);
+        if (!now.insert(id[i]).second) return {check, type.id, Status::fail, where + ", which another particle has too"};
+        if (gone.count(id[i])) return {check, type.id, Status::fail, where + ", the id of a particle removed earlier"};
+        if (id[i] < 0 || uint64_t(id[i]) >= simulation.next_id())
+          return {check, type.id, Status::fail, fmt::format("{}, which the engine never gave (it gave 0..{})", where, simulation.next_id() - 1)};
+      }
+      for (const int32_t i : alive)
+        if (!now.count(i)) gone.insert(i);
+      alive = std::move(now);
+    }
+    if (simulation.created_particles() == 0)
+      return {check, type.id, Status::skip, fmt::format("{}: created no particle in {} steps", passes, kEmitSteps)};
+    return {check, type.id, Status::pass,
+            fmt::format("{}: {} particles created in {} steps, {} removed, every id unique and never given twice", passes,
+                        simulation.created_particles(), kEmitSteps, simulation.removed_particles())};
+  } catch (const std::invalid_argument& e) {
+    return {check, type.id, Status::skip, fmt::format("{}: no scene to run them in alone: {}", passes, e.what())};
+  } catch (const std::exception& e) {
+    return {check, type.id, Status::fail, fmt::format("{}: the run stopped: {}", passes, e.what())};
+  }
+}
+
 void check_behavior(const BehaviorType& type, const std::vector<FieldInfo>& plugin_fields, const Registry& registry,
                     const Options& options, Report& report) {
   report.results.push_back(check_units_docs(type));
   report.results.push_back(check_standard_names(type));
+  report.results.push_back(check_unique_ids(type, registry, options));
 
   const SceneDesc scene = default_scene(type, registry, options.properties);
   std::vector<std::unique_ptr<Bench>> benches;

@@ -76,6 +76,8 @@ const std::vector<Fault>& faults() {
        "property 'viscosity' is declared scalar in 'Pa s'; the shared name means scalar in 'm^2/s'"},
       {conform_plugin_dir, "faulty_cell_path_disagrees", "passes.cell_batches_agree",
        "cell_path_disagrees.crowding on lattice_2d (weight 0 on every third particle"},
+      {conform_plugin_dir, "faulty_reuses_ids", "lifecycle.unique_ids",
+       "reuses_ids.layer: after step 2, particle"},
       // The loader's refusals (tests/bad_plugins) are reported as their checks.
       {test::bad_plugin_dir, "bad_no_entry", "loading.entry_point", "no exported 'usph_plugin_entry'"},
       {test::bad_plugin_dir, "bad_null_entry", "loading.abi", "returned no plugin"},
