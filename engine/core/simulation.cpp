@@ -369,6 +369,7 @@ double Simulation::behavior_step_bound(int type) const {
 Simulation::StepBound Simulation::smallest_step_bound() const {
   StepBound smallest;
   for (int type : scheduled_types_) {
+    if (!blender_->active(type)) continue;  // scheduled for its fall passes only
     const double bound = behavior_step_bound(type);
     if (bound > 0 && (smallest.type < 0 || bound < smallest.value)) smallest = {bound, type};
   }
@@ -522,6 +523,7 @@ void Simulation::run_group(const PassGroup& group) {
     char text[512] = {0};
     usph_message message{sizeof(usph_message), sizeof(text), text};
     for (int node : group.nodes) {
+      if (!blender_->active(scheduled_types_[graph_.nodes()[node].slot])) continue;  // only its fall passes run
       const auto start = Clock::now();
       const uint32_t status = graph_.nodes()[node].pass->run(&contexts_[node], &batch, &message);
       pass_nanoseconds_[node]->fetch_add(
@@ -538,6 +540,7 @@ void Simulation::run_group(const PassGroup& group) {
 
 void Simulation::run_cluster_group(const PassGroup& group) {
   const GraphNode& node = graph_.nodes()[group.nodes.front()];
+  if (!blender_->active(scheduled_types_[node.slot])) return;  // scheduled for its fall passes only
   const int field = particles_.find(node.pass->cluster_field);
   const int32_t* cluster = particles_.ints(field);
   const uint32_t n = particles_.size();

@@ -123,7 +123,7 @@ TEST_CASE("the in-tree plugins and the guide's examples pass every check") {
   const std::vector<std::pair<std::filesystem::path, std::string>> good = {
       {test::plugin_dir, "gravity"},         {test::plugin_dir, "fluid"},           {test::plugin_dir, "boundary"},
       {test::test_plugin_dir, "cohesion"},   {test::test_plugin_dir, "hold_centre"}, {test::test_plugin_dir, "template_drag"},
-      {test::test_plugin_dir, "number_density"}};
+      {test::test_plugin_dir, "number_density"}, {test::plugin_dir, "emitter"}, {test::test_plugin_dir, "rest_position"}};
   for (const auto& [folder, name] : good) {
     CAPTURE(name);
     const auto report = conform(library(folder, name));
@@ -151,6 +151,8 @@ TEST_CASE("the guide's examples exercise the checks their flags ask for") {
   CHECK(result_of(conform(library(test::plugin_dir, "boundary")), "passes.cell_batches_agree").status == Status::pass);
   CHECK(result_of(conform(library(test::test_plugin_dir, "number_density")), "passes.cell_batches_agree").status == Status::pass);
   CHECK(result_of(drag, "passes.cell_batches_agree").status == Status::skip);
+  // The emitter's ids are judged on particles it really created.
+  CHECK(result_of(conform(library(test::plugin_dir, "emitter")), "lifecycle.unique_ids").status == Status::pass);
 }
 
 TEST_CASE("thrower: its error is reported with plugin, behavior and pass, and every other check still runs") {
