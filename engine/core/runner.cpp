@@ -178,6 +178,8 @@ nlohmann::json run_statistics(const Simulation& simulation, const RunSummary& su
   const double pairs = mean_neighbors * double(simulation.particles().size());
   const double median_ms = median(ms);
   return {{"particles", simulation.particles().size()},
+          {"particles_created", simulation.created_particles()},  // by emit passes, in this run
+          {"particles_removed", simulation.removed_particles()},  // expired, in this run
           {"threads", threads},
           {"steps", simulation.step_count()},
           {"timed_steps", simulation.step_durations().size()},

@@ -55,6 +55,25 @@ mkdir -p "$work/foreign" && cp "$work"/whole/checkpoint_*.usph "$work/foreign/"
 "$usph" run "$src/scenes/hydrostatic.json" --out "$work/foreign" --resume -q >/dev/null 2>"$work/foreign.err" && fail "resumed a foreign checkpoint" || ok
 grep -q "written for another scene" "$work/foreign.err" && ok || fail "message: $(cat "$work/foreign.err")"
 
+# Particles created and removed (scenes/jet.json: a nozzle fills an empty set, a sink drains it):
+# frames hold each step's particles, the same bytes on 1 and 2 threads, and a run resumed from a
+# checkpoint written mid-emission (only that one kept: the run keeps its last two) writes the same frames.
+jet=("$usph" run "$src/scenes/jet.json" --end-time 0.9 -q --checkpoint-every 4)
+"${jet[@]}" --threads 2 --out "$work/jet" >/dev/null 2>&1 || fail "jet run"
+"${jet[@]}" --threads 1 --out "$work/jet_one" >/dev/null 2>&1 || fail "jet run on 1 thread"
+for f in "$work"/jet/frame_*.ply; do
+  cmp -s "$f" "$work/jet_one/$(basename "$f")" && ok || fail "jet frame $(basename "$f") differs between 1 and 2 threads"
+done
+first=$(head -c 400 "$work/jet/frame_00001.ply" | grep -a -m1 'element vertex' | cut -d' ' -f3)
+last=$(head -c 400 "$work/jet/frame_00027.ply" | grep -a -m1 'element vertex' | cut -d' ' -f3)
+[ -n "$first" ] && [ -n "$last" ] && [ "$last" -gt "$first" ] && ok || fail "jet frames do not grow: $first then $last particles"
+mkdir -p "$work/jet_resumed" && cp "$work/jet/checkpoint_00024.usph" "$work/jet_resumed/"
+"${jet[@]}" --threads 2 --out "$work/jet_resumed" --resume >/dev/null 2>&1 || fail "jet resume"
+for n in 24 25 26 27; do
+  f=$(printf 'frame_%05d.ply' $n)
+  cmp -s "$work/jet/$f" "$work/jet_resumed/$f" && ok || fail "jet $f differs after resuming checkpoint 24"
+done
+
 # A settled scene: frame 0 is the settled state; a run stopped partway and resumed does not
 # settle again and writes the same frames; --stats reports the settling.
 settle=("$usph" run "$src/tests/cli/settle_tank.json" --threads 2 --checkpoint-every 2)
