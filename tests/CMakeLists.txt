@@ -85,7 +85,7 @@ foreach(folder ${usph_plugin_folders})
     add_test(NAME conform_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
   endforeach()
 endforeach()
-foreach(plugin cohesion number_density hold_centre template_drag)
+foreach(plugin cohesion number_density hold_centre template_drag rest_position)
   add_test(NAME conform_example_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
 endforeach()
 # Passes that do nothing at the defaults, checked with property values that switch them on.

@@ -268,6 +268,9 @@ void Bench::prepare_contexts(const RunSettings& settings) {
     weights_.resize(n);
     for (uint32_t i = 0; i < n; ++i) weights_[i] = has_zero_weight(i, settings) ? 0.0f : 1.0f;
   }
+  transitions_.resize(n);
+  for (uint32_t i = 0; i < n; ++i)
+    transitions_[i] = (settings.holes ? weights_[i] : uniform_weight_) > 0.0f ? USPH_TRANSITION_ROSE : USPH_TRANSITION_NONE;
   contexts_.assign(nodes_.size(), usph_pass_context{});
   field_views_.assign(nodes_.size(), {});
   for (std::size_t k = 0; k < nodes_.size(); ++k) {
@@ -300,6 +303,7 @@ void Bench::prepare_contexts(const RunSettings& settings) {
     ctx.property_count = static_cast<uint32_t>(blender_->property_views(0).size());
     ctx.weight = settings.holes ? weights_.data() : &uniform_weight_;
     ctx.weight_stride = settings.holes ? 1 : 0;
+    ctx.transition = runs_on_transitions(*node.pass) ? transitions_.data() : nullptr;
   }
 }
 

@@ -140,6 +140,9 @@ class Bench {
 
   std::vector<float> weights_;
   float uniform_weight_ = 1.0f;
+  // Passes on weight transitions: every particle with weight has just risen (a block seen for
+  // the first time), the others had none and have none.
+  std::vector<uint8_t> transitions_;
   std::vector<usph_pass_context> contexts_;
   std::vector<std::vector<usph_field_view>> field_views_;
 

@@ -19,7 +19,7 @@ expect() {  # expect <description> <text>: the last command's stdout or stderr h
 }
 
 expect_status 0 "a conforming plugin" "$usph" conform "$plugins/usph_fluid.so"
-expect "  the summary line" "20 checks: 20 passed, 0 failed, 0 skipped"
+expect "  the summary line" "21 checks: 20 passed, 0 failed, 1 skipped"
 expect_status 0 "--json" "$usph" conform "$plugins/usph_gravity.so" --json
 expect "  machine-readable verdict" '"passed": true'
 expect "  every check by name" '"check": "symmetry.momentum"'

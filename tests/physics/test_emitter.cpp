@@ -87,3 +87,25 @@ TEST_CASE("emitter: weight 0 over time emits nothing; emission resumes with the 
   CHECK(at_pause > 0);
   CHECK(sim.created_particles() > at_pause);
 }
+
+TEST_CASE("emitter: two instances of the type are two nozzles, each with its own properties") {
+  auto created = [](const std::string& behaviors) {
+    const std::string text = R"({
+      "dimension": 2, "spacing": 0.01, "time": { "fixed_step": 0.001, "end": 10 },
+      "particle_sets": [ { "name": "jet", "empty": true } ],
+      "behaviors": [ )" + behaviors + "] }";
+    auto loaded = test::load_scene(test::write_temp("emitter_two.json", text));
+    engine::Simulation sim(loaded.scene);
+    for (int k = 0; k < 100; ++k) sim.step();
+    return sim.created_particles();
+  };
+  const std::string low = R"({ "name": "low", "type": "emitter", "particles": ["jet"],
+      "properties": { "centre": [0, 0.3], "direction": [1, 0], "speed": 1, "width": 0.1 } })";
+  const std::string high = R"({ "name": "high", "type": "emitter", "particles": ["jet"],
+      "properties": { "centre": [0, 0.7], "direction": [1, 0], "speed": 2, "width": 0.05 } })";
+  const uint64_t one = created(low), other = created(high), both = created(low + ", " + high);
+  CHECK(one > 0);
+  CHECK(other > 0);
+  CHECK(one != other);  // their own speeds and widths
+  CHECK(both == one + other);
+}

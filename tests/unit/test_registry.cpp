@@ -66,7 +66,11 @@ TEST_CASE("a behavior id provided twice: the first folder wins, the second is re
   engine::Registry registry;
   registry.load_directories({test::plugin_dir, test::plugin_dir});
   CHECK(registry.find("fluid")->plugin->file.parent_path() == test::plugin_dir);
-  REQUIRE(registry.failures().size() == 5);  // every plugin of the second folder
+  std::size_t in_tree = 0;
+  for (const auto& entry : std::filesystem::directory_iterator(test::plugin_dir))
+    in_tree += entry.path().extension() == ".so" ? 1 : 0;
+  REQUIRE(in_tree >= 5);
+  REQUIRE(registry.failures().size() == in_tree);  // every plugin of the second folder
   CHECK(registry.failures()[0].reason.find("already provided by") != std::string::npos);
 }
 

@@ -88,10 +88,13 @@ typedef enum usph_pass_kind {
   USPH_PASS_PARTICLE = 1, /* batch: a range of particles */
   USPH_PASS_NEIGHBOR = 2, /* batch: a range of particles with their neighbor lists */
   USPH_PASS_CLUSTER = 3,  /* batch: the members of one cluster (reduce, then scatter) */
-  /* 1.1: creates particles. Once per step, before the step's passes, the engine calls the pass's
-   * `emit` (no batch) for how many particles to create and in which set; it appends them (unique
-   * new ids, every field at its initial value, the set's fixed flag) and then calls `run` with a
-   * particle batch over the new particles, which sets their positions, velocities and fields. */
+  /* 1.1: creates particles. Once per step and behavior instance, before the particles are sorted
+   * for the step (so the new ones are in its neighbor search), the engine calls the pass's `emit`
+   * (no batch) for how many particles to create and in which set; it appends them (unique new
+   * ids, never given twice; every field at its initial value; the set's velocity, density-based
+   * mass, volume, fixed flag and field values) and then calls `run` once with a particle batch
+   * over the new particles, which sets their positions, velocities and fields. The pass's stage
+   * is not used. */
   USPH_PASS_EMIT = 4
 } usph_pass_kind;
 
@@ -141,7 +144,8 @@ typedef enum usph_status {
  * (ON_WEIGHT_RISE) or returned to 0 (ON_WEIGHT_FALL) since the previous step, before the other
  * passes of its stage, in batches (with neighbor lists for neighbor passes) of which
  * usph_pass_context.transition tells the particles concerned: the moment to store a reference
- * neighborhood or drop it. Particle and neighbor passes only. */
+ * neighborhood or drop it. Only batches holding such a particle are passed; a behavior whose weight
+ * fell to 0 everywhere still runs its FALL passes on that step. Particle and neighbor passes only. */
 #define USPH_PASS_ON_WEIGHT_RISE 0x8u
 #define USPH_PASS_ON_WEIGHT_FALL 0x10u
 
@@ -209,8 +213,13 @@ typedef uint32_t (*usph_pass_fn)(const usph_pass_context* context, const usph_ba
 typedef double (*usph_time_step_fn)(const usph_pass_context* context);
 
 /* 1.1, emit passes: how many particles to create this step, and in which particle set (the index
- * of a set of the scene, usph_pass_context.set_names). Return 0 for none. No batch: properties
- * hold one value for all (stride 0) or the first particle's. */
+ * of a set of the scene, usph_pass_context.set_names). Return 0 for none. No batch; the context
+ * holds the instance's own property values (stride 0), its weight on set s as weight[s]
+ * (weight_stride 1, set_count values; the engine calls emit only when one is positive and refuses
+ * particles for a set at weight 0), the fields the pass declares over the current particles, and
+ * as dt the previous step's (this step's is chosen after the sort; 0 at the first). The `run`
+ * that follows gets the same context with particle_count grown, weight the instance's on the set
+ * (stride 0), and the batch [begin, end) of the new particles. */
 typedef struct usph_emission {
   uint32_t struct_size;
   uint32_t count;

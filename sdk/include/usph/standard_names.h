@@ -32,9 +32,11 @@
 #define USPH_FIELD_WALL_MOMENT "wall_moment"             /* vec3, 1 */
 #define USPH_FIELD_WALL_MOMENT_CROSS "wall_moment_cross" /* vec3, 1 */
 
-/* 1.1: a behavior writes 1 into a particle's `expired` (int) to remove the particle at the end of
- * the step (a sink, an emitter's particles leaving the domain). Frames and checkpoints after that
- * step no longer have it; its id is not given to another particle. */
+/* 1.1: a behavior writes 1 into a particle's `expired` (a shared int field, initial value 0) to
+ * remove the particle at the end of the step (a sink, an emitter's particles leaving the domain);
+ * it never writes 0, which would undo another behavior's mark. The others keep their order.
+ * Frames and checkpoints after that step no longer have it; its id is not given to another
+ * particle. */
 #define USPH_FIELD_EXPIRED "expired"
 
 /* Shared property names; each must be declared with the type and unit listed below. */
