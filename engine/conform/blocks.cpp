@@ -16,6 +16,7 @@
 #include <exception>
 #include <mutex>
 #include <optional>
+#include <utility>
 
 namespace usph::engine::conform {
 namespace {
@@ -176,6 +177,20 @@ void Bench::schedule() {
 void Bench::list_columns() {
   for (int f = 0; f < initial_.field_count(); ++f) {
     const FieldInfo& info = initial_.info(f);
+    if (info.type == USPH_FIELD_FLOATS || info.type == USPH_FIELD_INTS) {
+      const usph_field_type as = info.type == USPH_FIELD_FLOATS ? USPH_FIELD_FLOAT : USPH_FIELD_INT;
+      for (uint32_t c = 0; c < info.components; ++c)
+        columns_.push_back({f, 0, as, fmt::format("{}[{}]", info.name, c), info.components, c});
+      continue;
+    }
+    if (info.type == USPH_FIELD_LIST) {
+      columns_.push_back({f, 1, USPH_FIELD_INT, info.name + ".count"});
+      for (uint32_t k = 0; k < info.capacity; ++k)
+        for (uint32_t c = 0; c < info.components; ++c)
+          columns_.push_back({f, 0, USPH_FIELD_INT, fmt::format("{}[{}].{}", info.name, k, c), info.capacity * info.components,
+                              k * info.components + c, int32_t(k)});
+      continue;
+    }
     if (info.type != USPH_FIELD_VEC3) {
       columns_.push_back({f, 0, info.type, info.name});
       continue;
@@ -230,6 +245,15 @@ void Bench::sort_and_search() {
   search_.build(sorted_positions(), search_radius(), block_.dimension);
 }
 
+// As Simulation::refresh_index_of_id, on the particles being run.
+void Bench::refresh_index_of_id() {
+  const int32_t* id = std::as_const(particles_).ints(particles_.find(USPH_FIELD_ID));
+  int32_t largest = -1;
+  for (uint32_t i = 0; i < particles_.size(); ++i) largest = std::max(largest, id[i]);
+  index_of_id_.assign(std::size_t(largest + 1), USPH_NO_PARTICLE);
+  for (uint32_t i = 0; i < particles_.size(); ++i) index_of_id_[id[i]] = i;
+}
+
 float Bench::search_radius() const {
   return kSupportFactor * block_.spacing * std::max(1.0f, graph_.max_radius_factor());
 }
@@ -261,7 +285,8 @@ bool Bench::takes_cells(int pass) const {
   return passes_[pass]->kind == USPH_PASS_NEIGHBOR && (passes_[pass]->flags & USPH_PASS_CELL_BATCHES) != 0;
 }
 
-void Bench::prepare_contexts(const RunSettings& settings) {
+void Bench::prepare_contexts(const RunSettings& settings, uint64_t step) {
+  refresh_index_of_id();
   const uint32_t n = particles_.size();
   uniform_weight_ = settings.weight;
   if (settings.holes) {
@@ -270,6 +295,7 @@ void Bench::prepare_contexts(const RunSettings& settings) {
   }
   contexts_.assign(nodes_.size(), usph_pass_context{});
   field_views_.assign(nodes_.size(), {});
+  field_extras_.assign(nodes_.size(), {});
   for (std::size_t k = 0; k < nodes_.size(); ++k) {
     const GraphNode& node = graph_.nodes()[nodes_[k]];
     for (std::size_t a = 0; a < node.field_ids.size(); ++a) {
@@ -279,9 +305,10 @@ void Bench::prepare_contexts(const RunSettings& settings) {
       view.type = particles_.info(field).type;
       view.access = node.pass->accesses[a].access;
       view.name = node.pass->accesses[a].field.c_str();
-      for (int c = 0; c < 3; ++c)
-        view.data[c] = (c == 0 || view.type == USPH_FIELD_VEC3) ? particles_.data(field, c) : nullptr;
+      const int arrays = ParticleStore::arrays(particles_.info(field).type);
+      for (int c = 0; c < 3; ++c) view.data[c] = c < arrays ? particles_.data(field, c) : nullptr;
       field_views_[k].push_back(view);
+      field_extras_[k].push_back({particles_.info(field).components, particles_.info(field).capacity, {nullptr, nullptr, nullptr}});
     }
     usph_pass_context& ctx = contexts_[k];
     ctx.struct_size = sizeof(usph_pass_context);
@@ -300,6 +327,13 @@ void Bench::prepare_contexts(const RunSettings& settings) {
     ctx.property_count = static_cast<uint32_t>(blender_->property_views(0).size());
     ctx.weight = settings.holes ? weights_.data() : &uniform_weight_;
     ctx.weight_stride = settings.holes ? 1 : 0;
+    ctx.field_extras = field_extras_[k].data();
+    ctx.step = step;
+    ctx.seed = 0;
+    ctx.index_of_id = index_of_id_.data();
+    ctx.id_count = static_cast<uint32_t>(index_of_id_.size());
+    ctx.set_names = &set_name_;
+    ctx.set_count = 1;
   }
 }
 
@@ -329,18 +363,21 @@ double Bench::call_time_step_bound() const {
 
 Trace Bench::run(const RunSettings& settings) {
   particles_ = initial_;
-  for (const int field : accumulated_)
-    for (int c = 0; c < (particles_.info(field).type == USPH_FIELD_VEC3 ? 3 : 1); ++c)
-      std::fill_n(particles_.floats(field, c), particles_.size(), 0.0f);
+  particles_.zero(accumulated_);
   prepare_contexts(settings);
   Trace trace;
   note_activity(fmt::format("the time-step bound of behavior '{}' on block '{}'", type_->id, block_.name));
   trace.time_step_bound = call_time_step_bound();
-  tbb::task_arena arena(settings.threads);
+  tbb::task_arena arena(settings.threads);  // builds the cells in the arena the passes then run in
   if (settings.cells && size() > 0) {  // no particle, no pass called: nothing to pack
     arena.execute([&] { build_cells(); });
     prepare_cells(settings);
   }
+  run_passes(settings, arena, trace);
+  return trace;
+}
+
+void Bench::run_passes(const RunSettings& settings, tbb::task_arena& arena, Trace& trace) {
   trace.states.push_back(snapshot());
   for (int k = 0; k < static_cast<int>(passes_.size()); ++k) {
     note_activity(fmt::format("pass '{}' of behavior '{}' on block '{}' ({})", passes_[k]->name, type_->id, block_.name,
@@ -352,7 +389,64 @@ Trace Bench::run(const RunSettings& settings) {
     });
     trace.states.push_back(snapshot());
   }
-  return trace;
+}
+
+namespace {
+
+void advance_positions(ParticleStore& particles, unsigned dimension, float dt) {
+  const int x = particles.find(USPH_FIELD_POSITION), v = particles.find(USPH_FIELD_VELOCITY);
+  for (unsigned c = 0; c < dimension; ++c)
+    for (uint32_t i = 0; i < particles.size(); ++i) particles.floats(x, int(c))[i] += dt * particles.floats(v, int(c))[i];
+}
+
+}  // namespace
+
+// The second step on the particles as they are: accumulated fields zeroed, lists of the current
+// storage order, ctx.step 1.
+void Bench::second_step(const RunSettings& settings, Trace& trace) {
+  particles_.zero(accumulated_);
+  const int position = particles_.find(USPH_FIELD_POSITION);
+  const PositionArrays p{particles_.floats(position, 0), particles_.floats(position, 1), particles_.floats(position, 2),
+                         particles_.size()};
+  step_search_.build(p, search_radius(), block_.dimension);
+  lists_ = &step_search_;
+  prepare_contexts(settings, 1);
+  tbb::task_arena arena(settings.threads);
+  run_passes(settings, arena, trace);
+  lists_ = &search_;
+}
+
+StepTrace Bench::run_two_steps(const RunSettings& settings, Between between) {
+  StepTrace out;
+  Trace first = run(settings);
+  out.trace.failures = std::move(first.failures);
+  const auto dt = static_cast<float>(dt_);
+  advance_positions(particles_, block_.dimension, dt);
+  if (between == Between::resort && particles_.size() > 1) {
+    // Reversed, then sorted by cell as the engine does: a stable sort keeps the reversal within
+    // cells, so indices change while the cells stay sorted.
+    std::vector<uint32_t> reverse(particles_.size());
+    for (uint32_t i = 0; i < particles_.size(); ++i) reverse[i] = particles_.size() - 1 - i;
+    particles_.permute(reverse);
+    const int position = particles_.find(USPH_FIELD_POSITION);
+    const PositionArrays p{particles_.floats(position, 0), particles_.floats(position, 1), particles_.floats(position, 2),
+                           particles_.size()};
+    step_search_.compute_sort_order(p, search_radius(), block_.dimension);
+    particles_.permute(step_search_.sort_order());
+  }
+  if (between == Between::interlude) {
+    // What a resumed run has is what the fields hold: the second step is run first on other
+    // positions (moved back instead of on), then on the saved state.
+    const ParticleStore saved = particles_;
+    advance_positions(particles_, block_.dimension, -2 * dt);
+    Trace ignored;
+    second_step(settings, ignored);
+    particles_ = saved;
+  }
+  second_step(settings, out.trace);
+  const int32_t* id = std::as_const(particles_).ints(particles_.find(USPH_FIELD_ID));
+  out.ids.assign(id, id + particles_.size());
+  return out;
 }
 
 // Fixed batch boundaries (simple partitioner), so a run is reproducible whatever the threads do.
@@ -367,8 +461,8 @@ void Bench::run_pass(int k, const RunSettings& settings, std::vector<PassFailure
         batch.begin = r.begin();
         batch.end = r.end();
         if (pass.kind == USPH_PASS_NEIGHBOR) {
-          batch.neighbor_offsets = search_.offsets();
-          batch.neighbor_indices = search_.indices();
+          batch.neighbor_offsets = lists_->offsets();
+          batch.neighbor_indices = lists_->indices();
         }
         batch.cluster_id = -1;
         if (auto message = call_pass(pass, contexts_[k], batch)) {
@@ -434,8 +528,13 @@ Snapshot Bench::snapshot() const {
   Snapshot s(columns_.size());
   const uint32_t n = particles_.size();
   for (std::size_t c = 0; c < columns_.size(); ++c) {
+    const Column& column = columns_[c];
     s[c].resize(n);
-    if (n) std::memcpy(s[c].data(), particles_.data(columns_[c].field, columns_[c].component), n * sizeof(uint32_t));
+    if (n == 0) continue;
+    const auto* words = static_cast<const uint32_t*>(particles_.data(column.field, column.component));
+    const auto* count = column.entry >= 0 ? static_cast<const int32_t*>(particles_.data(column.field, 1)) : nullptr;
+    for (uint32_t i = 0; i < n; ++i)
+      s[c][i] = count && count[i] <= column.entry ? 0u : words[std::size_t(i) * column.stride + column.offset];
   }
   return s;
 }

@@ -15,6 +15,8 @@
 
 #include <usph/abi.h>
 
+#include <tbb/task_arena.h>
+
 #include <array>
 #include <memory>
 #include <string>
@@ -71,12 +73,31 @@ struct Trace {
   double time_step_bound = 0;    // what the behavior's bound returned (0 when it has none)
 };
 
-// One field component of the particle store.
+// One field component of the particle store: word `offset` of each particle's row of `stride`
+// words in the field's array `component`. Floats fields give one float column per component;
+// ints fields and lists int columns (list words are ids and float bits alike): a list's count
+// (array 1), and each word of each entry, 0 past the particle's count (entry >= 0).
 struct Column {
   int field = 0;
   int component = 0;
-  usph_field_type type = USPH_FIELD_FLOAT;
-  std::string label;  // "density", "velocity.y"
+  usph_field_type type = USPH_FIELD_FLOAT;  // FLOAT, VEC3 or INT: how the checks read the value
+  std::string label;  // "density", "velocity.y", "gradient[4]", "reference[3].1", "reference.count"
+  uint32_t stride = 1;
+  uint32_t offset = 0;
+  int32_t entry = -1;
+};
+
+// What happens between the two steps of Bench::run_two_steps.
+enum class Between {
+  nothing,    // the second step follows the first
+  resort,     // the kit re-sorts the particles (another storage order, new indices)
+  interlude   // the kit runs the second step on other positions first, then on the saved state
+};
+
+// The second step of a two-step run: its trace and the id of each particle index.
+struct StepTrace {
+  Trace trace;
+  std::vector<int32_t> ids;
 };
 
 class Bench {
@@ -92,6 +113,9 @@ class Bench {
   // Resets the particles to the block's state at the start of a step and runs every pass once,
   // in the engine's order (STATE, FORCE, UPDATE; producers before consumers).
   Trace run(const RunSettings& settings);
+  // Two steps from the block's state (ctx.step 0, then 1; positions advanced by dt v between
+  // them, on neighbor lists), for the per-particle state checks: the trace of the second.
+  StepTrace run_two_steps(const RunSettings& settings, Between between);
 
   const Block& block() const { return block_; }
   const BehaviorType& type() const { return *type_; }
@@ -117,7 +141,10 @@ class Bench {
   PositionArrays sorted_positions() const;
   void build_cells();
   void prepare_cells(const RunSettings& settings);
-  void prepare_contexts(const RunSettings& settings);
+  void prepare_contexts(const RunSettings& settings, uint64_t step = 0);
+  void run_passes(const RunSettings& settings, tbb::task_arena& arena, Trace& trace);
+  void second_step(const RunSettings& settings, Trace& trace);
+  void refresh_index_of_id();
   double call_time_step_bound() const;
   void run_pass(int pass, const RunSettings& settings, std::vector<PassFailure>& failures);
   void run_cell_pass(int pass, std::vector<PassFailure>& failures);
@@ -142,6 +169,11 @@ class Bench {
   float uniform_weight_ = 1.0f;
   std::vector<usph_pass_context> contexts_;
   std::vector<std::vector<usph_field_view>> field_views_;
+  std::vector<std::vector<usph_field_extra>> field_extras_;
+  std::vector<uint32_t> index_of_id_;
+  const char* set_name_ = "block";
+  const NeighborSearch* lists_ = &search_;  // the lists run_pass hands out
+  NeighborSearch step_search_;              // the second step's, on its own storage order
 
   // Cell batches (runs with `cells`): what each cell-batch pass's candidates are packed from,
   // per cell whether the behavior has weight on it and (always) whether another behavior of a

@@ -60,6 +60,8 @@ const std::vector<CheckInfo> kChecks = {
     {"weights.linear", true, "USPH_PASS_WEIGHT_LINEAR passes accumulate at weight 0.5 half what they accumulate at weight 1"},
     {"determinism.repeat", true, "the same input gives the same results bit for bit"},
     {"determinism.threads", true, "1 thread and N threads (and other batch boundaries) agree within the tolerance"},
+    {"state.follows_resort", true, "per-particle state follows its particle: particles re-sorted between two steps give, by id, what two steps without give (within the thread tolerance); a pass that reads other particles through indices kept from an earlier step, not ids, fails"},
+    {"state.survives_resume", true, "a second step depends only on the fields, as after a checkpoint and resume: run right after a second step on other positions, it gives the same results bit for bit"},
     {"symmetry.momentum", true, "USPH_PASS_ANTISYMMETRIC passes conserve linear momentum to round-off"},
     {"robustness.errors_reported", true, "no pass reports an error or lets an exception out; any that does is named and the kit goes on"},
     {"robustness.no_crash", false, "the plugin does not crash the process; usph conform runs the checks in a child process and names what was running when it died"},
@@ -475,7 +477,7 @@ void skip_pass_checks(const std::string& behavior, const std::string& reason, Re
 }
 
 struct Verdicts {
-  Verdict finite, writes, hidden, cells, zero, linear, repeat, threads, momentum, errors;
+  Verdict finite, writes, hidden, cells, zero, linear, repeat, threads, momentum, errors, resort, resume;
   double worst_momentum = 0;  // largest |sum m a| / sum |m a| seen
   double worst_cells = 0;     // largest |cells - lists| / largest |lists| of a field seen
   int blocks_run = 0;         // blocks with particles
@@ -541,6 +543,62 @@ void inspect_cell_agreement(const Bench& bench, const Runs& runs, const Settings
   }
 }
 
+// ---- per-particle state: two steps ------------------------------------------------------------
+
+bool has_state_fields(const BehaviorType& type) {
+  return std::any_of(type.fields.begin(), type.fields.end(), [](const FieldInfo& f) {
+    return f.type == USPH_FIELD_FLOATS || f.type == USPH_FIELD_INTS || f.type == USPH_FIELD_LIST;
+  });
+}
+
+// The first column and particle (an index of `a`) where the ends of two second steps differ,
+// particles matched by id.
+std::optional<std::pair<std::size_t, uint32_t>> difference_by_id(const Bench& bench, const StepTrace& a, const StepTrace& b,
+                                                                  double tolerance) {
+  if (a.trace.states.empty() || b.trace.states.empty() || a.ids.size() != b.ids.size()) return std::nullopt;
+  std::vector<uint32_t> index_in_b(a.ids.size());
+  for (uint32_t i = 0; i < b.ids.size(); ++i) index_in_b[std::size_t(b.ids[i])] = i;
+  const Snapshot &end_a = a.trace.states.back(), &end_b = b.trace.states.back();
+  std::vector<uint32_t> matched(a.ids.size());
+  for (std::size_t c = 0; c < bench.columns().size(); ++c) {
+    for (std::size_t i = 0; i < a.ids.size(); ++i) matched[i] = end_b[c][index_in_b[std::size_t(a.ids[i])]];
+    uint32_t first = 0;
+    if (!columns_agree(bench.columns()[c], end_a[c], matched, tolerance, first)) return std::pair{c, first};
+  }
+  return std::nullopt;
+}
+
+std::string describe_by_id(const Bench& bench, const StepTrace& a, const StepTrace& b, std::size_t c, uint32_t i) {
+  const Column& column = bench.columns()[c];
+  uint32_t j = 0;
+  while (b.ids[j] != a.ids[i]) ++j;
+  return fmt::format("{} on {}: after the second step '{}' of particle id {} is {}", bench.type().id, bench.block().name,
+                     column.label, a.ids[i], value_text(column, a.trace.states.back()[c][i]))
+         + fmt::format(" in one run and {} in the other", value_text(column, b.trace.states.back()[c][j]));
+}
+
+// Re-sorted between the steps against not; resumed (fields only) against straight on. The first
+// two-step run absorbs what earlier runs left.
+void inspect_state(Bench& bench, const RunSettings& settings, Verdicts& v) {
+  if (!has_state_fields(bench.type()) || bench.size() == 0) return;
+  bench.run_two_steps(settings, Between::nothing);
+  const StepTrace straight = bench.run_two_steps(settings, Between::nothing);
+  const StepTrace resorted = bench.run_two_steps(settings, Between::resort);
+  v.resort.judged();
+  if (const auto d = difference_by_id(bench, straight, resorted, kThreadTolerance))
+    v.resort.fail(describe_by_id(bench, straight, resorted, d->first, d->second) +
+                  fmt::format(", re-sorted between the steps (tolerance {:g} of the largest): it reads other particles "
+                              "through indices kept from the first step; keep ids and find them with pass.index_of",
+                              kThreadTolerance));
+  const StepTrace straight_again = bench.run_two_steps(settings, Between::nothing);
+  const StepTrace resumed = bench.run_two_steps(settings, Between::interlude);
+  v.resume.judged();
+  if (const auto d = difference_by_id(bench, straight_again, resumed, 0))
+    v.resume.fail(describe_by_id(bench, straight_again, resumed, d->first, d->second) +
+                  ", run right after a second step on other positions: it keeps state outside its fields, which "
+                  "checkpoints do not save");
+}
+
 // The checks of single runs and of runs of one path against each other.
 void judge_path(const Bench& bench, const PathRuns& runs, const PathSettings& s, Verdicts& v) {
   const std::pair<const Trace*, const RunSettings*> every_setting[] = {
@@ -571,6 +629,7 @@ void judge_block(std::vector<std::unique_ptr<Bench>>& benches, std::size_t b, co
   if (runs.cells) judge_path(bench, *runs.cells, s.cells, v);
   inspect_hidden_state(bench, runs, v.hidden);
   inspect_cell_agreement(bench, runs, s, v.cells, v.worst_cells);
+  inspect_state(*benches[b], s.lists.reference, v);
 }
 
 void report_verdicts(const BehaviorType& type, const Verdicts& v, int threads, Report& report) {
@@ -610,6 +669,14 @@ void report_verdicts(const BehaviorType& type, const Verdicts& v, int threads, R
   report.results.push_back(comparing(v.threads, "determinism.threads",
                                      fmt::format("{}: 1 thread and {} threads agree within {:g} (other batch boundaries too)", id, threads, kThreadTolerance),
                                      no_particles));
+  const std::string stateless = id + ": declares no per-particle state field (floats, ints or list)";
+  const bool stateful = has_state_fields(type);
+  report.results.push_back(comparing(v.resort, "state.follows_resort",
+                                     fmt::format("{}: re-sorted between two steps, every particle's results by id agree within {:g}", id, kThreadTolerance),
+                                     stateful ? no_particles : stateless));
+  report.results.push_back(comparing(v.resume, "state.survives_resume",
+                                     fmt::format("{}: the second step depends on the fields only (bit for bit after another one)", id),
+                                     stateful ? no_particles : stateless));
   report.results.push_back(v.momentum.result("symmetry.momentum", id,
                                              fmt::format("{}: |sum m a| / sum |m a| at most {:.2g} (tolerance {:g})", id, v.worst_momentum, kMomentumTolerance),
                                              has_antisymmetric ? id + ": the antisymmetric passes accumulated nothing on any block"

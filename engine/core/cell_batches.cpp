@@ -17,6 +17,9 @@ void plan_candidate_packing(const GraphNode& node, const std::vector<usph_field_
   const int position = particles.find(USPH_FIELD_POSITION);
   for (std::size_t k = 0; k < node.field_ids.size(); ++k) {
     if (node.pass->accesses[k].access != USPH_READ_NEIGHBORS) continue;
+    if (ParticleStore::words_per_particle(particles.info(node.field_ids[k])) > 1 ||
+        particles.info(node.field_ids[k]).type == USPH_FIELD_LIST)
+      continue;  // multi-value state is read by candidate index, never packed
     const bool is_position = node.field_ids[k] == position;
     const int components = particles.info(node.field_ids[k]).type == USPH_FIELD_VEC3 ? 3 : 1;
     for (int c = 0; c < components; ++c) {

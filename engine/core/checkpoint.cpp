@@ -11,7 +11,10 @@
 namespace usph::engine {
 namespace {
 
-constexpr char kMagic[8] = {'U', 'S', 'P', 'H', 'C', 'K', 'P', '1'};
+// The last byte is the format version. 2: state fields (floats, ints, lists: counts, then each
+// particle's entries back to back) and each field's components and capacity in the header.
+constexpr char kMagic[8] = {'U', 'S', 'P', 'H', 'C', 'K', 'P', '2'};
+constexpr std::size_t kVersionByte = sizeof kMagic - 1;
 
 std::vector<std::string> behavior_versions(const SceneDesc& scene) {
   std::vector<std::string> out;
@@ -19,7 +22,47 @@ std::vector<std::string> behavior_versions(const SceneDesc& scene) {
   return out;
 }
 
-int components(usph_field_type type) { return type == USPH_FIELD_VEC3 ? 3 : 1; }
+// One field's particle data, as stored: each array of it whole, except a list's entries, of
+// which only the count of each particle are kept.
+void append_field(std::string& out, const ParticleStore& p, int f) {
+  const FieldInfo& info = p.info(f);
+  const std::size_t n = p.size();
+  if (info.type == USPH_FIELD_LIST) {
+    const int32_t* count = p.list_counts(f);
+    out.append(reinterpret_cast<const char*>(count), n * 4);
+    const std::size_t row = p.words_per_particle(f);
+    for (std::size_t i = 0; i < n; ++i)
+      out.append(reinterpret_cast<const char*>(p.list_words(f) + i * row), std::size_t(count[i]) * info.components * 4);
+    return;
+  }
+  for (int c = 0; c < ParticleStore::arrays(info.type); ++c)
+    out.append(static_cast<const char*>(p.data(f, c)), n * p.words_per_particle(f) * 4);
+}
+
+// Restores one field from `data` at `offset` (advanced past it); false when the bytes do not fit.
+bool read_field(const std::string& data, std::size_t end, std::size_t& offset, ParticleStore& p, int f) {
+  const FieldInfo& info = p.info(f);
+  const std::size_t n = p.size();
+  const auto take = [&](void* target, std::size_t bytes) {
+    if (offset + bytes > end) return false;
+    std::memcpy(target, data.data() + offset, bytes);
+    offset += bytes;
+    return true;
+  };
+  if (info.type != USPH_FIELD_LIST) {
+    for (int c = 0; c < ParticleStore::arrays(info.type); ++c)
+      if (!take(p.data(f, c), n * p.words_per_particle(f) * 4)) return false;
+    return true;
+  }
+  int32_t* count = p.list_counts(f);
+  if (!take(count, n * 4)) return false;
+  const std::size_t row = p.words_per_particle(f);
+  for (std::size_t i = 0; i < n; ++i)
+    if (count[i] < 0 || uint32_t(count[i]) > info.capacity ||
+        !take(p.list_words(f) + i * row, std::size_t(count[i]) * info.components * 4))
+      return false;
+  return true;
+}
 
 template <class T>
 void append(std::string& out, const T& value) {
@@ -51,7 +94,9 @@ void write_checkpoint(const std::filesystem::path& file, const Simulation& simul
   const ParticleStore& p = simulation.particles();
   const auto state = simulation.time_state();
   nlohmann::json fields = nlohmann::json::array();
-  for (int f = 0; f < p.field_count(); ++f) fields.push_back({{"name", p.info(f).name}, {"type", int(p.info(f).type)}});
+  for (int f = 0; f < p.field_count(); ++f)
+    fields.push_back({{"name", p.info(f).name}, {"type", int(p.info(f).type)}, {"components", p.info(f).components},
+                      {"capacity", p.info(f).capacity}});
   const nlohmann::json header = {
       {"scene", simulation.scene().file.string()},
       {"scene_hash", fmt::format("{:016x}", simulation.scene().source_hash)},
@@ -70,9 +115,7 @@ void write_checkpoint(const std::filesystem::path& file, const Simulation& simul
   std::string out(kMagic, sizeof kMagic);
   append(out, static_cast<uint32_t>(header_text.size()));
   out += header_text;
-  for (int f = 0; f < p.field_count(); ++f)
-    for (int c = 0; c < components(p.info(f).type); ++c)
-      out.append(static_cast<const char*>(p.data(f, c)), std::size_t(p.size()) * 4);
+  for (int f = 0; f < p.field_count(); ++f) append_field(out, p, f);
   append(out, fnv1a(out.data(), out.size()));
 
   const auto temporary = std::filesystem::path(file.string() + ".tmp");
@@ -91,7 +134,10 @@ uint64_t read_checkpoint(const std::filesystem::path& file, Simulation& simulati
   buffer << in.rdbuf();
   const std::string data = buffer.str();
   const std::size_t minimum = sizeof kMagic + sizeof(uint32_t) + sizeof(uint64_t);
-  if (data.size() < minimum || std::memcmp(data.data(), kMagic, sizeof kMagic) != 0) refuse(file, "not a usph checkpoint");
+  if (data.size() < minimum || std::memcmp(data.data(), kMagic, kVersionByte) != 0) refuse(file, "not a usph checkpoint");
+  if (data[kVersionByte] != kMagic[kVersionByte])
+    refuse(file, fmt::format("it has checkpoint format version {}; this engine reads version {} only (resume with the usph "
+                             "that wrote it, or rerun)", data[kVersionByte], kMagic[kVersionByte]));
   uint64_t stored_sum = 0;
   std::memcpy(&stored_sum, data.data() + data.size() - sizeof stored_sum, sizeof stored_sum);
   if (fnv1a(data.data(), data.size() - sizeof stored_sum) != stored_sum) refuse(file, "checksum mismatch (damaged or truncated)");
@@ -117,20 +163,20 @@ uint64_t read_checkpoint(const std::filesystem::path& file, Simulation& simulati
   const auto& fields = header.at("fields");
   if (fields.size() != std::size_t(p.field_count())) refuse(file, "its particle fields differ from the scene's");
   for (int f = 0; f < p.field_count(); ++f)
-    if (fields[f].at("name") != p.info(f).name || fields[f].at("type") != int(p.info(f).type))
-      refuse(file, fmt::format("field {} is '{}' there and '{}' here", f, fields[f].at("name").get<std::string>(), p.info(f).name));
+    if (fields[f].at("name") != p.info(f).name || fields[f].at("type") != int(p.info(f).type) ||
+        fields[f].at("components") != p.info(f).components || fields[f].at("capacity") != p.info(f).capacity)
+      refuse(file, fmt::format("field {} is '{}' ({}, {} x {}) there and '{}' ({}, {} x {}) here", f,
+                               fields[f].at("name").get<std::string>(), fields[f].at("type").get<int>(),
+                               fields[f].at("capacity").get<uint32_t>(), fields[f].at("components").get<uint32_t>(),
+                               p.info(f).name, int(p.info(f).type), p.info(f).capacity, p.info(f).components));
   const uint32_t count = header.at("particles").get<uint32_t>();
-  std::size_t expected = body;
-  for (int f = 0; f < p.field_count(); ++f) expected += std::size_t(components(p.info(f).type)) * count * 4;
-  if (expected != data.size() - sizeof stored_sum) refuse(file, "size does not match its header");
 
   p.resize(count);
   std::size_t offset = body;
+  const std::size_t end = data.size() - sizeof stored_sum;
   for (int f = 0; f < p.field_count(); ++f)
-    for (int c = 0; c < components(p.info(f).type); ++c) {
-      std::memcpy(p.data(f, c), data.data() + offset, std::size_t(count) * 4);
-      offset += std::size_t(count) * 4;
-    }
+    if (!read_field(data, end, offset, p, f)) refuse(file, "size does not match its header");
+  if (offset != end) refuse(file, "size does not match its header");
   Simulation::TimeState state;
   state.time = header.at("time").get<double>();
   state.last_dt = header.at("last_dt").get<double>();

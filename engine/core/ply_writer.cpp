@@ -22,15 +22,33 @@ namespace {
 // One 4-byte property of the vertex element: a field component.
 struct Column {
   std::string name;
-  const void* data;  // float or int32, one value per particle in storage order
+  const void* data;  // float or int32: value of particle i at data[i * stride], storage order
   bool is_int;
+  uint32_t stride = 1;
 };
+
+// Floats and ints fields: one property per component, name_0 .. name_{n-1}. Lists: their
+// entry count only, name_count (entries are ids and rest vectors, not something to render).
+void add_state_columns(const ParticleStore& particles, int f, std::vector<Column>& columns) {
+  const FieldInfo& info = particles.info(f);
+  if (info.type == USPH_FIELD_LIST) {
+    columns.push_back({info.name + "_count", particles.list_counts(f), true});
+    return;
+  }
+  const auto* values = static_cast<const uint32_t*>(particles.data(f));
+  for (uint32_t c = 0; c < info.components; ++c)
+    columns.push_back({info.name + "_" + std::to_string(c), values + c, info.type == USPH_FIELD_INTS, info.components});
+}
 
 std::vector<Column> columns_of(const ParticleStore& particles) {
   static constexpr const char* kAxes[3] = {"x", "y", "z"};
   std::vector<Column> columns;
   for (int f = 0; f < particles.field_count(); ++f) {
     const FieldInfo& info = particles.info(f);
+    if (info.type == USPH_FIELD_FLOATS || info.type == USPH_FIELD_INTS || info.type == USPH_FIELD_LIST) {
+      add_state_columns(particles, f, columns);
+      continue;
+    }
     if (info.type != USPH_FIELD_VEC3) {
       columns.push_back({info.name, particles.data(f), info.type == USPH_FIELD_INT});
       continue;
@@ -90,9 +108,10 @@ std::vector<char> file_of(const std::string& header, const std::vector<Column>& 
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, order.size(), 4096), [&](const auto& rows) {
     for (std::size_t c = 0; c < columns.size(); ++c) {
       const auto* values = static_cast<const uint32_t*>(columns[c].data);  // float and int: 4 bytes
+      const std::size_t stride = columns[c].stride;
       char* out = bytes.data() + header.size() + rows.begin() * row_bytes + 4 * c;
       for (std::size_t row = rows.begin(); row < rows.end(); ++row, out += row_bytes) {
-        uint32_t bits = values[order[row]];
+        uint32_t bits = values[order[row] * stride];
         if constexpr (std::endian::native == std::endian::big) bits = __builtin_bswap32(bits);
         std::memcpy(out, &bits, 4);
       }

@@ -77,6 +77,16 @@ class ObjectReader {
     }
     return static_cast<int>(x);
   }
+  // A whole number in [0, 2^53): every such value is exact in JSON's doubles.
+  uint64_t natural(const std::string& key, uint64_t fallback) {
+    constexpr double kLargest = 9007199254740991.0;  // 2^53 - 1
+    const double x = number(key, static_cast<double>(fallback), 0, kLargest);
+    if (x != std::floor(x)) {
+      error(at_pointer(key), fmt::format("expected a whole number, found {}", x));
+      return fallback;
+    }
+    return static_cast<uint64_t>(x);
+  }
   bool boolean(const std::string& key, bool fallback) {
     if (!has(key)) return fallback;
     const json& v = at(key);
@@ -713,6 +723,7 @@ SceneDesc read_scene_text(const std::string& text, const std::filesystem::path& 
   else if (kernel == "wendland_c2") out.kernel = USPH_KERNEL_WENDLAND_C2;
   else errors.add("/kernel", fmt::format("unknown kernel '{}'{}", kernel, suggest(kernel, {"cubic_spline", "wendland_c2"})));
   out.support_factor = scene.number("support_factor", out.support_factor, 1, 4);
+  out.seed = scene.natural("seed", 0);
   if (scene.has("plugin_path")) {
     const json& list = scene.at("plugin_path");
     if (!list.is_array() || !std::all_of(list.begin(), list.end(), [](const json& p) { return p.is_string(); }))

@@ -86,6 +86,7 @@ struct SceneDesc {
   double spacing = 0.02;
   usph_kernel_type kernel = USPH_KERNEL_CUBIC_SPLINE;
   double support_factor = 2.0;  // support radius = support_factor * spacing
+  uint64_t seed = 0;  // randomness of behaviors: a function of (seed, particle id, step)
   std::vector<std::filesystem::path> plugin_path;  // resolved relative to the scene file
   double end_time = 1.0;
   double cfl = 0.4;

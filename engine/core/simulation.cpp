@@ -18,6 +18,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <mutex>
+#include <utility>
 
 namespace usph::engine {
 namespace {
@@ -77,6 +78,8 @@ Simulation::Simulation(const SceneDesc& scene) : scene_(scene) {
   set_ = particles_.find(USPH_FIELD_SET);
   search_.set_periodic(periodic_domain(scene_));
   engine::spawn_particles(scene_, particles_);
+  for (const auto& set : scene_.sets) set_names_.push_back(set.name.c_str());
+  refresh_index_of_id();
   wrap_periodic_positions();
   check_overlaps();
   blender_ = std::make_unique<Blender>(scene_, particles_);
@@ -174,6 +177,7 @@ void Simulation::evaluate_behaviors() {
   const std::size_t nodes = graph_.nodes().size();
   contexts_.assign(nodes, usph_pass_context{});
   field_views_.assign(nodes, {});
+  field_extras_.assign(nodes, {});
   pass_seconds_.assign(nodes, 0.0);
   group_seconds_.assign(graph_.groups().size(), 0.0);
   pass_nanoseconds_.clear();
@@ -187,6 +191,8 @@ void Simulation::evaluate_behaviors() {
       view.access = node.pass->accesses[k].access;
       view.name = node.pass->accesses[k].field.c_str();
       field_views_[n].push_back(view);
+      const FieldInfo& info = particles_.info(node.field_ids[k]);
+      field_extras_[n].push_back({info.components, info.capacity, {nullptr, nullptr, nullptr}});
     }
   }
   spdlog::debug("pass graph rebuilt: {} passes in {} groups", nodes, graph_.groups().size());
@@ -270,6 +276,7 @@ void Simulation::sort_and_search() {
     throw std::invalid_argument(fmt::format("{}:/domain: {}", scene_.file.string(), e.what()));
   }
   particles_.permute(search_.sort_order());
+  scatter_index_of_id();
   searched_radius_factor_ = factor;
   lists_built_ = cells_built_ = false;
   lists_forced_ = lists_requested();
@@ -282,10 +289,10 @@ void Simulation::prepare_contexts(double dt) {
   for (std::size_t n = 0; n < contexts_.size(); ++n) {
     const GraphNode& node = graph_.nodes()[n];
     const int type = scheduled_types_[node.slot];
-    for (std::size_t k = 0; k < node.field_ids.size(); ++k)
-      for (int c = 0; c < 3; ++c)
-        field_views_[n][k].data[c] =
-            (c == 0 || particles_.info(node.field_ids[k]).type == USPH_FIELD_VEC3) ? particles_.data(node.field_ids[k], c) : nullptr;
+    for (std::size_t k = 0; k < node.field_ids.size(); ++k) {
+      const int arrays = ParticleStore::arrays(particles_.info(node.field_ids[k]).type);
+      for (int c = 0; c < 3; ++c) field_views_[n][k].data[c] = c < arrays ? particles_.data(node.field_ids[k], c) : nullptr;
+    }
     usph_pass_context& ctx = contexts_[n];
     ctx.struct_size = sizeof(usph_pass_context);
     ctx.dimension = static_cast<uint32_t>(scene_.dimension);
@@ -303,6 +310,13 @@ void Simulation::prepare_contexts(double dt) {
     ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
     ctx.weight = blender_->weight_data(type);
     ctx.weight_stride = blender_->weight_stride(type);
+    ctx.field_extras = field_extras_[n].data();
+    ctx.step = steps_;
+    ctx.seed = scene_.seed;
+    ctx.index_of_id = index_of_id_.data();
+    ctx.id_count = static_cast<uint32_t>(index_of_id_.size());
+    ctx.set_names = set_names_.data();
+    ctx.set_count = static_cast<uint32_t>(set_names_.size());
   }
 
   // The neighbor data of a graph newer than the sort.
@@ -667,12 +681,13 @@ void Simulation::run_group_checked(const PassGroup& group) {
       const usph_access access = n.pass->accesses[k].access;
       if (access != USPH_WRITE && access != USPH_ACCUMULATE) continue;
       const int field = n.field_ids[k];
-      if (particles_.info(field).type == USPH_FIELD_INT) continue;
-      const int components = particles_.info(field).type == USPH_FIELD_VEC3 ? 3 : 1;
-      for (int c = 0; c < components; ++c) {
+      const usph_field_type type = particles_.info(field).type;
+      if (type == USPH_FIELD_INT || type == USPH_FIELD_INTS || type == USPH_FIELD_LIST) continue;
+      const std::size_t words = particles_.words_per_particle(field);
+      for (int c = 0; c < ParticleStore::arrays(type); ++c) {
         const float* v = particles_.floats(field, c);
-        for (uint32_t i = 0; i < particles_.size(); ++i)
-          if (!std::isfinite(v[i]))
+        for (std::size_t w = 0; w < particles_.size() * words; ++w)
+          if (const auto i = static_cast<uint32_t>(w / words); !std::isfinite(v[w]))
             throw SimulationError(fmt::format("step {} at t = {:.6g} s: pass '{}' of behavior '{}' (plugin '{}' {}) wrote a non-finite '{}' on {}",
                                               steps_, time_, n.pass->name, n.type->id, n.type->plugin->name,
                                               n.type->plugin->version, n.pass->accesses[k].field, describe_particle(i)));
@@ -710,6 +725,34 @@ std::string Simulation::describe_particle(uint32_t i) const {
                      on.empty() ? std::string("none") : fmt::format("{}", fmt::join(on, ", ")));
 }
 
+// Ids are unique and not negative; the table spans [0, largest id].
+void Simulation::refresh_index_of_id() {
+  const int32_t* id = std::as_const(particles_).ints(particles_.find(USPH_FIELD_ID));
+  const int32_t largest = tbb::parallel_reduce(
+      tbb::blocked_range<uint32_t>(0, particles_.size(), 16384), int32_t{-1},
+      [&](const tbb::blocked_range<uint32_t>& r, int32_t most) {
+        for (uint32_t i = r.begin(); i < r.end(); ++i) most = std::max(most, id[i]);
+        return most;
+      },
+      [](int32_t a, int32_t b) { return std::max(a, b); });
+  index_of_id_.resize(static_cast<std::size_t>(largest) + 1);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, index_of_id_.size(), 16384), [&](const tbb::blocked_range<std::size_t>& r) {
+    std::fill(index_of_id_.begin() + static_cast<std::ptrdiff_t>(r.begin()),
+              index_of_id_.begin() + static_cast<std::ptrdiff_t>(r.end()), USPH_NO_PARTICLE);
+  });
+  scatter_index_of_id();
+}
+
+// One parallel pass after a sort, race free as ids are unique; the ids present are those of
+// the last refresh.
+void Simulation::scatter_index_of_id() {
+  const int32_t* id = std::as_const(particles_).ints(particles_.find(USPH_FIELD_ID));
+  uint32_t* index = index_of_id_.data();
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, particles_.size(), 16384), [&](const tbb::blocked_range<uint32_t>& r) {
+    for (uint32_t i = r.begin(); i < r.end(); ++i) index[id[i]] = i;
+  });
+}
+
 void Simulation::restore(const TimeState& state) {
   time_ = state.time;
   last_dt_ = state.last_dt;
@@ -719,6 +762,7 @@ void Simulation::restore(const TimeState& state) {
   settle_report_ = state.settle;
   settled_ = true;  // a checkpoint holds the settled state
   prepared_ = false;  // the restored particles need sorting, lists and weights
+  refresh_index_of_id();
 }
 
 void Simulation::step() {

@@ -107,6 +107,11 @@ class Simulation {
   // prepare() as if the simulation stood at time t (usph graph --time).
   void prepare_at(double t) { time_ = t; prepare(); }
 
+  // Current index of each particle id (usph_pass_context.index_of_id). A sort only moves
+  // particles, and updates it itself; whatever creates or removes particles calls this after.
+  void refresh_index_of_id();
+  const std::vector<uint32_t>& index_of_id() const { return index_of_id_; }
+
   // Timing: per graph node, thread-seconds summed over batches; per group, wall seconds.
   const std::vector<double>& pass_seconds() const { return pass_seconds_; }
   const std::vector<double>& group_seconds() const { return group_seconds_; }
@@ -156,9 +161,14 @@ class Simulation {
   PassGraph graph_;
   std::vector<int> accumulated_;
 
-  // Per graph node: the context handed to the plugin and its field views.
+  // Per graph node: the context handed to the plugin, its field views and what they cannot say
+  // (field_extras_, parallel to field_views_).
   std::vector<usph_pass_context> contexts_;
   std::vector<std::vector<usph_field_view>> field_views_;
+  std::vector<std::vector<usph_field_extra>> field_extras_;
+  std::vector<uint32_t> index_of_id_;  // by particle id: its index, or USPH_NO_PARTICLE
+  std::vector<const char*> set_names_;  // the scene's particle sets, for the contexts
+  void scatter_index_of_id();
   std::vector<double> pass_seconds_;
   std::vector<double> group_seconds_;
   std::vector<std::unique_ptr<std::atomic<int64_t>>> pass_nanoseconds_;

@@ -76,6 +76,10 @@ const std::vector<Fault>& faults() {
        "property 'viscosity' is declared scalar in 'Pa s'; the shared name means scalar in 'm^2/s'"},
       {conform_plugin_dir, "faulty_cell_path_disagrees", "passes.cell_batches_agree",
        "cell_path_disagrees.crowding on lattice_2d (weight 0 on every third particle"},
+      {conform_plugin_dir, "faulty_caches_indices", "state.follows_resort",
+       "caches_indices on lattice_2d: after the second step 'spread[0]' of particle id"},
+      {conform_plugin_dir, "faulty_keeps_state_outside_fields", "state.survives_resume",
+       "keeps_state_outside_fields on lattice_2d: after the second step 'displacement[0]' of particle id"},
       // The loader's refusals (tests/bad_plugins) are reported as their checks.
       {test::bad_plugin_dir, "bad_no_entry", "loading.entry_point", "no exported 'usph_plugin_entry'"},
       {test::bad_plugin_dir, "bad_null_entry", "loading.abi", "returned no plugin"},
@@ -121,7 +125,7 @@ TEST_CASE("the in-tree plugins and the guide's examples pass every check") {
   const std::vector<std::pair<std::filesystem::path, std::string>> good = {
       {test::plugin_dir, "gravity"},         {test::plugin_dir, "fluid"},           {test::plugin_dir, "boundary"},
       {test::test_plugin_dir, "cohesion"},   {test::test_plugin_dir, "hold_centre"}, {test::test_plugin_dir, "template_drag"},
-      {test::test_plugin_dir, "number_density"}};
+      {test::test_plugin_dir, "number_density"}, {test::test_plugin_dir, "reference_strain"}};
   for (const auto& [folder, name] : good) {
     CAPTURE(name);
     const auto report = conform(library(folder, name));
@@ -149,6 +153,11 @@ TEST_CASE("the guide's examples exercise the checks their flags ask for") {
   CHECK(result_of(conform(library(test::plugin_dir, "boundary")), "passes.cell_batches_agree").status == Status::pass);
   CHECK(result_of(conform(library(test::test_plugin_dir, "number_density")), "passes.cell_batches_agree").status == Status::pass);
   CHECK(result_of(drag, "passes.cell_batches_agree").status == Status::skip);
+  // The per-particle state checks judge behaviors with state fields, and only those.
+  const auto strain = conform(library(test::test_plugin_dir, "reference_strain"));
+  CHECK(result_of(strain, "state.follows_resort").status == Status::pass);
+  CHECK(result_of(strain, "state.survives_resume").status == Status::pass);
+  CHECK(result_of(drag, "state.follows_resort").status == Status::skip);
 }
 
 TEST_CASE("thrower: its error is reported with plugin, behavior and pass, and every other check still runs") {

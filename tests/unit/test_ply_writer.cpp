@@ -188,3 +188,42 @@ TEST_CASE("PLY frame: a file that cannot be written throws with its path") {
   CHECK_FALSE(fs::exists(file));
   CHECK_FALSE(fs::exists(dir.path / "missing"));
 }
+
+TEST_CASE("PLY frame: floats and ints fields as one property per component, lists as their count") {
+  ParticleStore store;
+  const int id = store.add_field(field("id", USPH_FIELD_INT));
+  FieldInfo gradient = field("gradient", USPH_FIELD_FLOATS);
+  gradient.components = 3;
+  FieldInfo flags = field("flags", USPH_FIELD_INTS);
+  flags.components = 2;
+  FieldInfo reference = field("reference", USPH_FIELD_LIST);
+  reference.components = 4;
+  reference.capacity = 5;
+  const int g = store.add_field(gradient), f = store.add_field(flags), r = store.add_field(reference);
+  const uint32_t n = 4;
+  store.resize(n);
+  for (uint32_t i = 0; i < n; ++i) {
+    const int k = int(n - 1 - i);  // storage order is the reverse of the id order
+    store.ints(id)[i] = k;
+    for (int c = 0; c < 3; ++c) store.floats(g)[i * 3 + c] = 10.0f * k + c;
+    for (int c = 0; c < 2; ++c) store.ints(f)[i * 2 + c] = -10 * k - c;
+    store.list_counts(r)[i] = k;
+  }
+  TempDir dir;
+  write_ply(dir.path / "state.ply", store);
+  const Ply ply = read_ply(dir.path / "state.ply");
+  const std::vector<std::string> expected_header = {
+      "ply", "format binary_little_endian 1.0", "comment usph frame", "element vertex 4", "property int id",
+      "property float gradient_0", "property float gradient_1", "property float gradient_2", "property int flags_0",
+      "property int flags_1", "property int reference_count", "end_header"};
+  CHECK(ply.header == expected_header);
+  const std::size_t properties = 7;
+  REQUIRE(ply.body.size() == 4 * properties * n);
+  for (uint32_t row = 0; row < n; ++row) {
+    const int k = int(row);
+    CHECK(value_at<int32_t>(ply, properties, row, 0) == k);
+    for (int c = 0; c < 3; ++c) CHECK(value_at<float>(ply, properties, row, 1 + c) == 10.0f * k + c);
+    for (int c = 0; c < 2; ++c) CHECK(value_at<int32_t>(ply, properties, row, 4 + c) == -10 * k - c);
+    CHECK(value_at<int32_t>(ply, properties, row, 6) == k);
+  }
+}

@@ -402,7 +402,8 @@ struct usph_batch {
   const uint32_t* candidate_index;     /* particle index of each slot */
   /* Parallel to the context's fields: for fields the pass declares USPH_READ_NEIGHBORS, data[]
    * holds their values gathered by slot (data[c][k] is the value of particle candidate_index[k]);
-   * other fields have NULL data here (read them through the context, by particle index). */
+   * other fields, and FLOATS, INTS and LIST fields (1.1), have NULL data here (read them through
+   * the context, by particle index: candidate_index). */
   const usph_field_view* candidate_fields;
   const float* candidate_weight;       /* the behavior's weight on each slot's particle */
 

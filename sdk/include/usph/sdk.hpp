@@ -29,6 +29,7 @@
 
 #include <algorithm>
 #include <array>
+#include <bit>
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
@@ -88,6 +89,55 @@ struct Vec3WriteView {
   void set(uint32_t i, Vec3 v) const { x[i] = v.x; y[i] = v.y; z[i] = v.z; }
   void add(uint32_t i, Vec3 v) const { x[i] += v.x; y[i] += v.y; z[i] += v.z; }
 };
+
+// ---- per-particle state (ABI 1.1): floats, ints and list fields ------------------------------
+
+// FLOATS and INTS fields: a row of `components` values per particle.
+template <class T>
+struct RowsView {
+  T* data = nullptr;
+  uint32_t components = 0;
+  T* operator[](uint32_t i) const { return data + std::size_t(i) * components; }
+};
+
+// LIST fields: up to `capacity` entries of `components` 32-bit words per particle (store floats
+// with std::bit_cast). Entries past count(i) hold nothing meaningful.
+template <class Word, class Count>
+struct ListViewOf {
+  Word* words = nullptr;
+  Count* counts = nullptr;
+  uint32_t components = 0;
+  uint32_t capacity = 0;
+  uint32_t count(uint32_t i) const { return static_cast<uint32_t>(counts[i]); }
+  Word* entry(uint32_t i, uint32_t k) const { return words + (std::size_t(i) * capacity + k) * components; }
+  float entry_float(uint32_t i, uint32_t k, uint32_t c) const { return std::bit_cast<float>(uint32_t(entry(i, k)[c])); }
+};
+using ListReadView = ListViewOf<const uint32_t, const int32_t>;
+// The writing pass's view: clear() then append() entries.
+struct ListWriteView : ListViewOf<uint32_t, int32_t> {
+  void clear(uint32_t i) const { counts[i] = 0; }
+  bool full(uint32_t i) const { return count(i) >= capacity; }
+  // The words of a new last entry of particle i, to fill. Throws when the list is full.
+  uint32_t* append(uint32_t i) const {
+    if (full(i)) throw std::length_error("list field full: more than its capacity of entries for one particle");
+    return entry(i, static_cast<uint32_t>(counts[i]++));
+  }
+};
+
+// Counter-based randomness: the same (seed, id, step, stream) gives the same number on any
+// thread, in any batch, after any re-sort or resume. splitmix64 (Steele, Lea & Flood 2014) of
+// the four mixed in turn.
+inline uint64_t splitmix64(uint64_t x) {
+  x += 0x9e3779b97f4a7c15ull;
+  x = (x ^ (x >> 30)) * 0xbf58476d1ce4e5b9ull;
+  x = (x ^ (x >> 27)) * 0x94d049bb133111ebull;
+  return x ^ (x >> 31);
+}
+// Uniform in [0, 1): the top 24 bits, so every value is an exact float below 1.
+inline float uniform_random(uint64_t seed, uint32_t id, uint64_t step, uint32_t stream = 0) {
+  const uint64_t h = splitmix64(splitmix64(splitmix64(seed) ^ id) ^ step) ^ (uint64_t(stream) << 32);
+  return static_cast<float>(splitmix64(h) >> 40) * 0x1.0p-24f;
+}
 
 // A blended property: one value for every particle (stride 0) or one per particle (stride 1).
 template <class T>
@@ -172,6 +222,41 @@ class Pass {
             static_cast<const float*>(f.data[2])};
   }
 
+  // ---- ABI 1.1: the step, the scene's seed, ids, particle sets, per-particle state --------
+  // (each reads the host's 1.1 members only when it wrote them; an older host throws)
+  uint64_t step() const { return host_1_1().step; }
+  uint64_t seed() const { return host_1_1().seed; }
+  // A uniform random number in [0, 1) for particle `id` at this step (stream: independent draws).
+  float random(uint32_t id, uint32_t stream = 0) const { return uniform_random(seed(), id, step(), stream); }
+  // The current index of the particle of id `id` (ids are stable, indices change at every
+  // step's re-sort), or USPH_NO_PARTICLE when no particle has it (any more).
+  uint32_t index_of(uint32_t id) const {
+    const usph_pass_context& c = host_1_1();
+    return id < c.id_count ? c.index_of_id[id] : USPH_NO_PARTICLE;
+  }
+  uint32_t set_count() const { return host_1_1().set_count; }
+  const char* set_name(uint32_t set) const { return host_1_1().set_names[set]; }
+
+  RowsView<const float> read_floats(const char* name) const { return rows<const float>(name, USPH_FIELD_FLOATS, false); }
+  RowsView<float> write_floats(const char* name) const { return rows<float>(name, USPH_FIELD_FLOATS, true); }
+  RowsView<const int32_t> read_ints(const char* name) const { return rows<const int32_t>(name, USPH_FIELD_INTS, false); }
+  RowsView<int32_t> write_ints(const char* name) const { return rows<int32_t>(name, USPH_FIELD_INTS, true); }
+  ListReadView read_list(const char* name) const {
+    const auto& f = find_field(name, USPH_FIELD_LIST, false);
+    const usph_field_extra& e = extra_of(f);
+    return {static_cast<const uint32_t*>(f.data[0]), static_cast<const int32_t*>(f.data[1]), e.components, e.capacity};
+  }
+  ListWriteView write_list(const char* name) const {
+    const auto& f = find_field(name, USPH_FIELD_LIST, true);
+    const usph_field_extra& e = extra_of(f);
+    ListWriteView v;
+    v.words = static_cast<uint32_t*>(f.data[0]);
+    v.counts = static_cast<int32_t*>(f.data[1]);
+    v.components = e.components;
+    v.capacity = e.capacity;
+    return v;
+  }
+
   // Cluster passes: the members of this batch's cluster.
   std::span<const uint32_t> members() const { return {batch_->members, batch_->member_count}; }
   int32_t cluster_id() const { return batch_->cluster_id; }
@@ -216,6 +301,21 @@ class Pass {
   }
 
  private:
+  const usph_pass_context& host_1_1() const {
+    if (!USPH_HAS_MEMBER(&ctx_, usph_pass_context, set_count))
+      throw PassError("the host is older than ABI 1.1: no step, seed, ids or per-particle state");
+    return ctx_;
+  }
+  const usph_field_extra& extra_of(const usph_field_view& f) const {
+    if (!USPH_HAS_MEMBER(&ctx_, usph_pass_context, field_extras) || !ctx_.field_extras)
+      throw PassError("the host is older than ABI 1.1: no per-particle state fields");
+    return ctx_.field_extras[&f - ctx_.fields];
+  }
+  template <class T>
+  RowsView<T> rows(const char* name, uint32_t type, bool writable) const {
+    const auto& f = find_field(name, type, writable);
+    return {static_cast<T*>(f.data[0]), extra_of(f).components};
+  }
   const usph_field_view& find_field(const char* name, uint32_t type, bool writable) const {
     for (uint32_t k = 0; k < ctx_.field_count; ++k) {
       const usph_field_view& f = ctx_.fields[k];
@@ -430,6 +530,23 @@ class Behavior {
     f.unit = pool_.keep(std::move(unit));
     f.doc = pool_.keep(std::move(doc));
     fields_.push_back(f);
+  }
+
+  // ABI 1.1, per-particle state: `components` floats or int32 per particle (every one starts at
+  // initial_value), or a list of up to `capacity` entries of `components` 32-bit words (starts
+  // empty). See usph_field_type in usph/abi.h for the layout.
+  void floats_field(std::string name, uint32_t components, double initial_value, std::string unit, std::string doc) {
+    field(std::move(name), USPH_FIELD_FLOATS, initial_value, std::move(unit), std::move(doc));
+    fields_.back().components = components;
+  }
+  void ints_field(std::string name, uint32_t components, double initial_value, std::string unit, std::string doc) {
+    field(std::move(name), USPH_FIELD_INTS, initial_value, std::move(unit), std::move(doc));
+    fields_.back().components = components;
+  }
+  void list_field(std::string name, uint32_t components, uint32_t capacity, std::string unit, std::string doc) {
+    field(std::move(name), USPH_FIELD_LIST, 0.0, std::move(unit), std::move(doc));
+    fields_.back().components = components;
+    fields_.back().capacity = capacity;
   }
 
   PassBuilder pass(std::string name, usph_pass_kind kind, usph_stage stage) {
