@@ -13,6 +13,13 @@ std::string range_text(const PropertyDecl& p) {
   return fmt::format("[{}, {}]", number(p.min_value), number(p.max_value));
 }
 
+// "float", "vec3", "floats[9]", "ints[2]", "list[128 x 4]" (entries x words an entry).
+std::string field_type_text(const FieldInfo& f) {
+  if (f.type == USPH_FIELD_FLOATS || f.type == USPH_FIELD_INTS) return fmt::format("{}[{}]", to_string(f.type), f.components);
+  if (f.type == USPH_FIELD_LIST) return fmt::format("list[{} x {}]", f.capacity, f.components);
+  return to_string(f.type);
+}
+
 std::string accesses_text(const PassDecl& pass) {
   std::vector<std::string> parts;
   for (const FieldAccess& a : pass.accesses) parts.push_back(fmt::format("{} {}", to_string(a.access), a.field));
@@ -63,7 +70,7 @@ std::string plugins_text(const Registry& registry, const std::vector<std::filesy
                          default_text(p), range_text(p), p.unit, to_string(p.blend), p.doc);
     if (!b->fields.empty()) out += "  fields:\n";
     for (const auto& f : b->fields)
-      out += fmt::format("    {:<22} {:<6} initial {:<8} {:<8} {}\n", f.name, to_string(f.type), number(f.initial_value),
+      out += fmt::format("    {:<22} {:<6} initial {:<8} {:<8} {}\n", f.name, field_type_text(f), number(f.initial_value),
                          f.unit, f.doc);
     out += "  passes:\n";
     for (const auto& pass : b->passes)
@@ -91,7 +98,8 @@ nlohmann::json plugins_json(const Registry& registry, const std::vector<std::fil
       properties.push_back(entry);
     }
     for (const auto& f : b->fields)
-      fields.push_back({{"name", f.name}, {"type", to_string(f.type)}, {"initial", f.initial_value}, {"unit", f.unit}, {"doc", f.doc}});
+      fields.push_back({{"name", f.name}, {"type", to_string(f.type)}, {"components", f.components}, {"capacity", f.capacity},
+                        {"initial", f.initial_value}, {"unit", f.unit}, {"doc", f.doc}});
     for (const auto& pass : b->passes) {
       json accesses = json::array();
       for (const auto& a : pass.accesses) accesses.push_back({{"field", a.field}, {"access", to_string(a.access)}});
@@ -135,7 +143,7 @@ std::string plugins_markdown(const Registry& registry) {
     if (!b->fields.empty()) {
       out += "\n### Fields it adds\n\n| name | type | initial | unit | description |\n|---|---|---|---|---|\n";
       for (const auto& f : b->fields)
-        out += fmt::format("| `{}` | {} | {} | {} | {} |\n", f.name, to_string(f.type), number(f.initial_value),
+        out += fmt::format("| `{}` | {} | {} | {} | {} |\n", f.name, field_type_text(f), number(f.initial_value),
                            cell(f.unit), cell(f.doc));
     }
     out += "\n### Passes\n\n| pass | kind, stage | fields | description |\n|---|---|---|---|\n";

@@ -369,6 +369,10 @@ double Simulation::behavior_step_bound(int type) const {
   ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
   ctx.weight = blender_->weight_data(type);
   ctx.weight_stride = blender_->weight_stride(type);
+  ctx.step = steps_;
+  ctx.seed = scene_.seed;
+  ctx.set_names = set_names_.data();
+  ctx.set_count = static_cast<uint32_t>(set_names_.size());
   return behavior.time_step_bound(&ctx);
 }
 

@@ -19,7 +19,7 @@ expect() {  # expect <description> <text>: the last command's stdout or stderr h
 }
 
 expect_status 0 "a conforming plugin" "$usph" conform "$plugins/usph_fluid.so"
-expect "  the summary line" "20 checks: 20 passed, 0 failed, 0 skipped"
+expect "  the summary line" "22 checks: 20 passed, 0 failed, 2 skipped"  # the state checks: no state fields
 expect_status 0 "--json" "$usph" conform "$plugins/usph_gravity.so" --json
 expect "  machine-readable verdict" '"passed": true'
 expect "  every check by name" '"check": "symmetry.momentum"'
@@ -58,6 +58,8 @@ undocumented declarations.units_docs
 reads_unproduced_field declarations.fields_produced
 misused_standard_name declarations.standard_names
 cell_path_disagrees passes.cell_batches_agree
+caches_indices state.follows_resort
+keeps_state_outside_fields state.survives_resume
 crashes robustness.no_crash
 LIST
 expect "  the crash is named with what ran" "while running pass 'follow' of behavior 'crashes' on block 'isolated_2d'"

@@ -55,6 +55,12 @@ mkdir -p "$work/foreign" && cp "$work"/whole/checkpoint_*.usph "$work/foreign/"
 "$usph" run "$src/scenes/hydrostatic.json" --out "$work/foreign" --resume -q >/dev/null 2>"$work/foreign.err" && fail "resumed a foreign checkpoint" || ok
 grep -q "written for another scene" "$work/foreign.err" && ok || fail "message: $(cat "$work/foreign.err")"
 
+# A checkpoint of another format version (the magic's last byte) is refused, naming both.
+mkdir -p "$work/version" && cp "$work"/whole/checkpoint_*.usph "$work/version/"
+for f in "$work"/version/checkpoint_*.usph; do printf '1' | dd of="$f" bs=1 seek=7 conv=notrunc 2>/dev/null; done
+"${run[@]}" --out "$work/version" --resume >/dev/null 2>"$work/version.err" && fail "resumed a checkpoint of format version 1" || ok
+grep -q "checkpoint format version 1; this engine reads version 2 only" "$work/version.err" && ok || fail "message: $(cat "$work/version.err")"
+
 # A settled scene: frame 0 is the settled state; a run stopped partway and resumed does not
 # settle again and writes the same frames; --stats reports the settling.
 settle=("$usph" run "$src/tests/cli/settle_tank.json" --threads 2 --checkpoint-every 2)
