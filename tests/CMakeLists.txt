@@ -13,6 +13,7 @@ add_executable(usph_unit_tests
   unit/test_timeline.cpp
   unit/test_box_walls.cpp
   unit/test_periodic_scene.cpp
+  unit/test_context.cpp
 )
 target_link_libraries(usph_unit_tests PRIVATE usph_engine doctest::doctest)
 
@@ -77,7 +78,7 @@ target_sources(usph_unit_tests PRIVATE unit/test_conform.cpp)
 target_compile_definitions(usph_unit_tests PRIVATE
   USPH_TEST_CONFORM_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/conform_plugins")
 add_dependencies(usph_unit_tests ${USPH_FAULTY_PLUGIN_TARGETS} cohesion number_density hold_centre template_drag
-  reference_strain)
+  reference_strain context_probe)
 get_property(usph_plugin_folders DIRECTORY ${PROJECT_SOURCE_DIR}/plugins PROPERTY SUBDIRECTORIES)
 foreach(folder ${usph_plugin_folders})
   get_property(usph_folder_targets DIRECTORY ${folder} PROPERTY BUILDSYSTEM_TARGETS)

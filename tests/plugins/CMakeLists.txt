@@ -4,7 +4,7 @@
 if(NOT TARGET usph::sdk)
   find_package(usph 0.1 REQUIRED)
 endif()
-foreach(name probe thrower nan_source cohesion number_density hold_centre reference_strain)
+foreach(name probe thrower nan_source cohesion number_density hold_centre reference_strain context_probe)
   usph_add_behavior_plugin(${name} SOURCES ${name}.cpp OUTPUT_DIR ${CMAKE_CURRENT_BINARY_DIR} NO_INSTALL)
 endforeach()
 usph_add_behavior_plugin(template_drag SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/../../sdk/template/drag.cpp
