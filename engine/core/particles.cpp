@@ -39,7 +39,8 @@ int ParticleStore::add_field(const FieldInfo& info) {
     if (existing.type != info.type)
       throw std::invalid_argument("field '" + info.name + "' declared with two different types (by '" + existing.owner +
                                   "' and '" + info.owner + "')");
-    if (words_per_particle(existing) != words_per_particle(info) || existing.components != info.components)
+    const bool sized = info.type == USPH_FIELD_FLOATS || info.type == USPH_FIELD_INTS || info.type == USPH_FIELD_LIST;
+    if (sized && (existing.components != info.components || existing.capacity != info.capacity))
       throw std::invalid_argument("field '" + info.name + "' declared with two different sizes (by '" + existing.owner +
                                   "' and '" + info.owner + "')");
     return k;

@@ -1,5 +1,7 @@
 #include "spawn.hpp"
 
+#include "registry.hpp"
+
 #include <usph/standard_names.h>
 
 #include <fmt/format.h>
@@ -91,7 +93,9 @@ double approximate_particle_count(const SceneDesc& scene) {
 
 double estimated_bytes_per_particle(const SceneDesc& scene) {
   double components = 0;
-  auto count = [&](const FieldInfo& f) { components += f.type == USPH_FIELD_VEC3 ? 3 : 1; };
+  auto count = [&](const FieldInfo& f) {
+    components += f.type == USPH_FIELD_VEC3 ? 3 : ParticleStore::words_per_particle(f) + (f.type == USPH_FIELD_LIST ? 1 : 0);
+  };
   for (const FieldInfo& f : standard_fields()) count(f);
   for (const auto& b : scene.behaviors) {
     components += 1;  // its weight field
@@ -145,7 +149,12 @@ void spawn_particles(const SceneDesc& scene, ParticleStore& particles) {
       if (field < 0 || name == USPH_FIELD_ID || name == USPH_FIELD_SET)
         throw std::invalid_argument(fmt::format("{}:{}/fields/{}: no field '{}' on these particles (fields come from the engine and the scene's behaviors)",
                                                 scene.file.string(), set.pointer, name, name));
-      const int components = particles.info(field).type == USPH_FIELD_VEC3 ? 3 : 1;
+      const usph_field_type type = particles.info(field).type;
+      if (type == USPH_FIELD_FLOATS || type == USPH_FIELD_INTS || type == USPH_FIELD_LIST)
+        throw std::invalid_argument(fmt::format("{}:{}/fields/{}: field '{}' is per-particle state of type {}, which its behavior "
+                                                "sets; a set's fields give float, vec3 and int fields",
+                                                scene.file.string(), set.pointer, name, name, to_string(type)));
+      const int components = type == USPH_FIELD_VEC3 ? 3 : 1;
       for (uint32_t i = first; i < particles.size(); ++i)
         for (int c = 0; c < components; ++c) {
           if (particles.info(field).type == USPH_FIELD_INT) particles.ints(field)[i] = static_cast<int32_t>(value);

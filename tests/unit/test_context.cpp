@@ -68,3 +68,17 @@ TEST_CASE("uniform_random: different ids, steps and streams give different numbe
   CHECK(usph::uniform_random(0, 1, 0, 0) != usph::uniform_random(0, 1, 0, 1));
   CHECK(usph::uniform_random(3, 1, 5) == usph::uniform_random(3, 1, 5));
 }
+
+TEST_CASE("a particle set cannot give a value to per-particle state fields") {
+  const auto file = test::write_temp("state_field_value.json", R"({ "usph_scene": 1, "dimension": 2, "spacing": 0.01,
+  "particle_sets": [ { "name": "falling", "box": { "min": [0, 0], "max": [0.1, 0.1] }, "fields": { "context_ints": 1 } } ],
+  "behaviors": [ { "type": "context_probe", "particles": ["falling"] } ] })");
+  auto loaded = test::load_scene(file);
+  try {
+    engine::Simulation sim(loaded.scene);
+    FAIL("a value for an ints field must be refused");
+  } catch (const std::invalid_argument& e) {
+    CHECK(std::string(e.what()) == file.string() + ":/particle_sets/0/fields/context_ints: field 'context_ints' is per-particle "
+                                                   "state of type ints, which its behavior sets; a set's fields give float, vec3 and int fields");
+  }
+}
