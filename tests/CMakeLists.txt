@@ -14,6 +14,7 @@ add_executable(usph_unit_tests
   unit/test_box_walls.cpp
   unit/test_periodic_scene.cpp
   unit/test_lifecycle.cpp
+  unit/test_context.cpp
 )
 target_link_libraries(usph_unit_tests PRIVATE usph_engine doctest::doctest)
 
@@ -37,11 +38,11 @@ add_test(NAME unit COMMAND usph_unit_tests)
 add_executable(usph_physics_tests physics/main.cpp physics/test_hydrostatic.cpp physics/test_dam_break.cpp
   physics/test_dam_break_3d.cpp physics/test_shear_decay.cpp physics/test_timeline_scenes.cpp
   physics/test_rest_density.cpp physics/test_settle.cpp physics/test_fade.cpp physics/test_poiseuille.cpp
-  physics/test_dam_break_convergence.cpp physics/test_emitter.cpp)
+  physics/test_dam_break_convergence.cpp physics/test_emitter.cpp physics/test_reference_strain.cpp)
 target_link_libraries(usph_physics_tests PRIVATE usph_engine doctest::doctest)
 target_compile_definitions(usph_physics_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 target_include_directories(usph_physics_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
-add_dependencies(usph_physics_tests gravity fluid boundary box_walls heat_source emitter)
+add_dependencies(usph_physics_tests gravity fluid boundary box_walls heat_source emitter reference_strain)
 add_test(NAME physics_hydrostatic COMMAND usph_physics_tests "--test-case=hydrostatic column:*")
 add_test(NAME physics_hydrostatic_box_walls COMMAND usph_physics_tests "--test-case=hydrostatic column with box walls*")
 add_test(NAME physics_hydrostatic_obstacle COMMAND usph_physics_tests "--test-case=hydrostatic column around*")
@@ -57,6 +58,7 @@ add_test(NAME physics_settle COMMAND usph_physics_tests "--test-case=settling: *
 add_test(NAME physics_settle_holds COMMAND usph_physics_tests "--test-case=settling holds*")
 add_test(NAME physics_poiseuille COMMAND usph_physics_tests "--test-case=poiseuille*")
 add_test(NAME physics_emitter_flux COMMAND usph_physics_tests "--test-case=emitter:*")
+add_test(NAME physics_reference_strain COMMAND usph_physics_tests "--test-case=reference_strain:*")
 add_test(NAME scene_densities COMMAND usph_physics_tests "--test-case=densities*")
 add_test(NAME scene_water_to_honey COMMAND usph_physics_tests "--test-case=water to honey*")
 add_test(NAME scene_temperature_fade COMMAND usph_physics_tests "--test-case=temperature fade*")
@@ -77,7 +79,8 @@ add_subdirectory(conform_plugins)
 target_sources(usph_unit_tests PRIVATE unit/test_conform.cpp)
 target_compile_definitions(usph_unit_tests PRIVATE
   USPH_TEST_CONFORM_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/conform_plugins")
-add_dependencies(usph_unit_tests ${USPH_FAULTY_PLUGIN_TARGETS} cohesion number_density hold_centre template_drag)
+add_dependencies(usph_unit_tests ${USPH_FAULTY_PLUGIN_TARGETS} cohesion number_density hold_centre template_drag
+  reference_strain context_probe)
 get_property(usph_plugin_folders DIRECTORY ${PROJECT_SOURCE_DIR}/plugins PROPERTY SUBDIRECTORIES)
 foreach(folder ${usph_plugin_folders})
   get_property(usph_folder_targets DIRECTORY ${folder} PROPERTY BUILDSYSTEM_TARGETS)
@@ -85,7 +88,7 @@ foreach(folder ${usph_plugin_folders})
     add_test(NAME conform_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
   endforeach()
 endforeach()
-foreach(plugin cohesion number_density hold_centre template_drag rest_position)
+foreach(plugin cohesion number_density hold_centre template_drag rest_position reference_strain)
   add_test(NAME conform_example_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
 endforeach()
 # Passes that do nothing at the defaults, checked with property values that switch them on.

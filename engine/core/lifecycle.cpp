@@ -93,6 +93,8 @@ void Simulation::set_up_lifecycle() {
         view.access = a.access;
         view.name = a.field.c_str();
         e.views.push_back(view);
+        const FieldInfo& info = particles_.info(field);
+        e.extras.push_back({info.components, info.capacity, {nullptr, nullptr, nullptr}});
       }
       const std::size_t properties = b.type->properties.size();
       e.properties.resize(properties);
@@ -223,7 +225,9 @@ void Simulation::run_transition_group(const PassGroup& group) {
 bool Simulation::emit_particles() {
   const uint32_t before = particles_.size();
   for (std::size_t e = 0; e < emitters_.size(); ++e) emit_instance(e);
-  return particles_.size() != before;
+  if (particles_.size() == before) return false;
+  refresh_index_of_id();  // new ids; the sort then scatters the indices
+  return true;
 }
 
 void Simulation::emit_instance(std::size_t index) {
@@ -269,11 +273,15 @@ void Simulation::emit_instance(std::size_t index) {
   ctx.pass_name = e.pass->name.c_str();
   ctx.fields = e.views.data();
   ctx.field_count = static_cast<uint32_t>(e.views.size());
+  ctx.field_extras = e.extras.data();
   ctx.properties = e.properties.data();
   ctx.property_count = static_cast<uint32_t>(e.properties.size());
   ctx.weight = e.set_weight.data();  // emit: the weight on set s is weight[s]
   ctx.weight_stride = 1;
   ctx.step = steps_;
+  ctx.seed = scene_.seed;
+  ctx.index_of_id = index_of_id_.data();
+  ctx.id_count = static_cast<uint32_t>(index_of_id_.size());
   ctx.set_names = e.set_names.data();
   ctx.set_count = static_cast<uint32_t>(e.set_names.size());
 
@@ -330,6 +338,7 @@ void Simulation::remove_expired() {
     if (expired[i] == 0) survivors_.push_back(i);
   removed_ += n - survivors_.size();
   particles_.permute(survivors_);  // a shorter order: the others are removed
+  refresh_index_of_id();           // the removed ids: USPH_NO_PARTICLE
   prepared_ = false;
 }
 

@@ -73,6 +73,11 @@ for n in 24 25 26 27; do
   f=$(printf 'frame_%05d.ply' $n)
   cmp -s "$work/jet/$f" "$work/jet_resumed/$f" && ok || fail "jet $f differs after resuming checkpoint 24"
 done
+# A checkpoint of another format version (the magic's last byte) is refused, naming both.
+mkdir -p "$work/version" && cp "$work"/whole/checkpoint_*.usph "$work/version/"
+for f in "$work"/version/checkpoint_*.usph; do printf '1' | dd of="$f" bs=1 seek=7 conv=notrunc 2>/dev/null; done
+"${run[@]}" --out "$work/version" --resume >/dev/null 2>"$work/version.err" && fail "resumed a checkpoint of format version 1" || ok
+grep -q "checkpoint format version 1; this engine reads version 2 only" "$work/version.err" && ok || fail "message: $(cat "$work/version.err")"
 
 # A settled scene: frame 0 is the settled state; a run stopped partway and resumed does not
 # settle again and writes the same frames; --stats reports the settling.
