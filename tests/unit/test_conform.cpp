@@ -156,8 +156,13 @@ TEST_CASE("the guide's examples exercise the checks their flags ask for") {
   CHECK(result_of(conform(library(test::plugin_dir, "boundary")), "passes.cell_batches_agree").status == Status::pass);
   CHECK(result_of(conform(library(test::test_plugin_dir, "number_density")), "passes.cell_batches_agree").status == Status::pass);
   CHECK(result_of(drag, "passes.cell_batches_agree").status == Status::skip);
-      {test::test_plugin_dir, "number_density"}, {test::test_plugin_dir, "reference_strain"}, {test::plugin_dir, "emitter"},
-      {test::test_plugin_dir, "rest_position"}};
+  // The per-particle state checks judge behaviors with state fields, and only those.
+  const auto strain = conform(library(test::test_plugin_dir, "reference_strain"));
+  CHECK(result_of(strain, "state.follows_resort").status == Status::pass);
+  CHECK(result_of(strain, "state.survives_resume").status == Status::pass);
+  CHECK(result_of(drag, "state.follows_resort").status == Status::skip);
+  // The emitter's ids are judged on particles it really created.
+  CHECK(result_of(conform(library(test::plugin_dir, "emitter")), "lifecycle.unique_ids").status == Status::pass);
 }
 
 TEST_CASE("thrower: its error is reported with plugin, behavior and pass, and every other check still runs") {
