@@ -24,7 +24,10 @@ set(USPH_TEST_DEFINITIONS
   USPH_TEST_EXTRA_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/plugins"
   USPH_TEST_BAD_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/bad_plugins"
   USPH_TEST_SCENE_DIR="${PROJECT_SOURCE_DIR}/scenes"
-  USPH_TEST_BAD_SCENE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/bad_scenes")
+  USPH_TEST_BAD_SCENE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/bad_scenes"
+  USPH_TEST_ABI_1_0_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/abi_1_0/plugins"
+  USPH_TEST_ABI_1_0_HANDMADE_DIR="${CMAKE_CURRENT_BINARY_DIR}/abi_1_0/handmade"
+  USPH_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_compile_definitions(usph_unit_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 # test_cell_batches.cpp compiles the fluid's cell loops (fluid_cells.hpp and the loop file it names),
 # test_box_walls.cpp the box walls' kernel integrals.
@@ -66,6 +69,11 @@ add_test(NAME scene_temperature_fade COMMAND usph_physics_tests "--test-case=tem
 # Plugins the tests load: ones made to be refused, and test-only behaviors.
 add_subdirectory(bad_plugins)
 add_subdirectory(plugins)
+# Plugins of ABI 1.0 (frozen headers, and declarations of the 1.0 sizes made by hand).
+add_subdirectory(abi_1_0)
+add_dependencies(usph_unit_tests cohesion_abi_1_0 number_density_abi_1_0 sized_1_0)
+# docs/scene-format.md against the scene reader's keys.
+target_sources(usph_unit_tests PRIVATE unit/test_scene_format.cpp)
 
 # The command line and the installed tree, as a user meets them.
 add_test(NAME cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_cli.sh $<TARGET_FILE:usph>
@@ -91,6 +99,10 @@ endforeach()
 foreach(plugin cohesion number_density hold_centre template_drag rest_position reference_strain)
   add_test(NAME conform_example_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
 endforeach()
+# A plugin in plain C (tests/plugins/buoyancy.c: usph/abi.h only): conform, and Archimedes.
+add_test(NAME conform_c_buoyancy COMMAND usph conform $<TARGET_FILE:buoyancy>)
+target_sources(usph_unit_tests PRIVATE unit/test_buoyancy.cpp)
+add_dependencies(usph_unit_tests buoyancy)
 # Passes that do nothing at the defaults, checked with property values that switch them on.
 add_test(NAME conform_box_walls_friction COMMAND usph conform $<TARGET_FILE:box_walls> --set wall_viscosity=0.01)
 
@@ -102,7 +114,8 @@ add_test(NAME docs COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/docs/check_docs.sh $
 # A third party's whole path: install, copy the template, build it against the installed
 # package, list it, conform it, run its scene.
 add_test(NAME install_template COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/install/test_template.sh ${CMAKE_BINARY_DIR}
-  ${CMAKE_CURRENT_BINARY_DIR}/template_work ${CMAKE_COMMAND} ${CMAKE_GENERATOR} ${CMAKE_CXX_COMPILER})
+  ${CMAKE_CURRENT_BINARY_DIR}/template_work ${CMAKE_COMMAND} ${CMAKE_GENERATOR} ${CMAKE_CXX_COMPILER} ${CMAKE_C_COMPILER}
+  ${PROJECT_SOURCE_DIR})
 add_test(NAME conform_cli COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_conform_cli.sh $<TARGET_FILE:usph>
   ${USPH_PLUGIN_OUTPUT_DIR} ${CMAKE_CURRENT_BINARY_DIR}/conform_plugins ${CMAKE_CURRENT_BINARY_DIR}/conform_cli_work)
 add_test(NAME resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_resume.sh $<TARGET_FILE:usph>
