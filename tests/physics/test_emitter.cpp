@@ -2,11 +2,12 @@
 // spacing, in 2D and 3D.
 //
 // No forces act, so the layers fly at the nozzle's speed and the count is kinematics: a layer
-// leaves whenever the last one has moved one spacing, so after time T there are between
-// v T / s and v T / s + 1 layers (the first leaves at t = 0; a layer may leave one step late when
-// the float positions land just short of a spacing, which the next layer's placement absorbs).
-// Tolerance: one layer, rho * s * A, whatever T — the mass a nozzle holds in flight, not a
-// modelling error; the check fails for an emitter that doubles or skips layers.
+// leaves at the first step starting after the last one has moved one spacing, so after time T
+// there are v T / s layers, give or take one (the first leaves at t = 0, the last one due may
+// wait for the next step, and float positions landing just short of a spacing delay a layer by
+// a step, which its placement absorbs). Tolerance: one layer, rho * s * A, whatever T — the
+// discreteness of layers, not a modelling error; the check fails for an emitter that doubles or
+// skips layers.
 #include "support.hpp"
 
 #include <usph/standard_names.h>
@@ -42,7 +43,8 @@ void check_flux(const Jet& jet, int steps, double dt) {
   const double expected = rho * jet.speed * jet.area * T, layer = rho * s * jet.area;
   CAPTURE(jet.dimension);
   CAPTURE(p.size());
-  CHECK(mass >= expected - 1e-6 * expected);
+  MESSAGE(fmt::format("{}D: {} kg emitted in {} s, rho v A T = {} kg, one layer {} kg", jet.dimension, mass, T, expected, layer));
+  CHECK(mass >= expected - layer * (1 + 1e-6));
   CHECK(mass <= expected + layer * (1 + 1e-6));
 
   // Rest spacing: the distinct x of the layers are one spacing apart (float positions: 1e-4 s).
@@ -102,7 +104,7 @@ TEST_CASE("emitter: two instances of the type are two nozzles, each with its own
   const std::string low = R"({ "name": "low", "type": "emitter", "particles": ["jet"],
       "properties": { "centre": [0, 0.3], "direction": [1, 0], "speed": 1, "width": 0.1 } })";
   const std::string high = R"({ "name": "high", "type": "emitter", "particles": ["jet"],
-      "properties": { "centre": [0, 0.7], "direction": [1, 0], "speed": 2, "width": 0.05 } })";
+      "properties": { "centre": [0, 0.7], "direction": [1, 0], "speed": 3, "width": 0.05 } })";
   const uint64_t one = created(low), other = created(high), both = created(low + ", " + high);
   CHECK(one > 0);
   CHECK(other > 0);
