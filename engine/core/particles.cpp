@@ -36,9 +36,9 @@ int ParticleStore::float_arrays(usph_field_type type) {
 int ParticleStore::add_field(const FieldInfo& info) {
   if (int k = find(info.name); k >= 0) {
     const FieldInfo& existing = fields_[k].info;
-    if (existing.type != info.type)
-      throw std::invalid_argument("field '" + info.name + "' declared with two different types (by '" + existing.owner +
-                                  "' and '" + info.owner + "')");
+    if (existing.type != info.type || existing.unit != info.unit)
+      throw std::invalid_argument("field '" + info.name + "' declared with two different types or units (by '" +
+                                  existing.owner + "' and '" + info.owner + "')");
     const bool sized = info.type == USPH_FIELD_FLOATS || info.type == USPH_FIELD_INTS || info.type == USPH_FIELD_LIST;
     if (sized && (existing.components != info.components || existing.capacity != info.capacity))
       throw std::invalid_argument("field '" + info.name + "' declared with two different sizes (by '" + existing.owner +
