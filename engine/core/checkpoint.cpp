@@ -14,7 +14,8 @@ namespace usph::engine {
 namespace {
 
 // The last byte is the format version. 2: state fields (floats, ints, lists: counts, then each
-// particle's entries back to back) and each field's components and capacity in the header.
+// particle's entries back to back), each field's components and capacity, and the cluster
+// passes' state, in the header.
 constexpr char kMagic[8] = {'U', 'S', 'P', 'H', 'C', 'K', 'P', '2'};
 constexpr std::size_t kVersionByte = sizeof kMagic - 1;
 
@@ -47,7 +48,7 @@ bool read_field(const std::string& data, std::size_t end, std::size_t& offset, P
   const std::size_t n = p.size();
   const auto take = [&](void* target, std::size_t bytes) {
     if (offset + bytes > end) return false;
-    std::memcpy(target, data.data() + offset, bytes);
+    if (bytes > 0) std::memcpy(target, data.data() + offset, bytes);  // no particles: target may be null
     offset += bytes;
     return true;
   };
