@@ -22,6 +22,7 @@ add_library(usph_engine STATIC
   core/cluster_passes.cpp
   core/simulation.cpp
   core/settle.cpp
+  core/lifecycle.cpp
   core/runner.cpp
   core/checkpoint.cpp
   conform/blocks.cpp

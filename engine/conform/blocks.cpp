@@ -324,6 +324,9 @@ void Bench::prepare_contexts(const RunSettings& settings, uint64_t step) {
     weights_.resize(n);
     for (uint32_t i = 0; i < n; ++i) weights_[i] = has_zero_weight(i, settings) ? 0.0f : 1.0f;
   }
+  transitions_.resize(n);
+  for (uint32_t i = 0; i < n; ++i)
+    transitions_[i] = (settings.holes ? weights_[i] : uniform_weight_) > 0.0f ? USPH_TRANSITION_ROSE : USPH_TRANSITION_NONE;
   contexts_.assign(nodes_.size(), usph_pass_context{});
   field_views_.assign(nodes_.size(), {});
   field_extras_.assign(nodes_.size(), {});
@@ -360,6 +363,7 @@ void Bench::prepare_contexts(const RunSettings& settings, uint64_t step) {
     ctx.property_count = static_cast<uint32_t>(blender_->property_views(slot).size());
     ctx.weight = !tested ? &dependency_weight_ : settings.holes ? weights_.data() : &uniform_weight_;
     ctx.weight_stride = tested && settings.holes ? 1 : 0;
+    ctx.transition = runs_on_transitions(*node.pass) ? transitions_.data() : nullptr;
     ctx.field_extras = field_extras_[k].data();
     ctx.step = step;
     ctx.seed = 0;

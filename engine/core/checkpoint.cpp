@@ -145,6 +145,7 @@ void write_checkpoint(const std::filesystem::path& file, const Simulation& simul
       {"settle", {{"steps", state.settle.steps}, {"time", state.settle.time}, {"max_speed", state.settle.max_speed},
                   {"resets", state.settle.resets}, {"converged", state.settle.converged}}},
       {"particles", p.size()},
+      {"next_id", state.next_id},
       {"fields", fields},
       {"cluster_state", cluster_state_section(simulation)}};
   const std::string header_text = header.dump();
@@ -225,6 +226,7 @@ uint64_t read_checkpoint(const std::filesystem::path& file, Simulation& simulati
   state.settle.max_speed = settle.value("max_speed", 0.0);
   state.settle.resets = settle.value("resets", uint64_t{0});
   state.settle.converged = settle.value("converged", false);
+  state.next_id = header.at("next_id").get<uint64_t>();
   restore_cluster_state(header, file, simulation);
   simulation.restore(state);
   return header.at("frames").get<uint64_t>();

@@ -105,8 +105,11 @@ bool needs_barrier(const std::vector<GraphNode>& nodes, const std::vector<int>& 
 
 void PassGraph::order_stage(usph_stage stage, const ParticleStore& store, bool fuse) {
   std::vector<int> members;
-  for (std::size_t n = 0; n < nodes_.size(); ++n)
-    if (nodes_[n].pass->stage == stage) members.push_back(static_cast<int>(n));
+  for (std::size_t n = 0; n < nodes_.size(); ++n) {
+    if (nodes_[n].pass->stage != stage) continue;
+    if (runs_on_transitions(*nodes_[n].pass)) groups_.push_back(PassGroup{stage, false, {int(n)}, true});
+    else members.push_back(static_cast<int>(n));
+  }
 
   // Units of the order: a pass, or the passes of an iteration in the iteration's order;
   // numbered by their first pass, so in scene order.
@@ -231,6 +234,7 @@ PassGraph PassGraph::build(const std::vector<const BehaviorType*>& types, const 
   PassGraph g;
   for (std::size_t s = 0; s < types.size(); ++s)
     for (const PassDecl& pass : types[s]->passes) {
+      if (pass.kind == USPH_PASS_EMIT) continue;  // called before the step (Simulation::emit_particles)
       GraphNode node{static_cast<int>(s), types[s], &pass, {}, -1};
       for (const FieldAccess& a : pass.accesses) {
         const int field = store.find(a.field);
@@ -305,6 +309,7 @@ namespace {
 std::string group_label(const PassGraph& g, const PassGroup& group) {
   std::string label = to_string(group.stage);
   if (group.cluster) label += ", cluster";
+  else if (group.transition) label += ", on weight transitions";
   else if (group.nodes.size() > 1) label += ", fused";
   if (group.iteration >= 0) {
     const GraphIteration& it = g.iterations()[group.iteration];

@@ -1,8 +1,10 @@
-// The pass graph: the passes of the active behaviors, ordered by stage, by the fields they
-// declare and by the orders they declare (`after`), and cut into groups that run fused — block
-// by block, every pass of the group on the block before the next block — unless a pass reads
-// neighbors' values of a field another pass of the group produces (then a barrier: a new group).
-// The passes of an iteration run as consecutive groups of their own, repeated in rounds.
+// The pass graph: the passes of the active behaviors (emit passes aside: the engine calls them
+// before the step), ordered by stage, by the fields they declare and by the orders they declare
+// (`after`), and cut into groups that run fused — block by block, every pass of the group on the
+// block before the next block — unless a pass reads neighbors' values of a field another pass of
+// the group produces (then a barrier: a new group). The passes of an iteration run as
+// consecutive groups of their own, repeated in rounds; passes on weight transitions run alone at
+// the start of their stage.
 #pragma once
 
 #include "particles.hpp"
@@ -35,6 +37,9 @@ struct PassGroup {
   usph_stage stage = USPH_STAGE_STATE;
   bool cluster = false;          // cluster passes run alone, one cluster per batch
   std::vector<int> nodes;        // in execution order
+  // A pass with USPH_PASS_ON_WEIGHT_RISE/FALL, alone, at the start of its stage: it runs only on
+  // the batches holding a transition of its kind.
+  bool transition = false;
   int iteration = -1;            // the iteration the group belongs to, or -1
   // Fields a pass of the group reads as USPH_READ_PREVIOUS_WRITE: copied before the group runs.
   std::vector<int> previous_fields;
@@ -50,6 +55,11 @@ struct GraphIteration {
   std::size_t first_group = 0;
   std::size_t end_group = 0;
 };
+
+// Passes that run on weight transitions, not in the stage's regular order.
+inline bool runs_on_transitions(const PassDecl& pass) {
+  return (pass.flags & (USPH_PASS_ON_WEIGHT_RISE | USPH_PASS_ON_WEIGHT_FALL)) != 0;
+}
 
 class PassGraph {
  public:

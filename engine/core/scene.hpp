@@ -42,7 +42,7 @@ class SceneErrors {
   std::map<std::string, std::set<std::string>> known_keys_;
 };
 
-enum class ShapeKind { box, sphere, container };
+enum class ShapeKind { box, sphere, container, none };  // none: `empty`, filled by emit passes
 
 struct ParticleSetDesc {
   std::string name;

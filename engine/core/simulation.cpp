@@ -94,6 +94,7 @@ Simulation::Simulation(const SceneDesc& scene) : scene_(scene), share_candidates
   wrap_periodic_positions();
   check_overlaps();
   blender_ = std::make_unique<Blender>(scene_, particles_);
+  set_up_lifecycle();
   step_durations_.reserve(1 << 16);
   prepare();
 }
@@ -179,7 +180,7 @@ void Simulation::evaluate_behaviors() {
   std::vector<int>& active = active_scratch_;
   active.clear();
   for (int t = 0; t < blender_->type_count(); ++t)
-    if (blender_->active(t)) active.push_back(t);
+    if (blender_->active(t) || type_pending_fall(t)) active.push_back(t);
   if (graph_built_ && active == scheduled_types_) return;
   // The active set changed: rebuild the graph (rare; allocation is fine here).
   std::vector<const BehaviorType*> types;
@@ -247,14 +248,19 @@ bool lists_requested() {
   return env != nullptr && std::strcmp(env, "0") != 0;
 }
 
+// Passes on weight transitions take neighbor lists (Simulation::run_transition_group).
 bool takes_cells(const GraphNode& node, bool lists_forced) {
-  return node.pass->kind == USPH_PASS_NEIGHBOR && (node.pass->flags & USPH_PASS_CELL_BATCHES) != 0 && !lists_forced;
+  return node.pass->kind == USPH_PASS_NEIGHBOR && (node.pass->flags & USPH_PASS_CELL_BATCHES) != 0 && !lists_forced &&
+         !runs_on_transitions(*node.pass);
 }
 
+// Passes on weight transitions need lists only on the steps that have a transition for them
+// (Simulation::transition_lists_needed).
 NeighborNeeds neighbor_needs(const PassGraph& graph, bool lists_forced) {
   NeighborNeeds needs;
   for (const GraphNode& node : graph.nodes())
-    if (node.pass->kind == USPH_PASS_NEIGHBOR) (takes_cells(node, lists_forced) ? needs.cells : needs.lists) = true;
+    if (node.pass->kind == USPH_PASS_NEIGHBOR && !runs_on_transitions(*node.pass))
+      (takes_cells(node, lists_forced) ? needs.cells : needs.lists) = true;
   return needs;
 }
 
@@ -345,6 +351,7 @@ void Simulation::prepare_contexts(double dt) {
     ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
     ctx.weight = blender_->weight_data(type);
     ctx.weight_stride = blender_->weight_stride(type);
+    ctx.transition = runs_on_transitions(*node.pass) ? transitions_[transition_slot_[type]].transition.data() : nullptr;
     ctx.field_extras = field_extras_[n].data();
     ctx.step = steps_;
     ctx.seed = scene_.seed;
@@ -354,8 +361,9 @@ void Simulation::prepare_contexts(double dt) {
     ctx.set_count = static_cast<uint32_t>(set_names_.size());
   }
 
-  // The neighbor data of a graph newer than the sort.
-  const NeighborNeeds needs = neighbor_needs(graph_, lists_forced_);
+  // The neighbor data of a graph newer than the sort, and lists for this step's transitions.
+  NeighborNeeds needs = neighbor_needs(graph_, lists_forced_);
+  needs.lists = needs.lists || transition_lists_needed();
   if ((needs.lists && !lists_built_) || (needs.cells && !cells_built_)) {
     const auto start = Clock::now();
     build_neighbor_data(search_, particles_, position_, static_cast<float>(scene_.support_radius()) * searched_radius_factor_,
@@ -418,6 +426,7 @@ double Simulation::behavior_step_bound(int type) const {
 Simulation::StepBound Simulation::smallest_step_bound() const {
   StepBound smallest;
   for (int type : scheduled_types_) {
+    if (!blender_->active(type)) continue;  // scheduled for its fall passes only
     const double bound = behavior_step_bound(type);
     if (bound > 0 && (smallest.type < 0 || bound < smallest.value)) smallest = {bound, type};
   }
@@ -599,6 +608,7 @@ void Simulation::run_group(const PassGroup& group) {
       batch.neighbor_indices = search_.indices();
       batch.cluster_id = -1;
       for (int node : group.nodes) {
+        if (!blender_->active(scheduled_types_[graph_.nodes()[node].slot])) continue;  // only its fall passes run
         batch.reduction = batch_reduction(node, b);
         const auto start = Clock::now();
         const uint32_t status = graph_.nodes()[node].pass->run(&contexts_[node], &batch, &message);
@@ -619,6 +629,7 @@ void Simulation::run_cluster_group(const PassGroup& group) {
   const int node_index = group.nodes.front();
   const GraphNode& node = graph_.nodes()[node_index];
   cluster_membership_.build(particles_.ints(particles_.find(node.pass->cluster_field)), particles_.size());
+  if (!blender_->active(scheduled_types_[node.slot])) return;  // scheduled for its fall passes only
   const auto start = Clock::now();
   const auto failure = run_cluster_pass(*node.pass, contexts_[node_index], cluster_membership_, cluster_scratch_,
                                         cluster_state_of(node));
@@ -700,7 +711,8 @@ void Simulation::run_groups(std::size_t first, std::size_t end) {
     const PassGroup& group = graph_.groups()[g];
     const auto group_start = Clock::now();
     copy_previous_values(group);
-    if (debug_) run_group_checked(group);
+    if (group.transition) run_transition_group(group);
+    else if (debug_) run_group_checked(group);
     else if (group.cluster) run_cluster_group(group);
     else run_group(group);
     group_seconds_[g] += seconds_since(group_start);
@@ -881,7 +893,7 @@ void Simulation::wrap_periodic_positions() {
 // so the first pass that produced a bad value is named.
 void Simulation::run_group_checked(const PassGroup& group) {
   for (int node : group.nodes) {
-    const PassGroup single{group.stage, group.cluster, {node}, group.iteration, {}};
+    const PassGroup single{group.stage, group.cluster, {node}, group.transition, group.iteration, {}};
     if (group.cluster) run_cluster_group(single);
     else run_group(single);
     const GraphNode& n = graph_.nodes()[node];
@@ -968,6 +980,7 @@ void Simulation::restore(const TimeState& state) {
   max_speed_ = state.max_speed;
   max_acceleration_ = state.max_acceleration;
   settle_report_ = state.settle;
+  next_id_ = state.next_id;
   settled_ = true;  // a checkpoint holds the settled state
   prepared_ = false;  // the restored particles need sorting, lists and weights
   refresh_index_of_id();
@@ -976,8 +989,11 @@ void Simulation::restore(const TimeState& state) {
 void Simulation::step() {
   if (!settled_ && !settling_) settle();
   const auto start = Clock::now();
+  // The clock stands still while settling: nothing is emitted.
+  if (!emitters_.empty() && !settling_ && emit_particles()) prepared_ = false;
   if (!prepared_) prepare();
   prepared_ = false;
+  if (!transitions_.empty()) update_transitions();
 
   const double dt = choose_time_step();
   prepare_contexts(dt);
@@ -1005,6 +1021,7 @@ void Simulation::step() {
   integrate_positions(dt);
   times_.integration += seconds_since(t);
   check_runaway(dt);
+  remove_expired();
 
   for (std::size_t k = 0; k < pass_nanoseconds_.size(); ++k)
     pass_seconds_[k] = 1e-9 * double(pass_nanoseconds_[k]->load(std::memory_order_relaxed));

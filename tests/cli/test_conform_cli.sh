@@ -20,7 +20,7 @@ expect() {  # expect <description> <text>: the last command's stdout or stderr h
 }
 
 expect_status 0 "a conforming plugin" "$usph" conform "$plugins/usph_fluid.so"
-expect "  the summary line" "22 checks: 20 passed, 0 failed, 2 skipped"  # the state checks: no state fields
+expect "  the summary line" "23 checks: 20 passed, 0 failed, 3 skipped"  # the state checks: no state fields; no emit pass
 expect_status 0 "--json" "$usph" conform "$plugins/usph_gravity.so" --json
 expect "  machine-readable verdict" '"passed": true'
 expect "  every check by name" '"check": "symmetry.momentum"'

@@ -80,6 +80,8 @@ const std::vector<Fault>& faults() {
        "caches_indices on lattice_2d: after the second step 'spread[0]' of particle id"},
       {conform_plugin_dir, "faulty_keeps_state_outside_fields", "state.survives_resume",
        "keeps_state_outside_fields on lattice_2d: after the second step 'displacement[0]' of particle id"},
+      {conform_plugin_dir, "faulty_reuses_ids", "lifecycle.unique_ids",
+       "reuses_ids.layer: after step 2, particle"},
       // The loader's refusals (tests/bad_plugins) are reported as their checks.
       {test::bad_plugin_dir, "bad_no_entry", "loading.entry_point", "no exported 'usph_plugin_entry'"},
       {test::bad_plugin_dir, "bad_null_entry", "loading.abi", "returned no plugin"},
@@ -126,8 +128,8 @@ TEST_CASE("the in-tree plugins and the guide's examples pass every check") {
   const std::vector<std::pair<std::filesystem::path, std::string>> good = {
       {test::plugin_dir, "gravity"},         {test::plugin_dir, "fluid"},           {test::plugin_dir, "boundary"},
       {test::test_plugin_dir, "cohesion"},   {test::test_plugin_dir, "hold_centre"}, {test::test_plugin_dir, "template_drag"},
-      {test::test_plugin_dir, "number_density"}, {test::test_plugin_dir, "rigid_cluster"},
-      {test::test_plugin_dir, "reference_strain"}};
+      {test::test_plugin_dir, "number_density"}, {test::test_plugin_dir, "reference_strain"}, {test::plugin_dir, "emitter"},
+      {test::test_plugin_dir, "rest_position"}, {test::test_plugin_dir, "rigid_cluster"}};
   for (const auto& [folder, name] : good) {
     CAPTURE(name);
     const auto report = conform(library(folder, name));
@@ -160,6 +162,8 @@ TEST_CASE("the guide's examples exercise the checks their flags ask for") {
   CHECK(result_of(strain, "state.follows_resort").status == Status::pass);
   CHECK(result_of(strain, "state.survives_resume").status == Status::pass);
   CHECK(result_of(drag, "state.follows_resort").status == Status::skip);
+  // The emitter's ids are judged on particles it really created.
+  CHECK(result_of(conform(library(test::plugin_dir, "emitter")), "lifecycle.unique_ids").status == Status::pass);
 }
 
 TEST_CASE("thrower: its error is reported with plugin, behavior and pass, and every other check still runs") {

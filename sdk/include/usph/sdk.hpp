@@ -222,6 +222,22 @@ class Pass {
             static_cast<const float*>(f.data[2])};
   }
 
+  // Passes on weight transitions (on_weight_rise / on_weight_fall): what happened to particle i
+  // since the previous step, USPH_TRANSITION_ROSE, _FELL or _NONE (a batch holds particles of
+  // every kind: test each one).
+  uint32_t transition(uint32_t i) const {
+    return has_1_1() && ctx_.transition ? ctx_.transition[i] : USPH_TRANSITION_NONE;
+  }
+  bool rose(uint32_t i) const { return transition(i) == USPH_TRANSITION_ROSE; }
+  bool fell(uint32_t i) const { return transition(i) == USPH_TRANSITION_FELL; }
+  // The index of the particle set named `name` (set_names below), or -1. In an emit call,
+  // weight(s) is the behavior instance's weight on set s.
+  int32_t find_set(const char* name) const {
+    for (uint32_t s = 0; s < set_count(); ++s)
+      if (std::strcmp(set_name(s), name) == 0) return static_cast<int32_t>(s);
+    return -1;
+  }
+
   // ---- ABI 1.1: the step, the scene's seed, ids, particle sets, per-particle state --------
   // (each reads the host's 1.1 members only when it wrote them; an older host throws)
   uint64_t step() const { return host_1_1().step; }
@@ -330,6 +346,7 @@ class Pass {
   }
 
  private:
+  bool has_1_1() const { return USPH_HAS_MEMBER(&ctx_, usph_pass_context, set_count); }
   const usph_pass_context& host_1_1() const {
     if (!USPH_HAS_MEMBER(&ctx_, usph_pass_context, set_count))
       throw PassError("the host is older than ABI 1.1: no step, seed, ids or per-particle state");
@@ -442,6 +459,32 @@ uint32_t pass_trampoline(const usph_pass_context* context, const usph_batch* bat
   return USPH_ERROR;
 }
 
+}  // namespace detail
+
+// What an emit pass's emit function returns: how many particles to create this step (0: none),
+// and in which set (an index of the scene's sets: Pass::find_set).
+struct Emission {
+  uint32_t count = 0;
+  int32_t set = -1;
+};
+
+namespace detail {
+
+template <Emission (*Fn)(const Pass&)>
+uint32_t emit_trampoline(const usph_pass_context* context, usph_emission* emission, usph_message* error) noexcept {
+  try {
+    const Emission e = Fn(Pass(*context, nullptr));
+    emission->count = e.count;
+    emission->set = e.set;
+    return USPH_OK;
+  } catch (const std::exception& e) {
+    copy_message(error, e.what());
+  } catch (...) {
+    copy_message(error, "unknown exception");
+  }
+  return USPH_ERROR;
+}
+
 // Cluster passes with a reduction or state: the counts come from the declaration (template
 // arguments), since a batch carries pointers only.
 template <void (*Fn)(const Pass&), uint32_t Reduction, uint32_t State>
@@ -539,6 +582,13 @@ class PassBuilder {
   PassBuilder& doc(std::string text) { d_.doc = pool_.keep(std::move(text)); return *this; }
   template <void (*Fn)(const Pass&)>
   PassBuilder& run() { d_.run = &detail::pass_trampoline<Fn>; return *this; }
+  // Runs only on particles whose weight turned positive / returned to 0 since the previous step
+  // (Pass::transition tells which), before the other passes of its stage.
+  PassBuilder& on_weight_rise() { d_.flags |= USPH_PASS_ON_WEIGHT_RISE; return *this; }
+  PassBuilder& on_weight_fall() { d_.flags |= USPH_PASS_ON_WEIGHT_FALL; return *this; }
+  // USPH_PASS_EMIT passes: how many particles to create, before the step; run<> then sets them.
+  template <Emission (*Fn)(const Pass&)>
+  PassBuilder& emit() { d_.emit = &detail::emit_trampoline<Fn>; return *this; }
 
   // Cluster passes (ABI 1.1), declared together: `Reduce` adds Reduction doubles per member
   // chunk into pass.reduction(); `Update` (may be nullptr) runs once per cluster with their sum
