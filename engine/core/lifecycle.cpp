@@ -112,7 +112,6 @@ void Simulation::set_up_lifecycle() {
                     : view.type == USPH_PROP_STRING ? static_cast<const void*>(&e.strings[p])
                                                     : static_cast<const void*>(&e.ints[p]);
       }
-      for (const auto& set : scene_.sets) e.set_names.push_back(set.name.c_str());
       e.set_weight.assign(scene_.sets.size(), 0.0f);
       emitters_.push_back(std::move(e));
     }
@@ -260,17 +259,8 @@ void Simulation::emit_instance(std::size_t index) {
                                  : nullptr;
   };
   point_views();
-  usph_pass_context ctx{};
-  ctx.struct_size = sizeof(usph_pass_context);
-  ctx.dimension = static_cast<uint32_t>(scene_.dimension);
-  ctx.kernel = scene_.kernel;
-  ctx.particle_count = particles_.size();
-  ctx.time = time_;
-  ctx.dt = last_dt_;  // this step's is chosen after the sort, which must see the new particles
-  ctx.support_radius = static_cast<float>(scene_.support_radius());
-  ctx.particle_spacing = static_cast<float>(scene_.spacing);
-  ctx.behavior_id = b.type->id.c_str();
-  ctx.pass_name = e.pass->name.c_str();
+  // dt: the previous step's; this step's is chosen after the sort, which must see the new particles.
+  usph_pass_context ctx = scene_context(b.type->id.c_str(), e.pass->name.c_str(), last_dt_);
   ctx.fields = e.views.data();
   ctx.field_count = static_cast<uint32_t>(e.views.size());
   ctx.field_extras = e.extras.data();
@@ -278,12 +268,6 @@ void Simulation::emit_instance(std::size_t index) {
   ctx.property_count = static_cast<uint32_t>(e.properties.size());
   ctx.weight = e.set_weight.data();  // emit: the weight on set s is weight[s]
   ctx.weight_stride = 1;
-  ctx.step = steps_;
-  ctx.seed = scene_.seed;
-  ctx.index_of_id = index_of_id_.data();
-  ctx.id_count = static_cast<uint32_t>(index_of_id_.size());
-  ctx.set_names = e.set_names.data();
-  ctx.set_count = static_cast<uint32_t>(e.set_names.size());
 
   const auto fail = [&](const std::string& message) {
     throw SimulationError(fmt::format("step {} at t = {:.6g} s: emit pass '{}' of behavior '{}' (plugin '{}' {}, {}; {}:{}) failed: {}",

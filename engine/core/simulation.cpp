@@ -335,16 +335,7 @@ void Simulation::prepare_contexts(double dt) {
       for (int c = 0; c < 3; ++c) field_views_[n][k].data[c] = c < arrays ? particles_.data(node.field_ids[k], c) : nullptr;
     }
     usph_pass_context& ctx = contexts_[n];
-    ctx.struct_size = sizeof(usph_pass_context);
-    ctx.dimension = static_cast<uint32_t>(scene_.dimension);
-    ctx.kernel = scene_.kernel;
-    ctx.particle_count = particles_.size();
-    ctx.time = time_;
-    ctx.dt = dt;
-    ctx.support_radius = static_cast<float>(scene_.support_radius());
-    ctx.particle_spacing = static_cast<float>(scene_.spacing);
-    ctx.behavior_id = blender_->type(type).id.c_str();
-    ctx.pass_name = node.pass->name.c_str();
+    ctx = scene_context(blender_->type(type).id.c_str(), node.pass->name.c_str(), dt);
     ctx.fields = field_views_[n].data();
     ctx.field_count = static_cast<uint32_t>(field_views_[n].size());
     ctx.properties = blender_->property_views(type).data();
@@ -353,12 +344,6 @@ void Simulation::prepare_contexts(double dt) {
     ctx.weight_stride = blender_->weight_stride(type);
     ctx.transition = runs_on_transitions(*node.pass) ? transitions_[transition_slot_[type]].transition.data() : nullptr;
     ctx.field_extras = field_extras_[n].data();
-    ctx.step = steps_;
-    ctx.seed = scene_.seed;
-    ctx.index_of_id = index_of_id_.data();
-    ctx.id_count = static_cast<uint32_t>(index_of_id_.size());
-    ctx.set_names = set_names_.data();
-    ctx.set_count = static_cast<uint32_t>(set_names_.size());
   }
 
   // The neighbor data of a graph newer than the sort, and lists for this step's transitions.
@@ -402,25 +387,34 @@ void Simulation::prepare_contexts(double dt) {
 double Simulation::behavior_step_bound(int type) const {
   const BehaviorType& behavior = blender_->type(type);
   if (!behavior.time_step_bound) return 0;
+  usph_pass_context ctx = scene_context(behavior.id.c_str(), "time_step_bound", 0.0);
+  ctx.properties = blender_->property_views(type).data();
+  ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
+  ctx.weight = blender_->weight_data(type);
+  ctx.weight_stride = blender_->weight_stride(type);
+  return behavior.time_step_bound(&ctx);
+}
+
+// The members of a context that are the scene's and the step's, not a pass's.
+usph_pass_context Simulation::scene_context(const char* behavior_id, const char* pass_name, double dt) const {
   usph_pass_context ctx{};
   ctx.struct_size = sizeof(usph_pass_context);
   ctx.dimension = static_cast<uint32_t>(scene_.dimension);
   ctx.kernel = scene_.kernel;
   ctx.particle_count = particles_.size();
   ctx.time = time_;
+  ctx.dt = dt;
   ctx.support_radius = static_cast<float>(scene_.support_radius());
   ctx.particle_spacing = static_cast<float>(scene_.spacing);
-  ctx.behavior_id = behavior.id.c_str();
-  ctx.pass_name = "time_step_bound";
-  ctx.properties = blender_->property_views(type).data();
-  ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
-  ctx.weight = blender_->weight_data(type);
-  ctx.weight_stride = blender_->weight_stride(type);
+  ctx.behavior_id = behavior_id;
+  ctx.pass_name = pass_name;
   ctx.step = steps_;
   ctx.seed = scene_.seed;
+  ctx.index_of_id = index_of_id_.data();
+  ctx.id_count = static_cast<uint32_t>(index_of_id_.size());
   ctx.set_names = set_names_.data();
   ctx.set_count = static_cast<uint32_t>(set_names_.size());
-  return behavior.time_step_bound(&ctx);
+  return ctx;
 }
 
 Simulation::StepBound Simulation::smallest_step_bound() const {

@@ -163,6 +163,7 @@ class Simulation {
     int type = -1;  // blender type index; -1: no active behavior bounds the step
   };
   double behavior_step_bound(int type) const;
+  usph_pass_context scene_context(const char* behavior_id, const char* pass_name, double dt) const;
   StepBound smallest_step_bound() const;
   std::string unstable_step_message(const StepBound& bound) const;
   double choose_time_step();
@@ -313,7 +314,6 @@ class Simulation {
     std::vector<int32_t> ints;
     std::vector<const char*> strings;
     std::vector<float> set_weight;
-    std::vector<const char*> set_names;
   };
   std::vector<Emitter> emitters_;
   uint64_t next_id_ = 0;
