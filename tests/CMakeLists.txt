@@ -102,7 +102,8 @@ foreach(folder ${usph_plugin_folders})
     add_test(NAME conform_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
   endforeach()
 endforeach()
-foreach(plugin cohesion number_density hold_centre rigid_cluster template_drag rest_position reference_strain)
+foreach(plugin cohesion number_density hold_centre rigid_cluster template_drag rest_position reference_strain
+  implicit_diffusion)
   add_test(NAME conform_example_${plugin} COMMAND usph conform $<TARGET_FILE:${plugin}>)
 endforeach()
 # A plugin in plain C (tests/plugins/buoyancy.c: usph/abi.h only): conform, and Archimedes.
@@ -112,6 +113,9 @@ add_dependencies(usph_unit_tests buoyancy)
 # compression reads fluid's density: checked with fluid loaded; tests/cli/test_conform_cli.sh
 # runs it alone (fails, naming --with fluid), with fluid's file, and grams_density with fluid (refused).
 add_test(NAME conform_example_compression_with_fluid COMMAND usph conform $<TARGET_FILE:compression> --with fluid
+  --plugin-path ${USPH_PLUGIN_OUTPUT_DIR})
+# xsph reads fluid's density and filters velocities through previous values.
+add_test(NAME conform_example_xsph_with_fluid COMMAND usph conform $<TARGET_FILE:xsph> --with fluid
   --plugin-path ${USPH_PLUGIN_OUTPUT_DIR})
 # The benchmark's cell-batch cohesion (scenes/bench/dam_break_100k_extra_neighbor_passes.json).
 add_test(NAME conform_cohesion_cells COMMAND usph conform $<TARGET_FILE:cohesion_cells>)

@@ -259,7 +259,7 @@ void Bench::assign_clusters(int field) {
   for (const BehaviorType* t : types_)
     for (const PassDecl& pass : t->passes)
       for (const FieldAccess& a : pass.accesses)
-        if (a.field == name && (a.access == USPH_WRITE || a.access == USPH_ACCUMULATE)) return;
+        if (a.field == name && (a.access == USPH_WRITE || a.access == USPH_ACCUMULATE || a.access == USPH_READ_PREVIOUS_WRITE)) return;
   const uint32_t n = initial_.size();
   int32_t* cluster = initial_.ints(field);
   for (uint32_t i = 0; i < n; ++i) cluster[i] = (i % 7 == 6) ? -1 : static_cast<int32_t>(uint64_t(i) * 4 / n);
@@ -330,6 +330,7 @@ void Bench::prepare_contexts(const RunSettings& settings, uint64_t step) {
   contexts_.assign(nodes_.size(), usph_pass_context{});
   field_views_.assign(nodes_.size(), {});
   field_extras_.assign(nodes_.size(), {});
+  previous_.assign(nodes_.size(), {});
   for (std::size_t k = 0; k < nodes_.size(); ++k) {
     const GraphNode& node = graph_.nodes()[nodes_[k]];
     for (std::size_t a = 0; a < node.field_ids.size(); ++a) {
@@ -342,7 +343,14 @@ void Bench::prepare_contexts(const RunSettings& settings, uint64_t step) {
       const int arrays = ParticleStore::arrays(particles_.info(field).type);
       for (int c = 0; c < 3; ++c) view.data[c] = c < arrays ? particles_.data(field, c) : nullptr;
       field_views_[k].push_back(view);
-      field_extras_[k].push_back({particles_.info(field).components, particles_.info(field).capacity, {nullptr, nullptr, nullptr}});
+      usph_field_extra extra{particles_.info(field).components, particles_.info(field).capacity, {nullptr, nullptr, nullptr}};
+      auto& copy = previous_[k].emplace_back();
+      if (view.access == USPH_READ_PREVIOUS_WRITE)
+        for (int c = 0; c < 3; ++c) {
+          copy[c].resize(ParticleStore::column_bytes(particles_.info(field), c, n) / 4);
+          extra.previous[c] = copy[c].empty() ? nullptr : copy[c].data();
+        }
+      field_extras_[k].push_back(extra);
     }
     usph_pass_context& ctx = contexts_[k];
     ctx.struct_size = sizeof(usph_pass_context);
@@ -371,7 +379,23 @@ void Bench::prepare_contexts(const RunSettings& settings, uint64_t step) {
     ctx.id_count = static_cast<uint32_t>(index_of_id_.size());
     ctx.set_names = &set_name_;
     ctx.set_count = 1;
+    ctx.round = node.iteration >= 0 ? 1 : 0;  // the kit runs an iteration's passes one round
   }
+}
+
+// As Simulation::copy_previous_values, before the pass (its group, in the kit).
+void Bench::copy_previous_values(int k) {
+  const GraphNode& node = graph_.nodes()[nodes_[k]];
+  for (std::size_t a = 0; a < node.field_ids.size(); ++a)
+    for (int c = 0; c < 3; ++c)
+      if (!previous_[k][a][c].empty())
+        std::memcpy(previous_[k][a][c].data(), std::as_const(particles_).data(node.field_ids[a], c), previous_[k][a][c].size() * 4);
+}
+
+// Doubles each batch of the pass adds into: its iteration's reduction, or none.
+uint32_t Bench::reduction_count(int k) const {
+  const GraphNode& node = graph_.nodes()[nodes_[k]];
+  return node.iteration >= 0 ? graph_.iterations()[node.iteration].decl->reduction_count : 0;
 }
 
 // As Simulation::choose_time_step: properties and weights, no fields. NaN when it throws, so
@@ -419,6 +443,7 @@ void Bench::run_passes(const RunSettings& settings, tbb::task_arena& arena, Trac
   for (int k = 0; k < static_cast<int>(passes_.size()); ++k) {
     note_activity(fmt::format("pass '{}' of behavior '{}' on block '{}' ({})", passes_[k]->name, type_->id, block_.name,
                               settings.label()));
+    copy_previous_values(k);
     arena.execute([&] {
       if (passes_[k]->kind == USPH_PASS_CLUSTER) run_clusters(k, trace.failures);
       else if (settings.cells && takes_cells(k)) run_cell_pass(k, trace.failures);
@@ -502,6 +527,8 @@ void Bench::run_pass(int k, const RunSettings& settings, std::vector<PassFailure
           batch.neighbor_indices = lists_->indices();
         }
         batch.cluster_id = -1;
+        std::array<double, 16> reduction{};
+        if (reduction_count(k) > 0) batch.reduction = reduction.data();
         if (auto message = call_pass(pass, contexts_[k], batch)) {
           std::lock_guard lock(mutex);
           failures.push_back({k, fmt::format("particles [{}, {})", r.begin(), r.end()), *message});
@@ -526,7 +553,9 @@ void Bench::run_cell_pass(int k, std::vector<PassFailure>& failures) {
         for (uint32_t b = r.begin(); b < r.end(); ++b) {
           const uint32_t first = cell_blocks_[2 * b], last = cell_blocks_[2 * b + 1];
           if (!any_cell_active(active, 2, first, last)) continue;  // as the engine: no call
-          const usph_batch batch = cell_batch(search_, first, last, packing_[k], field_views_[k], views.data(), active, 2);
+          usph_batch batch = cell_batch(search_, first, last, packing_[k], field_views_[k], views.data(), active, 2);
+          std::array<double, 16> reduction{};
+          if (reduction_count(k) > 0) batch.reduction = reduction.data();
           if (auto message = call_pass(*passes_[k], contexts_[k], batch)) {
             std::lock_guard lock(mutex);
             failures.push_back({k, fmt::format("cells [{}, {}) (particles [{}, {}))", first, last, batch.begin, batch.end), *message});

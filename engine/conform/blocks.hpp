@@ -159,6 +159,8 @@ class Bench {
   void second_step(const RunSettings& settings, Trace& trace);
   void refresh_index_of_id();
   double call_time_step_bound() const;
+  void copy_previous_values(int pass);
+  uint32_t reduction_count(int pass) const;
   void run_pass(int pass, const RunSettings& settings, std::vector<PassFailure>& failures);
   void run_cell_pass(int pass, std::vector<PassFailure>& failures);
   void run_clusters(int pass, std::vector<PassFailure>& failures);
@@ -188,6 +190,9 @@ class Bench {
   std::vector<usph_pass_context> contexts_;
   std::vector<std::vector<usph_field_view>> field_views_;
   std::vector<std::vector<usph_field_extra>> field_extras_;
+  // Per pass and access: the copy a USPH_READ_PREVIOUS_WRITE field is read from (each pass runs
+  // alone in the kit, so its group begins with it).
+  std::vector<std::vector<std::array<std::vector<uint32_t>, 3>>> previous_;
   std::vector<uint32_t> index_of_id_;
   const char* set_name_ = "block";
   const NeighborSearch* lists_ = &search_;  // the lists run_pass hands out

@@ -301,7 +301,7 @@ Runs run_block(std::vector<std::unique_ptr<Bench>>& benches, std::size_t b, cons
 // ---- comparing runs -------------------------------------------------------------------------
 
 float as_float(uint32_t bits) { return std::bit_cast<float>(bits); }
-bool produces(usph_access a) { return a == USPH_WRITE || a == USPH_ACCUMULATE; }
+bool produces(usph_access a) { return a == USPH_WRITE || a == USPH_ACCUMULATE || a == USPH_READ_PREVIOUS_WRITE; }
 
 std::string value_text(const Column& column, uint32_t bits) {
   return column.type == USPH_FIELD_INT ? fmt::format("{}", std::bit_cast<int32_t>(bits)) : fmt::format("{:g}", as_float(bits));

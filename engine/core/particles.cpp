@@ -10,6 +10,17 @@
 
 namespace usph::engine {
 
+std::size_t ParticleStore::column_bytes(const FieldInfo& info, int c, uint32_t n) {
+  const std::size_t words = std::size_t{n};
+  switch (info.type) {
+    case USPH_FIELD_VEC3: return 4 * words;
+    case USPH_FIELD_FLOATS:
+    case USPH_FIELD_INTS: return c == 0 ? 4 * words * info.components : 0;
+    case USPH_FIELD_LIST: return c == 0 ? 4 * words * info.capacity * info.components : c == 1 ? 4 * words : 0;
+    default: return c == 0 ? 4 * words : 0;
+  }
+}
+
 uint32_t ParticleStore::words_per_particle(const FieldInfo& info) {
   switch (info.type) {
     case USPH_FIELD_FLOATS:

@@ -62,6 +62,8 @@ class ParticleStore {
   static uint32_t words_per_particle(const FieldInfo& info);
   // Arrays a field has: 3 for vec3, 2 for lists (words, counts), 1 otherwise.
   static int arrays(usph_field_type type);
+  // Bytes of array c of a field of n particles (see usph_field_type); 0 for arrays it has not.
+  static std::size_t column_bytes(const FieldInfo& info, int c, uint32_t n);
 
   // True while no mutable accessor has been called on the field since it was added: every
   // particle still holds the initial value (what an inactive behavior's fields and the weight

@@ -654,22 +654,6 @@ void Simulation::restore_cluster_states(std::vector<ClusterState> states) { clus
 
 // ---- previous values and iterations (ABI 1.1) ----------------------------------------------
 
-namespace {
-
-// Bytes of column c of a field of n particles (see usph_field_type).
-std::size_t column_bytes(const FieldInfo& info, int c, uint32_t n) {
-  const std::size_t words = std::size_t{n};
-  switch (info.type) {
-    case USPH_FIELD_VEC3: return 4 * words;
-    case USPH_FIELD_FLOATS:
-    case USPH_FIELD_INTS: return c == 0 ? 4 * words * info.components : 0;
-    case USPH_FIELD_LIST: return c == 0 ? 4 * words * info.capacity * info.components : c == 1 ? 4 * words : 0;
-    default: return c == 0 ? 4 * words : 0;
-  }
-}
-
-}  // namespace
-
 // Buffers for the fields some pass reads as previous values, grown to the particle count (no
 // allocation once grown), and the pointers the passes' field extras hand out.
 void Simulation::allocate_previous_values() {
@@ -678,7 +662,7 @@ void Simulation::allocate_previous_values() {
   previous_.resize(static_cast<std::size_t>(particles_.field_count()));
   for (const int field : fields)
     for (int c = 0; c < 3; ++c) {
-      const std::size_t words = column_bytes(particles_.info(field), c, particles_.size()) / 4;
+      const std::size_t words = ParticleStore::column_bytes(particles_.info(field), c, particles_.size()) / 4;
       if (previous_[field][c].size() < words) previous_[field][c].resize(words);
     }
   for (std::size_t n = 0; n < field_extras_.size(); ++n) {
@@ -695,7 +679,7 @@ void Simulation::allocate_previous_values() {
 void Simulation::copy_previous_values(const PassGroup& group) {
   for (const int field : group.previous_fields)
     for (int c = 0; c < 3; ++c) {
-      const std::size_t bytes = column_bytes(particles_.info(field), c, particles_.size());
+      const std::size_t bytes = ParticleStore::column_bytes(particles_.info(field), c, particles_.size());
       if (bytes) std::memcpy(previous_[field][c].data(), std::as_const(particles_).data(field, c), bytes);
     }
 }
