@@ -816,10 +816,15 @@ void check_behavior(const BehaviorType& type, const std::vector<FieldInfo>& plug
   report.results.push_back(check_unique_ids(type, registry, options));
 
   const SceneDesc scene = default_scene(type, registry, options.properties, dependencies);
+  // ABI 1.2: a block of fewer particles than a behavior declares it needs in one set is a scene
+  // the engine refuses, so the kit does not run it (the empty block it still runs).
+  uint32_t least = type.min_set_particles;
+  for (const BehaviorType* dependency : dependencies) least = std::max(least, dependency->min_set_particles);
   std::vector<std::unique_ptr<Bench>> benches;
   try {
     for (const Block& block : standard_blocks())
-      benches.push_back(std::make_unique<Bench>(type, plugin_fields, scene, block, dependencies, options.fields));
+      if (block.positions.empty() || block.positions.size() >= least)
+        benches.push_back(std::make_unique<Bench>(type, plugin_fields, scene, block, dependencies, options.fields));
   } catch (const std::invalid_argument& e) {
     std::vector<const BehaviorType*> types{&type};
     types.insert(types.end(), dependencies.begin(), dependencies.end());

@@ -447,4 +447,25 @@ bool Blender::selects_any(int instance, std::size_t k, const ParticleStore& part
   return false;
 }
 
+std::vector<uint32_t> Blender::selected_per_set(int instance, const ParticleStore& particles) const {
+  const Instance& inst = instances_[instance];
+  const int32_t* set = particles.ints(set_field_);
+  const float* x[3] = {particles.floats(position_field_, 0), particles.floats(position_field_, 1),
+                       particles.floats(position_field_, 2)};
+  std::vector<uint32_t> counts(scene_->sets.size(), 0);
+  float weight[kChunk];
+  uint32_t selected[kChunk];
+  for (uint32_t from = 0; from < particles.size(); from += kChunk) {
+    const uint32_t count = std::min(kChunk, particles.size() - from);
+    std::fill(selected, selected + count, 0u);
+    for (std::size_t k = 0; k < inst.desc->tracks.size(); ++k) {
+      std::fill(weight, weight + count, 1.0f);
+      apply_track(inst.desc->tracks[k], inst, k, particles, set + from, from, count, scene_->dimension, x, 1.0, weight, selected);
+    }
+    for (uint32_t i = 0; i < count; ++i)
+      if (selected[i]) ++counts[set[from + i]];
+  }
+  return counts;
+}
+
 }  // namespace usph::engine

@@ -44,6 +44,9 @@ class Blender {
   // Whether track k of instance `instance` selects at least one particle as they are now (its
   // sets, region and field range; its keys do not matter).
   bool selects_any(int instance, std::size_t k, const ParticleStore& particles) const;
+  // How many particles of each set the tracks of instance `instance` select as they are now
+  // (any of its tracks; sets, regions and field ranges, not keys), indexed by set.
+  std::vector<uint32_t> selected_per_set(int instance, const ParticleStore& particles) const;
 
  private:
   struct Instance {

@@ -65,6 +65,7 @@ std::string plugins_text(const Registry& registry, const std::vector<std::filesy
   for (const auto& b : registry.behaviors()) {
     out += fmt::format("{} {}  — {}\n  plugin {} {} (ABI {}.{}) from {}\n", b->id, b->version, b->doc, b->plugin->name,
                        b->plugin->version, b->plugin->abi_major, b->plugin->abi_minor, b->plugin->file.string());
+    if (b->min_set_particles > 1) out += fmt::format("  needs at least {} particles in each set it acts on\n", b->min_set_particles);
     if (!b->properties.empty()) out += "  properties:\n";
     for (const auto& p : b->properties)
       out += fmt::format("    {:<22} {:<6} default {:<16} {:<18} {:<8} blend {:<8} {}\n", p.name, to_string(p.type),
@@ -119,7 +120,8 @@ nlohmann::json plugins_json(const Registry& registry, const std::vector<std::fil
                          {"plugin", {{"name", b->plugin->name}, {"version", b->plugin->version},
                                      {"file", b->plugin->file.string()},
                                      {"abi", fmt::format("{}.{}", b->plugin->abi_major, b->plugin->abi_minor)}}},
-                         {"properties", properties}, {"fields", fields}, {"passes", passes}});
+                         {"properties", properties}, {"fields", fields}, {"passes", passes},
+                         {"min_set_particles", b->min_set_particles}});
   }
   json refused = json::array();
   for (const auto& f : registry.failures()) refused.push_back({{"file", f.file.string()}, {"reason", f.reason}});
@@ -139,6 +141,7 @@ std::string plugins_markdown(const Registry& registry) {
                        b->plugin->name, b->plugin->version, b->plugin->file.filename().string(), b->plugin->abi_major,
                        b->plugin->abi_minor);
     if (b->time_step_bound) out += " Bounds the time step.";
+    if (b->min_set_particles > 1) out += fmt::format(" Needs at least {} particles in each set it acts on.", b->min_set_particles);
     out += "\n";
     if (!b->properties.empty()) {
       out += "\n### Properties\n\n| name | type | default | range | unit | blend | description |\n|---|---|---|---|---|---|---|\n";

@@ -282,7 +282,7 @@ void require_int_cluster_fields(const BehaviorType& type, const std::string& at)
   }
 }
 
-std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& declared, const std::string& where) {
+std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& declared, uint32_t abi_minor, const std::string& where) {
   const usph_behavior_decl b = read_struct(declared, "behavior", where);
   auto type = std::make_shared<BehaviorType>();
   type->id = text(b.id);
@@ -300,6 +300,8 @@ std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& declared, 
   require_int_cluster_fields(*type, at);
   if (type->passes.empty()) refuse(LoadRule::types, "{}: declares no pass", at);
   type->time_step_bound = b.time_step_bound;
+  // 1.2 members may sit in a 1.1 struct's tail padding: read only from plugins of 1.2 on.
+  type->min_set_particles = abi_minor >= 2 ? b.min_set_particles : 0;
   for (uint32_t k = 0; k < b.iteration_count; ++k) type->iterations.push_back(read_iteration(element(b.iterations, k), *type, at));
   require_unique(type->iterations, at, "iteration");
   for (std::size_t k = 0; k < type->iterations.size(); ++k)
@@ -432,7 +434,7 @@ bool Registry::load_file(const std::filesystem::path& file) {
 
     std::vector<std::shared_ptr<BehaviorType>> types;
     for (uint32_t k = 0; k < plugin->behavior_count; ++k) {
-      auto type = read_behavior(element(plugin->behaviors, k), "plugin '" + info->name + "'");
+      auto type = read_behavior(element(plugin->behaviors, k), plugin->abi_minor, "plugin '" + info->name + "'");
       for (const auto& other : types)
         if (other->id == type->id) refuse(LoadRule::identifiers, "plugin '{}': duplicate behavior id '{}'", info->name, type->id);
       if (const BehaviorType* existing = find(type->id))

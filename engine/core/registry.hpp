@@ -87,6 +87,7 @@ struct BehaviorType {
   std::vector<PassDecl> passes;
   usph_time_step_fn time_step_bound = nullptr;
   std::vector<IterationDecl> iterations;  // ABI 1.1
+  uint32_t min_set_particles = 0;           // ABI 1.2: the fewest particles it acts on in one set (0, 1: any)
   std::shared_ptr<const PluginInfo> plugin;
   std::shared_ptr<boost::dll::shared_library> library;  // keeps the code of `passes` loaded
 

@@ -96,6 +96,7 @@ Simulation::Simulation(const SceneDesc& scene) : scene_(scene), share_candidates
   check_overlaps();
   blender_ = std::make_unique<Blender>(scene_, particles_);
   check_tracks_select_particles();
+  check_set_minimums();
   set_up_lifecycle();
   step_durations_.reserve(1 << 16);
   prepare();
@@ -158,6 +159,31 @@ void Simulation::check_tracks_select_particles() const {
                            "arrive later",
                            found.empty() ? "" : "\n", scene_.file.string(), track.pointer, instance.name,
                            instance.type_id, what.empty() ? "its sets hold" : what);
+    }
+  }
+  if (!found.empty()) throw std::invalid_argument(found);
+}
+
+// ABI 1.2: a behavior may declare the fewest particles it can act on in one set (an elastic
+// solid of one particle has no neighbors to keep its shape with). Counted as its tracks select
+// them at the start, in each set they name; a set that starts empty (an emitter fills it) and a
+// set where they select none (check_tracks_select_particles says so when no set gives any) are
+// not judged.
+void Simulation::check_set_minimums() const {
+  std::string found;
+  for (std::size_t b = 0; b < scene_.behaviors.size(); ++b) {
+    const BehaviorInstanceDesc& instance = scene_.behaviors[b];
+    const uint32_t least = instance.type->min_set_particles;
+    if (least <= 1) continue;
+    const std::vector<uint32_t> counts = blender_->selected_per_set(static_cast<int>(b), particles_);
+    for (std::size_t s = 0; s < scene_.sets.size(); ++s) {
+      if (counts[s] == 0 || counts[s] >= least || scene_.sets[s].shape == ShapeKind::none) continue;
+      const auto names = [s](const Track& t) { return t.sets.empty() || t.sets[s]; };
+      const auto track = std::find_if(instance.tracks.begin(), instance.tracks.end(), names);
+      found += fmt::format("{}{}:{}: behavior '{}' ({}) acts on {} particle{} of set '{}'; it needs at least {} in each "
+                           "set it acts on (add particles to the set, or take it off the set)",
+                           found.empty() ? "" : "\n", scene_.file.string(), track->pointer, instance.name,
+                           instance.type_id, counts[s], counts[s] == 1 ? "" : "s", scene_.sets[s].name, least);
     }
   }
   if (!found.empty()) throw std::invalid_argument(found);

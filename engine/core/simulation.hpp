@@ -193,6 +193,7 @@ class Simulation {
   void watch_batch(int node, uint32_t begin, uint32_t end);
   void check_overlaps();
   void check_tracks_select_particles() const;
+  void check_set_minimums() const;
   void refuse_field_clashes() const;
   void check_runaway(double dt);
   // lifecycle.cpp: weight transitions, emit passes, expired particles.

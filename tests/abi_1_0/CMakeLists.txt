@@ -14,8 +14,11 @@ foreach(name cohesion number_density)
   target_include_directories(${target} PRIVATE ${PROJECT_SOURCE_DIR}/tests/plugins)
   add_test(NAME conform_abi_1_0_${name} COMMAND usph conform $<TARGET_FILE:${target}>)
 endforeach()
-add_test(NAME abi_1_0_same_results COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/test_same_results.sh $<TARGET_FILE:usph>
-  ${CMAKE_CURRENT_BINARY_DIR}/plugins $<TARGET_FILE_DIR:cohesion> ${CMAKE_CURRENT_BINARY_DIR}/same_results_work)
+# droplet.json (fluid, gravity, walls, and the test plugins cohesion and number_density), once with
+# each build of the two test plugins.
+add_test(NAME abi_1_0_same_results COMMAND bash ${PROJECT_SOURCE_DIR}/tests/abi_same_results.sh $<TARGET_FILE:usph>
+  ${CMAKE_CURRENT_SOURCE_DIR}/droplet.json 1.0 ${CMAKE_CURRENT_BINARY_DIR}/plugins ${USPH_CURRENT_ABI}
+  $<TARGET_FILE_DIR:cohesion> ${CMAKE_CURRENT_BINARY_DIR}/same_results_work number_density cohesion number_density)
 
 # Declarations of the 1.0 sizes made by hand (tests/bad_plugins/handmade.hpp), with poison where
 # 1.1 members would be: they load with every 1.1 member at its default, and run.

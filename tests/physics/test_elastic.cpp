@@ -493,19 +493,23 @@ TEST_CASE("elastic: bonds stretched past the rupture strain break, in both lists
 // set of one particle, or one farther than the support from any other elastic particle) carries
 // no stress and moves under the other forces alone — here it falls freely at g — and shows 0 in
 // its frames' `elastic_reference_count`.
+// Two particles one support radius apart (support_factor 1): neither is within the other's
+// support, so neither has a bond. (A set of one particle is refused: tests/bad_scenes.)
 TEST_CASE("elastic: a particle without bonds falls freely") {
-  const std::string text = R"({ "usph_scene": 1, "dimension": 2, "spacing": 0.01, "time": { "end": 1, "fixed_step": 1e-4 },
-  "output": { "folder": "out/lone" },
-  "particle_sets": [ { "name": "pebble", "box": { "min": [0, 0], "max": [0.01, 0.01] } } ],
+  const std::string text = R"({ "usph_scene": 1, "dimension": 2, "spacing": 0.01, "support_factor": 1,
+  "time": { "end": 1, "fixed_step": 1e-4 }, "output": { "folder": "out/lone" },
+  "particle_sets": [ { "name": "pebble", "box": { "min": [0, 0], "max": [0.02, 0.01] } } ],
   "behaviors": [ { "type": "gravity", "particles": ["pebble"], "properties": { "acceleration": [0, -9.81] } },
                  { "type": "elastic", "particles": ["pebble"] } ] })";
   auto loaded = test::load_scene(test::write_temp("lone.json", text));
   engine::Simulation sim(loaded.scene);
-  REQUIRE(sim.particles().size() == 1);
+  REQUIRE(sim.particles().size() == 2);
   for (int s = 0; s < 100; ++s) sim.step();
   const auto& p = sim.particles();
-  CHECK(p.list_counts(p.find("elastic_reference"))[0] == 0);
-  CHECK(p.floats(p.find(USPH_FIELD_VELOCITY), 1)[0] == doctest::Approx(-9.81 * sim.time()).epsilon(1e-5));
+  for (uint32_t i = 0; i < 2; ++i) {
+    CHECK(p.list_counts(p.find("elastic_reference"))[i] == 0);
+    CHECK(p.floats(p.find(USPH_FIELD_VELOCITY), 1)[i] == doctest::Approx(-9.81 * sim.time()).epsilon(1e-5));
+  }
 }
 
 // ---- the example scene ----------------------------------------------------------------------------

@@ -185,6 +185,27 @@ TEST_CASE("test plugins built against the frozen 1.0 headers load as ABI 1.0 wit
   CHECK(number_density.fields[0].name == "number_density");
 }
 
+TEST_CASE("test plugins built against the frozen 1.1 headers load as ABI 1.1 with the 1.2 members defaulted") {
+  engine::Registry registry;
+  REQUIRE(registry.load_file(std::filesystem::path(USPH_TEST_ABI_1_1_PLUGIN_DIR) / "usph_reference_strain.so"));
+  const engine::BehaviorType* type = registry.find("reference_strain");
+  REQUIRE(type != nullptr);
+  CHECK(type->plugin->abi_minor == 1);
+  CHECK(type->min_set_particles == 0);
+  CHECK(type->fields.at(0).type == USPH_FIELD_LIST);  // its 1.1 members are read
+}
+
+// usph_behavior_decl.min_set_particles (1.2) fills the 1.1 struct's tail padding on 64-bit:
+// struct_size cannot tell whether a plugin wrote it, the declared minor does.
+TEST_CASE("a 1.2 member in a 1.1 struct's tail padding is read from 1.2 plugins only") {
+  engine::Registry registry;
+  const std::filesystem::path dir = USPH_TEST_ABI_1_1_HANDMADE_DIR;
+  REQUIRE(registry.load_file(dir / "usph_padding_1_1.so"));
+  REQUIRE(registry.load_file(dir / "usph_padding_1_2.so"));
+  CHECK(registry.find("padding_1_1")->min_set_particles == 0);
+  CHECK(registry.find("padding_1_2")->min_set_particles == 7);
+}
+
 TEST_CASE("declarations of the 1.0 struct sizes made by hand load, walked at their stride, and run") {
   engine::Registry registry;
   REQUIRE(registry.load_file(abi_1_0_handmade_dir / "usph_sized_1_0.so"));

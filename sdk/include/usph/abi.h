@@ -18,6 +18,9 @@
  *     the struct_size it declares and gives the missing members their zero value, which always
  *     means "as in 1.0". A plugin reads a host struct's 1.1 members only when the struct_size the
  *     host wrote covers them (USPH_HAS_MEMBER).
+ *   - Members marked "1.2" were appended in ABI 1.2, with the same rules. A member appended to a
+ *     plugin struct may lie in the tail padding of the older struct (same struct_size), so the
+ *     host reads a plugin's members of minor m only from a plugin that declares abi_minor >= m.
  *   - Arrays the host hands out (field views, property views, packed candidate fields) keep their
  *     element layout for the whole major version, because a plugin indexes them with its own
  *     sizeof; what a later minor has to say per element comes as a parallel array.
@@ -36,7 +39,7 @@ extern "C" {
 #endif
 
 #define USPH_ABI_MAJOR 1u
-#define USPH_ABI_MINOR 1u
+#define USPH_ABI_MINOR 2u
 
 /* Set by usph_add_behavior_plugin(): headers of another ABI major than the package's. */
 #if defined(USPH_EXPECTED_ABI_MAJOR) && (USPH_EXPECTED_ABI_MAJOR != USPH_ABI_MAJOR)
@@ -316,6 +319,13 @@ typedef struct usph_behavior_decl {
   /* 1.1 */
   const usph_iteration_decl* iterations;
   uint32_t iteration_count;
+  /* 1.2 */
+  /* The fewest particles the behavior can act on in one particle set: for every set a track of
+   * an instance names (and that does not start empty, to be filled by an emitter), the particles
+   * its tracks select there at the start. A scene that gives it fewer is refused before the run,
+   * naming the track and the set (a solid of one particle has no neighborhood to resist
+   * deformation with). 0 or 1: no minimum, as in 1.1. */
+  uint32_t min_set_particles;
 } usph_behavior_decl;
 
 typedef struct usph_plugin {
