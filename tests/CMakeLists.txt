@@ -32,6 +32,8 @@ set(USPH_TEST_DEFINITIONS
   USPH_TEST_BAD_SCENE_DIR="${CMAKE_CURRENT_SOURCE_DIR}/bad_scenes"
   USPH_TEST_ABI_1_0_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/abi_1_0/plugins"
   USPH_TEST_ABI_1_0_HANDMADE_DIR="${CMAKE_CURRENT_BINARY_DIR}/abi_1_0/handmade"
+  USPH_TEST_ABI_1_1_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/abi_1_1/plugins"
+  USPH_TEST_ABI_1_1_HANDMADE_DIR="${CMAKE_CURRENT_BINARY_DIR}/abi_1_1/handmade"
   USPH_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_compile_definitions(usph_unit_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 # test_cell_batches.cpp compiles the fluid's cell loops (fluid_cells.hpp and the loop file it names),
@@ -107,12 +109,20 @@ add_test(NAME scene_candle COMMAND usph_physics_tests "--test-case=candle:*")
 
 add_test(NAME physics_cloth COMMAND usph_physics_tests "--test-case=cloth:*")
 
+# Solids' reaction to the fluid (usph::fluid_boundary_reaction): momentum exchanged equal and opposite.
+target_sources(usph_physics_tests PRIVATE physics/test_fluid_reaction.cpp)
+add_test(NAME physics_fluid_reaction COMMAND usph_physics_tests "--test-case=fluid reaction:*")
+
 # Plugins the tests load: ones made to be refused, and test-only behaviors.
 add_subdirectory(bad_plugins)
 add_subdirectory(plugins)
-# Plugins of ABI 1.0 (frozen headers, and declarations of the 1.0 sizes made by hand).
+# Plugins of ABI 1.0 (frozen headers, and declarations of the 1.0 sizes made by hand), and of
+# ABI 1.1 (frozen headers); the current ABI, as the frames of their builds against it say it.
+file(STRINGS ${PROJECT_SOURCE_DIR}/sdk/include/usph/abi.h abi_defines REGEX "^#define USPH_ABI_M(AJOR|INOR) ")
+string(REGEX REPLACE ".*USPH_ABI_MAJOR ([0-9]+)u.*USPH_ABI_MINOR ([0-9]+)u.*" "\\1.\\2" USPH_CURRENT_ABI "${abi_defines}")
 add_subdirectory(abi_1_0)
-add_dependencies(usph_unit_tests cohesion_abi_1_0 number_density_abi_1_0 sized_1_0)
+add_subdirectory(abi_1_1)
+add_dependencies(usph_unit_tests cohesion_abi_1_0 number_density_abi_1_0 sized_1_0 reference_strain_abi_1_1 padding_1_1 padding_1_2)
 # docs/scene-format.md against the scene reader's keys.
 target_sources(usph_unit_tests PRIVATE unit/test_scene_format.cpp)
 
@@ -161,7 +171,7 @@ add_test(NAME conform_cohesion_cells COMMAND usph conform $<TARGET_FILE:cohesion
 add_test(NAME conform_box_walls_friction COMMAND usph conform $<TARGET_FILE:box_walls> --set wall_viscosity=0.01)
 # elastic: damping, plastic flow and fracture switched on, and fluid pressure on its neighbors.
 add_test(NAME conform_elastic_plastic COMMAND usph conform $<TARGET_FILE:elastic> --set damping=2
-  --set elastic_limit=0.0001 --set plastic_limit=0.001 --field density=1000 --field pressure=200)
+  --set elastic_limit=0.0001 --set plastic_limit=0.001 --field density=1000 --field pressure=200 --field kinematic_viscosity=0.001)
 add_test(NAME conform_cloth_bending COMMAND usph conform $<TARGET_FILE:cloth> --set bending_stiffness=0.1 --set drag=1)
 
 # docs/behaviors.md is what `usph plugins --markdown` prints, and the plugin guide's code is

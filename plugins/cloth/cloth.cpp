@@ -38,13 +38,11 @@
 // `drag` (1/s) is a linear drag against still air, a -= drag v, which does.
 //
 // Fluid: the fluid (plugins/fluid) treats cloth particles as Akinci et al. 2012 boundary
-// particles (rho0_f V_c in its density, its own pressure mirrored). Cloth feels the reaction
-// in the same pass: for each neighbor f that is not cloth and has a fluid pressure,
-//   F_c = m_f 2 (m_f / V_f) V_c (p_f / rho_f^2) grad W(x_f - x_c) / G,
-// minus what the fluid's pair term adds to f (rho0_f = m_f / V_f is the fluid's mass rule, G
-// the lattice gradient sum it divides by), so momentum is conserved between the two: water
-// pushes a sheet, a sheet pushes water. (Taken at the fluid's full weight; the fluid's laminar
-// friction on solids has no reaction here.)
+// particles (rho0_f V_c in its density, its own pressure mirrored, its laminar friction). Cloth
+// feels the reaction in the same pass: for each neighbor f that is not cloth, minus what the
+// fluid's pair term adds to f (usph::fluid_boundary_reaction, which elastic and rigid use too),
+// so momentum is conserved between the two: water pushes and drags a sheet, a sheet pushes and
+// holds back water. (Taken at the fluid's full weight.)
 //
 // Forces are weight-linear (a = w F / m). The time step is bounded by the stiffest bond
 // oscillation: omega^2 <= (2 sum_j k_j + 6 kappa D) / m over the rest lattice (Gershgorin), and
@@ -73,6 +71,7 @@ constexpr const char* kCurvature = "cloth_curvature";
 constexpr const char* kCurvatureOverSum = "cloth_curvature_over_sum";
 constexpr const char* kDensity = "density";
 constexpr const char* kPressure = "pressure";
+constexpr const char* kViscosity = "kinematic_viscosity";
 constexpr uint32_t kCapacity = 64;  // bonds within h on a sheet: 8 at h = 2 s, 48 at h = 4 s
 
 // S = sum over the sheet's rest lattice (a line in 2D, a square lattice in 3D; the particle
@@ -237,7 +236,7 @@ void mass(const usph::Pass& pass) {
 
 struct ForceInput {
   usph::Vec3ReadView x, v;
-  usph::ReadView<float> m, volume, rho, p;
+  usph::ReadView<float> m, volume, rho, p, nu;
   usph::PropertyView<float> stiffness, damping, bending;
   usph::ListReadView bonds;
   usph::Vec3ReadView curvature, curvature_over_sum;
@@ -281,16 +280,15 @@ usph::Vec3 bending_force(const usph::Pass& pass, const ForceInput& in, const Ker
 
 // The reaction to the fluid's Akinci boundary term on i (see the header).
 template <class Kernel>
-usph::Vec3 fluid_reaction(const usph::Pass& pass, const ForceInput& in, const Kernel& W, float inv_gradient_sum,
-                          uint32_t i) {
+usph::Vec3 fluid_reaction(const usph::Pass& pass, const ForceInput& in, const Kernel& W,
+                          const usph::FluidReactionConstants& constants, uint32_t i) {
   double f[3] = {0, 0, 0};  // in double: the sum's bits then hardly depend on the neighbors' order
   for (const uint32_t j : pass.neighbors(i)) {
-    if (pass.weight(j) != 0.0f || !(in.p[j] > 0.0f) || !(in.rho[j] > 0.0f) || !(in.volume[j] > 0.0f)) continue;
-    const usph::Vec3 d = in.x[j] - in.x[i];
-    const float rest_density = in.m[j] / in.volume[j];
-    const float push = in.m[j] * 2.0f * rest_density * in.volume[i] * in.p[j] / (in.rho[j] * in.rho[j]) * inv_gradient_sum;
-    const double g = double(push) * W.gradient_factor(d.norm());
-    f[0] += g * d.x, f[1] += g * d.y, f[2] += g * d.z;
+    if (pass.weight(j) != 0.0f) continue;  // cloth
+    const usph::FluidNeighbor fluid{in.x[j], in.v[j], in.m[j], in.volume[j], in.rho[j], in.p[j], in.nu[j]};
+    const float grad = W.gradient_factor((in.x[j] - in.x[i]).norm());
+    const usph::Vec3 r = usph::fluid_boundary_reaction(constants, in.x[i], in.v[i], in.volume[i], fluid, grad);
+    f[0] += r.x, f[1] += r.y, f[2] += r.z;
   }
   return {float(f[0]), float(f[1]), float(f[2])};
 }
@@ -299,6 +297,7 @@ void forces(const usph::Pass& pass) {
   const ForceInput in{pass.read_vec3(USPH_FIELD_POSITION), pass.read_vec3(USPH_FIELD_VELOCITY),
                       pass.read(USPH_FIELD_MASS),          pass.read(USPH_FIELD_VOLUME),
                       pass.read(kDensity),                 pass.read(kPressure),
+                      pass.read(kViscosity),
                       pass.scalar_property(kStiffness),    pass.scalar_property(kDamping),
                       pass.scalar_property(kBending),
                       pass.read_list(kBonds),              pass.read_vec3(kCurvature),
@@ -306,7 +305,7 @@ void forces(const usph::Pass& pass) {
   const auto acceleration = pass.write_vec3(USPH_FIELD_ACCELERATION);
   const auto strain = pass.write(kStrain);
   const float h = pass.support_radius();
-  const float inv_gradient_sum = 1.0f / usph::lattice_constants(pass).sums.gradient;
+  const usph::FluidReactionConstants constants = usph::fluid_reaction_constants(pass);
   usph::with_kernel(pass.kernel_type(), h, pass.dimension(), [&](const auto& W) {
     const double scale = bond_law(W, pass.dimension(), pass.particle_spacing(), h).scale;
     const double bending = bending_factor(W, pass.dimension(), pass.particle_spacing(), h);
@@ -315,7 +314,7 @@ void forces(const usph::Pass& pass) {
       if (w == 0.0f) continue;
       float largest = 0.0f;
       const usph::Vec3 f = bond_force(pass, in, W, scale, i, largest) + bending_force(pass, in, W, bending, i) +
-                           fluid_reaction(pass, in, W, inv_gradient_sum, i);
+                           fluid_reaction(pass, in, W, constants, i);
       strain[i] = largest;
       if (in.m[i] > 0.0f) acceleration.add(i, f * (w / in.m[i]));
     }
@@ -369,7 +368,7 @@ double time_step(const usph::Pass& pass) {
 // ---- declaration ----------------------------------------------------------------------------
 
 usph::Behavior declare() {
-  usph::Behavior b("cloth", "1.0.0",
+  usph::Behavior b("cloth", "1.1.0",
                    "Sheets (lines in 2D) that resist stretching: springs to the reference neighbors, bond damping, the fluid's pressure.");
   b.scalar(kStiffness, 1000).range(0, 1e9).unit("N/m")
       .doc("Membrane tension per unit strain of a uniformly stretched sheet (in 2D: of the line, per unit depth).");
@@ -386,8 +385,7 @@ usph::Behavior declare() {
   b.field(kInterior, USPH_FIELD_INT, 0.0, "1", "1 where the particle's rest neighborhood is full (bending acts), 0 at edges.");
   b.field(kCurvature, USPH_FIELD_VEC3, 0.0, "m", "Interior particles: the kernel-weighted mean offset of the bond neighbors, M times the Laplacian of the position.");
   b.field(kCurvatureOverSum, USPH_FIELD_VEC3, 0.0, "m", "cloth_curvature divided by the particle's kernel sum over its bonds.");
-  b.field(kDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3", "SPH density by summation.");
-  b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "Tait pressure, clamped at 0.");
+  usph::declare_fluid_fields(b);  // density, pressure, kinematic_viscosity: read at fluid neighbors
   b.pass("bonds", USPH_PASS_NEIGHBOR, USPH_STAGE_STATE)
       .on_weight_rise()
       .on_weight_fall()
@@ -419,12 +417,13 @@ usph::Behavior declare() {
       .reads_neighbors(USPH_FIELD_VOLUME)
       .reads_neighbors(kDensity)
       .reads_neighbors(kPressure)
+      .reads_neighbors(kViscosity)
       .reads(kBonds)
       .reads(kCurvature)
       .reads_neighbors(kCurvatureOverSum)
       .accumulates(USPH_FIELD_ACCELERATION)
       .writes(kStrain)
-      .doc("Bond springs and damping to the reference neighbors (by id), and the reaction to the fluid's pressure.")
+      .doc("Bond springs and damping to the reference neighbors (by id), and the reaction to the fluid's pressure and friction.")
       .run<forces>();
   b.pass("drag", USPH_PASS_PARTICLE, USPH_STAGE_FORCE)
       .weight_linear()
@@ -433,9 +432,10 @@ usph::Behavior declare() {
       .doc("a -= weight * drag * v.")
       .run<drag>();
   b.time_step_bound<time_step>();
+  b.min_set_particles(2);  // a sheet of one particle has no bond to stretch (ABI 1.2)
   return b;
 }
 
 }  // namespace
 
-USPH_PLUGIN("cloth", "1.0.0", "Cloth: sheets resisting stretch, pinned by the pin behavior.", declare)
+USPH_PLUGIN("cloth", "1.1.0", "Cloth: sheets resisting stretch, pinned by the pin behavior.", declare)

@@ -11,7 +11,8 @@
 // 2012: they weigh rho0_i V_j in the density sum, push back with the fluid particle's own
 // pressure mirrored (p_j = p_i: the pair term of a fluid neighbor at that pressure, so a
 // neighbor fading out of the fluid changes its push continuously), and hold it back by its
-// own laminar viscosity. Walls without particles (volume maps, such as box_walls) act through
+// own laminar viscosity; a solid that moves takes the reaction to both in its own pass
+// (usph::fluid_boundary_reaction, from the `kinematic_viscosity` the mass pass publishes). Walls without particles (volume maps, such as box_walls) act through
 // the shared fields wall_volume V, wall_gradient and the walls' moment M: rho += rho0_i V / S,
 // a_p = (I - c M)^-1 b with b the pressure acceleration with the walls at the particle's own
 // pressure (-2 rho0_i (p_i / rho_i^2) grad V / G from them): the walls' pressure extrapolated
@@ -31,6 +32,7 @@ using namespace usph_fluid;
 
 constexpr const char* kDensity = "density";
 constexpr const char* kPressure = "pressure";
+constexpr const char* kViscosity = "kinematic_viscosity";
 
 // ---- cell batches (fluid_cells.hpp) ----------------------------------------------------------
 
@@ -47,13 +49,17 @@ const CellPaths& cell_paths() {
 
 // ---- passes "mass" and "density" -------------------------------------------------------------
 
+// Also publishes the particle's viscosity, for solids' reaction to its friction
+// (usph::fluid_boundary_reaction).
 void mass(const usph::Pass& pass) {
   const auto volume = pass.read(USPH_FIELD_VOLUME);
   const auto m = pass.write(USPH_FIELD_MASS);
+  const auto nu = pass.write(kViscosity);
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
+  const auto viscosity = pass.scalar_property(USPH_PROP_VISCOSITY);
   const auto weight = pass.weights();
   for (uint32_t i = pass.begin(); i < pass.end(); ++i)
-    if (weight[i] != 0.0f) m[i] = rho0[i] * volume[i];
+    if (weight[i] != 0.0f) m[i] = rho0[i] * volume[i], nu[i] = viscosity[i];
 }
 
 void density(const usph::Pass& pass) {
@@ -256,7 +262,7 @@ double time_step(const usph::Pass& pass) {
 // ---- declaration -----------------------------------------------------------------------------
 
 usph::Behavior declare() {
-  usph::Behavior b("fluid", "1.3.0", "Weakly compressible SPH fluid (Tait equation of state).");
+  usph::Behavior b("fluid", "1.4.0", "Weakly compressible SPH fluid (Tait equation of state).");
   b.scalar(USPH_PROP_REST_DENSITY, 1000).range(1, 1e5).unit("kg/m^3")
       .doc("Density of the fluid at rest.");
   b.scalar(USPH_PROP_SPEED_OF_SOUND, 30).range(1e-4, 1e4).unit("m/s")
@@ -268,14 +274,15 @@ usph::Behavior declare() {
   b.scalar("artificial_viscosity", 0.02).range(0, 1).unit("1")
       .doc("Monaghan artificial viscosity alpha, acting on approaching particles only.");
 
-  b.field(kDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3", "SPH density by summation.");
-  b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "Tait pressure, clamped at 0.");
+  usph::declare_fluid_fields(b);  // density, pressure, kinematic_viscosity
   usph::declare_wall_fields(b);
 
   b.pass("mass", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
       .reads(USPH_FIELD_VOLUME)
       .writes(USPH_FIELD_MASS)
-      .doc("mass = rest_density * volume, so a keyed rest density changes the mass.")
+      .writes(kViscosity)
+      .doc("mass = rest_density * volume, so a keyed rest density changes the mass; kinematic_viscosity = viscosity, "
+           "for solids' reaction to the fluid's friction.")
       .run<mass>();
   b.pass("density", USPH_PASS_NEIGHBOR, USPH_STAGE_STATE)
       .reads_neighbors(USPH_FIELD_POSITION)
@@ -311,4 +318,4 @@ usph::Behavior declare() {
 
 }  // namespace
 
-USPH_PLUGIN("fluid", "1.3.0", "Weakly compressible SPH fluid.", declare)
+USPH_PLUGIN("fluid", "1.4.0", "Weakly compressible SPH fluid.", declare)

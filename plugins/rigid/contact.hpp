@@ -17,11 +17,12 @@
 //
 // Fluid (two-way coupling): the fluid sees a body's particles as Akinci et al. 2012 boundary
 // particles, pushing a fluid particle j with a_j = -2 rho0_j V_i (p_j / rho_j²) grad W_ji / G
-// (the mirrored pressure; G the rest lattice's gradient sum). The body particle takes the
-// reaction, F_i = -m_j a_j: equal and opposite, with rho0_j = m_j / V_j (the fluid's mass is its
-// rest density times its volume). What the fluid does beyond that pair sum is not mirrored: its
-// friction against the body (a viscosity cannot be read where its behavior is not) and, beside
-// walls without particles, its pressure extrapolated into them.
+// (the mirrored pressure; G the rest lattice's gradient sum) and holding it back by its laminar
+// friction. The body particle takes the reaction, F_i = -m_j a_j: equal and opposite, with
+// rho0_j = m_j / V_j (the fluid's mass is its rest density times its volume) —
+// usph::fluid_boundary_reaction, which elastic and cloth use too (the fluid publishes its
+// viscosity per particle for it). What the fluid does beyond that pair sum is not mirrored:
+// beside walls without particles, its pressure extrapolated into them.
 #pragma once
 
 #include <usph/kernels.hpp>
@@ -35,6 +36,7 @@ namespace {
 
 constexpr const char* kFluidDensity = "density";
 constexpr const char* kFluidPressure = "pressure";
+constexpr const char* kFluidViscosity = "kinematic_viscosity";
 constexpr const char* kContactPressure = "contact_pressure";
 constexpr const char* kContactDamping = "contact_damping";
 
@@ -141,9 +143,10 @@ struct ForceInput {
   usph::PropertyView<float> weight, c, alpha;
   Slots slots;
   usph::Vec3ReadView v_k;
-  const float *m_k, *volume_k, *contact_k, *fluid_rho_k, *fluid_p_k;
+  const float *m_k, *volume_k, *contact_k, *fluid_rho_k, *fluid_p_k, *fluid_nu_k;
   const int32_t *set_k, *fixed_k;
   float h, eta2, inv_gradient;  // eta2 = 0.01 h² keeps the viscous term finite; 1 / G
+  usph::FluidReactionConstants fluid;
 };
 
 ForceInput force_input(const usph::Pass& pass) {
@@ -156,8 +159,9 @@ ForceInput force_input(const usph::Pass& pass) {
           pass.scalar_property(USPH_PROP_SPEED_OF_SOUND), pass.scalar_property(kContactDamping), slots,
           cells ? pass.candidates_vec3(USPH_FIELD_VELOCITY) : pass.read_vec3(USPH_FIELD_VELOCITY),
           slots.floats(pass, USPH_FIELD_MASS), slots.floats(pass, USPH_FIELD_VOLUME), slots.floats(pass, kContactPressure),
-          slots.floats(pass, kFluidDensity), slots.floats(pass, kFluidPressure), slots.ints(pass, USPH_FIELD_SET),
-          slots.ints(pass, USPH_FIELD_FIXED), h, 0.01f * h * h, 1.0f / usph::lattice_constants(pass).sums.gradient};
+          slots.floats(pass, kFluidDensity), slots.floats(pass, kFluidPressure), slots.floats(pass, kFluidViscosity),
+          slots.ints(pass, USPH_FIELD_SET), slots.ints(pass, USPH_FIELD_FIXED), h, 0.01f * h * h,
+          1.0f / usph::lattice_constants(pass).sums.gradient, usph::fluid_reaction_constants(pass)};
 }
 
 // Monaghan's viscosity of an approaching pair, times V_i V_j: rho c h mu (mu < 0 approaching).
@@ -167,7 +171,8 @@ inline float approach_damping(float rho, float c, float alpha, float h, float mu
 
 // The force on body particle i from neighbor j in slot k (x_ij, grad W_ij), by the kind of j.
 inline usph::Vec3 pair_force(const ForceInput& in, uint32_t i, uint32_t j, uint32_t k, usph::Vec3 xij,
-                             usph::Vec3 grad) {
+                             float grad_factor) {
+  const usph::Vec3 grad = grad_factor * xij;
   const float Vi = in.volume[i], Vj = in.volume_k[k];
   if (in.slots.weight[k] > 0.0f) {
     if (in.set_k[k] == in.set[i]) return {};  // the body itself
@@ -182,11 +187,10 @@ inline usph::Vec3 pair_force(const ForceInput& in, uint32_t i, uint32_t j, uint3
     const float rho = in.m[i] / Vi;
     return (Vi * Vj * (approach_damping(rho, in.c[i], in.alpha[i], in.h, mu) - 2.0f * in.contact[i] * in.inv_gradient)) * grad;
   }
-  const float rho_j = in.fluid_rho_k[k];
-  if (!(rho_j > 0.0f)) return {};  // neither fluid nor solid: nothing to push with
-  // The reaction of the fluid's Akinci pressure on j, -m_j a_j, a_j = -2 rho0_j V_i (p_j / rho_j²) grad W_ji / G.
-  const float m_j = in.m_k[k], rho0_j = m_j / Vj;
-  return (-2.0f * m_j * rho0_j * Vi * in.fluid_p_k[k] / (rho_j * rho_j) * in.inv_gradient) * grad;
+  // A fluid (zero density: neither fluid nor solid, nothing to push with): the reaction to its
+  // Akinci pressure and laminar friction on j, -m_j a_j.
+  const usph::FluidNeighbor fluid{in.slots.x[k], in.v_k[k], in.m_k[k], Vj, in.fluid_rho_k[k], in.fluid_p_k[k], in.fluid_nu_k[k]};
+  return usph::fluid_boundary_reaction(in.fluid, in.x[i], in.v[i], Vi, fluid, grad_factor);
 }
 
 // Walls without particles (wall_volume's gradient points into them): the mirrored contact
@@ -209,7 +213,7 @@ void forces(const usph::Pass& pass) {
       usph::Vec3 f = wall_force(in, i);
       neighbors([&](uint32_t j, uint32_t k) {
         const usph::Vec3 xij = in.x[i] - in.slots.x[k];
-        f += pair_force(in, i, j, k, xij, W.gradient_factor(xij.norm()) * xij);
+        f += pair_force(in, i, j, k, xij, W.gradient_factor(xij.norm()));
       });
       acceleration.add(i, (in.weight[i] / in.m[i]) * f);
     });

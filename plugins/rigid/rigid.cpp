@@ -55,7 +55,7 @@ double time_step(const usph::Pass& pass) {
 }
 
 usph::Behavior declare() {
-  usph::Behavior b("rigid", "1.0.0",
+  usph::Behavior b("rigid", "1.1.0",
                    "Rigid bodies: the particles of each set the behavior is on move as one body under their forces, push "
                    "fluids and are pushed by them, and touch walls and each other.");
   b.scalar(USPH_PROP_REST_DENSITY, 1000).range(1, 1e5).unit("kg/m^3")
@@ -66,9 +66,7 @@ usph::Behavior declare() {
   b.scalar(kContactDamping, 0.5).range(0, 10).unit("1")
       .doc("Monaghan viscosity alpha of approaching contacts (as the fluid's artificial viscosity); 0: elastic contacts.");
 
-  b.field(kFluidDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3",
-          "A fluid's density (the fluid's field): read at fluid neighbors for the reaction of their pressure.");
-  b.field(kFluidPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "A fluid's pressure (the fluid's field), read at fluid neighbors.");
+  usph::declare_fluid_fields(b);  // density, pressure, kinematic_viscosity: read at fluid neighbors
   b.field(kContactPressure, USPH_FIELD_FLOAT, 0.0, "Pa",
           "Pressure of the body's contact with walls and other bodies (0 when it touches none).");
   b.field(kBodyOffset, USPH_FIELD_VEC3, 0.0, "m", "The particle's place in its body's frame, from the body's centre.");
@@ -102,11 +100,12 @@ usph::Behavior declare() {
       .reads_neighbors(kContactPressure)
       .reads_neighbors(kFluidDensity)
       .reads_neighbors(kFluidPressure)
+      .reads_neighbors(kFluidViscosity)
       .reads(USPH_FIELD_WALL_GRADIENT)
       .accumulates(USPH_FIELD_ACCELERATION)
       .cell_batches()
       .doc("Contact pressure and approach damping against other bodies and walls; the reaction of fluid neighbors' "
-           "Akinci pressure on the body.")
+           "Akinci pressure and laminar friction on the body.")
       .run<forces>();
   b.pass("move", USPH_PASS_CLUSTER, USPH_STAGE_UPDATE)
       .cluster_field(USPH_FIELD_SET)
@@ -124,4 +123,4 @@ usph::Behavior declare() {
 
 }  // namespace
 
-USPH_PLUGIN("rigid", "1.0.0", "Rigid bodies of particles, two-way coupled with fluids.", declare)
+USPH_PLUGIN("rigid", "1.1.0", "Rigid bodies of particles, two-way coupled with fluids.", declare)

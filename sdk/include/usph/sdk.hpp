@@ -459,6 +459,49 @@ inline LatticeConstants lattice_constants(const Pass& pass) {
 
 inline float laminar_factor(const Pass& pass) { return lattice_constants(pass).laminar_factor; }
 
+// ---- the reaction to a fluid's boundary term, for solids coupled both ways ----------------------
+//
+// The fluid (plugins/fluid) treats a neighbor b it is not on as an Akinci et al. 2012 boundary
+// particle: with psi = rho0_f V_b (rho0_f = m_f / V_f, the fluid's mass rule) it pushes fluid
+// particle f with its own pressure mirrored and holds it back by its own laminar friction,
+//   a_f = (-2 psi p_f / (rho_f^2 G) + lambda nu_f psi / rho_f (v_f - v_b).x_fb / (r^2 + eta^2)) grad W(x_fb),
+// G the rest lattice's gradient sum and lambda its laminar factor (usph::lattice_constants),
+// eta^2 = 0.01 h^2. A solid takes the reaction -m_f a_f (times the fluid's share of f, and of
+// the solid's weight on b), so the pair exchanges momentum equal and opposite. Elastic, cloth and
+// rigid use this one function; the fluid's `density`, `pressure` and `kinematic_viscosity` are
+// the fields it needs of f (declare them with the fluid's type and unit: declare_fluid_fields).
+struct FluidReactionConstants {
+  float inv_gradient_sum;  // 1 / G
+  float laminar_factor;    // lambda
+  float eta2;              // 0.01 h^2
+};
+inline FluidReactionConstants fluid_reaction_constants(const Pass& pass) {
+  const LatticeConstants lattice = lattice_constants(pass);
+  const float h = pass.support_radius();
+  return {1.0f / lattice.sums.gradient, lattice.laminar_factor, 0.01f * h * h};
+}
+
+// What the solid needs of a fluid neighbor f.
+struct FluidNeighbor {
+  Vec3 x, v;
+  float mass, volume, density, pressure, viscosity;
+};
+
+// The force on boundary particle b (at x_b, moving at v_b, of volume V_b) from fluid neighbor f:
+// -m_f a_f, a_f as above, with grad_factor = W.gradient_factor(|x_f - x_b|) (grad W(x) =
+// grad_factor x). Zero when f holds no fluid density.
+inline Vec3 fluid_boundary_reaction(const FluidReactionConstants& c, Vec3 x_b, Vec3 v_b, float volume_b,
+                                    const FluidNeighbor& f, float grad_factor) {
+  if (!(f.density > 0.0f) || !(f.volume > 0.0f)) return {};
+  const Vec3 x_fb = f.x - x_b;
+  const float psi = f.mass / f.volume * volume_b;
+  const float inv_rho = 1.0f / f.density;
+  const float pressure = -2.0f * psi * f.pressure * inv_rho * inv_rho * c.inv_gradient_sum;
+  const float mu = (f.v - v_b).dot(x_fb) / (x_fb.squared_norm() + c.eta2);
+  const float friction = c.laminar_factor * f.viscosity * psi * inv_rho * mu;
+  return (-f.mass * (pressure + friction) * grad_factor) * x_fb;
+}
+
 namespace detail {
 
 inline void copy_message(usph_message* out, const char* text) {
@@ -771,6 +814,10 @@ class Behavior {
   template <double (*Fn)(const Pass&)>
   void time_step_bound() { time_step_bound_ = &detail::time_step_trampoline<Fn>; }
 
+  // 1.2: the fewest particles the behavior can act on in one set; a scene giving it fewer is
+  // refused before the run, naming the place (usph_behavior_decl.min_set_particles).
+  void min_set_particles(uint32_t count) { min_set_particles_ = count; }
+
   // The C declaration. Valid while this object lives; do not add to it afterwards.
   const usph_behavior_decl& decl() {
     for (std::size_t k = 0; k < passes_.size(); ++k) {
@@ -800,6 +847,7 @@ class Behavior {
     decl_.time_step_bound = time_step_bound_;
     decl_.iterations = packed_iterations_.data();
     decl_.iteration_count = static_cast<uint32_t>(packed_iterations_.size());
+    decl_.min_set_particles = min_set_particles_;
     return decl_;
   }
 
@@ -837,6 +885,7 @@ class Behavior {
   std::deque<std::vector<const char*>> iteration_passes_;
   std::vector<usph_iteration_decl> packed_iterations_;
   usph_time_step_fn time_step_bound_ = nullptr;
+  uint32_t min_set_particles_ = 0;  // 1.2
   usph_behavior_decl decl_{};
 };
 
@@ -855,6 +904,17 @@ inline void declare_wall_fields(Behavior& b) {
 // its doc: for behaviors that heat, conduct or read it, so that they all share one column.
 inline void declare_temperature_field(Behavior& b) {
   b.field(USPH_FIELD_TEMPERATURE, USPH_FIELD_FLOAT, 293.15, "K", "Temperature.");
+}
+
+// Declares the fluid's fields that solids read at fluid neighbors for fluid_boundary_reaction,
+// with the fluid's type, unit and doc (plugins/fluid writes them; without a fluid they stay 0
+// and a solid feels nothing).
+inline void declare_fluid_fields(Behavior& b) {
+  b.field("density", USPH_FIELD_FLOAT, 0.0, "kg/m^3", "SPH density by summation.");
+  b.field("pressure", USPH_FIELD_FLOAT, 0.0, "Pa", "Tait pressure, clamped at 0.");
+  b.field("kinematic_viscosity", USPH_FIELD_FLOAT, 0.0, "m^2/s",
+          "The fluid's kinematic viscosity at the particle (its blended `viscosity`): what solids need for the "
+          "reaction to its laminar friction.");
 }
 
 // The plugin: a library with one or more behaviors.
