@@ -28,21 +28,30 @@
 // rupture; the mean of the two particles' values) is removed from both lists — both decide alike
 // from the same numbers — and the correction L is recomputed from the bonds left. A particle left
 // with too few bonds to span the space (none, a lone bond, bonds on a line) carries no stress.
+// A set of one particle is never a solid: the behavior declares at least 2 particles per set
+// (ABI 1.2), so such a scene is refused before the run.
 //
 // Weights: every force is the particle's weight times the elastic force, so a particle half
 // elastic, half fluid is a blend; a particle whose weight falls to 0 drops its neighborhood, one
-// whose weight rises takes a new one from its elastic neighbors (bonding one way to neighbors
-// that were elastic already: their lists are not its to write). `damping` is Rayleigh
+// whose weight rises takes a new one from its elastic neighbors, and those that were elastic
+// already bond back to it in the same step (pass adopt: their lists are not its to write), so
+// bonds stay mutual. Bonds must be: the force above is the energy's gradient only when j's list
+// holds i whenever i's holds j. Wax that melts, runs down and refreezes bonds to the solid it
+// touches; with one-way bonds each refrozen layer kept only the neighbors that froze before it
+// (a one-sided neighborhood: an ill-conditioned L, too stiff for the step) and felt its
+// neighbors' stress without their feeling its own — a force no energy gives, which a blended
+// particle at the side of the candle fed until it flew off (1.3 m/s at 1 s, tens of m/s soon
+// after, in a 1,280-particle candle). `damping` is Rayleigh
 // (mass-proportional) damping, a = -damping v: every mode's amplitude decays as
 // exp(-damping t / 2); it also slows rigid motion, as a drag (leave it 0 for free flight).
 //
 // Fluid coupling: the fluid treats elastic particles as Akinci et al. 2012 boundary particles
-// (rest density times volume in its density, its own pressure mirrored); the reaction — minus
-// the pressure force the fluid neighbor j feels from particle i, 2 m_j rho0_j V_i p_j / (rho_j^2 G)
-// grad W, rho0_j = m_j / V_j — pushes the body, so it floats or sinks by its density. The fluid's
-// share of j is taken as 1 - (elastic weight of j); `density` and `pressure` are the fluid's
-// fields (declared here with the same type and unit, so an elastic scene without fluid has them
-// at 0 and feels nothing). The fluid's laminar friction against solids has no reaction here.
+// (rest density times volume in its density, its own pressure mirrored, its laminar friction);
+// the reaction — minus the force the fluid neighbor j feels from particle i, the SDK's
+// usph::fluid_boundary_reaction, which cloth and rigid use too — pushes and drags the body, so it
+// floats or sinks by its density. The fluid's share of j is taken as 1 - (elastic weight of j);
+// `density`, `pressure` and `kinematic_viscosity` are the fluid's fields (declared here with the
+// same type and unit, so an elastic scene without fluid has them at 0 and feels nothing).
 //
 // Accuracy: the corrected gradient is exact for linear motions only; at a free surface, where a
 // bent beam's strain is largest, its one-sided neighborhood measures the strain a fraction of a
@@ -74,8 +83,10 @@ constexpr const char* kCorrection = "elastic_correction";
 constexpr const char* kRotation = "elastic_rotation";
 constexpr const char* kPlasticStrain = "plastic_strain";
 constexpr const char* kStress = "elastic_stress";
+constexpr const char* kBondedAt = "elastic_bonded_at";
 constexpr const char* kDensity = "density";    // the fluid's
 constexpr const char* kPressure = "pressure";  // the fluid's
+constexpr const char* kViscosity = "kinematic_viscosity";  // the fluid's
 // Bonds a particle keeps: 26 neighbors within h = 2 s on a 3D lattice, 12 in 2D; a denser
 // neighborhood (a larger support, a compressed cloud) keeps its nearest 48 — the one case where
 // two neighborhoods may disagree (one keeps the bond, the other not) and momentum is not exact.
@@ -143,7 +154,12 @@ void clear_state(uint32_t i, const usph::ListWriteView& list, const usph::RowsVi
   std::copy_n(identity, 4, rotation[i]);
 }
 
+// The step tag of this step in elastic_bonded_at: 1 + the step (mod 2^31), never 0.
+int32_t step_tag(const usph::Pass& pass) { return static_cast<int32_t>(pass.step() % 0x7fffffffu) + 1; }
+
 void reference(const usph::Pass& pass) {
+  const auto bonded_at = pass.write_int(kBondedAt);
+  const int32_t now = step_tag(pass);
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto id = pass.read_int(USPH_FIELD_ID);
   const auto volume = pass.read(USPH_FIELD_VOLUME);
@@ -158,6 +174,7 @@ void reference(const usph::Pass& pass) {
     for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
       if (!pass.rose(i) && !pass.fell(i)) continue;
       clear_state(i, list, correction, rotation, plastic, stress);
+      bonded_at[i] = 0;
       if (pass.fell(i)) continue;
       uint32_t found = 0;
       for (const uint32_t j : pass.neighbors(i)) {
@@ -165,6 +182,9 @@ void reference(const usph::Pass& pass) {
         if (d2 < h * h && pass.weight(j) > 0.0f && found < near.size())
           near[found++] = {d2, static_cast<uint32_t>(id[j]), j};
       }
+      // Its elastic neighbors bond back (pass adopt) unless it kept only the nearest: then those
+      // it left out could not tell, and none does (its bonds to them stay one-way).
+      bonded_at[i] = found > kCapacity ? -now : now;
       if (found > kCapacity) {  // keep the nearest (ties by id)
         std::partial_sort(near.begin(), near.begin() + kCapacity, near.begin() + found, [](Candidate a, Candidate b) {
           return a.distance2 < b.distance2 || (a.distance2 == b.distance2 && a.id < b.id);
@@ -184,6 +204,73 @@ void reference(const usph::Pass& pass) {
       }
       store_correction(kernel, list, volume, pass, i, correction[i]);
     }
+  });
+}
+
+// ---- pass "adopt": bonds back to the particles that took this one into a new neighborhood ------
+
+// Appends the bond to neighbor k (rest vector x_k - x_i, the exact negative of k's X_ki) and
+// keeps the list in id order.
+void append_bond_in_order(const usph::ListWriteView& list, uint32_t i, uint32_t id_k, usph::Vec3 rest) {
+  uint32_t* entry = list.append(i);
+  const uint32_t words[kWords] = {id_k, std::bit_cast<uint32_t>(rest.x), std::bit_cast<uint32_t>(rest.y),
+                                  std::bit_cast<uint32_t>(rest.z)};
+  std::copy_n(words, kWords, entry);
+  for (uint32_t k = list.count(i) - 1; k > 0 && list.entry(i, k - 1)[0] > list.entry(i, k)[0]; --k)
+    std::swap_ranges(list.entry(i, k - 1), list.entry(i, k), list.entry(i, k));
+}
+
+// Particle i (elastic, not new this step) bonds back to every neighbor k that took a complete
+// new neighborhood this step (elastic_bonded_at = +now) within the support: k bonded i, since i
+// was elastic then. neighbors(f) calls f(k index, position, id, bonded_at) for each candidate.
+template <class Kernel, class Neighbors>
+void adopt_particle(const usph::Pass& pass, const Kernel& kernel, const usph::ListWriteView& list,
+                    const usph::RowsView<float>& correction, const usph::ReadView<float>& volume, uint32_t i,
+                    usph::Vec3 xi, Neighbors&& neighbors) {
+  const int32_t now = step_tag(pass);
+  const float h2 = pass.support_radius() * pass.support_radius();
+  bool added = false;
+  neighbors([&](usph::Vec3 xk, int32_t id_k, int32_t bonded_at_k) {
+    const usph::Vec3 rest = xk - xi;
+    const float d2 = rest.squared_norm();
+    if (bonded_at_k != now || !(d2 < h2) || !(d2 > 0.0f) || list.full(i)) return;
+    append_bond_in_order(list, i, static_cast<uint32_t>(id_k), rest);
+    added = true;
+  });
+  if (added) store_correction(kernel, list, volume, pass, i, correction[i]);
+}
+
+void adopt(const usph::Pass& pass) {
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto id = pass.read_int(USPH_FIELD_ID);
+  const auto volume = pass.read(USPH_FIELD_VOLUME);
+  const auto bonded_at = pass.read_int(kBondedAt);
+  const usph::ListWriteView list = pass.write_list(kReference);
+  const auto correction = pass.write_floats(kCorrection);
+  const int32_t now = step_tag(pass);
+  const auto takes_part = [&](uint32_t i) { return pass.weight(i) > 0.0f && std::abs(bonded_at[i]) != now; };
+  usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& kernel) {
+    if (pass.cell_count() > 0) {
+      const auto cx = pass.candidates_vec3(USPH_FIELD_POSITION);
+      const int32_t *cid = pass.candidates_int(USPH_FIELD_ID), *cbonded = pass.candidates_int(kBondedAt);
+      for (uint32_t c = 0; c < pass.cell_count(); ++c) {
+        const usph::Cell cell = pass.cell(c);
+        // Most steps no particle is new: one look at the cell's candidates says so.
+        if (std::none_of(cbonded + cell.candidate_begin, cbonded + cell.candidate_end, [&](int32_t b) { return b == now; }))
+          continue;
+        for (uint32_t i = cell.begin; i < cell.end; ++i)
+          if (takes_part(i))
+            adopt_particle(pass, kernel, list, correction, volume, i, x[i], [&](auto&& f) {
+              for (uint32_t k = cell.candidate_begin; k < cell.candidate_end; ++k) f(cx[k], cid[k], cbonded[k]);
+            });
+      }
+      return;
+    }
+    for (uint32_t i = pass.begin(); i < pass.end(); ++i)
+      if (takes_part(i))
+        adopt_particle(pass, kernel, list, correction, volume, i, x[i], [&](auto&& f) {
+          for (const uint32_t k : pass.neighbors(i)) f(x[k], id[k], bonded_at[k]);
+        });
   });
 }
 
@@ -357,61 +444,50 @@ void damping(const usph::Pass& pass) {
   }
 }
 
-// ---- pass "fluid_pressure": the reaction to the fluid's pressure force --------------------------
+// ---- pass "fluid_reaction": the reaction to the fluid's pressure and friction -------------------
 
-// The reaction on i of fluid neighbor j (without i's own factor w_i V_i / (m_i G)): the fluid's
-// share of j times -2 m_j^2 p_j / (V_j rho_j^2) grad_i W_ij, 0 where j holds no fluid pressure.
-struct FluidNeighbor {
-  float share, m, volume, rho, p;
-};
-inline float reaction_factor(const FluidNeighbor& j) {
-  if (!(j.share > 0.0f) || !(j.rho > 0.0f) || !(j.volume > 0.0f) || j.p == 0.0f) return 0.0f;
-  return -2.0f * j.share * j.m * j.m * j.p / (j.volume * j.rho * j.rho);
-}
-
-void fluid_pressure(const usph::Pass& pass) {
+// The fluid's share of neighbor j is 1 - (elastic weight of j): a particle half fluid pushes the
+// fluid with half a boundary's push, the other half as a fluid particle.
+void fluid_reaction(const usph::Pass& pass) {
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto v = pass.read_vec3(USPH_FIELD_VELOCITY);
   const auto m = pass.read(USPH_FIELD_MASS);
   const auto volume = pass.read(USPH_FIELD_VOLUME);
   const auto rho = pass.read(kDensity);
   const auto p = pass.read(kPressure);
+  const auto nu = pass.read(kViscosity);
   const auto acceleration = pass.write_vec3(USPH_FIELD_ACCELERATION);
-  const float inv_gradient_sum = 1.0f / usph::lattice_constants(pass).sums.gradient;
+  const usph::FluidReactionConstants constants = usph::fluid_reaction_constants(pass);
   usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
-    auto finish = [&](uint32_t i, usph::Vec3 sum) {
-      acceleration.add(i, (pass.weight(i) * volume[i] * inv_gradient_sum / m[i]) * sum);
+    auto push = [&](uint32_t i, float share, const usph::FluidNeighbor& f) {
+      if (!(share > 0.0f)) return usph::Vec3{};
+      const float grad = W.gradient_factor((f.x - x[i]).norm());
+      return share * usph::fluid_boundary_reaction(constants, x[i], v[i], volume[i], f, grad);
     };
+    auto finish = [&](uint32_t i, usph::Vec3 force) { acceleration.add(i, (pass.weight(i) / m[i]) * force); };
     if (pass.cell_count() > 0) {
-      const auto cx = pass.candidates_vec3(USPH_FIELD_POSITION);
-      const float *cm = pass.candidates(USPH_FIELD_MASS), *cv = pass.candidates(USPH_FIELD_VOLUME);
-      const float *crho = pass.candidates(kDensity), *cp = pass.candidates(kPressure);
+      const auto cx = pass.candidates_vec3(USPH_FIELD_POSITION), cv = pass.candidates_vec3(USPH_FIELD_VELOCITY);
+      const float *cm = pass.candidates(USPH_FIELD_MASS), *cvol = pass.candidates(USPH_FIELD_VOLUME);
+      const float *crho = pass.candidates(kDensity), *cp = pass.candidates(kPressure), *cnu = pass.candidates(kViscosity);
       const float* cw = pass.candidate_weights();
       for (uint32_t c = 0; c < pass.cell_count(); ++c) {
         const usph::Cell cell = pass.cell(c);
         for (uint32_t i = cell.begin; i < cell.end; ++i) {
           if (pass.weight(i) == 0.0f) continue;
-          usph::Vec3 sum;
-          for (uint32_t k = cell.candidate_begin; k < cell.candidate_end; ++k) {
-            const float f = reaction_factor({1.0f - cw[k], cm[k], cv[k], crho[k], cp[k]});
-            if (f == 0.0f) continue;
-            const usph::Vec3 xij = x[i] - cx[k];
-            sum += (f * W.gradient_factor(xij.norm())) * xij;
-          }
-          finish(i, sum);
+          usph::Vec3 force;
+          for (uint32_t k = cell.candidate_begin; k < cell.candidate_end; ++k)
+            force += push(i, 1.0f - cw[k], {cx[k], cv[k], cm[k], cvol[k], crho[k], cp[k], cnu[k]});
+          finish(i, force);
         }
       }
       return;
     }
     for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
       if (pass.weight(i) == 0.0f) continue;
-      usph::Vec3 sum;
-      for (const uint32_t j : pass.neighbors(i)) {
-        const float f = reaction_factor({1.0f - pass.weight(j), m[j], volume[j], rho[j], p[j]});
-        if (f == 0.0f) continue;
-        const usph::Vec3 xij = x[i] - x[j];
-        sum += (f * W.gradient_factor(xij.norm())) * xij;
-      }
-      finish(i, sum);
+      usph::Vec3 force;
+      for (const uint32_t j : pass.neighbors(i))
+        force += push(i, 1.0f - pass.weight(j), {x[j], v[j], m[j], volume[j], rho[j], p[j], nu[j]});
+      finish(i, force);
     }
   });
 }
@@ -463,12 +539,14 @@ void declare_fields(usph::Behavior& b) {
   b.floats_field(kRotation, 4, 0.0, "1", "Rotation of the deformation gradient, a unit quaternion (w, x, y, z).");
   b.floats_field(kPlasticStrain, 6, 0.0, "1", "Plastic strain in the particle's rotated frame (xx, yy, zz, xy, xz, yz).");
   b.floats_field(kStress, 9, 0.0, "Pa", "Corotated stress R s times the correction's transpose (R s L^T), row-major.");
-  b.field(kDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3", "SPH density by summation.");
-  b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "Tait pressure, clamped at 0.");
+  b.field(kBondedAt, USPH_FIELD_INT, 0.0, "1",
+          "1 + the step (mod 2^31) at which the particle took its neighborhood, negative when it kept only its nearest "
+          "(its neighbors then do not bond back); 0 without one.");
+  usph::declare_fluid_fields(b);  // density, pressure, kinematic_viscosity: read at fluid neighbors
 }
 
 usph::Behavior declare() {
-  usph::Behavior b("elastic", "1.0.0",
+  usph::Behavior b("elastic", "1.1.0",
                    "Corotated SPH elasticity on reference neighborhoods (Becker et al. 2009), with plasticity and fracture.");
   declare_properties(b);
   declare_fields(b);
@@ -483,8 +561,19 @@ usph::Behavior declare() {
       .writes(kRotation)
       .writes(kPlasticStrain)
       .writes(kStress)
+      .writes(kBondedAt)
       .doc("On a rise: bonds to the elastic neighbors within the support and their correction; on a fall: drops them.")
       .run<reference>();
+  b.pass("adopt", USPH_PASS_NEIGHBOR, USPH_STAGE_STATE)
+      .reads_neighbors(USPH_FIELD_POSITION)
+      .reads_neighbors(USPH_FIELD_ID)
+      .reads_neighbors(USPH_FIELD_VOLUME)
+      .reads_neighbors(kBondedAt)
+      .writes(kReference)
+      .writes(kCorrection)
+      .cell_batches()
+      .doc("Bonds back to the neighbors whose weight rose this step (they bonded this particle): bonds stay mutual.")
+      .run<adopt>();
   b.pass("mass", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
       .reads(USPH_FIELD_VOLUME)
       .writes(USPH_FIELD_MASS)
@@ -516,21 +605,25 @@ usph::Behavior declare() {
       .accumulates(USPH_FIELD_ACCELERATION)
       .doc("Rayleigh damping a = -damping v.")
       .run<damping>();
-  b.pass("fluid_pressure", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
+  b.pass("fluid_reaction", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
       .weight_linear()
       .reads_neighbors(USPH_FIELD_POSITION)
+      .reads_neighbors(USPH_FIELD_VELOCITY)
       .reads_neighbors(USPH_FIELD_MASS)
       .reads_neighbors(USPH_FIELD_VOLUME)
       .reads_neighbors(kDensity)
       .reads_neighbors(kPressure)
+      .reads_neighbors(kViscosity)
       .accumulates(USPH_FIELD_ACCELERATION)
       .cell_batches()
-      .doc("Reaction to the pressure force of fluid neighbors on the solid (Akinci et al. 2012): the body floats or sinks.")
-      .run<fluid_pressure>();
+      .doc("Reaction to the pressure and laminar friction of fluid neighbors on the solid (Akinci et al. 2012, "
+           "usph::fluid_boundary_reaction): the body floats or sinks, and is dragged along.")
+      .run<fluid_reaction>();
   b.time_step_bound<time_step>();
+  b.min_set_particles(2);
   return b;
 }
 
 }  // namespace
 
-USPH_PLUGIN("elastic", "1.0.0", "Corotated SPH elastic solids with plasticity and fracture.", declare)
+USPH_PLUGIN("elastic", "1.1.0", "Corotated SPH elastic solids with plasticity and fracture.", declare)

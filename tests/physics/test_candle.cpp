@@ -9,6 +9,10 @@
 // - it re-solidifies as it cools: wax that was molten and ran off the top is solid again;
 // - the base keeps its shape: the lower third never melts and does not move (less than a
 //   tenth of a spacing: the elastic body's sag under its own weight, rho g H^2 / E ~ 1e-5 m);
+// - nothing flies: no particle is ever faster than sqrt(2 g H), the speed of a fall from the
+//   candle's top to the plate — the flame gives heat, not momentum. (Wax that froze again in
+//   one-way bonds once fed an instability at the side, 1.3 m/s at 1 s at 1,280 particles; the
+//   run goes on to 1.6 s, past where it began.)
 // The thresholds are fractions of what the particles did, not numbers of one run, so they hold
 // at any resolution of the same scene.
 #include "../support.hpp"
@@ -40,11 +44,12 @@ TEST_CASE("candle: the top melts, the molten wax runs down and re-solidifies, th
   tbb::global_control limit(tbb::global_control::max_allowed_parallelism, 2);
   auto loaded = test::load_scene(test::scene_dir / "candle.json");
   loaded.scene.spacing = 0.005;  // about 600 particles instead of 20,000
-  const double s = loaded.scene.spacing, end = 0.8;
+  const double s = loaded.scene.spacing, end = 1.6;
+  double fastest = 0;  // m/s, over the whole run
   engine::Simulation sim(loaded.scene);
   auto& p = sim.particles();
   const int position = p.find(USPH_FIELD_POSITION), temperature = p.find(USPH_FIELD_TEMPERATURE);
-  const int id = p.find(USPH_FIELD_ID);
+  const int id = p.find(USPH_FIELD_ID), velocity = p.find(USPH_FIELD_VELOCITY);
   std::map<int32_t, History> history;
   for (uint32_t i = 0; i < p.size(); ++i)
     history[p.ints(id)[i]] = {p.floats(position, 0)[i], p.floats(position, 1)[i], p.floats(position, 2)[i]};
@@ -53,6 +58,8 @@ TEST_CASE("candle: the top melts, the molten wax runs down and re-solidifies, th
     for (uint32_t i = 0; i < p.size(); ++i) {
       History& h = history[p.ints(id)[i]];
       h.peak = std::max(h.peak, double(p.floats(temperature)[i]));
+      fastest = std::max(fastest, std::hypot(double(p.floats(velocity, 0)[i]), double(p.floats(velocity, 1)[i]),
+                                             double(p.floats(velocity, 2)[i])));
     }
   }
   int in_flame = 0, melted_in_flame = 0, below_flame = 0, warmed_below = 0, melted = 0, ran_off = 0, resolidified = 0,
@@ -86,11 +93,12 @@ TEST_CASE("candle: the top melts, the molten wax runs down and re-solidifies, th
                    << in_flame << " in the flame melted; " << warmed_below << " of " << below_flame
                    << " below it warmed; " << melted << " melted, " << ran_off << " ran down the side, "
                    << resolidified << " of them solid again; base: " << base_melted << " of " << base
-                   << " melted, largest move " << base_largest_move << " m");
+                   << " melted, largest move " << base_largest_move << " m; fastest " << fastest << " m/s");
   CHECK(melted_in_flame >= 0.9 * in_flame);
   CHECK(warmed_below >= 0.1 * below_flame);
   CHECK(ran_off >= 0.2 * melted);
   CHECK(resolidified >= 0.1 * ran_off);
   CHECK(base_melted == 0);
   CHECK(base_largest_move < 0.1 * s);
+  CHECK(fastest < std::sqrt(2 * 9.81 * kHeight));
 }
