@@ -93,6 +93,7 @@ add_test(NAME physics_elastic_fracture COMMAND usph_physics_tests "--test-case=e
 add_test(NAME physics_elastic_lone_particle COMMAND usph_physics_tests "--test-case=elastic: a particle without bonds*")
 add_test(NAME scene_elastic_ball COMMAND usph_physics_tests "--test-case=elastic: the ball scene*")
 add_test(NAME physics_elastic_melt_freeze COMMAND usph_physics_tests "--test-case=elastic: a block melts*")
+add_test(NAME physics_elastic_mutual_bonds COMMAND usph_physics_tests "--test-case=elastic: a particle whose weight rises later*")
 add_test(NAME physics_laplace COMMAND usph_physics_tests "--test-case=surface tension: Laplace pressure * at spacing 0.01 m")
 add_test(NAME physics_laplace_fine COMMAND usph_physics_tests "--test-case=surface tension: Laplace pressure * at spacing 0.0067 m")
 add_test(NAME physics_laplace_radius COMMAND usph_physics_tests "--test-case=surface tension: Laplace pressure at*")

@@ -459,8 +459,10 @@ void fluid_reaction(const usph::Pass& pass) {
   const auto acceleration = pass.write_vec3(USPH_FIELD_ACCELERATION);
   const usph::FluidReactionConstants constants = usph::fluid_reaction_constants(pass);
   usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
+    // Neighbors that hold no fluid (share 0, or no fluid density: elastic, padding) are
+    // skipped before anything else is read of them.
+    auto holds_fluid = [](float share, float density) { return share > 0.0f && density > 0.0f; };
     auto push = [&](uint32_t i, float share, const usph::FluidNeighbor& f) {
-      if (!(share > 0.0f)) return usph::Vec3{};
       const float grad = W.gradient_factor((f.x - x[i]).norm());
       return share * usph::fluid_boundary_reaction(constants, x[i], v[i], volume[i], f, grad);
     };
@@ -476,7 +478,8 @@ void fluid_reaction(const usph::Pass& pass) {
           if (pass.weight(i) == 0.0f) continue;
           usph::Vec3 force;
           for (uint32_t k = cell.candidate_begin; k < cell.candidate_end; ++k)
-            force += push(i, 1.0f - cw[k], {cx[k], cv[k], cm[k], cvol[k], crho[k], cp[k], cnu[k]});
+            if (holds_fluid(1.0f - cw[k], crho[k]))
+              force += push(i, 1.0f - cw[k], {cx[k], cv[k], cm[k], cvol[k], crho[k], cp[k], cnu[k]});
           finish(i, force);
         }
       }
@@ -486,7 +489,8 @@ void fluid_reaction(const usph::Pass& pass) {
       if (pass.weight(i) == 0.0f) continue;
       usph::Vec3 force;
       for (const uint32_t j : pass.neighbors(i))
-        force += push(i, 1.0f - pass.weight(j), {x[j], v[j], m[j], volume[j], rho[j], p[j], nu[j]});
+        if (holds_fluid(1.0f - pass.weight(j), rho[j]))
+          force += push(i, 1.0f - pass.weight(j), {x[j], v[j], m[j], volume[j], rho[j], p[j], nu[j]});
       finish(i, force);
     }
   });

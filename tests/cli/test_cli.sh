@@ -32,7 +32,7 @@ check "plugins --markdown" "$usph" plugins --markdown
 expect "  markdown has a property table" "| \`rest_density\` |"
 check "refused plugins are listed with the reason" "$usph" plugins --plugin-path "$bad_plugins"
 expect "  ABI mismatch named" "ABI major version 2 (plugin) differs from 1 (engine)"
-expect "  good plugins still listed" "fluid 1.3.0"
+expect "  good plugins still listed" "fluid 1.4.0"
 
 check "validate a good scene" "$usph" validate "$src/scenes/dam_break.json"
 expect "  says ok with counts" "ok: 4088 particles"

@@ -11,6 +11,7 @@
 #include <bit>
 #include <cmath>
 #include <fstream>
+#include <map>
 #include <numbers>
 #include <sstream>
 #include <string>
@@ -379,7 +380,7 @@ TEST_CASE("elastic: a bar bent past its elastic limit stays bent, below it sprin
 
 // An elastic box (B = H = 0.1 m, rest density 500) in water (rest density 1000, depth 0.3 m): the
 // fluid pushes on it as on boundary particles (Akinci et al. 2012) and the box feels the
-// reaction (pass fluid_pressure), so it floats with the draft Archimedes gives, d = (500 / 1000)
+// reaction (pass fluid_reaction), so it floats with the draft Archimedes gives, d = (500 / 1000)
 // H = H / 2. It starts there, the water around it settled with the box held; after 1.5 s free
 // the draft (the water level far from the box minus the box's lowest face) must be within one
 // spacing of H / 2 (the issue's tolerance: the free surface and the box's faces are known to
@@ -497,7 +498,7 @@ TEST_CASE("elastic: bonds stretched past the rupture strain break, in both lists
 // support, so neither has a bond. (A set of one particle is refused: tests/bad_scenes.)
 TEST_CASE("elastic: a particle without bonds falls freely") {
   const std::string text = R"({ "usph_scene": 1, "dimension": 2, "spacing": 0.01, "support_factor": 1,
-  "time": { "end": 1, "fixed_step": 1e-4 }, "output": { "folder": "out/lone" },
+  "time": { "end": 1, "fixed_step": 5e-5 }, "output": { "folder": "out/lone" },
   "particle_sets": [ { "name": "pebble", "box": { "min": [0, 0], "max": [0.02, 0.01] } } ],
   "behaviors": [ { "type": "gravity", "particles": ["pebble"], "properties": { "acceleration": [0, -9.81] } },
                  { "type": "elastic", "particles": ["pebble"] } ] })";
@@ -600,4 +601,50 @@ TEST_CASE("elastic: a block melts into a fluid and freezes in its new shape") {
   CHECK(molten.first > solid.first + 0.1);  // slumped
   CHECK(std::abs(later.first - frozen.first) < 0.01);
   CHECK(bonds_now() > 0);
+}
+
+// ---- bonds stay mutual when a neighbor's weight rises later ----------------------------------------
+
+// The force V_i V_j (Q_i + Q_j) grad W is the energy's gradient only when j's bonds hold i
+// whenever i's hold j. A block whose right half turns elastic 5 ms after its left half (the
+// candle's wax freezing against wax that froze before): the new particles bond to their elastic
+// neighbors, and those bond back in the same step (pass adopt). Every bond must then be found in
+// both lists, with rest vectors exactly opposite, and bonds must cross the seam. (With one-way
+// bonds the refrozen side of the candle flew off.)
+TEST_CASE("elastic: a particle whose weight rises later is bonded both ways") {
+  const std::string text = R"({ "usph_scene": 1, "dimension": 2, "spacing": 0.01,
+  "time": { "end": 1, "fixed_step": 1e-4 }, "output": { "folder": "out/mutual" },
+  "particle_sets": [ { "name": "early", "box": { "min": [0, 0], "max": [0.1, 0.1] } },
+                     { "name": "late", "box": { "min": [0.1, 0], "max": [0.2, 0.1] } } ],
+  "behaviors": [
+    { "type": "elastic", "tracks": [ { "particles": ["early"] },
+                                     { "particles": ["late"], "keys": [[0.005, 0], [0.0051, 1]] } ],
+      "properties": { "youngs_modulus": 1e5 } } ] })";
+  auto loaded = test::load_scene(test::write_temp("mutual.json", text));
+  engine::Simulation sim(loaded.scene);
+  while (sim.time() < 0.01) sim.step();
+  const auto& p = sim.particles();
+  const int list = p.find("elastic_reference"), id = p.find(USPH_FIELD_ID), set = p.find(USPH_FIELD_SET);
+  std::map<int32_t, uint32_t> index;
+  for (uint32_t i = 0; i < p.size(); ++i) index[p.ints(id)[i]] = i;
+  const uint32_t capacity = p.info(list).capacity, words = p.info(list).components;
+  auto entry = [&](uint32_t i, int k) { return p.list_words(list) + (std::size_t(i) * capacity + k) * words; };
+  std::size_t bonds = 0, across = 0, one_way = 0;
+  for (uint32_t i = 0; i < p.size(); ++i)
+    for (int k = 0; k < p.list_counts(list)[i]; ++k) {
+      const uint32_t* e = entry(i, k);
+      const uint32_t j = index.at(int32_t(e[0]));
+      ++bonds;
+      across += p.ints(set)[i] != p.ints(set)[j];
+      bool back = false;
+      for (int b = 0; b < p.list_counts(list)[j]; ++b) {
+        const uint32_t* f = entry(j, b);
+        if (int32_t(f[0]) != p.ints(id)[i]) continue;
+        back = std::bit_cast<float>(f[1]) == -std::bit_cast<float>(e[1]) && std::bit_cast<float>(f[2]) == -std::bit_cast<float>(e[2]);
+      }
+      one_way += !back;
+    }
+  MESSAGE(fmt::format("{} bonds, {} across the seam, {} one-way", bonds, across, one_way));
+  CHECK(across > 0);
+  CHECK(one_way == 0);
 }

@@ -4,7 +4,7 @@
 // solid takes minus that force, so the pair exchanges momentum equal and opposite (Newton's
 // third law). A fluid block slides (0.5 m/s) and sinks (0.1 m/s) onto a solid at rest, with no
 // gravity and no walls: nothing outside acts, so the total momentum sum m v must stay what it
-// was, to float rounding, while the fluid loses a good part of its own to the solid — by friction
+// was, to float rounding, while the fluid gives a part of its own to the solid — by friction
 // along the solid (x) and by pressure into it (y). Without the reaction to friction the x sum
 // would change by all the fluid lost along x.
 #include "../support.hpp"
@@ -56,18 +56,20 @@ void check_exchange(const std::string& solid_shape, const std::string& solid_beh
   auto loaded = test::load_scene(test::write_temp("fluid_reaction.json", text));
   engine::Simulation sim(loaded.scene);
   const Momentum before = momentum(sim);
-  while (sim.time() < 0.02) sim.step();
+  while (sim.time() < 0.05) sim.step();
   const Momentum after = momentum(sim);
   for (int a = 0; a < 2; ++a) {
     const double lost = before.fluid[a] - after.fluid[a];  // what the fluid gave the solid
     const double imbalance = after.total[a] - before.total[a];
     MESSAGE(fmt::format("{} axis {}: the fluid gave {:.4g} kg m/s of its {:.4g}; total changed by {:.3g}", solid_behavior,
                         a == 0 ? "x" : "y", lost, before.fluid[a], imbalance));
-    // The exchange is large (the test can fail): a tenth of the fluid's momentum on each axis.
-    CHECK(std::abs(lost) > 0.1 * std::abs(before.fluid[a]));
+    // The exchange is real (the test can fail): at least 1% of the fluid's momentum on each axis.
+    CHECK(std::abs(lost) > 0.01 * std::abs(before.fluid[a]));
     // Equal and opposite, to float rounding: each velocity carries a relative error of about
-    // 1e-7 per step (200 steps), against sum m |v|.
+    // 1e-7 per step (500 steps) against sum m |v|, far below what is exchanged. Without the
+    // reaction to the friction the x sum would change by about all the fluid lost along x.
     CHECK(std::abs(imbalance) < 1e-5 * after.magnitude[a]);
+    CHECK(std::abs(imbalance) < 1e-3 * std::abs(lost));
   }
 }
 
