@@ -32,7 +32,7 @@ TEST_CASE("the in-tree plugins load with their declarations") {
   CHECK(registry.failures().empty());
   const engine::BehaviorType* fluid = registry.find("fluid");
   REQUIRE(fluid != nullptr);
-  CHECK(fluid->version == "1.3.0");
+  CHECK(fluid->version == "1.4.0");
   CHECK(fluid->find_property("rest_density") >= 0);
   CHECK(fluid->properties[fluid->find_property("rest_density")].unit == "kg/m^3");
   REQUIRE(fluid->passes.size() == 3);
