@@ -13,7 +13,12 @@ foreach(name ${abi_1_1_plugins})
     OUTPUT_DIR ${CMAKE_CURRENT_BINARY_DIR}/plugins NO_INSTALL)
   set_property(TARGET ${target} PROPERTY LINK_LIBRARIES usph_sdk_1_1)
   set_target_properties(${target} PROPERTIES OUTPUT_NAME usph_${name})
-  add_test(NAME conform_abi_1_1_${name} COMMAND usph conform $<TARGET_FILE:${target}>)
+  # xsph reads the fluid's density: checked with fluid loaded, as its current build is.
+  set(with "")
+  if(name STREQUAL "xsph")
+    set(with --with fluid --plugin-path ${USPH_PLUGIN_OUTPUT_DIR})
+  endif()
+  add_test(NAME conform_abi_1_1_${name} COMMAND usph conform $<TARGET_FILE:${target}> ${with})
 endforeach()
 # mixed.json: a fluid drop with xsph, reference_strain and implicit_diffusion and a rigid block
 # (rigid_cluster) in a tank, once with each build of the four test plugins.
