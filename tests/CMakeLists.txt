@@ -49,12 +49,12 @@ add_executable(usph_physics_tests physics/main.cpp physics/test_hydrostatic.cpp 
   physics/test_rest_density.cpp physics/test_settle.cpp physics/test_fade.cpp physics/test_poiseuille.cpp
   physics/test_dam_break_convergence.cpp physics/test_emitter.cpp physics/test_reference_strain.cpp
   physics/test_implicit_diffusion.cpp physics/test_rigid.cpp physics/test_elastic.cpp physics/test_surface_tension.cpp
-  physics/test_cloth.cpp)
+  physics/test_cloth.cpp physics/test_dfsph.cpp)
 target_link_libraries(usph_physics_tests PRIVATE usph_engine doctest::doctest)
 target_compile_definitions(usph_physics_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 target_include_directories(usph_physics_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 add_dependencies(usph_physics_tests gravity fluid boundary box_walls heat_source emitter reference_strain implicit_diffusion
-  rigid elastic surface_tension interface_tension cloth pin)
+  rigid elastic surface_tension interface_tension cloth pin dfsph)
 add_test(NAME physics_hydrostatic COMMAND usph_physics_tests "--test-case=hydrostatic column:*")
 add_test(NAME physics_hydrostatic_box_walls COMMAND usph_physics_tests "--test-case=hydrostatic column with box walls*")
 add_test(NAME physics_hydrostatic_obstacle COMMAND usph_physics_tests "--test-case=hydrostatic column around*")
@@ -213,3 +213,7 @@ add_test(NAME cli_render COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_rende
   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/render_work)
 # ASan + UBSan run them (.ci/run): they hold there, leaks checked, with Embree uninstrumented.
 add_dependencies(usph_checked usph_render_tests)
+# dfsph (divergence-free SPH): hydrostatic pressure, dam breaks in 2D and 3D.
+add_test(NAME physics_dfsph_hydrostatic COMMAND usph_physics_tests "--test-case=dfsph hydrostatic*")
+add_test(NAME physics_dfsph_dam_break_2d COMMAND usph_physics_tests "--test-case=dfsph dam break 2D*")
+add_test(NAME physics_dfsph_dam_break_3d COMMAND usph_physics_tests "--test-case=dfsph dam break 3D*")

@@ -243,6 +243,11 @@ RunSummary run_to_end(Simulation& simulation, const RunOptions& options) {
     simulation.step();
     g_stepping = false;
     if (++steps_run == 1) simulation.reset_timings();  // warm-up: buffers grow in the first step
+    const double dt = simulation.last_dt();
+    summary.smallest_step = summary.steps_run ? std::min(summary.smallest_step, dt) : dt;
+    summary.largest_step = std::max(summary.largest_step, dt);
+    summary.step_sum += dt;
+    ++summary.steps_run;
     if (simulation.time() >= next_frame - epsilon) write_frame();
     if (options.on_step) options.on_step(simulation, summary.frames);
     if (stop_requested()) {
@@ -311,6 +316,9 @@ nlohmann::json run_statistics(const Simulation& simulation, const RunSummary& su
                       {"stopped_early", simulation.settle_report().converged}}},
           {"wall_time_s", summary.wall_seconds},
           {"ms_per_step", {{"mean", mean_ms}, {"median", median_ms}}},
+          {"step_size_s", {{"mean", summary.steps_run ? summary.step_sum / double(summary.steps_run) : 0.0},
+                           {"min", summary.smallest_step},
+                           {"max", summary.largest_step}}},
           {"neighbor_search_ms_per_step", 1e3 * times.neighbor_search / steps},
           {"neighbor_search_share", times.total > 0 ? times.neighbor_search / times.total : 0.0},
           {"blending_ms_per_step", 1e3 * times.blending / steps},

@@ -40,6 +40,10 @@ struct RunSummary {
   bool interrupted = false;             // stopped by request_stop(); a checkpoint was written
   std::filesystem::path resumed_from;
   std::filesystem::path last_checkpoint;
+  // The sizes of the steps this run took (adaptive: the CFL bounds and the behaviors' bounds;
+  // a step landing on a frame time is shortened).
+  uint64_t steps_run = 0;
+  double step_sum = 0, smallest_step = 0, largest_step = 0;
 };
 
 // Steps until end_time, writing frame 0 at the start and one frame per 1/frame_rate, and a

@@ -1,0 +1,449 @@
+// dfsph: divergence-free SPH (Bender & Koschier 2015, "Divergence-free smoothed particle
+// hydrodynamics", SCA; 2017, "Divergence-free SPH for incompressible and viscous fluids", TVCG).
+//
+// Why DFSPH rather than IISPH (Ihmsen et al. 2014): both solve the pressure Poisson equation
+// with a Jacobi-like iteration of two neighbor passes per round, but DFSPH's diagonal (the factor
+// alpha_i) depends on positions only, so it is computed once per step in the density pass
+// instead of in an extra neighbor pass per step, and its second solver makes the velocity field
+// divergence-free, which is what lets the step grow to the CFL limit (5-10x WCSPH's) without
+// the density oscillations a density-only solver shows at large steps.
+//
+// A step, on the engine's stages (no velocity is integrated outside them):
+//   STATE   mass = rest_density * volume; density by summation (the fluid's number-density form:
+//           m_i sum_j W over this fluid's particles, rho0_i V_j W over the rest — walls,
+//           solids, particles of other behaviors, Akinci et al. 2012 — and rho0_i wall_volume
+//           from volume maps such as box_walls, all over the rest lattice's kernel sum S, so the
+//           rest lattice has the rest density) and the factor beta_i = S G / D_i (below);
+//           then the divergence solve on v^n: rounds until the mean compressive density rate
+//           dt (Drho/Dt)+ / rho0 is below divergence_tolerance.
+//   FORCE   laminar viscosity (the fluid's Morris term, with the fluid's lattice factor).
+//   UPDATE  after the engine's v* = v + dt a: the density solve, rounds until the mean predicted
+//           compression (rho_i + dt Drho/Dt - rho0)+ / rho0 is below tolerance; then the engine
+//           moves the particles with the corrected velocity.
+// Each solve round is two cell-batch passes: "error" computes each particle's density rate from
+// the solver's velocities and the stiffness k_i (= kappa_i / rho_i, p_i = k_i rho_i^2);
+// "correct" applies v_i -= (dt / G) [sum_j m_j (k_i + k_j) grad W_ij + 2 rho0_i k_i grad V_i]
+// (solids and walls push with the particle's own stiffness mirrored, as the fluid's pressure
+// does; G the lattice's gradient sum). k_i = e_i beta_i / dt (divergence) or / dt^2 (density),
+// where D_i = a_i . b_i + m_i^2 sum_j |grad W_ij|^2, a_i = sum_j m_j grad W_ij + 2 rho0_i g_i,
+// b_i = m_i sum_j grad W_ij + rho0_i g_i, g_i the solids' and walls' sum V grad W: the exact
+// change of rho_i that k_i alone makes (Bender & Koschier's alpha_i for these sums).
+//
+// Blending: the solver iterates on its own velocity dfsph_velocity (v* of a particle fully
+// under DFSPH) and sets velocity = v_start + w (v* - v_start): a particle at weight w gets w
+// times DFSPH's velocity correction, i.e. w times its pressure acceleration, beside what other
+// behaviors add. Walls of box_walls enter through wall_volume and wall_gradient (the static
+// walls' velocity is 0); their moment (the fluid's pressure extrapolation along a wall) is not
+// used: the density solve sets whatever pressure incompressibility needs there.
+#include <usph/kernels.hpp>
+#include <usph/sdk.hpp>
+
+#include <algorithm>
+#include <cmath>
+
+namespace {
+
+constexpr const char* kDensity = "density";
+constexpr const char* kPressure = "pressure";
+constexpr const char* kFactor = "dfsph_factor";
+constexpr const char* kStiffness = "dfsph_stiffness";
+constexpr const char* kSolverVelocity = "dfsph_velocity";
+constexpr const char* kStart = "dfsph_start";
+// Particles whose summation density is below this share of the rest density have a deficient
+// neighborhood (the free surface): the divergence solve leaves their expansion and compression
+// to the density solve, as Bender & Koschier skip particles with too few neighbors.
+constexpr float kFullNeighborhood = 0.95f;
+
+// 1 / the rest lattice's kernel sum S and gradient sum G (usph::lattice_sums).
+struct Lattice {
+  float inv_density, inv_gradient, density_times_gradient;
+};
+Lattice lattice_of(const usph::Pass& pass) {
+  const usph::LatticeSums sums = usph::lattice_constants(pass).sums;
+  return {1.0f / sums.density, 1.0f / sums.gradient, sums.density * sums.gradient};
+}
+
+// Calls f(i, visit) for each particle i of the batch the behavior is on; visit(body) calls
+// body(j) for each of i's neighbors: with cell batches j is a slot of the cell's candidates
+// (i itself among them, fields from pass.candidates), with neighbor lists a particle index (i
+// not among them, fields from the particle arrays). Columns picks the matching arrays.
+template <class F>
+void for_each_own(const usph::Pass& pass, F&& f) {
+  if (pass.cell_count() > 0) {
+    for (uint32_t c = 0; c < pass.cell_count(); ++c) {
+      const usph::Cell cell = pass.cell(c);
+      for (uint32_t i = cell.begin; i < cell.end; ++i)
+        if (pass.weight(i) != 0.0f)
+          f(i, [&](auto&& body) {
+            for (uint32_t k = cell.candidate_begin; k < cell.candidate_end; ++k) body(k);
+          });
+    }
+    return;
+  }
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i)
+    if (pass.weight(i) != 0.0f)
+      f(i, [&](auto&& body) {
+        for (const uint32_t j : pass.neighbors(i)) body(j);
+      });
+}
+
+// The neighbors' values of fields read from neighbors, by what for_each_own's visit hands out.
+struct Columns {
+  const usph::Pass& pass;
+  bool cells = pass.cell_count() > 0;
+  usph::Vec3ReadView vec3(const char* name) const {
+    return cells ? pass.candidates_vec3(name) : pass.read_vec3(name);
+  }
+  const float* scalar(const char* name) const { return cells ? pass.candidates(name) : pass.read(name).data; }
+  usph::PropertyView<float> weight() const {
+    return cells ? usph::PropertyView<float>{pass.candidate_weights(), 1} : pass.weights();
+  }
+  // The particle index of j (for blended properties).
+  uint32_t index(uint32_t j) const { return cells ? pass.candidate_indices()[j] : j; }
+};
+
+// ---- STATE: mass, density and the solver's factor ------------------------------------------
+
+void mass(const usph::Pass& pass) {
+  const auto volume = pass.read(USPH_FIELD_VOLUME);
+  const auto m = pass.write(USPH_FIELD_MASS);
+  const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i)
+    if (pass.weight(i) != 0.0f) m[i] = rho0[i] * volume[i];
+}
+
+void density(const usph::Pass& pass) {
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto m = pass.read(USPH_FIELD_MASS);
+  const auto wall = pass.read(USPH_FIELD_WALL_VOLUME);
+  const auto wall_gradient = pass.read_vec3(USPH_FIELD_WALL_GRADIENT);
+  const auto rho = pass.write(kDensity);
+  const auto factor = pass.write(kFactor);
+  const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
+  const Columns columns{pass};
+  const auto cx = columns.vec3(USPH_FIELD_POSITION);
+  const float* cm = columns.scalar(USPH_FIELD_MASS);
+  const float* cvolume = columns.scalar(USPH_FIELD_VOLUME);
+  const auto cweight = columns.weight();
+  const Lattice lattice = lattice_of(pass);
+  const float h2 = pass.support_radius() * pass.support_radius();
+  usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
+    for_each_own(pass, [&](uint32_t i, const auto& visit) {
+      const usph::Vec3 xi = x[i];
+      float fluid = columns.cells ? 0.0f : W.value(0.0f), solid = 0.0f, squares = 0.0f;  // lists omit i
+      usph::Vec3 mass_gradient, gradient, solid_gradient = wall_gradient[i];
+      visit([&](uint32_t k) {
+        const usph::Vec3 d = xi - cx[k];
+        const float r2 = d.squared_norm();
+        if (r2 >= h2) return;
+        const float r = std::sqrt(r2);
+        const float w = W.value(r);
+        const usph::Vec3 g = d * W.gradient_factor(r);
+        if (cweight[k] > 0.0f) {
+          fluid += w;
+          mass_gradient = mass_gradient + g * cm[k];
+          gradient = gradient + g;
+          squares += g.squared_norm();
+        } else {
+          solid += cvolume[k] * w;
+          solid_gradient = solid_gradient + g * cvolume[k];
+        }
+      });
+      const float mi = m[i], r0 = rho0[i];
+      rho[i] = (mi * fluid + r0 * (solid + wall[i])) * lattice.inv_density;
+      const usph::Vec3 a = mass_gradient + solid_gradient * (2.0f * r0);
+      const usph::Vec3 b = gradient * mi + solid_gradient * r0;
+      const float diagonal = a.dot(b) + mi * mi * squares;
+      factor[i] = diagonal > 0.0f ? lattice.density_times_gradient / diagonal : 0.0f;
+    });
+  });
+}
+
+// ---- the solves: "error" and "correct" passes ------------------------------------------------
+
+enum class Solve { divergence, density };
+
+// The density rate of each particle from the solver's velocities (round 1: the velocities as
+// the solve found them), its stiffness, and the round's error over the tolerance.
+template <Solve kSolve>
+void error(const usph::Pass& pass) {
+  double* reduction = pass.iteration_reduction();
+  if (!reduction) throw usph::PassError("dfsph's error passes run only in its iterations");
+  const bool first_round = pass.round() == 1;
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto velocity = pass.read_vec3(USPH_FIELD_VELOCITY);
+  const auto solver_velocity = pass.read_vec3(kSolverVelocity);
+  const auto m = pass.read(USPH_FIELD_MASS);
+  const auto rho = pass.read(kDensity);
+  const auto factor = pass.read(kFactor);
+  const auto wall_gradient = pass.read_vec3(USPH_FIELD_WALL_GRADIENT);
+  const auto stiffness = pass.write(kStiffness);
+  const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
+  const auto tolerance =
+      pass.scalar_property(kSolve == Solve::density ? "tolerance" : "divergence_tolerance");
+  const Columns columns{pass};
+  const auto cx = columns.vec3(USPH_FIELD_POSITION);
+  const auto cv = columns.vec3(USPH_FIELD_VELOCITY);
+  const auto cs = columns.vec3(kSolverVelocity);
+  const float* cvolume = columns.scalar(USPH_FIELD_VOLUME);
+  const auto cweight = columns.weight();
+  const Lattice lattice = lattice_of(pass);
+  const float h2 = pass.support_radius() * pass.support_radius();
+  const float dt = pass.dt();
+  usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
+    for_each_own(pass, [&](uint32_t i, const auto& visit) {
+      const usph::Vec3 xi = x[i], vi = first_round ? velocity[i] : solver_velocity[i];
+      const float r0 = rho0[i];
+      float fluid = 0.0f, solid = 0.0f;  // sum_j (v_i - v_j) . grad W_ij, and V_j-weighted
+      visit([&](uint32_t k) {
+        const usph::Vec3 d = xi - cx[k];
+        const float r2 = d.squared_norm();
+        if (r2 >= h2) return;
+        const usph::Vec3 g = d * W.gradient_factor(std::sqrt(r2));
+        if (cweight[k] > 0.0f) fluid += (vi - (first_round ? cv[k] : cs[k])).dot(g);
+        else solid += cvolume[k] * (vi - cv[k]).dot(g);
+      });
+      const float rate = (m[i] * fluid + r0 * (solid + vi.dot(wall_gradient[i]))) * lattice.inv_density;
+      float excess, k;  // the error (kg/m^3 over the step) and the stiffness
+      if constexpr (kSolve == Solve::density) {
+        excess = std::max(rho[i] + dt * rate - r0, 0.0f);
+        k = excess * factor[i] / (dt * dt);
+      } else {
+        const float compression = rho[i] >= kFullNeighborhood * r0 ? std::max(rate, 0.0f) : 0.0f;
+        excess = dt * compression;
+        k = compression * factor[i] / dt;
+      }
+      stiffness[i] = k;
+      const double w = pass.weight(i);
+      reduction[0] += w * excess / (double(r0) * tolerance[i]);
+      reduction[1] += w;
+    });
+  });
+}
+
+// The density solve's pressure p_i = sum over its rounds of k_i rho_i^2, for output and for
+// solids that read the fluid's pressure.
+void pressure(const usph::Pass& pass) {
+  const auto rho = pass.read(kDensity);
+  const auto stiffness = pass.read(kStiffness);
+  const auto p = pass.write(kPressure);
+  const bool first_round = pass.round() == 1;
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i)
+    if (pass.weight(i) != 0.0f) p[i] = (first_round ? 0.0f : p[i]) + stiffness[i] * rho[i] * rho[i];
+}
+
+// v*_i -= (dt / G) [sum_j m_j (k_i + k_j) grad W_ij + 2 rho0_i k_i (sum_b V_b grad W_ib + grad V_i)];
+// velocity = v_start + w (v* - v_start).
+void correct(const usph::Pass& pass) {
+  const bool first_round = pass.round() == 1;
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto stiffness = pass.read(kStiffness);
+  const auto wall_gradient = pass.read_vec3(USPH_FIELD_WALL_GRADIENT);
+  const auto velocity = pass.write_vec3(USPH_FIELD_VELOCITY);
+  const auto solver_velocity = pass.write_vec3(kSolverVelocity);
+  const auto start = pass.write_vec3(kStart);
+  const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
+  const Columns columns{pass};
+  const auto cx = columns.vec3(USPH_FIELD_POSITION);
+  const float* cm = columns.scalar(USPH_FIELD_MASS);
+  const float* cvolume = columns.scalar(USPH_FIELD_VOLUME);
+  const float* ck = columns.scalar(kStiffness);
+  const auto cweight = columns.weight();
+  const Lattice lattice = lattice_of(pass);
+  const float h2 = pass.support_radius() * pass.support_radius();
+  const float scale = pass.dt() * lattice.inv_gradient;
+  usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
+    for_each_own(pass, [&](uint32_t i, const auto& visit) {
+      if (first_round) {
+        start.set(i, velocity[i]);
+        solver_velocity.set(i, velocity[i]);
+      }
+      const usph::Vec3 xi = x[i];
+      const float ki = stiffness[i], mirrored = 2.0f * rho0[i] * ki;
+      usph::Vec3 push = wall_gradient[i] * mirrored;
+      visit([&](uint32_t k) {
+        const usph::Vec3 d = xi - cx[k];
+        const float r2 = d.squared_norm();
+        if (r2 >= h2) return;
+        const float s = cweight[k] > 0.0f ? cm[k] * (ki + ck[k]) : mirrored * cvolume[k];
+        push = push + d * (s * W.gradient_factor(std::sqrt(r2)));
+      });
+      const usph::Vec3 v = solver_velocity[i] - push * scale, v0 = start[i];
+      solver_velocity.set(i, v);
+      velocity.set(i, v0 + (v - v0) * pass.weight(i));
+    });
+  });
+}
+
+bool converged(const usph::Pass&, const double* reduction, uint32_t) {
+  return reduction[1] <= 0.0 || reduction[0] < reduction[1];  // mean error / tolerance < 1
+}
+
+// ---- FORCE: laminar viscosity ------------------------------------------------------------------
+
+// The fluid's Morris et al. (1997) term: between particles of this fluid with their mean
+// viscosity and density, against solids with the particle's own viscosity (no slip in
+// proportion to it).
+void viscosity(const usph::Pass& pass) {
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto v = pass.read_vec3(USPH_FIELD_VELOCITY);
+  const auto rho = pass.read(kDensity);
+  const auto acceleration = pass.write_vec3(USPH_FIELD_ACCELERATION);
+  const auto nu = pass.scalar_property(USPH_PROP_VISCOSITY);
+  const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
+  const Columns columns{pass};
+  const auto cx = columns.vec3(USPH_FIELD_POSITION);
+  const auto cv = columns.vec3(USPH_FIELD_VELOCITY);
+  const float* cm = columns.scalar(USPH_FIELD_MASS);
+  const float* cvolume = columns.scalar(USPH_FIELD_VOLUME);
+  const float* crho = columns.scalar(kDensity);
+  const auto cweight = columns.weight();
+  const float h = pass.support_radius(), h2 = h * h, eta2 = 0.01f * h2;
+  const float laminar = usph::lattice_constants(pass).laminar_factor;
+  usph::with_kernel(pass.kernel_type(), h, pass.dimension(), [&](const auto& W) {
+    for_each_own(pass, [&](uint32_t i, const auto& visit) {
+      const usph::Vec3 xi = x[i], vi = v[i];
+      const float rho_i = rho[i];
+      if (!(rho_i > 0.0f)) return;
+      usph::Vec3 a;
+      visit([&](uint32_t k) {
+        const usph::Vec3 d = xi - cx[k];
+        const float r2 = d.squared_norm();
+        if (r2 >= h2) return;
+        const float mu = (vi - cv[k]).dot(d) / (r2 + eta2);
+        const float s = cweight[k] > 0.0f ? 0.5f * (nu[i] + nu[columns.index(k)]) * cm[k] * 2.0f / (rho_i + crho[k])
+                                          : nu[i] * rho0[i] * cvolume[k] / rho_i;
+        a = a + d * (laminar * s * mu * W.gradient_factor(std::sqrt(r2)));
+      });
+      acceleration.add(i, a * pass.weight(i));
+    });
+  });
+}
+
+// Viscous diffusion dt <= 0.125 (h/2)^2 / nu_max: no acoustic bound, the engine's CFL (scene
+// cfl: dt <= cfl s / v_max, and its force bound) chooses the step as it does for WCSPH.
+double time_step(const usph::Pass& pass) {
+  const auto nu = pass.scalar_property(USPH_PROP_VISCOSITY);
+  const usph_pass_context& ctx = pass.context();
+  double nu_max = 0.0;
+  if (nu.uniform()) nu_max = nu[0];
+  else
+    for (uint32_t i = 0; i < ctx.particle_count; ++i)
+      if (!ctx.weight || ctx.weight[i * ctx.weight_stride] > 0.0f) nu_max = std::max<double>(nu_max, nu[i]);
+  const double h = pass.support_radius();
+  return nu_max > 0.0 ? 0.125 * (0.5 * h) * (0.5 * h) / nu_max : 0.0;
+}
+
+// ---- declaration ---------------------------------------------------------------------------
+
+// One solve: its error pass, (density solve) the pressure pass, its correct pass, iterated.
+template <Solve kSolve>
+void declare_solve(usph::Behavior& b, usph_stage stage) {
+  constexpr bool kDensitySolve = kSolve == Solve::density;
+  const char* error_name = kDensitySolve ? "density_error" : "divergence_error";
+  const char* correct_name = kDensitySolve ? "density_correct" : "divergence_correct";
+  b.pass(error_name, USPH_PASS_NEIGHBOR, stage)
+      .cell_batches()
+      .reads_neighbors(USPH_FIELD_POSITION)
+      .reads_neighbors(USPH_FIELD_VELOCITY)
+      .reads_neighbors(kSolverVelocity)
+      .reads_neighbors(USPH_FIELD_VOLUME)
+      .reads(USPH_FIELD_MASS)
+      .reads(kDensity)
+      .reads(kFactor)
+      .reads(USPH_FIELD_WALL_GRADIENT)
+      .writes(kStiffness)
+      .doc(kDensitySolve
+               ? "Predicted compression (rho + dt Drho/Dt - rho0)+ from the solver's velocities, and the stiffness."
+               : "Compressive density rate (Drho/Dt)+ from the solver's velocities, and the stiffness.")
+      .run<error<kSolve>>();
+  if constexpr (kDensitySolve)
+    b.pass("pressure", USPH_PASS_PARTICLE, stage)
+        .reads(kDensity)
+        .reads(kStiffness)
+        .writes(kPressure)
+        .doc("pressure = the rounds' sum of stiffness * density^2.")
+        .run<pressure>();
+  b.pass(correct_name, USPH_PASS_NEIGHBOR, stage)
+      .cell_batches()
+      .reads_neighbors(USPH_FIELD_POSITION)
+      .reads_neighbors(USPH_FIELD_MASS)
+      .reads_neighbors(USPH_FIELD_VOLUME)
+      .reads_neighbors(kStiffness)
+      .reads(USPH_FIELD_WALL_GRADIENT)
+      .writes(USPH_FIELD_VELOCITY)
+      .writes(kSolverVelocity)
+      .writes(kStart)
+      .doc("Pressure velocity correction of the solver's velocity; velocity = start + weight (solver - start).")
+      .run<correct>();
+  if constexpr (kDensitySolve)
+    b.iteration<converged>("density_solve", {"density_error", "pressure", "density_correct"}, 2)
+        .rounds(1, 100)
+        .max_rounds_property("max_iterations")
+        .doc("Rounds until the mean predicted compression over rest density is below tolerance.");
+  else
+    b.iteration<converged>("divergence_solve", {"divergence_error", "divergence_correct"}, 2)
+        .rounds(1, 100)
+        .max_rounds_property("max_divergence_iterations")
+        .doc("Rounds until the mean compressive density change over a step is below divergence_tolerance.");
+}
+
+usph::Behavior declare() {
+  usph::Behavior b("dfsph", "1.0.0", "Divergence-free SPH fluid (Bender & Koschier 2015): incompressible.");
+  b.scalar(USPH_PROP_REST_DENSITY, 1000).range(1, 1e5).unit("kg/m^3").doc("Density of the fluid at rest.");
+  b.scalar(USPH_PROP_VISCOSITY, 1e-6).range(0, 1e3).unit("m^2/s")
+      .doc("Kinematic viscosity of the laminar (Morris) viscosity term.");
+  b.scalar("tolerance", 1e-3).range(1e-6, 0.1).unit("1")
+      .doc("Density solve: stop when the mean predicted compression over rest density is below this.");
+  b.scalar("divergence_tolerance", 1e-3).range(1e-6, 0.1).unit("1")
+      .doc("Divergence solve: stop when the mean compressive density change over a step, over rest density, is "
+           "below this.");
+  b.integer("max_iterations", 100).range(1, 10000).unit("1").doc("Most rounds of the density solve per step.");
+  b.integer("max_divergence_iterations", 100).range(1, 10000).unit("1")
+      .doc("Most rounds of the divergence solve per step.");
+
+  b.field(kDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3", "SPH density by summation.");
+  b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "Pressure of the step's density solve.");
+  b.field(kFactor, USPH_FIELD_FLOAT, 0.0, "m^8/kg^2",
+          "S G / D_i (3D units): the stiffness per unit density error, DFSPH's alpha_i over rho_i.");
+  b.field(kStiffness, USPH_FIELD_FLOAT, 0.0, "m^5/(kg s^2)", "kappa_i / rho_i of the solve's current round.");
+  b.field(kSolverVelocity, USPH_FIELD_VEC3, 0.0, "m/s", "The solve's velocity of the particle at full weight.");
+  b.field(kStart, USPH_FIELD_VEC3, 0.0, "m/s", "Velocity when the current solve began.");
+  usph::declare_wall_fields(b);
+
+  b.pass("mass", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
+      .reads(USPH_FIELD_VOLUME)
+      .writes(USPH_FIELD_MASS)
+      .doc("mass = rest_density * volume.")
+      .run<mass>();
+  b.pass("density", USPH_PASS_NEIGHBOR, USPH_STAGE_STATE)
+      .cell_batches()
+      .reads_neighbors(USPH_FIELD_POSITION)
+      .reads_neighbors(USPH_FIELD_MASS)
+      .reads_neighbors(USPH_FIELD_VOLUME)
+      .reads(USPH_FIELD_WALL_VOLUME)
+      .reads(USPH_FIELD_WALL_GRADIENT)
+      .writes(kDensity)
+      .writes(kFactor)
+      .doc("Summation density (solids and walls as rho0_i V W) and the solver's factor.")
+      .run<density>();
+  declare_solve<Solve::divergence>(b, USPH_STAGE_STATE);
+  b.pass("viscosity", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
+      .cell_batches()
+      .antisymmetric()
+      .reads_neighbors(USPH_FIELD_POSITION)
+      .reads_neighbors(USPH_FIELD_VELOCITY)
+      .reads_neighbors(USPH_FIELD_MASS)
+      .reads_neighbors(USPH_FIELD_VOLUME)
+      .reads_neighbors(kDensity)
+      .accumulates(USPH_FIELD_ACCELERATION)
+      .doc("Morris laminar viscosity; solids hold the fluid back by its own viscosity.")
+      .run<viscosity>();
+  declare_solve<Solve::density>(b, USPH_STAGE_UPDATE);
+  b.time_step_bound<time_step>();
+  return b;
+}
+
+}  // namespace
+
+USPH_PLUGIN("dfsph", "1.0.0", "Divergence-free SPH fluid.", declare)

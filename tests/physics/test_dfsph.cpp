@@ -1,0 +1,164 @@
+// dfsph (divergence-free SPH, Bender & Koschier 2015/2017): a hydrostatic column against
+// p = rho0 g (H - y), and dam breaks in 2D (wall particles) and 3D (box walls) against Martin &
+// Moyce (1952) with the density held within 1% of rest at every step while the steps are at
+// least 5x the weakly compressible fluid's.
+#include "../support.hpp"
+#include "measure.hpp"
+
+#include <algorithm>
+#include <cmath>
+
+using namespace usph;
+
+namespace {
+
+struct Point {
+  double T, Z;
+};
+
+// Martin & Moyce (1952), column with height / width = 2 (their Table 2 / Fig. for n^2 = 2), as
+// tests/physics/test_dam_break.cpp uses them.
+const Point kMartinMoyce[] = {{0.84, 1.22}, {1.43, 1.67}, {1.98, 2.33}, {2.51, 3.00}, {2.98, 3.67}};
+
+// The density error of the water at the start of the step just run (the summation density the
+// step's solve began from): the mean compression over rest density — the quantity the solve's
+// tolerance bounds (Bender & Koschier's average density error) — and the largest of a particle.
+struct DensityError {
+  double mean = 0, largest = 0;
+};
+DensityError density_error(const test::SetSample& water, double rho0) {
+  DensityError e;
+  for (double rho : water.density) {
+    const double over = std::max(rho / rho0 - 1, 0.0);
+    e.mean += over;
+    e.largest = std::max(e.largest, over);
+  }
+  e.mean /= double(water.density.size());
+  return e;
+}
+
+// The weakly compressible fluid's step on the same dam break (scenes/dam_break.json): its first
+// step, at rest, is its acoustic bound 0.2 h / c.
+double wcsph_step() {
+  auto loaded = test::load_scene(test::scene_dir / "dam_break.json");
+  engine::Simulation sim(loaded.scene);
+  sim.step();
+  return sim.last_dt();
+}
+
+// Runs a dam break of column width a = 0.2 m (height 2a) to T = t sqrt(2 g / a) = 3.1 and checks
+// the front, the density error at every step and the step size.
+void check_dam_break(const char* scene) {
+  auto loaded = test::load_scene(test::scene_dir / scene);
+  const double a = 0.2, g = 9.81, rho0 = 1000, s = loaded.scene.spacing;
+  const double time_scale = std::sqrt(2 * g / a);
+  engine::Simulation sim(loaded.scene);
+  sim.step();  // masses are set in the first STATE pass
+
+  std::vector<Point> front;
+  DensityError worst;
+  double step_sum = 0;
+  uint64_t steps = 0;
+  while (sim.time() * time_scale < 3.1) {
+    sim.step();
+    step_sum += sim.last_dt(), ++steps;
+    const auto water = test::sample(sim, "water");
+    const DensityError e = density_error(water, rho0);
+    worst.mean = std::max(worst.mean, e.mean);
+    worst.largest = std::max(worst.largest, e.largest);
+    front.push_back({sim.time() * time_scale, (*std::max_element(water.x.begin(), water.x.end()) + 0.5 * s) / a});
+  }
+
+  // Front: as tests/physics/test_dam_break.cpp measures it — after the best time shift dT in
+  // [0, 0.4] (Martin & Moyce's gate took time to lift), every point within 5% of Z.
+  auto simulated_Z = [&](double T) {
+    const auto it = std::lower_bound(front.begin(), front.end(), T, [](const Point& p, double t) { return p.T < t; });
+    return it == front.end() ? front.back().Z : it->Z;
+  };
+  auto worst_error = [&](double shift) {
+    double e = 0;
+    for (const Point& reference : kMartinMoyce)
+      e = std::max(e, std::abs(simulated_Z(reference.T - shift) - reference.Z) / reference.Z);
+    return e;
+  };
+  double best_shift = 0, best_error = worst_error(0);
+  for (double shift = 0; shift <= 0.6; shift += 0.01)
+    if (worst_error(shift) < best_error) best_error = worst_error(shift), best_shift = shift;
+  for (const Point& reference : kMartinMoyce)
+    MESSAGE("T = " << reference.T << ": Z = " << simulated_Z(reference.T - best_shift) << " shifted by " << best_shift
+                   << " (Martin & Moyce " << reference.Z << ")");
+  CHECK(best_shift <= 0.4);
+  CHECK(best_error <= 0.05);
+
+  // Density: the 1% at every step for the mean compression (the solve's own measure,
+  // tolerance 0.1%); the largest particle's is reported.
+  const double mean_step = step_sum / double(steps), wcsph = wcsph_step();
+  MESSAGE(steps << " steps, mean " << mean_step << " s = " << mean_step / wcsph << "x WCSPH's " << wcsph
+                << " s; worst mean compression " << 100 * worst.mean << "%, worst particle " << 100 * worst.largest << "%");
+  CHECK(worst.mean < 0.01);
+  CHECK(mean_step >= 5 * wcsph);
+  test::check_fluid_mass(sim, "water", rho0);
+}
+
+}  // namespace
+
+TEST_CASE("dfsph dam break 2D: Martin & Moyce front, density within 1%, steps 5x WCSPH's") {
+  check_dam_break("dam_break_dfsph.json");
+}
+
+TEST_CASE("dfsph dam break 3D: Martin & Moyce front, density within 1%, steps 5x WCSPH's") {
+  check_dam_break("dam_break_3d_dfsph.json");
+}
+
+// A settled column (scenes/hydrostatic_dfsph.json: 0.2 m wide, 0.4 m of water, box walls) keeps
+// p = rho0 g (H - y): the tolerances of tests/physics/test_hydrostatic.cpp (RMS 5% of rho0 g H
+// over the interior bins, slope within 5%), two layers at the floor and three below the surface
+// left out.
+TEST_CASE("dfsph hydrostatic column: pressure rho0 g (H - y)") {
+  auto loaded = test::load_scene(test::scene_dir / "hydrostatic_dfsph.json");
+  engine::Simulation sim(loaded.scene);
+  sim.step();
+  const double s = loaded.scene.spacing, width = 0.2, g = 9.81, rho0 = 1000;
+  std::vector<double> bin_pressure(100, 0.0);
+  std::vector<int> bin_count(100, 0);
+  double surface_sum = 0, worst_mean = 0;
+  int samples = 0;
+  while (sim.time() < loaded.scene.end_time) {
+    sim.step();
+    const auto water = test::sample(sim, "water");
+    worst_mean = std::max(worst_mean, density_error(water, rho0).mean);
+    if (sim.time() < 0.5 * loaded.scene.end_time) continue;
+    surface_sum += *std::max_element(water.y.begin(), water.y.end()) + 0.5 * s;
+    ++samples;
+    for (std::size_t i = 0; i < water.y.size(); ++i) {
+      if (water.x[i] < 2 * s || water.x[i] > width - 2 * s) continue;
+      const int bin = static_cast<int>(water.y[i] / s);
+      if (bin < 0 || bin >= 100) continue;
+      bin_pressure[bin] += water.pressure[i];
+      ++bin_count[bin];
+    }
+  }
+  test::check_fluid_mass(sim, "water", rho0);
+  const auto after = test::sample(sim, "water");
+  const double H = surface_sum / samples, p_bottom = rho0 * g * H;
+  const double largest = *std::max_element(after.speed.begin(), after.speed.end());
+  double squared_error = 0, sy = 0, sp = 0, syy = 0, syp = 0;
+  int bins = 0;
+  for (int b = 2; b < 100; ++b) {
+    const double y = (b + 0.5) * s;
+    if (y > H - 3 * s || bin_count[b] == 0) continue;
+    const double p = bin_pressure[b] / bin_count[b], expected = rho0 * g * (H - y);
+    squared_error += (p - expected) * (p - expected);
+    sy += y, sp += p, syy += y * y, syp += y * p;
+    ++bins;
+  }
+  REQUIRE(bins > 20);
+  const double rms = std::sqrt(squared_error / bins), slope = (bins * syp - sy * sp) / (bins * syy - sy * sy);
+  MESSAGE("H = " << H << " m, step " << sim.last_dt() << " s, RMS error " << 100 * rms / p_bottom
+                 << "% of rho g H, dp/dy = " << slope << " Pa/m, largest speed " << largest
+                 << " m/s, worst mean compression " << 100 * worst_mean << "%");
+  CHECK(rms < 0.05 * p_bottom);
+  CHECK(slope == doctest::Approx(-rho0 * g).epsilon(0.05));
+  CHECK(largest < 0.01 * std::sqrt(g * H));  // at rest, as the box-walls WCSPH column
+  CHECK(worst_mean < 0.01);
+}
