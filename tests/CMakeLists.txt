@@ -213,7 +213,8 @@ add_test(NAME cli_render COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_rende
   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/render_work)
 # ASan + UBSan run them (.ci/run): they hold there, leaks checked, with Embree uninstrumented.
 add_dependencies(usph_checked usph_render_tests)
-# dfsph (divergence-free SPH): hydrostatic pressure, dam breaks in 2D and 3D.
+# dfsph (divergence-free SPH): hydrostatic pressure, dam breaks in 2D and 3D; its bad tolerances (bad_scenes).
+add_dependencies(usph_unit_tests dfsph)
 add_test(NAME physics_dfsph_hydrostatic COMMAND usph_physics_tests "--test-case=dfsph hydrostatic*")
 add_test(NAME physics_dfsph_dam_break_2d COMMAND usph_physics_tests "--test-case=dfsph dam break 2D*")
 add_test(NAME physics_dfsph_dam_break_3d COMMAND usph_physics_tests "--test-case=dfsph dam break 3D*")

@@ -211,6 +211,9 @@ int command_run(const RunArguments& args, const std::vector<fs::path>& plugin_pa
     spdlog::info("done: {} steps, {} frames, {:.2f} s wall, {:.3f} ms per step", simulation->step_count(),
                  summary.frames, summary.wall_seconds,
                  1e3 * simulation->step_times().total / std::max<double>(1, double(simulation->step_durations().size())));
+  if (status == 0 && summary.steps_run > 0)
+    spdlog::info("step size: mean {:.3g} s, min {:.3g} s, max {:.3g} s", summary.step_sum / double(summary.steps_run),
+                 summary.smallest_step, summary.largest_step);
   if (status == 0) status = render_preview(args, options, loaded->scene);
   for (const auto& it : simulation->iteration_stats())
     spdlog::info("iteration {}.{}: {:.2f} rounds per step (at most {}), {} of {} steps stopped at the maximum", it.behavior,

@@ -178,6 +178,7 @@ void error(const usph::Pass& pass) {
   const auto factor = pass.read(kFactor);
   const auto wall_gradient = pass.read_vec3(USPH_FIELD_WALL_GRADIENT);
   const auto stiffness = pass.write(kStiffness);
+  const auto p = kSolve == Solve::density ? pass.write(kPressure) : usph::WriteView<float>{};
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
   const auto tolerance =
       pass.scalar_property(kSolve == Solve::density ? "tolerance" : "divergence_tolerance");
@@ -208,6 +209,7 @@ void error(const usph::Pass& pass) {
       if constexpr (kSolve == Solve::density) {
         excess = std::max(rho[i] + dt * rate - r0, 0.0f);
         k = excess * factor[i] / (dt * dt);
+        p[i] = (first_round ? 0.0f : p[i]) + k * rho[i] * rho[i];  // the rounds' sum: the step's pressure
       } else {
         const float compression = rho[i] >= kFullNeighborhood * r0 ? std::max(rate, 0.0f) : 0.0f;
         excess = dt * compression;
@@ -221,18 +223,7 @@ void error(const usph::Pass& pass) {
   });
 }
 
-// The density solve's pressure p_i = sum over its rounds of k_i rho_i^2, for output and for
-// solids that read the fluid's pressure.
-void pressure(const usph::Pass& pass) {
-  const auto rho = pass.read(kDensity);
-  const auto stiffness = pass.read(kStiffness);
-  const auto p = pass.write(kPressure);
-  const bool first_round = pass.round() == 1;
-  for (uint32_t i = pass.begin(); i < pass.end(); ++i)
-    if (pass.weight(i) != 0.0f) p[i] = (first_round ? 0.0f : p[i]) + stiffness[i] * rho[i] * rho[i];
-}
-
-// v*_i -= (dt / G) [sum_j m_j (k_i + k_j) grad W_ij + 2 rho0_i k_i (sum_b V_b grad W_ib + grad V_i)];
+// v*_i += dt a_i, a_i = -(1/G) [sum_j m_j (k_i + k_j) grad W_ij + 2 rho0_i k_i (sum_b V_b grad W_ib + grad V_i)];
 // velocity = v_start + w (v* - v_start).
 void correct(const usph::Pass& pass) {
   const bool first_round = pass.round() == 1;
@@ -251,7 +242,7 @@ void correct(const usph::Pass& pass) {
   const auto cweight = columns.weight();
   const Lattice lattice = lattice_of(pass);
   const float h2 = pass.support_radius() * pass.support_radius();
-  const float scale = pass.dt() * lattice.inv_gradient;
+  const float dt = pass.dt();
   usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
     for_each_own(pass, [&](uint32_t i, const auto& visit) {
       if (first_round) {
@@ -268,7 +259,8 @@ void correct(const usph::Pass& pass) {
         const float s = cweight[k] > 0.0f ? cm[k] * (ki + ck[k]) : mirrored * cvolume[k];
         push = push + d * (s * W.gradient_factor(std::sqrt(r2)));
       });
-      const usph::Vec3 v = solver_velocity[i] - push * scale, v0 = start[i];
+      const usph::Vec3 a = push * -lattice.inv_gradient;
+      const usph::Vec3 v = solver_velocity[i] + a * dt, v0 = start[i];
       solver_velocity.set(i, v);
       velocity.set(i, v0 + (v - v0) * pass.weight(i));
     });
@@ -342,8 +334,8 @@ void declare_solve(usph::Behavior& b, usph_stage stage) {
   constexpr bool kDensitySolve = kSolve == Solve::density;
   const char* error_name = kDensitySolve ? "density_error" : "divergence_error";
   const char* correct_name = kDensitySolve ? "density_correct" : "divergence_correct";
-  b.pass(error_name, USPH_PASS_NEIGHBOR, stage)
-      .cell_batches()
+  auto error_pass = b.pass(error_name, USPH_PASS_NEIGHBOR, stage);
+  error_pass.cell_batches()
       .reads_neighbors(USPH_FIELD_POSITION)
       .reads_neighbors(USPH_FIELD_VELOCITY)
       .reads_neighbors(kSolverVelocity)
@@ -352,18 +344,14 @@ void declare_solve(usph::Behavior& b, usph_stage stage) {
       .reads(kDensity)
       .reads(kFactor)
       .reads(USPH_FIELD_WALL_GRADIENT)
-      .writes(kStiffness)
+      .writes(kStiffness);
+  if constexpr (kDensitySolve) error_pass.writes(kPressure);
+  error_pass
       .doc(kDensitySolve
-               ? "Predicted compression (rho + dt Drho/Dt - rho0)+ from the solver's velocities, and the stiffness."
+               ? "Predicted compression (rho + dt Drho/Dt - rho0)+ from the solver's velocities, the stiffness, and "
+                 "pressure = the rounds' sum of stiffness rho^2."
                : "Compressive density rate (Drho/Dt)+ from the solver's velocities, and the stiffness.")
       .run<error<kSolve>>();
-  if constexpr (kDensitySolve)
-    b.pass("pressure", USPH_PASS_PARTICLE, stage)
-        .reads(kDensity)
-        .reads(kStiffness)
-        .writes(kPressure)
-        .doc("pressure = the rounds' sum of stiffness * density^2.")
-        .run<pressure>();
   b.pass(correct_name, USPH_PASS_NEIGHBOR, stage)
       .cell_batches()
       .reads_neighbors(USPH_FIELD_POSITION)
@@ -377,7 +365,7 @@ void declare_solve(usph::Behavior& b, usph_stage stage) {
       .doc("Pressure velocity correction of the solver's velocity; velocity = start + weight (solver - start).")
       .run<correct>();
   if constexpr (kDensitySolve)
-    b.iteration<converged>("density_solve", {"density_error", "pressure", "density_correct"}, 2)
+    b.iteration<converged>("density_solve", {"density_error", "density_correct"}, 2)
         .rounds(1, 100)
         .max_rounds_property("max_iterations")
         .doc("Rounds until the mean predicted compression over rest density is below tolerance.");
@@ -398,7 +386,8 @@ usph::Behavior declare() {
   b.scalar("divergence_tolerance", 1e-3).range(1e-6, 0.1).unit("1")
       .doc("Divergence solve: stop when the mean compressive density change over a step, over rest density, is "
            "below this.");
-  b.integer("max_iterations", 100).range(1, 10000).unit("1").doc("Most rounds of the density solve per step.");
+  b.integer("max_iterations", 100).range(1, 10000).unit("1")
+      .doc("Most rounds of the density solve per step.");
   b.integer("max_divergence_iterations", 100).range(1, 10000).unit("1")
       .doc("Most rounds of the divergence solve per step.");
 

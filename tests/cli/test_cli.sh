@@ -52,6 +52,7 @@ check "  stats has ms per step" grep -q '"median"' "$work/stats.json"
 check "  stats has per-pass times" grep -q '"pressure_viscosity"' "$work/stats.json"
 check "  stats has mean neighbors" grep -q '"mean_neighbors"' "$work/stats.json"
 check "  stats has pairs per second" grep -q '"pairs_per_second"' "$work/stats.json"
+check "  stats has step sizes" grep -q '"step_size_s"' "$work/stats.json"
 check "  PLY header has every field" bash -c "head -c 2000 '$work/frames/frame_00001.ply' | grep -aq 'property float pressure'"
 fails_with "unwritable output folder" "cannot create the output folder" "$usph" run "$src/scenes/hydrostatic.json" --out /proc/usph_frames -q
 fails_with "bad thread count" "--threads" "$usph" run "$src/scenes/hydrostatic.json" --threads 0
