@@ -1,5 +1,5 @@
 // dfsph (divergence-free SPH, Bender & Koschier 2015/2017): a hydrostatic column against
-// p = rho0 g (H - y), and dam breaks in 2D (wall particles) and 3D (box walls) against Martin &
+// p = rho0 g (H - y), blending by weight, and dam breaks in 2D (wall particles) and 3D (box walls) against Martin &
 // Moyce (1952) with the density held within 1% of rest at every step while the steps are at
 // least 5x the weakly compressible fluid's.
 #include "../support.hpp"
@@ -7,6 +7,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <string>
 
 using namespace usph;
 
@@ -163,4 +166,44 @@ TEST_CASE("dfsph hydrostatic column: pressure rho0 g (H - y)") {
   CHECK(slope == doctest::Approx(-rho0 * g).epsilon(0.05));
   CHECK(std::abs(H - 0.4) < 0.5 * s);
   CHECK(worst_mean < 0.01);
+}
+
+// Blending: at weight w the solve gives a particle w times the velocity change (the pressure
+// acceleration) it gives at weight 1. One step from rest (no divergence to correct yet) of a
+// block on the floor of a tank of wall particles (box walls' contact pass would add its own cut),
+// at weight 1 and at 0.5: the change beyond gravity's must be exactly half, to float rounding.
+TEST_CASE("dfsph blending: half the weight, half the pressure acceleration") {
+  auto velocity_change = [](double weight) {
+    const auto file = std::filesystem::temp_directory_path() / ("usph_dfsph_blend_" + std::to_string(weight) + ".json");
+    std::ofstream(file) << R"({ "usph_scene": 1, "dimension": 2, "spacing": 0.01,
+      "time": { "end": 1, "max_step": 0.002 },
+      "particle_sets": [ { "name": "water", "box": { "min": [0, 0], "max": [0.1, 0.1] } },
+        { "name": "tank", "container": { "min": [0, 0], "max": [0.1, 0.3], "layers": 2 }, "fixed": true } ],
+      "behaviors": [
+        { "type": "gravity", "particles": ["water"], "properties": { "acceleration": [0, -10] } },
+        { "type": "dfsph", "tracks": [ { "particles": ["water"], "weight": )"
+                        << weight << R"( } ] },
+        { "type": "boundary", "particles": ["tank"] } ] })";
+    auto loaded = test::load_scene(file);
+    engine::Simulation sim(loaded.scene);
+    sim.step();
+    std::filesystem::remove(file);
+    const auto& p = sim.particles();
+    const int vy = p.find(USPH_FIELD_VELOCITY), id = p.find(USPH_FIELD_ID);
+    const int set = p.find(USPH_FIELD_SET), water = test::set_index(sim, "water");
+    std::vector<double> change(p.size(), 0.0);
+    for (uint32_t i = 0; i < p.size(); ++i)
+      if (p.ints(set)[i] == water) change[p.ints(id)[i]] = p.floats(vy, 1)[i] + 10.0 * sim.last_dt();  // beyond gravity's
+    return change;
+  };
+  const auto full = velocity_change(1.0), half = velocity_change(0.5);
+  REQUIRE(full.size() == half.size());
+  double largest = 0, worst = 0;
+  for (std::size_t i = 0; i < full.size(); ++i) {
+    largest = std::max(largest, std::abs(full[i]));
+    worst = std::max(worst, std::abs(half[i] - 0.5 * full[i]));
+  }
+  MESSAGE("largest pressure velocity change " << largest << " m/s; weight 0.5 off by at most " << worst);
+  CHECK(largest > 0.1 * 10.0 * 0.002);  // the floor holds the block: the solve acts
+  CHECK(worst <= 1e-5 * largest);
 }
