@@ -44,7 +44,7 @@ expect_status 1 "--set without =" "$usph" conform "$plugins/usph_box_walls.so" -
 expect "  says what it expected" "expected NAME=VALUE"
 # A behavior reading a field another plugin declares (compression reads fluid's density).
 expect_status 1 "a plugin reading another plugin's field, alone" "$usph" conform "$examples/usph_compression.so" --plugin-path "$plugins"
-expect "  names the field and the --with that loads it" "reads field 'density', which neither the engine nor any behavior of the scene declares; load the plugins that declare what it reads ('density' is declared on the plugin path by: --with cloth, --with elastic, --with fluid"
+expect "  names the field and the --with that loads it" "reads field 'density', which neither the engine nor any behavior of the scene declares; load the plugins that declare what it reads ('density' is declared on the plugin path by: --with cloth, --with dfsph, --with elastic, --with fluid"
 expect_status 0 "--with a behavior id on the plugin path" "$usph" conform "$examples/usph_compression.so" --with fluid --plugin-path "$plugins"
 expect "  the dependency's passes run in the graph" "passes run fluid.mass -> fluid.density -> measure -> fluid.pressure_viscosity"
 expect_status 0 "--with a plugin file, and --field" "$usph" conform "$examples/usph_compression.so" --with "$plugins/usph_fluid.so" --field velocity=[0.1,0,0]
