@@ -33,8 +33,10 @@
 // under DFSPH) and sets velocity = v_start + w (v* - v_start): a particle at weight w gets w
 // times DFSPH's velocity correction, i.e. w times its pressure acceleration, beside what other
 // behaviors add. Walls of box_walls enter through wall_volume and wall_gradient (the static
-// walls' velocity is 0); their moment (the fluid's pressure extrapolation along a wall) is not
-// used: the density solve sets whatever pressure incompressibility needs there.
+// walls' velocity is 0). Their moment (the fluid's pressure extrapolation along a wall) is not
+// used: applied to each Jacobi correction, whose diagonal does not hold it, it made a column
+// diverge at 4 ms steps. Neither is a warm start: started from the last step's pressure, a
+// column blew up after the settling's kinetic damping zeroed its velocities.
 #include <usph/kernels.hpp>
 #include <usph/sdk.hpp>
 
@@ -328,7 +330,7 @@ double time_step(const usph::Pass& pass) {
 
 // ---- declaration ---------------------------------------------------------------------------
 
-// One solve: its error pass, (density solve) the pressure pass, its correct pass, iterated.
+// One solve: its error pass (the density solve's also sums the pressure), its correct pass, iterated.
 template <Solve kSolve>
 void declare_solve(usph::Behavior& b, usph_stage stage) {
   constexpr bool kDensitySolve = kSolve == Solve::density;
