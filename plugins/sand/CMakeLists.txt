@@ -1,0 +1,6 @@
+cmake_minimum_required(VERSION 3.25)
+project(usph_sand LANGUAGES CXX)
+if(NOT TARGET usph::sdk)
+  find_package(usph 0.1 REQUIRED)
+endif()
+usph_add_behavior_plugin(sand SOURCES sand.cpp)

@@ -1,0 +1,346 @@
+// sand: sand as a fluid — frictional (Drucker–Prager) stress where it shears, a stiff stored
+// stress (rigid in the limit) where it does not.
+//
+// Method: Zhu & Bridson 2005, "Animating sand as a fluid", in the SPH form of Lenaerts & Dutré
+// 2009, "Mixing fluids and granular materials": sand is a fluid (its pressure keeps it
+// incompressible: the `fluid` behavior on the same particles, whose `pressure` and `density` this
+// behavior reads) plus a deviatoric stress s bounded by the Drucker–Prager yield condition
+//   sqrt(J2) = sqrt(s:s / 2) <= Y = p sin(phi) + c cos(phi)
+// (phi the angle of internal friction, c the cohesion, p the confining pressure below). Where the
+// sand shears, s sits on the yield surface along the strain rate: Zhu & Bridson's frictional
+// stress sin(phi) p. In 2D the condition is Mohr–Coulomb's (the Mohr circle's radius at most
+// p sin phi + c cos phi), so a cohesionless slope stands at most at phi. Where the stress that stops
+// the shearing lies inside the surface, the sand does not shear: Zhu & Bridson project the velocity
+// of each connected rigid region onto a rigid motion; Lenaerts & Dutré apply per particle the
+// stress that cancels its strain rate in one step, s = -rho D h^2 / dt.
+//
+// Why a stored stress instead: Lenaerts & Dutré's rigid stress is a viscosity h^2 / dt, past the
+// explicit stability limit; below it a loaded region creeps at D = tau / (rho nu), so a heap
+// flattens and a silo settles for ever. Zhu & Bridson's projection needs the connected rigid
+// regions found every step and a cluster pass on them (the engine builds cluster batches from the
+// cluster field when the pass runs, so a STATE pass could write it — but regions that split and
+// merge every step have no body state to keep, and nothing else here needs them). So the rigid part
+// is the elastic predictor of an elastic–perfectly-plastic model (as Bui et al. 2008 do for soils
+// in SPH): ds/dt = 2 G D' + Omega s - s Omega (Jaumann rate; G = rho0 shear_wave_speed^2), returned
+// to the yield surface where it is outside. A slope or a silo then holds by its stored stress with
+// no strain rate at all — it does not creep. Per particle, the unyielded stress also carries a
+// viscous part 2 rho0 nu D', nu = 0.2 shear_wave_speed h — Lenaerts & Dutré's rigid stress at a
+// viscosity the explicit step carries — which damps the stored stress's shear waves.
+// `shear_wave_speed` is numerical, like the fluid's speed of sound: stiffer is closer to rigid
+// (the elastic strain at yield is Y / G) and takes smaller steps.
+//
+// The confining pressure is the larger of the particle's own pressure and half the kernel-weighted
+// mean of it and its sand neighbors'. At a free surface the summation density of the first layer
+// is deficient and the fluid's pressure 0 there, so with p alone a skin a layer thick has no
+// friction and runs off every slope (a poured heap ends at 24-27 degrees for phi = 32, still
+// creeping); with the full mean the skin is as strong as the layer beneath (which carries the
+// skin's weight, so its pressure is high), a heap stands at 33-34 degrees, but the column
+// collapse stops short (run-out 2.3 at a = 2, below the band's 2.4). The factor 1/2 is calibrated
+// between the two (heap 29-30 degrees, run-out 2.8 at two resolutions), not derived. Inside the
+// sand the particle's own pressure wins.
+//
+//   reset (STATE, on weight rise): a particle that becomes sand starts with no stored stress.
+//   stress (STATE, neighbors): velocity gradient L = sum_j V_j (v_j - v_i) (x) grad W_ij / G
+//     (walls at rest included, so sand sticks to them: a rough floor; volume-map walls through
+//     wall_gradient); the elastic predictor and viscous part, returned to the yield surface.
+//     `sand_shearing` is 1 where the sand yields (flows), 0 where it holds.
+//   force (FORCE, neighbors): a_i = w_i sum_j m_j (s_i / rho_i^2 + s_j / rho_j^2) grad W_ij / G
+//     over sand neighbors; a fixed neighbor (a wall) mirrors s_i (as the fluid mirrors its
+//     pressure), so walls carry the sand's shear — the floor's friction is the sand's own; a moving
+//     neighbor that is not sand (water) carries no deviatoric stress.
+//
+// Weights: the force is the particle's weight times the full term (weight-linear), so a particle
+// half sand, half water gets half the frictional stress and otherwise flows as the fluid. The
+// stored stress is weight-free. The deviator is taken in the scene's dimension.
+//
+// The fluid on sand wants artificial_viscosity 0.1 (as in Bui et al. 2008): at the fluid's 0.02 a
+// silo of settled sand rings up to 0.3 m/s within a second.
+//
+// Limits: no dilatancy, no rate dependence (mu(I)); no friction against rigid or elastic bodies
+// (only fixed particles and volume-map walls mirror the stress); neighbor lists (not for periodic
+// scenes). Pressure comes from the fluid: sand alone has p = 0, and only its cohesion holds it.
+#include <usph/kernels.hpp>
+#include <usph/sdk.hpp>
+
+#include <algorithm>
+#include <array>
+#include <cmath>
+#include <numbers>
+
+namespace {
+
+constexpr const char* kStress = "sand_stress";        // floats[6]: xx yy zz xy xz yz, Pa
+constexpr const char* kElastic = "sand_elastic_stress";  // floats[6]: its stored part
+constexpr const char* kShearing = "sand_shearing";    // float: 1 on the yield surface
+constexpr const char* kDensity = "density";           // the fluid's
+constexpr const char* kPressure = "pressure";         // the fluid's
+constexpr const char* kFriction = "friction_angle";
+constexpr const char* kCohesion = "cohesion";
+constexpr const char* kShearWaveSpeed = "shear_wave_speed";
+// The rigidity viscosity, nu = kRigidity c_shear h: damps the stored stress's shear waves (a
+// damping ratio of 2 pi kRigidity at a wavelength of two spacings) within the step the shear
+// wave speed allows (the explicit viscous bound 0.125 (h/2)^2 / nu is 1.5 times that step).
+constexpr float kRigidity = 0.2f;
+
+using Mat3 = std::array<std::array<float, 3>, 3>;
+
+Mat3 unpack(const float* s) {
+  return {{{s[0], s[3], s[4]}, {s[3], s[1], s[5]}, {s[4], s[5], s[2]}}};
+}
+void pack(const Mat3& m, float* s) {
+  s[0] = m[0][0], s[1] = m[1][1], s[2] = m[2][2], s[3] = m[0][1], s[4] = m[0][2], s[5] = m[1][2];
+}
+
+// The fluid's density where it runs; the rest density m / V where it does not.
+float density_of(float rho, float m, float volume) { return rho > 0.0f ? rho : m / volume; }
+
+// ---- pass "reset" ----------------------------------------------------------------------------
+
+void reset(const usph::Pass& pass) {
+  const auto elastic = pass.write_floats(kElastic);
+  const auto acting = pass.write_floats(kStress);
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i)
+    if (pass.rose(i)) std::fill_n(elastic[i], 6, 0.0f), std::fill_n(acting[i], 6, 0.0f);
+}
+
+// ---- pass "stress" ---------------------------------------------------------------------------
+
+// L_ab = dv_a / dx_b at particle i, from every neighbor (walls at rest included) and the
+// volume-map walls (at rest: -v_i (x) grad V), over the rest lattice's gradient sum.
+template <class Kernel>
+Mat3 velocity_gradient(const usph::Pass& pass, const Kernel& W, uint32_t i, usph::Vec3ReadView x,
+                       usph::Vec3ReadView v, usph::ReadView<float> volume, usph::Vec3 wall_gradient,
+                       float inv_gradient_sum) {
+  const usph::Vec3 xi = x[i], vi = v[i];
+  usph::Vec3 dv[3] = {};  // rows: sum V_j (v_j - v_i)_a grad W
+  auto add = [&](usph::Vec3 dvel, usph::Vec3 grad) {
+    dv[0] += dvel.x * grad, dv[1] += dvel.y * grad, dv[2] += dvel.z * grad;
+  };
+  for (const uint32_t j : pass.neighbors(i)) {
+    const usph::Vec3 xij = xi - x[j];
+    add(v[j] - vi, (volume[j] * W.gradient_factor(xij.norm())) * xij);
+  }
+  add(-1.0f * vi, wall_gradient);
+  Mat3 L;
+  for (int a = 0; a < 3; ++a) {
+    L[a][0] = dv[a].x * inv_gradient_sum, L[a][1] = dv[a].y * inv_gradient_sum, L[a][2] = dv[a].z * inv_gradient_sum;
+  }
+  return L;
+}
+
+// The confining pressure: the larger of the particle's own and half the kernel-weighted mean over
+// it and its sand neighbors (the header says why).
+template <class Kernel>
+float confining_pressure(const usph::Pass& pass, const Kernel& W, uint32_t i, usph::Vec3ReadView x,
+                         usph::ReadView<float> p, usph::PropertyView<float> weight) {
+  const float w0 = W.value(0.0f);
+  float sum = w0 * p[i], kernel_sum = w0;
+  for (const uint32_t j : pass.neighbors(i)) {
+    if (weight[j] == 0.0f) continue;
+    const float wij = W.value((x[i] - x[j]).norm());
+    sum += wij * p[j], kernel_sum += wij;
+  }
+  return std::max({p[i], 0.5f * sum / kernel_sum, 0.0f});
+}
+
+// D' = sym(L) - tr(L) / d over the scene's `dimension` axes.
+Mat3 deviatoric_strain_rate(const Mat3& L, uint32_t dimension) {
+  float trace = 0.0f;
+  for (uint32_t a = 0; a < dimension; ++a) trace += L[a][a];
+  Mat3 D;
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b)
+      D[a][b] = 0.5f * (L[a][b] + L[b][a]) - (a == b && a < int(dimension) ? trace / float(dimension) : 0.0f);
+  return D;
+}
+
+// s + dt (2 G D' + Omega s - s Omega), Omega = (L - L^T) / 2: the Jaumann rate, so a stress turns
+// with the sand (a heap turned as a whole keeps its stress in its own frame).
+Mat3 elastic_predictor(const Mat3& s, const Mat3& L, const Mat3& D, float shear_modulus, float dt) {
+  Mat3 next = s;
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) {
+      float rotation = 0.0f;  // (Omega s - s Omega)_ab
+      for (int k = 0; k < 3; ++k)
+        rotation += 0.5f * (L[a][k] - L[k][a]) * s[k][b] - s[a][k] * 0.5f * (L[k][b] - L[b][k]);
+      next[a][b] += dt * (2.0f * shear_modulus * D[a][b] + rotation);
+    }
+  return next;
+}
+
+// sqrt(J2) of a deviator.
+float equivalent_shear(const Mat3& s) {
+  float ss = 0.0f;
+  for (const auto& row : s)
+    for (const float e : row) ss += e * e;
+  return std::sqrt(0.5f * ss);
+}
+
+void stress(const usph::Pass& pass) {
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto v = pass.read_vec3(USPH_FIELD_VELOCITY);
+  const auto volume = pass.read(USPH_FIELD_VOLUME);
+  const auto mass = pass.read(USPH_FIELD_MASS);
+  const auto p = pass.read(kPressure);
+  const auto wall_gradient = pass.read_vec3(USPH_FIELD_WALL_GRADIENT);
+  const auto elastic = pass.write_floats(kElastic);
+  const auto acting = pass.write_floats(kStress);
+  const auto shearing = pass.write(kShearing);
+  const auto phi = pass.scalar_property(kFriction);
+  const auto cohesion = pass.scalar_property(kCohesion);
+  const auto wave_speed = pass.scalar_property(kShearWaveSpeed);
+  const auto weight = pass.weights();
+  const float inv_gradient_sum = 1.0f / usph::lattice_constants(pass).sums.gradient;
+  const float dt = pass.dt();
+  constexpr float kRadian = std::numbers::pi_v<float> / 180.0f;
+  usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
+    for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+      if (weight[i] == 0.0f) continue;
+      const Mat3 L = velocity_gradient(pass, W, i, x, v, volume, wall_gradient[i], inv_gradient_sum);
+      const float rho0 = mass[i] / volume[i];
+      const float shear_modulus = rho0 * wave_speed[i] * wave_speed[i];
+      const Mat3 D = deviatoric_strain_rate(L, pass.dimension());
+      Mat3 s = elastic_predictor(unpack(elastic[i]), L, D, shear_modulus, dt);
+      Mat3 total = s;  // with the rigidity viscosity, which resists any shearing at all
+      const float eta = 2.0f * rho0 * kRigidity * wave_speed[i] * pass.support_radius();
+      for (int a = 0; a < 3; ++a)
+        for (int b = 0; b < 3; ++b) total[a][b] += eta * D[a][b];
+      const float yield = confining_pressure(pass, W, i, x, p, weight) * std::sin(phi[i] * kRadian) +
+                          cohesion[i] * std::cos(phi[i] * kRadian);
+      const float shear = equivalent_shear(total);
+      const bool yielded = shear > yield;
+      if (yielded) {  // flowing: on the yield surface, and what it stores is all plastic
+        const float scale = yield / shear;
+        for (auto& row : total)
+          for (float& e : row) e *= scale;
+        s = total;
+      }
+      pack(s, elastic[i]);
+      pack(total, acting[i]);
+      shearing[i] = yielded ? 1.0f : 0.0f;
+    }
+  });
+}
+
+// ---- pass "force" ----------------------------------------------------------------------------
+
+// (s . g) for a stored stress row s and a vector g.
+usph::Vec3 stress_dot(const float* s, usph::Vec3 g) {
+  return {s[0] * g.x + s[3] * g.y + s[4] * g.z, s[3] * g.x + s[1] * g.y + s[5] * g.z,
+          s[4] * g.x + s[5] * g.y + s[2] * g.z};
+}
+
+void force(const usph::Pass& pass) {
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto m = pass.read(USPH_FIELD_MASS);
+  const auto volume = pass.read(USPH_FIELD_VOLUME);
+  const auto rho = pass.read(kDensity);
+  const auto fixed = pass.read_int(USPH_FIELD_FIXED);
+  const auto stored = pass.read_floats(kStress);
+  const auto wall_gradient = pass.read_vec3(USPH_FIELD_WALL_GRADIENT);
+  const auto acceleration = pass.write_vec3(USPH_FIELD_ACCELERATION);
+  const auto weight = pass.weights();
+  const float inv_gradient_sum = 1.0f / usph::lattice_constants(pass).sums.gradient;
+  usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
+    for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+      const float w = weight[i];
+      if (w == 0.0f) continue;
+      const float rho_i = density_of(rho[i], m[i], volume[i]);
+      const float own = 1.0f / (rho_i * rho_i);
+      const float rho0 = m[i] / volume[i];
+      const float* si = stored[i];
+      // Volume-map walls mirror the stress: 2 rho0_i (s_i / rho_i^2) . grad V.
+      usph::Vec3 a = (2.0f * rho0 * own) * stress_dot(si, wall_gradient[i]);
+      for (const uint32_t j : pass.neighbors(i)) {
+        const usph::Vec3 xij = x[i] - x[j];
+        const usph::Vec3 grad = W.gradient_factor(xij.norm()) * xij;
+        if (weight[j] > 0.0f) {
+          const float rho_j = density_of(rho[j], m[j], volume[j]);
+          a += m[j] * (own * stress_dot(si, grad) + (1.0f / (rho_j * rho_j)) * stress_dot(stored[j], grad));
+        } else if (fixed[j] != 0) {
+          a += (2.0f * rho0 * volume[j] * own) * stress_dot(si, grad);
+        } else {
+          a += (m[j] * own) * stress_dot(si, grad);
+        }
+      }
+      acceleration.add(i, (w * inv_gradient_sum) * a);
+    }
+  });
+}
+
+// ---- time step -------------------------------------------------------------------------------
+
+// The shear wave adds to the fluid's pressure wave: dt <= 0.2 h / (2 c_shear), over sand particles.
+double time_step(const usph::Pass& pass) {
+  const auto c = pass.scalar_property(kShearWaveSpeed);
+  float c_max = c[0];
+  if (!c.uniform()) {
+    const usph_pass_context& ctx = pass.context();
+    c_max = 0.0f;
+    for (uint32_t i = 0; i < ctx.particle_count; ++i)
+      if (ctx.weight[i * ctx.weight_stride] > 0.0f) c_max = std::max(c_max, c[i]);
+  }
+  return c_max > 0.0f ? 0.1 * pass.support_radius() / c_max : 0.0;
+}
+
+// ---- declaration -----------------------------------------------------------------------------
+
+usph::Behavior declare() {
+  usph::Behavior b("sand", "1.0.0",
+                   "Sand as a fluid (Zhu & Bridson 2005; Lenaerts & Dutre 2009): Drucker-Prager frictional stress "
+                   "where it shears, a stiff stored stress where it does not; with `fluid` on the same particles.");
+  b.scalar(kFriction, 32).range(0.1, 89.9).unit("deg")
+      .doc("Angle of internal friction phi, strictly between 0 and 90 degrees: the sand yields where sqrt(J2) "
+           "exceeds p sin(phi) + c cos(phi). Dry sand 30-35.");
+  b.scalar(kCohesion, 0).range(0, 1e9).unit("Pa")
+      .doc("Cohesion c: shear the sand carries without pressure (0: dry sand; damp sand a few hundred Pa).");
+  b.scalar(kShearWaveSpeed, 10).range(1e-3, 1e4).unit("m/s")
+      .doc("Numerical stiffness of unyielded sand, as a shear wave speed: G = rest density x speed^2 (rigid in the "
+           "limit; about half the fluid's speed of sound). Bounds the step to 0.1 h / speed.");
+
+  b.floats_field(kStress, 6, 0.0, "Pa",
+                 "Deviatoric stress acting (xx, yy, zz, xy, xz, yz), on or inside the yield surface.");
+  b.floats_field(kElastic, 6, 0.0, "Pa", "Its stored (elastic) part, kept from step to step.");
+  b.field(kShearing, USPH_FIELD_FLOAT, 0.0, "1", "1 where the sand yields (flows), 0 where it holds (rigid).");
+  b.field(kDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3", "The fluid's density (its field); rest density where it is 0.");
+  b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "The fluid's pressure (its field): the yield grows with it.");
+  usph::declare_wall_fields(b);
+
+  b.pass("reset", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
+      .on_weight_rise()
+      .writes(kElastic)
+      .writes(kStress)
+      .doc("A particle that becomes sand starts with no stored stress.")
+      .run<reset>();
+  b.pass("stress", USPH_PASS_NEIGHBOR, USPH_STAGE_STATE)
+      .reads_neighbors(USPH_FIELD_POSITION)
+      .reads_neighbors(USPH_FIELD_VELOCITY)
+      .reads_neighbors(USPH_FIELD_VOLUME)
+      .reads(USPH_FIELD_MASS)
+      .reads_neighbors(kPressure)
+      .reads(USPH_FIELD_WALL_GRADIENT)
+      .writes(kElastic)
+      .writes(kStress)
+      .writes(kShearing)
+      .doc("Velocity gradient; stored stress advanced by the Jaumann rate 2 G D', plus a viscous part where it holds, "
+           "returned to the Drucker-Prager surface sqrt(J2) <= p sin(phi) + c cos(phi), p the confining pressure.")
+      .run<stress>();
+  b.pass("force", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
+      .weight_linear()
+      .reads_neighbors(USPH_FIELD_POSITION)
+      .reads_neighbors(USPH_FIELD_MASS)
+      .reads_neighbors(USPH_FIELD_VOLUME)
+      .reads_neighbors(kDensity)
+      .reads_neighbors(USPH_FIELD_FIXED)
+      .reads_neighbors(kStress)
+      .reads(USPH_FIELD_WALL_GRADIENT)
+      .accumulates(USPH_FIELD_ACCELERATION)
+      .doc("Divergence of the stored stress, sum m_j (s_i / rho_i^2 + s_j / rho_j^2) grad W; walls mirror s_i.")
+      .run<force>();
+  b.time_step_bound<time_step>();
+  return b;
+}
+
+}  // namespace
+
+USPH_PLUGIN("sand", "1.0.0", "Sand as a fluid: Drucker-Prager friction, rigid where it does not shear.", declare)
