@@ -56,7 +56,10 @@
 // The fluid on sand wants artificial_viscosity 0.1 (as in Bui et al. 2008): at the fluid's 0.02 a
 // silo of settled sand rings up to 0.3 m/s within a second.
 //
-// Limits: no dilatancy, no rate dependence (mu(I)); no friction against rigid or elastic bodies
+// Limits: the pressure's rounding is amplified by the stiffness (G, and a yield that follows the
+// Tait pressure): with fluid loaded, `usph conform`'s state.follows_resort sees re-sorted runs
+// differ by more than its 1e-6 (its checks pass with a given pressure field). No dilatancy, no
+// rate dependence (mu(I)); no friction against rigid or elastic bodies
 // (only fixed particles and volume-map walls mirror the stress); neighbor lists (not for periodic
 // scenes). Pressure comes from the fluid: sand alone has p = 0, and only its cohesion holds it.
 #include <usph/kernels.hpp>
@@ -83,6 +86,14 @@ constexpr const char* kShearWaveSpeed = "shear_wave_speed";
 constexpr float kRigidity = 0.2f;
 
 using Mat3 = std::array<std::array<float, 3>, 3>;
+
+// Sums over neighbors are kept in double: their terms cancel (on a lattice, exactly), and in float
+// the rounding would depend on the neighbors' order, which changes at every re-sort.
+struct Sum3 {
+  double x = 0, y = 0, z = 0;
+  void add(double s, usph::Vec3 v) { x += s * v.x, y += s * v.y, z += s * v.z; }
+  usph::Vec3 times(double s) const { return {float(x * s), float(y * s), float(z * s)}; }
+};
 
 Mat3 unpack(const float* s) {
   return {{{s[0], s[3], s[4]}, {s[3], s[1], s[5]}, {s[4], s[5], s[2]}}};
@@ -112,9 +123,9 @@ Mat3 velocity_gradient(const usph::Pass& pass, const Kernel& W, uint32_t i, usph
                        usph::Vec3ReadView v, usph::ReadView<float> volume, usph::Vec3 wall_gradient,
                        float inv_gradient_sum) {
   const usph::Vec3 xi = x[i], vi = v[i];
-  usph::Vec3 dv[3] = {};  // rows: sum V_j (v_j - v_i)_a grad W
+  Sum3 dv[3];  // rows: sum V_j (v_j - v_i)_a grad W
   auto add = [&](usph::Vec3 dvel, usph::Vec3 grad) {
-    dv[0] += dvel.x * grad, dv[1] += dvel.y * grad, dv[2] += dvel.z * grad;
+    dv[0].add(dvel.x, grad), dv[1].add(dvel.y, grad), dv[2].add(dvel.z, grad);
   };
   for (const uint32_t j : pass.neighbors(i)) {
     const usph::Vec3 xij = xi - x[j];
@@ -123,7 +134,8 @@ Mat3 velocity_gradient(const usph::Pass& pass, const Kernel& W, uint32_t i, usph
   add(-1.0f * vi, wall_gradient);
   Mat3 L;
   for (int a = 0; a < 3; ++a) {
-    L[a][0] = dv[a].x * inv_gradient_sum, L[a][1] = dv[a].y * inv_gradient_sum, L[a][2] = dv[a].z * inv_gradient_sum;
+    L[a][0] = float(dv[a].x * inv_gradient_sum), L[a][1] = float(dv[a].y * inv_gradient_sum),
+    L[a][2] = float(dv[a].z * inv_gradient_sum);
   }
   return L;
 }
@@ -134,13 +146,13 @@ template <class Kernel>
 float confining_pressure(const usph::Pass& pass, const Kernel& W, uint32_t i, usph::Vec3ReadView x,
                          usph::ReadView<float> p, usph::PropertyView<float> weight) {
   const float w0 = W.value(0.0f);
-  float sum = w0 * p[i], kernel_sum = w0;
+  double sum = w0 * p[i], kernel_sum = w0;
   for (const uint32_t j : pass.neighbors(i)) {
     if (weight[j] == 0.0f) continue;
     const float wij = W.value((x[i] - x[j]).norm());
     sum += wij * p[j], kernel_sum += wij;
   }
-  return std::max({p[i], 0.5f * sum / kernel_sum, 0.0f});
+  return std::max({p[i], float(0.5 * sum / kernel_sum), 0.0f});
 }
 
 // D' = sym(L) - tr(L) / d over the scene's `dimension` axes.
@@ -250,20 +262,22 @@ void force(const usph::Pass& pass) {
       const float rho0 = m[i] / volume[i];
       const float* si = stored[i];
       // Volume-map walls mirror the stress: 2 rho0_i (s_i / rho_i^2) . grad V.
-      usph::Vec3 a = (2.0f * rho0 * own) * stress_dot(si, wall_gradient[i]);
+      Sum3 a;
+      a.add(2.0f * rho0 * own, stress_dot(si, wall_gradient[i]));
       for (const uint32_t j : pass.neighbors(i)) {
         const usph::Vec3 xij = x[i] - x[j];
         const usph::Vec3 grad = W.gradient_factor(xij.norm()) * xij;
         if (weight[j] > 0.0f) {
           const float rho_j = density_of(rho[j], m[j], volume[j]);
-          a += m[j] * (own * stress_dot(si, grad) + (1.0f / (rho_j * rho_j)) * stress_dot(stored[j], grad));
+          a.add(m[j] * own, stress_dot(si, grad));
+          a.add(m[j] / (rho_j * rho_j), stress_dot(stored[j], grad));
         } else if (fixed[j] != 0) {
-          a += (2.0f * rho0 * volume[j] * own) * stress_dot(si, grad);
+          a.add(2.0f * rho0 * volume[j] * own, stress_dot(si, grad));
         } else {
-          a += (m[j] * own) * stress_dot(si, grad);
+          a.add(m[j] * own, stress_dot(si, grad));
         }
       }
-      acceleration.add(i, (w * inv_gradient_sum) * a);
+      acceleration.add(i, a.times(double(w) * inv_gradient_sum));
     }
   });
 }
