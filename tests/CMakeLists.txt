@@ -230,3 +230,16 @@ add_test(NAME physics_dfsph_hydrostatic COMMAND usph_physics_tests "--test-case=
 add_test(NAME physics_dfsph_dam_break_2d COMMAND usph_physics_tests "--test-case=dfsph dam break 2D*")
 add_test(NAME physics_dfsph_dam_break_3d COMMAND usph_physics_tests "--test-case=dfsph dam break 3D*")
 add_test(NAME physics_dfsph_blending COMMAND usph_physics_tests "--test-case=dfsph blending*")
+
+# Sand (plugins/sand) with fluid: column collapse at two resolutions, angle of repose, no creep;
+# its conformance with a pressure and density on its particles (the yield grows with the pressure;
+# with fluid loaded instead, the fluid's rounding, amplified by the sand's stiffness, exceeds
+# state.follows_resort's tolerance of 1e-6).
+target_sources(usph_physics_tests PRIVATE physics/test_sand.cpp)
+add_dependencies(usph_physics_tests sand)
+add_test(NAME physics_sand_column COMMAND usph_physics_tests "--test-case=sand: column collapse a = 2 at spacing 0.005*")
+add_test(NAME physics_sand_column_fine COMMAND usph_physics_tests "--test-case=sand: column collapse a = 2 at spacing 0.004")
+add_test(NAME physics_sand_heap COMMAND usph_physics_tests "--test-case=sand: a poured heap*")
+add_test(NAME physics_sand_silo COMMAND usph_physics_tests "--test-case=sand: settled in a silo*")
+add_test(NAME conform_sand_pressure COMMAND usph conform $<TARGET_FILE:sand> --set cohesion=100
+  --field density=1600 --field pressure=500)
