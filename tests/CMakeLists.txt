@@ -114,6 +114,11 @@ add_test(NAME physics_cloth COMMAND usph_physics_tests "--test-case=cloth:*")
 target_sources(usph_physics_tests PRIVATE physics/test_fluid_reaction.cpp)
 add_test(NAME physics_fluid_reaction COMMAND usph_physics_tests "--test-case=fluid reaction:*")
 
+# The ducky (paper Fig. 7): scenes/ducky_2d.json, a `shell` mould, emitter, rigid, sink.
+target_sources(usph_unit_tests PRIVATE unit/test_shell.cpp)
+target_sources(usph_physics_tests PRIVATE physics/test_ducky.cpp)
+add_test(NAME scene_ducky COMMAND usph_physics_tests "--test-case=ducky*")
+
 # Plugins the tests load: ones made to be refused, and test-only behaviors.
 add_subdirectory(bad_plugins)
 add_subdirectory(plugins)

@@ -275,8 +275,54 @@ void read_sheet(ObjectReader& set, ParticleSetDesc& out, int dimension, SceneErr
   }
 }
 
+void read_region_object(ObjectReader& region, int dimension, Region& out, SceneErrors& errors);
+
+// A list of regions (a shell's parts or openings): `required` lists may not be empty.
+std::vector<Region> read_region_list(ObjectReader& shape, const std::string& key, int dimension, bool required,
+                                     SceneErrors& errors) {
+  std::vector<Region> regions;
+  if (!shape.has(key)) {
+    if (required) shape.error(shape.pointer(), fmt::format("missing required key '{}'", key));
+    return regions;
+  }
+  const json& list = shape.at(key);
+  if (!list.is_array() || (required && list.empty())) {
+    shape.error(shape.at_pointer(key), fmt::format("expected {}array of boxes {{\"min\", \"max\"}} and spheres "
+                                                   "{{\"center\", \"radius\"}}",
+                                                   required ? "a non-empty " : "an "));
+    return regions;
+  }
+  for (std::size_t k = 0; k < list.size(); ++k) {
+    ObjectReader object(list[k], fmt::format("{}/{}", shape.at_pointer(key), k), errors);
+    Region region;
+    read_region_object(object, dimension, region, errors);
+    if (region.shape != RegionShape::none) regions.push_back(region);
+  }
+  return regions;
+}
+
+// `shell`: walls `layers` particles deep around the union of boxes and spheres (a mould), open
+// where an opening is. Its min and max are the parts' bounding box (the walls lie up to
+// `layers` spacings outside it).
+void read_shell(ObjectReader& shape, ParticleSetDesc& out, int dimension, SceneErrors& errors) {
+  out.shape = ShapeKind::shell;
+  out.parts = read_region_list(shape, "parts", dimension, true, errors);
+  out.openings = read_region_list(shape, "openings", dimension, false, errors);
+  out.layers = shape.integer("layers", 2, 1, 10);
+  shape.reject_unknown_keys();
+  for (int c = 0; c < 3; ++c) {
+    out.min[c] = 1e300, out.max[c] = -1e300;
+    for (const Region& part : out.parts) {
+      const bool box = part.shape == RegionShape::box;
+      out.min[c] = std::min(out.min[c], box ? part.min[c] : part.center[c] - part.radius);
+      out.max[c] = std::max(out.max[c], box ? part.max[c] : part.center[c] + part.radius);
+    }
+    if (c >= dimension || out.parts.empty()) out.min[c] = out.max[c] = 0;
+  }
+}
+
 void read_shape(ObjectReader& set, ParticleSetDesc& out, int dimension, SceneErrors& errors) {
-  const std::vector<std::string> shapes = {"box", "sphere", "container", "cylinder", "sheet"};
+  const std::vector<std::string> shapes = {"box", "sphere", "container", "cylinder", "sheet", "shell"};
   int found = 0;
   for (const auto& name : shapes) found += set.has(name) ? 1 : 0;
   if (set.has("empty")) {  // a set that starts with no particle, for emit passes to fill
@@ -287,8 +333,8 @@ void read_shape(ObjectReader& set, ParticleSetDesc& out, int dimension, SceneErr
     if (empty || found == 0) return;
   }
   if (found != 1) {
-    set.error(set.pointer(), found == 0 ? "missing shape: expected one of 'box', 'sphere', 'container', 'cylinder', 'sheet' (or 'empty': true)"
-                                        : "more than one shape: give one of 'box', 'sphere', 'container', 'cylinder', 'sheet'");
+    set.error(set.pointer(), found == 0 ? "missing shape: expected one of 'box', 'sphere', 'container', 'cylinder', 'sheet', 'shell' (or 'empty': true)"
+                                        : "more than one shape: give one of 'box', 'sphere', 'container', 'cylinder', 'sheet', 'shell'");
     return;
   }
   auto extent = [&](ObjectReader& shape) {
@@ -321,6 +367,10 @@ void read_shape(ObjectReader& set, ParticleSetDesc& out, int dimension, SceneErr
     shape.reject_unknown_keys();
   } else if (set.has("sheet")) {
     read_sheet(set, out, dimension, errors);
+  } else if (set.has("shell")) {
+    ObjectReader shape(set.at("shell"), set.at_pointer("shell"), errors);
+    if (!shape.valid()) return;
+    read_shell(shape, out, dimension, errors);
   } else {
     ObjectReader shape(set.at("container"), set.at_pointer("container"), errors);
     if (!shape.valid()) return;
@@ -383,6 +433,7 @@ void check_sets_in_domain(const SceneDesc& out, SceneErrors& errors) {
         lo[a] -= set.layers * out.spacing;
         hi[a] += a == 1 && set.open_top ? 0.0 : set.layers * out.spacing;
       }
+      if (set.shape == ShapeKind::shell) lo[a] -= set.layers * out.spacing, hi[a] += set.layers * out.spacing;
       if (out.periodic[a] && (lo[a] < out.domain_min[a] || hi[a] > out.domain_max[a]))
         errors.add(set.pointer, fmt::format("set '{}' spans [{:g}, {:g}] along periodic axis {}, outside the domain "
                                             "[{:g}, {:g}]",
@@ -549,10 +600,9 @@ void read_settle(const json& root, SceneDesc& out, SceneErrors& errors) {
   settle.reject_unknown_keys();
 }
 
-// A track's region: a box {min, max} or a sphere {center, radius}, of positive volume (one of
-// zero volume would select nothing, silently).
-void read_region(ObjectReader& t, int dimension, Track& track, SceneErrors& errors) {
-  ObjectReader region(t.at("region"), t.at_pointer("region"), errors);
+// A region: a box {min, max} or a sphere {center, radius}, of positive volume (one of zero
+// volume would select nothing, silently). Used by tracks and by a shell's parts and openings.
+void read_region_object(ObjectReader& region, int dimension, Region& out, SceneErrors& errors) {
   if (!region.valid()) return;
   const bool min = region.has("min"), max = region.has("max"), center = region.has("center"), radius = region.has("radius");
   const bool box = min || max, sphere = center || radius;
@@ -561,21 +611,32 @@ void read_region(ObjectReader& t, int dimension, Track& track, SceneErrors& erro
                                        : "expected a box ('min', 'max') or a sphere ('center', 'radius')");
   } else if (box) {
     const std::size_t errors_before = errors.size();
-    track.region = RegionShape::box;
-    track.region_min = region.vec("min", {0, 0, 0}, dimension, true);
-    track.region_max = region.vec("max", {0, 0, 0}, dimension, true);
+    out.shape = RegionShape::box;
+    out.min = region.vec("min", {0, 0, 0}, dimension, true);
+    out.max = region.vec("max", {0, 0, 0}, dimension, true);
     if (errors.size() == errors_before)
       for (int c = 0; c < dimension; ++c)
-        if (!(track.region_min[c] < track.region_max[c]))
+        if (!(out.min[c] < out.max[c]))
           region.error(region.pointer(), fmt::format("a region of zero volume: min[{}] = {} is not below max[{}] = {}", c,
-                                                     track.region_min[c], c, track.region_max[c]));
+                                                     out.min[c], c, out.max[c]));
   } else {
-    track.region = RegionShape::sphere;
-    track.region_center = region.vec("center", {0, 0, 0}, dimension, true);
-    track.region_radius = region.number("radius", 0, 0, 1e6, true);
+    out.shape = RegionShape::sphere;
+    out.center = region.vec("center", {0, 0, 0}, dimension, true);
+    out.radius = region.number("radius", 0, 0, 1e6, true);
     if (!radius) region.error(region.pointer(), "missing required key 'radius'");
   }
   region.reject_unknown_keys();
+}
+
+void read_region(ObjectReader& t, int dimension, Track& track, SceneErrors& errors) {
+  ObjectReader object(t.at("region"), t.at_pointer("region"), errors);
+  Region region;
+  read_region_object(object, dimension, region, errors);
+  track.region = region.shape;
+  track.region_min = region.min;
+  track.region_max = region.max;
+  track.region_center = region.center;
+  track.region_radius = region.radius;
 }
 
 void read_tracks(const json& list, const std::string& pointer, const SceneDesc& scene, BehaviorInstanceDesc& instance,

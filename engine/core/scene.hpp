@@ -42,7 +42,15 @@ class SceneErrors {
   std::map<std::string, std::set<std::string>> known_keys_;
 };
 
-enum class ShapeKind { box, sphere, container, cylinder, sheet, none };  // none: `empty`, filled by emit passes
+enum class ShapeKind { box, sphere, container, cylinder, sheet, shell, none };  // none: `empty`, filled by emit passes
+
+// A box or a sphere of space: a track's region's form, also a `shell`'s parts and openings.
+struct Region {
+  RegionShape shape = RegionShape::none;
+  Vec3d min{0, 0, 0}, max{0, 0, 0};  // box
+  Vec3d center{0, 0, 0};             // sphere
+  double radius = 0;
+};
 
 struct ParticleSetDesc {
   std::string name;
@@ -51,13 +59,14 @@ struct ParticleSetDesc {
   Vec3d min{0, 0, 0}, max{0, 0, 0};  // box, container (inner extent), cylinder (its bounding box)
   Vec3d center{0, 0, 0};             // sphere; cylinder: centre of its base
   double radius = 0;                 // sphere, cylinder
-  int layers = 1;                    // container wall thickness, in particles
+  int layers = 1;                    // container, shell: wall thickness, in particles
   Vec3d origin{0, 0, 0}, edge_u{0, 0, 0}, edge_v{0, 0, 0};  // sheet (min, max: its bounding box)
   bool open_top = true;              // container
   double density = 1000;             // sets particle mass = density * spacing^dimension
   Vec3d velocity{0, 0, 0};
   bool fixed = false;                // not integrated
   std::vector<std::pair<std::string, double>> field_values;  // initial values of named fields
+  std::vector<Region> parts, openings;  // shell: walls `layers` deep around the union of parts, none in openings
 };
 
 // One property value of an instance: numbers (scalar, int, bool, enum index, vec3) or a string;

@@ -6,6 +6,7 @@
 
 #include <fmt/format.h>
 
+#include <algorithm>
 #include <cmath>
 #include <fstream>
 #include <functional>
@@ -55,6 +56,30 @@ void sheet(const ParticleSetDesc& set, double s, int dim, const Visit& visit) {
     }
 }
 
+// Distance from p to a region (0 inside it).
+double distance_to(const Region& region, const Vec3d& p, int dim) {
+  double d2 = 0;
+  for (int c = 0; c < dim; ++c) {
+    const double outside = region.shape == RegionShape::box ? std::max({region.min[c] - p[c], 0.0, p[c] - region.max[c]})
+                                                            : p[c] - region.center[c];
+    d2 += outside * outside;
+  }
+  return region.shape == RegionShape::box ? std::sqrt(d2) : std::max(0.0, std::sqrt(d2) - region.radius);
+}
+
+// A shell's lattice points (anchored `layers` spacings below its parts' bounding box) outside
+// every part but within `layers` spacings of one, and in no opening.
+void shell(const ParticleSetDesc& set, double s, int dim, const Visit& visit) {
+  const double t = set.layers * s;
+  Vec3d lo = set.min, hi = set.max;
+  for (int c = 0; c < dim; ++c) lo[c] -= t, hi[c] += t;
+  lattice(lo, hi, lo, s, dim, [&](const Vec3d& p) {
+    double nearest = 1e300;
+    for (const Region& part : set.parts) nearest = std::min(nearest, distance_to(part, p, dim));
+    if (nearest > 0 && nearest <= t * (1 + 1e-9) && !inside_any(set.openings, p, dim)) visit(p);
+  });
+}
+
 void visit_set(const ParticleSetDesc& set, double s, int dim, const Visit& visit) {
   switch (set.shape) {
     case ShapeKind::box:
@@ -81,6 +106,9 @@ void visit_set(const ParticleSetDesc& set, double s, int dim, const Visit& visit
     case ShapeKind::sheet:
       sheet(set, s, dim, visit);
       return;
+    case ShapeKind::shell:
+      shell(set, s, dim, visit);
+      return;
     case ShapeKind::container: {
       // `layers` of particles outside the inner extent; y is up and an open top has no lid.
       const double t = set.layers * s;
@@ -99,6 +127,12 @@ void visit_set(const ParticleSetDesc& set, double s, int dim, const Visit& visit
 
 }  // namespace
 
+bool inside_any(const std::vector<Region>& regions, const Vec3d& p, int dimension) {
+  for (const Region& region : regions)
+    if (distance_to(region, p, dimension) == 0) return true;
+  return false;
+}
+
 double approximate_particle_count(const SceneDesc& scene) {
   const double s = scene.spacing;
   const int d = scene.dimension;
@@ -108,7 +142,8 @@ double approximate_particle_count(const SceneDesc& scene) {
     for (int c = 0; c < d; ++c) {
       const double extent = (set.max[c] - set.min[c]) / s;
       inner *= std::max(0.0, extent);
-      outer *= std::max(0.0, extent) + (c == 1 && set.open_top ? 1.0 : 2.0) * set.layers;
+      const bool open = c == 1 && set.open_top && set.shape == ShapeKind::container;
+      outer *= std::max(0.0, extent) + (open ? 1.0 : 2.0) * set.layers;
     }
     switch (set.shape) {
       case ShapeKind::box: count += inner; break;
@@ -116,6 +151,7 @@ double approximate_particle_count(const SceneDesc& scene) {
       case ShapeKind::sphere: count += (d == 3 ? 4.18879 : 3.14159) * std::pow(set.radius / s, d); break;
       case ShapeKind::cylinder: count += inner * (d == 3 ? 0.785398 : 1.0); break;  // pi r^2 h over its box's 4 r^2 h
       case ShapeKind::sheet: count += length(set.edge_u) / s * (d == 3 ? length(set.edge_v) / s : 1.0); break;
+      case ShapeKind::shell: count += outer - inner; break;  // walls about as many as a container's of its bounds
       case ShapeKind::none: break;
     }
   }

@@ -16,6 +16,10 @@ double estimated_bytes_per_particle(const SceneDesc& scene);
 // MemAvailable of /proc/meminfo, or 0 where unknown.
 double available_memory_bytes();
 
+// True when p lies in one of the regions (bounds inclusive): a shell's parts hold its inside,
+// its openings have no walls.
+bool inside_any(const std::vector<Region>& regions, const Vec3d& p, int dimension);
+
 // Appends the particles of every set: positions on the lattice, velocity, mass = density *
 // spacing^dimension, id, set index, fixed flag, and the set's initial field values.
 // Throws std::invalid_argument ("file:pointer: message") for a field value naming no field.
