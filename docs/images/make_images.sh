@@ -33,3 +33,4 @@ image rigid_float 0.3 --weights water,light,middle,heavy
 image cloth_hanging 2.0 --color velocity
 image elastic_ball 1.0
 image droplet 0.4 --color pressure
+image ducky_2d 3.0 --weights liquid,hard,walls --camera-position 0.4,0.35,1.3 --camera-look-at 0.4,0.35,0
