@@ -107,7 +107,7 @@ PlyFrame read_ply_frame(const std::filesystem::path& file) {
   if (bytes.size() < header.bytes + body)
     fail(file, fmt::format("truncated: {} vertices need {} bytes after the header, found {}", header.count, body,
                            bytes.size() - header.bytes));
-  PlyFrame frame{file, header.time, header.count, header.names, {}};
+  PlyFrame frame{file, header.time, header.count, header.names, {}, header.is_int};
   for (std::size_t c = 0; c < header.names.size(); ++c)
     frame.columns.push_back(column_of(bytes.data() + header.bytes, header, c));
   return frame;
@@ -126,6 +126,28 @@ std::vector<std::filesystem::path> list_frames(const std::filesystem::path& fold
     return x.size() != y.size() ? x.size() < y.size() : x < y;
   });
   return frames;
+}
+
+std::vector<std::filesystem::path> require_frames(const std::filesystem::path& folder) {
+  if (!std::filesystem::is_directory(folder))
+    throw std::runtime_error(fmt::format("'{}' is not a folder of frames", folder.string()));
+  auto frames = list_frames(folder);
+  if (frames.empty())
+    throw std::runtime_error(fmt::format("'{}' holds no frames (frame_NNNNN.ply files, as usph run writes)", folder.string()));
+  return frames;
+}
+
+void require_writable_folder(const std::filesystem::path& folder) {
+  std::error_code ec;
+  std::filesystem::create_directories(folder, ec);
+  if (ec || !std::filesystem::is_directory(folder))
+    throw std::runtime_error(fmt::format("cannot create the output folder '{}': {}", folder.string(),
+                                         ec ? ec.message() : "not a folder"));
+  const std::filesystem::path probe = folder / ".usph_write_test";
+  std::ofstream out(probe);
+  if (!out) throw std::runtime_error(fmt::format("the output folder '{}' is not writable", folder.string()));
+  out.close();
+  std::filesystem::remove(probe, ec);
 }
 
 }  // namespace usph::engine

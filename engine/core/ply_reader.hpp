@@ -17,6 +17,7 @@ struct PlyFrame {
   uint32_t count = 0;          // vertices
   std::vector<std::string> names;
   std::vector<std::vector<float>> columns;
+  std::vector<bool> is_int;  // per column: an int property in the file (ids, sets, flags)
 
   // The column of property `name`, or nullptr.
   const std::vector<float>* find(const std::string& name) const;
@@ -29,5 +30,12 @@ PlyFrame read_ply_frame(const std::filesystem::path& file);
 
 // The frame files `frame_NNNNN.ply` of a folder in frame order (empty when there are none).
 std::vector<std::filesystem::path> list_frames(const std::filesystem::path& folder);
+
+// For the commands that read a run's frames (render, surface, export): list_frames(), but
+// throws std::runtime_error naming the folder when it is not a folder or holds no frames.
+std::vector<std::filesystem::path> require_frames(const std::filesystem::path& folder);
+// Creates `folder` if needed and checks a file can be written there; throws
+// std::runtime_error naming it otherwise.
+void require_writable_folder(const std::filesystem::path& folder);
 
 }  // namespace usph::engine

@@ -18,27 +18,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-std::vector<fs::path> frames_of(const fs::path& folder) {
-  if (!fs::is_directory(folder)) throw std::runtime_error(fmt::format("'{}' is not a folder of frames", folder.string()));
-  auto frames = engine::list_frames(folder);
-  if (frames.empty())
-    throw std::runtime_error(fmt::format("'{}' holds no frames (frame_NNNNN.ply files, as usph run writes)", folder.string()));
-  return frames;
-}
-
-void require_writable(const fs::path& folder) {
-  std::error_code ec;
-  fs::create_directories(folder, ec);
-  if (ec || !fs::is_directory(folder))
-    throw std::runtime_error(fmt::format("cannot create the output folder '{}': {}", folder.string(),
-                                         ec ? ec.message() : "not a folder"));
-  const fs::path probe = folder / ".usph_write_test";
-  std::ofstream out(probe);
-  if (!out) throw std::runtime_error(fmt::format("the output folder '{}' is not writable", folder.string()));
-  out.close();
-  fs::remove(probe, ec);
-}
-
 // Frames per second from the first and last frame times, when the frames carry them.
 double frame_rate(const std::vector<fs::path>& frames, std::optional<double> requested) {
   if (requested) return *requested;
@@ -89,10 +68,10 @@ std::optional<fs::path> find_on_path(const std::string& program) {
 }
 
 FolderSummary render_folder(const FolderOptions& options) {
-  const auto frames = frames_of(options.frames);
+  const auto frames = engine::require_frames(options.frames);
   FolderSummary summary;
   summary.out = options.out.empty() ? options.frames : options.out;
-  require_writable(summary.out);
+  engine::require_writable_folder(summary.out);
   colormap_color(options.settings.colormap, 0);  // an unknown map fails before any work
   Survey survey;
   for (const auto& file : frames) survey.add(engine::read_ply_frame(file), options.settings);
