@@ -1,7 +1,8 @@
-// usph — the command line: plugins, run, graph, validate, conform, render.
+// usph — the command line: plugins, run, graph, validate, conform, render, surface, export.
 #include "conform.hpp"
 #include "progress.hpp"
 #include "render_command.hpp"
+#include "surface_command.hpp"
 #include "plugin_report.hpp"
 #include "registry.hpp"
 #include "runner.hpp"
@@ -215,6 +216,7 @@ int command_run(const RunArguments& args, const std::vector<fs::path>& plugin_pa
     spdlog::info("step size: mean {:.3g} s, min {:.3g} s, max {:.3g} s", summary.step_sum / double(summary.steps_run),
                  summary.smallest_step, summary.largest_step);
   if (status == 0) status = render_preview(args, options, loaded->scene);
+  if (status == 0) status = usph::cli::surface_after_run(loaded->scene, options.output_folder);
   for (const auto& it : simulation->iteration_stats())
     spdlog::info("iteration {}.{}: {:.2f} rounds per step (at most {}), {} of {} steps stopped at the maximum", it.behavior,
                  it.iteration, it.steps ? double(it.rounds) / double(it.steps) : 0.0, it.most_rounds, it.unconverged_steps,
@@ -344,6 +346,11 @@ int main(int argc, char** argv) {
   usph::cli::RenderArguments render_args;
   auto* render_command = usph::cli::add_render_command(app, render_args);
 
+  usph::cli::SurfaceArguments surface_args;
+  auto* surface_command = usph::cli::add_surface_command(app, surface_args);
+  usph::cli::ExportArguments export_args;
+  auto* export_command = usph::cli::add_export_command(app, export_args);
+
   CLI11_PARSE(app, argc, argv);
   spdlog::set_pattern("[%H:%M:%S] %^%l%$ %v");
   spdlog::set_level(verbose ? spdlog::level::debug : spdlog::level::info);
@@ -354,5 +361,7 @@ int main(int argc, char** argv) {
   if (*validate) return command_validate(scene, plugin_path);
   if (*conform_command) return command_conform(conform_args, plugin_path);
   if (*render_command) return usph::cli::command_render(render_args);
+  if (*surface_command) return usph::cli::command_surface(surface_args);
+  if (*export_command) return usph::cli::command_export(export_args);
   return kFailure;
 }

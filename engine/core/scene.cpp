@@ -215,6 +215,45 @@ void read_camera(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
   camera.reject_unknown_keys();
 }
 
+// `output.surface`: true (the defaults) or an object of settings; the instance names it lists
+// are checked against the behaviors by check_surface_instances().
+void read_surface_output(const json& node, const std::string& pointer, SurfaceOutputDesc& out, SceneErrors& errors) {
+  out.pointer = pointer;
+  if (node.is_boolean()) {
+    out.given = node.get<bool>();
+    return;
+  }
+  ObjectReader surface(node, pointer, errors);
+  if (!surface.valid()) return;
+  out.given = true;
+  if (surface.has("radius")) out.radius = surface.number("radius", 1.5, 0.75, 8);
+  if (surface.has("voxel")) out.voxel = surface.number("voxel", 1.0 / 3, 0.05, 1);
+  if (surface.has("smoothing")) out.smoothing = surface.integer("smoothing", 1, 0, 100);
+  out.format = surface.text("format", out.format);
+  if (out.format != "obj" && out.format != "ply")
+    surface.error(surface.at_pointer("format"), fmt::format("unknown mesh format '{}'; expected 'obj' or 'ply'", out.format));
+  out.level_set = surface.boolean("level_set", false);
+  if (surface.has("instances")) {
+    const json& names = surface.at("instances");
+    if (!names.is_array() || !std::all_of(names.begin(), names.end(), [](const json& n) { return n.is_string(); }))
+      surface.error(surface.at_pointer("instances"), "expected an array of behavior instance names");
+    else
+      for (const auto& name : names) out.instances.push_back(name.get<std::string>());
+  }
+  surface.reject_unknown_keys();
+}
+
+void check_surface_instances(const SceneDesc& scene, SceneErrors& errors) {
+  std::vector<std::string> names;
+  for (const auto& b : scene.behaviors) names.push_back(b.name);
+  for (std::size_t k = 0; k < scene.surface.instances.size(); ++k) {
+    const std::string& name = scene.surface.instances[k];
+    if (std::find(names.begin(), names.end(), name) == names.end())
+      errors.add(fmt::format("{}/instances/{}", scene.surface.pointer, k),
+                 fmt::format("no behavior instance '{}' in the scene{}", name, suggest(name, names)));
+  }
+}
+
 void read_output(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
   if (!scene.has("output")) return;
   ObjectReader output(scene.at("output"), scene.at_pointer("output"), errors);
@@ -224,6 +263,9 @@ void read_output(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
   out.checkpoint_every = static_cast<uint64_t>(output.integer("checkpoint_every", 0, 0, 1000000));
   const std::string format = output.text("format", "ply");
   if (format != "ply") output.error(output.at_pointer("format"), fmt::format("unknown format '{}'; expected 'ply'", format));
+  if (output.has("surface")) read_surface_output(output.at("surface"), output.at_pointer("surface"), out.surface, errors);
+  if (out.surface.given && out.dimension != 3)
+    output.error(output.at_pointer("surface"), fmt::format("a surface mesh needs a 3D scene (dimension is {})", out.dimension));
   output.reject_unknown_keys();
 }
 
@@ -857,6 +899,7 @@ SceneDesc read_scene_text(const std::string& text, const std::filesystem::path& 
   read_periodic(scene, out, errors);
   if (out.any_periodic() && errors.empty()) check_sets_in_domain(out, errors);
   read_behaviors(scene, out, errors);
+  check_surface_instances(out, errors);
   scene.reject_unknown_keys();
   return out;
 }

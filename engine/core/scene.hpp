@@ -12,6 +12,7 @@
 #include <filesystem>
 #include <map>
 #include <set>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -96,6 +97,18 @@ struct CameraDesc {
   double fov_degrees = 40;                    // vertical field of view
 };
 
+// `output.surface`: after the run, the frames meshed as `usph surface` does (engine/surface).
+// Unset values keep that command's defaults.
+struct SurfaceOutputDesc {
+  bool given = false;
+  std::optional<double> radius, voxel;  // in spacings
+  std::optional<int> smoothing;
+  std::string format = "obj";           // or "ply"
+  bool level_set = false;               // also surface_NNNNN.vdb
+  std::vector<std::string> instances;   // empty: every particle not fixed
+  std::string pointer;                  // "/output/surface", for messages
+};
+
 struct SceneDesc {
   std::filesystem::path file;
   uint64_t source_hash = 0;  // FNV-1a of the file's bytes: checkpoints must match it
@@ -114,6 +127,7 @@ struct SceneDesc {
   uint64_t checkpoint_every = 0;  // frames between checkpoints; 0: none
   std::filesystem::path output_folder = "out";
   CameraDesc camera;
+  SurfaceOutputDesc surface;
   std::vector<ParticleSetDesc> sets;
   std::vector<BehaviorInstanceDesc> behaviors;
   // Periodic axes (`periodic`) and the domain they repeat over (`domain`, needed by them).
