@@ -56,7 +56,7 @@ double mean_face_height(double r) {
   return sum / (kSamples * kSamples);
 }
 
-void check(const Settings& s) {
+void validate(const Settings& s) {
   if (!(s.spacing > 0)) throw std::invalid_argument(fmt::format("surface: spacing {} must be > 0", s.spacing));
   if (!(s.radius >= 0.75 && s.radius <= 8))
     throw std::invalid_argument(fmt::format("surface: radius {} spacings must be in [0.75, 8]", s.radius));
@@ -69,7 +69,7 @@ void check(const Settings& s) {
 }  // namespace
 
 LevelSetPtr particles_to_level_set(const std::vector<Vec3f>& positions, const Settings& settings) {
-  check(settings);
+  validate(settings);
   initialize_openvdb();
   const double h = settings.spacing, voxel = settings.voxel * h;
   const double erosion = (mean_face_height(settings.radius) - 0.5) * h;

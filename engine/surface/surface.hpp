@@ -30,9 +30,10 @@ struct LevelSet;
 struct LevelSetDeleter { void operator()(LevelSet*) const; };
 using LevelSetPtr = std::unique_ptr<LevelSet, LevelSetDeleter>;
 
-// The particles' level set: spheres of radius `radius` spacings, eroded by radius - 1/2
-// spacings so that a flat surface lies half a spacing beyond the outermost particle centres
-// (each particle stands for a cube of side h), then smoothed.
+// The particles' level set: spheres of radius `radius` spacings, eroded so that the mean of a
+// flat lattice face lies half a spacing beyond the outermost particle centres (each particle
+// stands for a cube of side h), then smoothed. Throws std::invalid_argument for
+// settings out of range.
 LevelSetPtr particles_to_level_set(const std::vector<Vec3f>& positions, const Settings& settings);
 Mesh level_set_to_mesh(const LevelSet& level_set);
 void write_level_set(const LevelSet& level_set, const std::filesystem::path& file);  // .vdb

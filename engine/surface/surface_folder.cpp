@@ -78,13 +78,9 @@ FolderSummary surface_folder(const FolderOptions& options) {
     const engine::PlyFrame frame = engine::read_ply_frame(file);
     if (settings.spacing <= 0) settings.spacing = spacing_of(frame);
     const std::string stem = "surface" + file.stem().string().substr(5);  // frame_00012 -> surface_00012
-    try {
-      const auto level_set = particles_to_level_set(surface_particles(frame, options.instances), settings);
-      write_mesh(level_set_to_mesh(*level_set), summary.out / (stem + "." + options.format), options.format);
-      if (options.level_set) write_level_set(*level_set, summary.out / (stem + ".vdb"));
-    } catch (const std::invalid_argument& e) {
-      throw std::runtime_error(e.what());
-    }
+    const auto level_set = particles_to_level_set(surface_particles(frame, options.instances), settings);
+    write_mesh(level_set_to_mesh(*level_set), summary.out / (stem + "." + options.format), options.format);
+    if (options.level_set) write_level_set(*level_set, summary.out / (stem + ".vdb"));
     ++summary.meshes;
     if (options.on_mesh) options.on_mesh(summary.meshes, frames.size());
   }

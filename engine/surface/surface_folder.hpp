@@ -35,8 +35,9 @@ std::vector<Vec3f> surface_particles(const engine::PlyFrame& frame, const std::v
 // no `volume` field or is flat (2D: z all equal; a surface mesh needs 3D particles).
 double spacing_of(const engine::PlyFrame& frame);
 
-// Throws std::runtime_error with a one-line message: no frames, an unwritable output folder, a
-// frame that cannot be read, a 2D frame, an unknown instance, bad settings.
+// Throws std::runtime_error (std::invalid_argument for bad settings) with a one-line message:
+// no frames, an unwritable output folder, a frame that cannot be read, a 2D frame, an unknown
+// instance.
 FolderSummary surface_folder(const FolderOptions& options);
 
 }  // namespace usph::surface
