@@ -243,3 +243,10 @@ add_test(NAME physics_sand_heap COMMAND usph_physics_tests "--test-case=sand: a 
 add_test(NAME physics_sand_silo COMMAND usph_physics_tests "--test-case=sand: settled in a silo*")
 add_test(NAME conform_sand_pressure COMMAND usph conform $<TARGET_FILE:sand> --set cohesion=100
   --field density=1600 --field pressure=500)
+
+# Sharp density contrasts (plugins/fluid, density_formulation "number"): layering, a 1:10 jump
+# at rest, Rayleigh-Taylor (He, Chen & Zhang 1999).
+target_sources(usph_physics_tests PRIVATE physics/test_densities.cpp)
+add_test(NAME physics_density_jump COMMAND usph_physics_tests "--test-case=density contrast: a 1:10 jump*")
+add_test(NAME physics_layering COMMAND usph_physics_tests "--test-case=density contrast: three fluids*")
+add_test(NAME physics_rayleigh_taylor COMMAND usph_physics_tests "--test-case=rayleigh taylor: bubble and spike*")

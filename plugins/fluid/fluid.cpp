@@ -2,7 +2,9 @@
 //
 // Mass from rest density and rest volume (so a keyed rest density changes buoyancy), density
 // by summation in number-density form (rho_i = m_i sum_j W_ij: fluids of different density
-// meet without spurious interface pressure), Tait equation of state, symmetric pressure force,
+// meet without spurious interface pressure), Tait equation of state, symmetric pressure force
+// (mass form, or with `density_formulation` "number" Solenthaler & Pajarola 2008's from number
+// densities, which keeps 1:10 density jumps sharp and at rest: see Formulation in fluid_cells.hpp),
 // Morris laminar viscosity and Monaghan artificial viscosity. Sums are consistent on the rest
 // lattice: the density sum is divided by the lattice's kernel sum S and the pressure force by
 // its gradient sum G (usph::lattice_sums), so the rest lattice has the rest density and a linear
@@ -33,6 +35,7 @@ using namespace usph_fluid;
 constexpr const char* kDensity = "density";
 constexpr const char* kPressure = "pressure";
 constexpr const char* kViscosity = "kinematic_viscosity";
+constexpr const char* kFormulation = "density_formulation";
 
 // ---- cell batches (fluid_cells.hpp) ----------------------------------------------------------
 
@@ -109,6 +112,7 @@ struct ForceInput {
   usph::Vec3ReadView x, v, wall_gradient, wall_moment, wall_cross;
   usph::ReadView<float> m, volume, rho, p;
   usph::PropertyView<float> weight, rho0, nu, alpha, c;
+  usph::PropertyView<int32_t> formulation;  // Formulation (fluid_cells.hpp)
   float h;             // support radius
   float eta2;          // 0.01 h^2: keeps the viscous terms finite as r -> 0
   float laminar_factor;  // 2 (d + 2), Morris et al. 1997, over its lattice share
@@ -119,7 +123,16 @@ struct ForceInput {
 struct Own {
   usph::Vec3 x, v;
   float rho, rho0, p_over_rho2, nu, alpha, c;
+  float m;
+  bool number;  // the number-density pressure force (Formulation)
 };
+
+// A fluid pair's pressure term before the gradient sum: the mass form -m_j (p_i/rho_i^2 +
+// p_j/rho_j^2), or the number form -(p_i/delta_i^2 + p_j/delta_j^2) / m_i with delta = rho / m.
+inline float pair_pressure(const Own& i, float mj, float pj_over_rho2) {
+  if (!i.number) return -mj * (i.p_over_rho2 + pj_over_rho2);
+  return -(i.p_over_rho2 * i.m * i.m + pj_over_rho2 * mj * mj) * safe_inverse(i.m);
+}
 
 // Fluid-fluid pair: pressure, laminar and artificial viscosity. Returns the acceleration of i
 // and adds its pressure part to `pressure`.
@@ -129,7 +142,7 @@ inline usph::Vec3 fluid_pair(const ForceInput& in, const Own& i, uint32_t j, usp
   const float rhoj = in.rho[j];
   const float inv_rhoj = safe_inverse(rhoj);
   const float pj_over_rho2 = in.p[j] * inv_rhoj * inv_rhoj;
-  const float ps = -mj * (i.p_over_rho2 + pj_over_rho2) / in.gradient;  // (viscous terms: calibrated)
+  const float ps = pair_pressure(i, mj, pj_over_rho2) / in.gradient;  // (viscous terms: calibrated)
   pressure += ps * grad;
   float s = ps;
 
@@ -167,7 +180,7 @@ usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, cons
                               uint32_t i) {
   const float inv_rho = safe_inverse(in.rho[i]);
   const Own own{in.x[i], in.v[i], in.rho[i], in.rho0[i], in.p[i] * inv_rho * inv_rho,
-                in.nu[i], in.alpha[i], in.c[i]};
+                in.nu[i], in.alpha[i], in.c[i], in.m[i], number_form(in.formulation, i)};
   // Walls without particles: the mirrored pressure (p_wall = p_i), so a uniform pressure
   // field is in balance at a wall as it is inside the fluid.
   usph::Vec3 pressure = in.wall_gradient[i] * (-2.0f * own.rho0 * own.p_over_rho2 / in.gradient);
@@ -200,7 +213,7 @@ void pressure_viscosity(const usph::Pass& pass) {
                       pass.read(kPressure), pass.weights(), pass.scalar_property(USPH_PROP_REST_DENSITY),
                       pass.scalar_property(USPH_PROP_VISCOSITY),
                       pass.scalar_property("artificial_viscosity"),
-                      pass.scalar_property(USPH_PROP_SPEED_OF_SOUND),
+                      pass.scalar_property(USPH_PROP_SPEED_OF_SOUND), pass.int_property(kFormulation),
                       h, 0.01f * h * h, lattice.laminar_factor, lattice.sums.gradient};
   const auto acceleration = pass.write_vec3(USPH_FIELD_ACCELERATION);
   const uint32_t begin = pass.begin(), end = pass.end();
@@ -210,7 +223,7 @@ void pressure_viscosity(const usph::Pass& pass) {
     const auto cv = pass.candidates_vec3(USPH_FIELD_VELOCITY);
     const bool uniform = in.nu.uniform() && in.alpha.uniform() && in.c.uniform();
     bool artificial = in.alpha.uniform() ? in.alpha[0] > 0.0f : true;
-    cell_paths().force(ForceCells{cells_of(pass), in.x.x, in.x.y, in.x.z, in.v.x, in.v.y, in.v.z, in.rho.data,
+    ForceCells cells{cells_of(pass), in.x.x, in.x.y, in.x.z, in.v.x, in.v.y, in.v.z, in.rho.data,
                                   in.p.data, in.wall_gradient.x, in.wall_gradient.y, in.wall_gradient.z, in.wall_moment.x, in.wall_moment.y,
                                   in.wall_moment.z, in.wall_cross.x, in.wall_cross.y, in.wall_cross.z, cx.x, cx.y, cx.z, cv.x, cv.y, cv.z, pass.candidates(USPH_FIELD_MASS),
                                   pass.candidates(USPH_FIELD_VOLUME), pass.candidates(kDensity),
@@ -218,7 +231,10 @@ void pressure_viscosity(const usph::Pass& pass) {
                                   acceleration.x, acceleration.y, acceleration.z, in.weight, in.rho0, in.nu,
                                   in.alpha, in.c, uniform, artificial, pass.kernel_type(), h, in.eta2,
                                   in.laminar_factor * in.gradient, h * in.gradient, 1.0f / in.gradient,
-                                  pass.dimension()});
+                                  pass.dimension()};
+    cells.m = in.m.data;
+    cells.formulation = in.formulation;
+    cell_paths().force(cells);
     return;
   }
 
@@ -273,6 +289,12 @@ usph::Behavior declare() {
       .doc("Kinematic viscosity of the laminar (Morris) viscosity term.");
   b.scalar("artificial_viscosity", 0.02).range(0, 1).unit("1")
       .doc("Monaghan artificial viscosity alpha, acting on approaching particles only.");
+  b.enumeration(kFormulation, {"mass", "number"}, kMass)
+      .doc("Pressure force of fluid pairs (the density is the number-density sum m_i sum_j W_ij either way). "
+           "mass: -m_j (p_i/rho_i^2 + p_j/rho_j^2) grad W. number: Solenthaler & Pajarola 2008, "
+           "-(p_i/delta_i^2 + p_j/delta_j^2) grad W / m_i with delta = rho/m, so fluids of very different "
+           "densities (1:10 and beyond) meet at a sharp, stable interface. Each particle's own value decides its "
+           "pairs: give all fluid instances of a scene the same.");
 
   usph::declare_fluid_fields(b);  // density, pressure, kinematic_viscosity
   usph::declare_wall_fields(b);

@@ -78,6 +78,20 @@ inline void extrapolate_into_walls(float c, const float* diagonal, const float* 
   for (unsigned k = 0; k < 3; ++k) a[k] = x[k];
 }
 
+// ---- the pressure force's formulation (property density_formulation) ------------------------
+
+// How a fluid pair's pressure term weighs the pair. Both take the density from the number-density
+// sum rho_i = m_i sum_j W_ij. kMass: the symmetric mass form a_i = -sum_j m_j (p_i/rho_i^2 +
+// p_j/rho_j^2) grad W. kNumber: Solenthaler & Pajarola 2008, from the number densities
+// delta = rho / m: a_i = -(1/m_i) sum_j (p_i/delta_i^2 + p_j/delta_j^2) grad W, which balances a
+// uniform pressure across a density jump (the mass form pushes the light side off the heavy
+// one by the mass ratio). The two agree where neighbors have one mass.
+enum Formulation : int32_t { kMass = 0, kNumber = 1 };
+
+inline bool number_form(usph::PropertyView<int32_t> formulation, uint32_t i) {
+  return formulation.data != nullptr && formulation[i] == kNumber;
+}
+
 // ---- cell batches: what the vector loops of fluid_cells.inc read ----------------------------
 
 struct CellView {
@@ -123,6 +137,10 @@ struct ForceCells {
   float h, eta2, laminar_factor, artificial_h, inv_gradient;
   unsigned dimension;
   uint32_t gather_limit = kCellSlots;  // at most kCellSlots; the tests lower it to reach the fallback
+  // The number-density pressure force (Formulation) needs the own particles' masses; without
+  // `formulation` every particle takes the mass form.
+  const float* m = nullptr;
+  usph::PropertyView<int32_t> formulation{};
 };
 
 #define USPH_SIMD_PATHS_FILE "fluid_cells.inc"

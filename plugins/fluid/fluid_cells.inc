@@ -97,8 +97,10 @@ inline void gather_cell(usph::PropertyView<float> property, const uint32_t* inde
 // One particle's pressure and viscosity forces over the cell's candidates [first, last).
 // kUniform: nu, alpha and c the same on every particle (the three sources are then unused);
 // kArtificial: alpha is not 0 somewhere; kWall: the particle has walls in reach, so its
-// pressure part is summed apart and extrapolated into them (extrapolate_into_walls).
-template <bool kUniform, bool kArtificial, bool kWall, class Kernel, class Nu, class Alpha, class Sound>
+// pressure part is summed apart and extrapolated into them (extrapolate_into_walls);
+// kNumberForm: the particle's fluid pairs take the number-density pressure force (Formulation).
+template <bool kUniform, bool kArtificial, bool kWall, bool kNumberForm = false, class Kernel, class Nu, class Alpha,
+          class Sound>
 void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
                     const Alpha& alpha_at, const Sound& c_at) {
   using F = typename S::F;
@@ -111,6 +113,8 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
   const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
   const F vxi = S::set1(a.vx[i]), vyi = S::set1(a.vy[i]), vzi = S::set1(a.vz[i]);
   const F own_p = S::set1(a.p[i] * inv_rho_i * inv_rho_i), own_rho = S::set1(rho_i);
+  [[maybe_unused]] F own_q = zero, inv_m_i = zero;  // kNumberForm: p_i / delta_i^2 and 1 / m_i
+  if constexpr (kNumberForm) own_q = own_p * S::set1(a.m[i] * a.m[i]), inv_m_i = S::set1(safe_inverse(a.m[i]));
   const F own_nu = S::set1(a.nu[i]), own_alpha = S::set1(a.alpha[i]), own_c = S::set1(a.c[i]);
   // Solid candidates: Psi_j = rho0_i V_j pushes with the own pressure mirrored (p_j = p_i, as the
   // pair term of a fluid neighbor at the same pressure), holds by the own viscosity.
@@ -134,7 +138,14 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
     F nu_ij = own_nu;
     if constexpr (!kUniform) nu_ij = half * (own_nu + nu_at(k));
     // Fluid pair: pressure, Morris laminar viscosity with the mean density, Monaghan.
-    F fluid = S::fma(laminar * nu_ij * inv_rho_mean, mu, -(own_p + pj)) * mj;
+    F fluid;
+    [[maybe_unused]] F number_pressure;  // -(p_i/delta_i^2 + p_j/delta_j^2) / m_i
+    if constexpr (kNumberForm) {
+      number_pressure = -(own_q + pj * mj * mj) * inv_m_i;
+      fluid = S::fma(laminar * nu_ij * inv_rho_mean * mu, mj, number_pressure);
+    } else {
+      fluid = S::fma(laminar * nu_ij * inv_rho_mean, mu, -(own_p + pj)) * mj;
+    }
     if constexpr (kArtificial) {
       F alpha_ij = own_alpha, c_ij = own_c;
       if constexpr (!kUniform) {
@@ -152,7 +163,10 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
     ay = S::fma(s, dy, ay);
     az = S::fma(s, dz, az);
     if constexpr (kWall) {
-      const F pressure = S::select(is_fluid, -(own_p + pj) * mj, -(psi * own_p2)) * gradient;
+      F fluid_pressure;
+      if constexpr (kNumberForm) fluid_pressure = number_pressure;
+      else fluid_pressure = -(own_p + pj) * mj;
+      const F pressure = S::select(is_fluid, fluid_pressure, -(psi * own_p2)) * gradient;
       px = S::fma(pressure, dx, px);
       py = S::fma(pressure, dy, py);
       pz = S::fma(pressure, dz, pz);
@@ -179,10 +193,24 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
   a.az[i] += scale * total[2];
 }
 
+// force_particle in the number-density form (density_formulation "number").
+template <bool kUniform, bool kArtificial, class Kernel, class Nu, class Alpha, class Sound>
+[[gnu::noinline]] void force_one_number(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last,
+                                        const Nu& nu_at, const Alpha& alpha_at, const Sound& c_at) {
+  if (a.wall_mxx[i] + a.wall_myy[i] + a.wall_mzz[i] > 0.0f)
+    force_particle<kUniform, kArtificial, true, true>(a, W, i, first, last, nu_at, alpha_at, c_at);
+  else
+    force_particle<kUniform, kArtificial, false, true>(a, W, i, first, last, nu_at, alpha_at, c_at);
+}
+
 // force_particle for particle i, with its pressure extrapolated into walls where it has any.
 template <bool kUniform, bool kArtificial, class Kernel, class Nu, class Alpha, class Sound>
 inline void force_one(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
                       const Alpha& alpha_at, const Sound& c_at) {
+  if (number_form(a.formulation, i)) {
+    force_one_number<kUniform, kArtificial>(a, W, i, first, last, nu_at, alpha_at, c_at);
+    return;
+  }
   if (a.wall_mxx[i] + a.wall_myy[i] + a.wall_mzz[i] > 0.0f)
     force_particle<kUniform, kArtificial, true>(a, W, i, first, last, nu_at, alpha_at, c_at);
   else
