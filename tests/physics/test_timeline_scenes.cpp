@@ -3,6 +3,7 @@
 #include "measure.hpp"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <functional>
 #include <numeric>
@@ -27,22 +28,38 @@ engine::BehaviorInstanceDesc& instance(engine::SceneDesc& scene, const std::stri
 
 }  // namespace
 
+// Three fluids 3000 / 2000 / 1000 layered in a tank (number-density pressure force), settled;
+// from 0.5 s to 1.5 s the bottom's rest density is keyed down to 1000 and the top's up to 3000,
+// and Rayleigh-Taylor fingers carry them past each other and past the middle one.
 TEST_CASE("densities (paper Fig. 5): keyed rest densities make the outer fluids trade places") {
   auto loaded = test::load_scene(test::scene_dir / "densities.json");
   engine::Simulation sim(loaded.scene);
-  // At rest before the keys start (t < 0.5 s): heavy below light.
+  // At rest before the keys start (t < 0.5 s): in order, speeds of millimetres per second.
   while (sim.time() < 0.5) sim.step();
-  const double bottom_before = mean(test::sample(sim, "bottom").y), top_before = mean(test::sample(sim, "top").y);
-  CHECK(bottom_before < top_before);
+  const auto heights = [&] {
+    return std::array<double, 3>{mean(test::sample(sim, "bottom").y), mean(test::sample(sim, "middle").y),
+                                 mean(test::sample(sim, "top").y)};
+  };
+  const auto before = heights();
+  CHECK(before[0] < before[1]);
+  CHECK(before[1] < before[2]);
+  double speed = 0;
+  for (const char* set : {"bottom", "middle", "top"}) {
+    const auto s = test::sample(sim, set);
+    speed = std::max(speed, *std::max_element(s.speed.begin(), s.speed.end()));
+  }
+  CHECK(speed < 0.01 * std::sqrt(9.81 * 0.3));
   while (sim.time() < loaded.scene.end_time) sim.step();
-  const double bottom_after = mean(test::sample(sim, "bottom").y), top_after = mean(test::sample(sim, "top").y);
-  MESSAGE("centre of mass heights: bottom " << bottom_before << " -> " << bottom_after << " m, top " << top_before
-                                            << " -> " << top_after << " m");
-  // Rayleigh-Taylor: the fluid made heavy sinks below the one made light.
-  CHECK(top_after < bottom_after);
+  const auto after = heights();
+  MESSAGE("centre of mass heights: bottom " << before[0] << " -> " << after[0] << " m, middle " << before[1] << " -> "
+                                            << after[1] << " m, top " << before[2] << " -> " << after[2] << " m; speed "
+                                            << speed << " m/s at 0.5 s");
+  // Rayleigh-Taylor: the fluid made heavy sinks below the middle one, the one made light rises above it.
+  CHECK(after[2] < after[1]);
+  CHECK(after[1] < after[0]);
   // The fluid's masses follow the keyed rest density (mass = rest_density x volume).
   const auto top = test::sample(sim, "top");
-  CHECK(top.mass[0] == doctest::Approx(1500 * 0.01 * 0.01).epsilon(1e-5));
+  CHECK(top.mass[0] == doctest::Approx(3000 * 0.01 * 0.01).epsilon(1e-5));
 }
 
 TEST_CASE("water to honey: the front slows once honey dominates") {

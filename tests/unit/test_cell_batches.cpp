@@ -346,8 +346,13 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
     for (int k = 0; k < 6; ++k) wall_m[k][i] = moment[k];
   }
   enum class Props { uniform, per_particle_equal, per_particle_varied };
+  // A 1:10 mixture for the number-density pressure force: every third particle ten times heavier.
+  std::vector<float> mass_mixed(m);
+  for (uint32_t i = 0; i < n; i += 3) mass_mixed[i] *= 10.0f;
+  const int32_t number = usph_fluid::kNumber;
   const auto run = [&](usph::simd::Level level, Props props = Props::uniform,
-                       uint32_t gather_limit = usph_fluid::kCellSlots) {
+                       uint32_t gather_limit = usph_fluid::kCellSlots, bool number_form = false, bool mixed = false) {
+    const std::vector<float>& m_used = mixed ? mass_mixed : m;
     const usph_fluid::CellPaths paths = usph_fluid::cell_paths_for(level);
     const bool varied = props == Props::per_particle_varied, uniform = props == Props::uniform;
     const usph::PropertyView<float> nu_view = uniform ? viscosity : usph::PropertyView<float>{(varied ? nu_varied : nu_each).data(), 1};
@@ -367,6 +372,7 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
       const uint32_t last = std::min(search.cell_count(), first + 8);
       NeighborSearch::PackSource weight_source = pos(w.data(), true);
       weight_source.pad = 0;
+      [[maybe_unused]] const auto& m = m_used;
       const NeighborSearch::PackSource density_sources[] = {pos(p.x.data(), true), pos(p.y.data(), true),
                                                             pos(p.z.data(), true), pos(V.data(), false), weight_source};
       auto k = search.pack(first, last, density_sources, 5);
@@ -380,6 +386,7 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
       const uint32_t last = std::min(search.cell_count(), first + 8);
       NeighborSearch::PackSource weight_source = pos(w.data(), true);
       weight_source.pad = 0;
+      const auto& m = m_used;
       const NeighborSearch::PackSource force_sources[] = {
           pos(p.x.data(), true), pos(p.y.data(), true), pos(p.z.data(), true), pos(u.data(), false),
           pos(v.data(), false),  pos(q.data(), false),  pos(m.data(), false),  pos(V.data(), false),
@@ -387,13 +394,16 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
       auto k = search.pack(first, last, force_sources, 11);
       const auto col = [&](int s) { return reinterpret_cast<const float*>(k.columns[s]); };
       const usph_fluid::CellView cells{last - first, search.cell_starts() + first, k.slot_begin};
-      paths.force(usph_fluid::ForceCells{cells, p.x.data(), p.y.data(), p.z.data(), u.data(), v.data(), q.data(),
+      usph_fluid::ForceCells force{cells, p.x.data(), p.y.data(), p.z.data(), u.data(), v.data(), q.data(),
                                          r.rho.data(), r.pressure.data(), wall_gx.data(), wall_gy.data(), wall_gz.data(), wall_m[0].data(),
                                          wall_m[1].data(), wall_m[2].data(), wall_m[3].data(), wall_m[4].data(),
                                          wall_m[5].data(), col(0), col(1), col(2), col(3), col(4), col(5),
                                          col(6), col(7), col(8), col(9), col(10), k.index, r.ax.data(), r.ay.data(),
                                          r.az.data(), weights, rest, nu_view, alpha_view, c_view, uniform, true,
-                                         USPH_KERNEL_CUBIC_SPLINE, h, 0.01f * h * h, 10.0f, h, 1.0f, 3, gather_limit});
+                                         USPH_KERNEL_CUBIC_SPLINE, h, 0.01f * h * h, 10.0f, h, 1.0f, 3, gather_limit};
+      force.m = m.data();
+      if (number_form) force.formulation = usph::PropertyView<int32_t>{&number, 0};
+      paths.force(force);
     }
     return r;
   };
@@ -441,6 +451,25 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
     CHECK(max_relative(varied_reference.ax, fallback.ax) < 1e-4);
     CHECK(max_relative(varied_reference.ay, fallback.ay) < 1e-4);
     CHECK(max_relative(varied_reference.az, fallback.az) < 1e-4);
+  }
+  // The number-density pressure force (density_formulation "number"): where every particle has
+  // one mass it is the mass form's within round-off; with a 1:10 mixture of masses it differs,
+  // and agrees across the paths.
+  const Result number_mixed = run(usph::simd::Level::portable, Props::uniform, usph_fluid::kCellSlots, true, true);
+  const Result mass_mixed_result = run(usph::simd::Level::portable, Props::uniform, usph_fluid::kCellSlots, false, true);
+  CHECK(max_relative(number_mixed.ay, mass_mixed_result.ay) > 1e-2);
+  for (usph::simd::Level level : {usph::simd::Level::portable, usph::simd::Level::avx2, usph::simd::Level::avx512}) {
+    if (static_cast<int>(level) > static_cast<int>(best)) continue;
+    INFO("path " << usph::simd::level_name(level) << ", number form");
+    const Result same_mass = run(level, Props::uniform, usph_fluid::kCellSlots, true), plain = run(level);
+    CHECK(max_relative(plain.ax, same_mass.ax) < 1e-5);
+    CHECK(max_relative(plain.ay, same_mass.ay) < 1e-5);
+    CHECK(max_relative(plain.az, same_mass.az) < 1e-5);
+    const Result r = run(level, Props::per_particle_varied, usph_fluid::kCellSlots, true, true);
+    const Result reference_r = run(usph::simd::Level::portable, Props::per_particle_varied, usph_fluid::kCellSlots, true, true);
+    CHECK(max_relative(reference_r.ax, r.ax) < 1e-4);
+    CHECK(max_relative(reference_r.ay, r.ay) < 1e-4);
+    CHECK(max_relative(reference_r.az, r.az) < 1e-4);
   }
 }
 
