@@ -101,7 +101,7 @@ inline void gather_cell(usph::PropertyView<float> property, const uint32_t* inde
 // kNumberForm: the particle's fluid pairs take the number-density pressure force (Formulation).
 template <bool kUniform, bool kArtificial, bool kWall, bool kNumberForm = false, class Kernel, class Nu, class Alpha,
           class Sound>
-void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
+[[gnu::always_inline]] inline void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
                     const Alpha& alpha_at, const Sound& c_at) {
   using F = typename S::F;
   const F zero = S::zero(), half = S::set1(0.5f);
@@ -204,10 +204,12 @@ template <bool kUniform, bool kArtificial, class Kernel, class Nu, class Alpha, 
 }
 
 // force_particle for particle i, with its pressure extrapolated into walls where it has any.
-template <bool kUniform, bool kArtificial, class Kernel, class Nu, class Alpha, class Sound>
-inline void force_one(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
+// kAnyNumber: some particle of the batch takes the number form (else none, as by default: the
+// default path has no test per particle).
+template <bool kUniform, bool kArtificial, bool kAnyNumber, class Kernel, class Nu, class Alpha, class Sound>
+[[gnu::always_inline]] inline void force_one(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
                       const Alpha& alpha_at, const Sound& c_at) {
-  if (number_form(a.formulation, i)) {
+  if (kAnyNumber && number_form(a.formulation, i)) {
     force_one_number<kUniform, kArtificial>(a, W, i, first, last, nu_at, alpha_at, c_at);
     return;
   }
@@ -217,7 +219,7 @@ inline void force_one(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t
     force_particle<kUniform, kArtificial, false>(a, W, i, first, last, nu_at, alpha_at, c_at);
 }
 
-template <bool kUniform, bool kArtificial, class Kernel>
+template <bool kUniform, bool kArtificial, bool kAnyNumber, class Kernel>
 void force_loop(const ForceCells& a, const Kernel& W) {
   alignas(64) float cell_nu[kUniform ? 1 : kCellSlots];
   alignas(64) float cell_alpha[kUniform || !kArtificial ? 1 : kCellSlots];
@@ -228,7 +230,7 @@ void force_loop(const ForceCells& a, const Kernel& W) {
     if (kUniform || last - first > std::min(a.gather_limit, kCellSlots)) {
       const ByIndex nu{a.nu, a.cindex}, alpha{a.alpha, a.cindex}, sound{a.c, a.cindex};
       for (uint32_t i = begin; i < end; ++i)
-        if (a.weight[i] != 0.0f) force_one<kUniform, kArtificial>(a, W, i, first, last, nu, alpha, sound);
+        if (a.weight[i] != 0.0f) force_one<kUniform, kArtificial, kAnyNumber>(a, W, i, first, last, nu, alpha, sound);
       continue;
     }
     if constexpr (!kUniform) {
@@ -239,20 +241,33 @@ void force_loop(const ForceCells& a, const Kernel& W) {
       }
       const FromCell nu{cell_nu, first}, alpha{cell_alpha, first}, sound{cell_c, first};
       for (uint32_t i = begin; i < end; ++i)
-        if (a.weight[i] != 0.0f) force_one<kUniform, kArtificial>(a, W, i, first, last, nu, alpha, sound);
+        if (a.weight[i] != 0.0f) force_one<kUniform, kArtificial, kAnyNumber>(a, W, i, first, last, nu, alpha, sound);
     }
   }
 }
 
+template <bool kAnyNumber, class Kernel>
+void force_kernel_formulation(const ForceCells& a, const Kernel& W) {
+  if (a.uniform) {
+    if (a.artificial) force_loop<true, true, kAnyNumber>(a, W);
+    else force_loop<true, false, kAnyNumber>(a, W);
+  } else {
+    if (a.artificial) force_loop<false, true, kAnyNumber>(a, W);
+    else force_loop<false, false, kAnyNumber>(a, W);
+  }
+}
+
+// Batches with number-form particles: out of line, so the default path compiles as before.
+template <class Kernel>
+[[gnu::noinline]] void force_kernel_any_number(const ForceCells& a, const Kernel& W) {
+  force_kernel_formulation<true>(a, W);
+}
+
 template <class Kernel>
 void force_kernel(const ForceCells& a, const Kernel& W) {
-  if (a.uniform) {
-    if (a.artificial) force_loop<true, true>(a, W);
-    else force_loop<true, false>(a, W);
-  } else {
-    if (a.artificial) force_loop<false, true>(a, W);
-    else force_loop<false, false>(a, W);
-  }
+  const bool none = a.formulation.data == nullptr || (a.formulation.uniform() && a.formulation[0] != kNumber);
+  if (none) force_kernel_formulation<false>(a, W);
+  else force_kernel_any_number(a, W);
 }
 
 inline void density_cells(const DensityCells& a) {
