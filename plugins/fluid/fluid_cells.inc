@@ -101,7 +101,7 @@ inline void gather_cell(usph::PropertyView<float> property, const uint32_t* inde
 // kNumberForm: the particle's fluid pairs take the number-density pressure force (Formulation).
 template <bool kUniform, bool kArtificial, bool kWall, bool kNumberForm = false, class Kernel, class Nu, class Alpha,
           class Sound>
-[[gnu::always_inline]] inline void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
+void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
                     const Alpha& alpha_at, const Sound& c_at) {
   using F = typename S::F;
   const F zero = S::zero(), half = S::set1(0.5f);
