@@ -258,3 +258,9 @@ target_link_libraries(usph_surface_tests PRIVATE usph_surface doctest::doctest $
 add_test(NAME surface_unit COMMAND usph_surface_tests)
 add_test(NAME cli_surface COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_surface.sh $<TARGET_FILE:usph>
   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/surface_work)
+# Sharp density contrasts (plugins/fluid, density_formulation "number"): layering, a 1:10 jump
+# at rest, Rayleigh-Taylor (He, Chen & Zhang 1999).
+target_sources(usph_physics_tests PRIVATE physics/test_densities.cpp)
+add_test(NAME physics_density_jump COMMAND usph_physics_tests "--test-case=density contrast: a 1:10 jump*")
+add_test(NAME physics_layering COMMAND usph_physics_tests "--test-case=density contrast: three fluids*")
+add_test(NAME physics_rayleigh_taylor COMMAND usph_physics_tests "--test-case=rayleigh taylor: bubble and spike*")
