@@ -5,6 +5,7 @@ find_package(fmt REQUIRED)
 find_package(nlohmann_json 3.10 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(tinyobjloader REQUIRED)  # OBJ frames of animations (Debian: libtinyobjloader-dev)
 
 # The engine as a library, so tests drive the same code the CLI does.
 add_library(usph_engine STATIC
@@ -12,6 +13,9 @@ add_library(usph_engine STATIC
   core/neighbor_search.cpp
   core/ply_writer.cpp
   core/ply_reader.cpp
+  core/animation.cpp
+  core/animated_sets.cpp
+  core/own_radius.cpp
   core/registry.cpp
   core/plugin_report.cpp
   core/scene.cpp
@@ -34,6 +38,7 @@ add_library(usph_engine STATIC
 target_include_directories(usph_engine PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/core ${CMAKE_CURRENT_SOURCE_DIR}/conform)
 target_link_libraries(usph_engine PUBLIC usph::sdk TBB::tbb Boost::filesystem spdlog::spdlog
   fmt::fmt nlohmann_json::nlohmann_json Eigen3::Eigen ${CMAKE_DL_LIBS})
+target_link_libraries(usph_engine PRIVATE tinyobjloader::tinyobjloader)
 target_compile_definitions(usph_engine PUBLIC USPH_VERSION="${PROJECT_VERSION}"
   USPH_PLUGIN_DIR_RELATIVE="${USPH_PLUGIN_DIR}" USPH_BIN_DIR_RELATIVE="${CMAKE_INSTALL_BINDIR}")
 

@@ -51,12 +51,12 @@ add_executable(usph_physics_tests physics/main.cpp physics/test_hydrostatic.cpp 
   physics/test_rest_density.cpp physics/test_settle.cpp physics/test_fade.cpp physics/test_poiseuille.cpp
   physics/test_dam_break_convergence.cpp physics/test_emitter.cpp physics/test_reference_strain.cpp
   physics/test_implicit_diffusion.cpp physics/test_rigid.cpp physics/test_elastic.cpp physics/test_surface_tension.cpp
-  physics/test_cloth.cpp physics/test_dfsph.cpp)
+  physics/test_cloth.cpp physics/test_dfsph.cpp physics/test_control.cpp)
 target_link_libraries(usph_physics_tests PRIVATE usph_engine doctest::doctest)
 target_compile_definitions(usph_physics_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 target_include_directories(usph_physics_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
 add_dependencies(usph_physics_tests gravity fluid boundary box_walls heat_source emitter reference_strain implicit_diffusion
-  rigid elastic surface_tension interface_tension cloth pin dfsph)
+  rigid elastic surface_tension interface_tension cloth pin dfsph control)
 add_test(NAME physics_hydrostatic COMMAND usph_physics_tests "--test-case=hydrostatic column:*")
 add_test(NAME physics_hydrostatic_box_walls COMMAND usph_physics_tests "--test-case=hydrostatic column with box walls*")
 add_test(NAME physics_hydrostatic_obstacle COMMAND usph_physics_tests "--test-case=hydrostatic column around*")
@@ -72,6 +72,10 @@ add_test(NAME physics_settle COMMAND usph_physics_tests "--test-case=settling: *
 add_test(NAME physics_settle_holds COMMAND usph_physics_tests "--test-case=settling holds*")
 add_test(NAME physics_poiseuille COMMAND usph_physics_tests "--test-case=poiseuille*")
 add_test(NAME physics_emitter_flux COMMAND usph_physics_tests "--test-case=emitter:*")
+add_test(NAME physics_animation COMMAND usph_physics_tests "--test-case=animation:*")
+add_test(NAME physics_control_volume COMMAND usph_physics_tests "--test-case=control: control particles take up no volume*")
+add_test(NAME physics_control_off COMMAND usph_physics_tests "--test-case=control: attraction_strength 0*")
+add_test(NAME physics_control_circle COMMAND usph_physics_tests "--test-case=control: a fluid blob follows*")
 add_test(NAME physics_reference_strain COMMAND usph_physics_tests "--test-case=reference_strain:*")
 add_test(NAME scene_densities COMMAND usph_physics_tests "--test-case=densities*")
 add_test(NAME scene_water_to_honey COMMAND usph_physics_tests "--test-case=water to honey*")

@@ -292,7 +292,8 @@ PassGraph PassGraph::build(const std::vector<const BehaviorType*>& types, const 
 float PassGraph::max_radius_factor() const {
   float factor = 0;
   for (const GraphNode& n : nodes_)
-    if (n.pass->kind == USPH_PASS_NEIGHBOR) factor = std::max(factor, n.pass->radius_factor);
+    if (n.pass->kind == USPH_PASS_NEIGHBOR && n.pass->radius_property.empty())  // (1.2: those search on their own)
+      factor = std::max(factor, n.pass->radius_factor);
   return factor;
 }
 

@@ -221,7 +221,21 @@ PassDecl read_pass(const usph_pass_decl& declared, const std::string& where) {
     d.accesses.push_back(std::move(access));
   }
   read_pass_1_1(p, d, at);
+  d.radius_property = text(p.radius_property);
+  if (!d.radius_property.empty() && (d.kind != USPH_PASS_NEIGHBOR || (d.flags & (USPH_PASS_CELL_BATCHES | USPH_PASS_ON_WEIGHT_RISE | USPH_PASS_ON_WEIGHT_FALL))))
+    refuse(LoadRule::types, "{}: a radius property is for neighbor passes on neighbor lists (no cell batches, no weight transitions)", at);
   return d;
+}
+
+// ABI 1.2: a pass's radius property is a scalar property of its behavior.
+void require_scalar_radius_properties(const BehaviorType& type, const std::string& at) {
+  for (const PassDecl& pass : type.passes) {
+    if (pass.radius_property.empty()) continue;
+    const int k = type.find_property(pass.radius_property);
+    if (k < 0 || type.properties[k].type != USPH_PROP_SCALAR)
+      refuse(LoadRule::types, "{}: pass '{}': radius property '{}' is not a scalar property of the behavior", at, pass.name,
+             pass.radius_property);
+  }
 }
 
 IterationDecl read_iteration(const usph_iteration_decl& declared, const BehaviorType& type, const std::string& where) {
@@ -298,6 +312,7 @@ std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& declared, 
   require_unique(type->fields, at, "field");
   require_unique(type->passes, at, "pass");
   require_int_cluster_fields(*type, at);
+  require_scalar_radius_properties(*type, at);
   if (type->passes.empty()) refuse(LoadRule::types, "{}: declares no pass", at);
   type->time_step_bound = b.time_step_bound;
   // 1.2 members may sit in a 1.1 struct's tail padding: read only from plugins of 1.2 on.

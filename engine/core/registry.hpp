@@ -55,6 +55,8 @@ struct PassDecl {
   uint32_t cluster_state_count = 0;
   usph_pass_fn reduce = nullptr;
   usph_cluster_update_fn update = nullptr;
+  // ABI 1.2: a scalar property giving the search radius (support radii) of this pass's own lists
+  std::string radius_property;
 };
 
 // ABI 1.1: passes of a behavior repeated until converged.

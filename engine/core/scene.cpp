@@ -321,7 +321,50 @@ void read_shell(ObjectReader& shape, ParticleSetDesc& out, int dimension, SceneE
   }
 }
 
-void read_shape(ObjectReader& set, ParticleSetDesc& out, int dimension, SceneErrors& errors) {
+// `animation`: a sequence of frames (see animation.hpp), read and sampled now, so a missing or
+// malformed frame is an error before the run, naming the file.
+void read_animation(ObjectReader& set, ParticleSetDesc& out, const SceneDesc& scene, SceneErrors& errors) {
+  ObjectReader shape(set.at("animation"), set.at_pointer("animation"), errors);
+  if (!shape.valid()) return;
+  out.shape = ShapeKind::animation;
+  AnimationDesc desc;
+  desc.folder = scene.file.parent_path();
+  desc.pattern = shape.text("frames", "", true);
+  desc.first_frame = shape.integer("first_frame", 0, 0, 100000000);
+  desc.frame_count = shape.integer("frame_count", 0, 0, 1000000);
+  desc.frame_rate = shape.number("frame_rate", desc.frame_rate, 0, 1e6, true);
+  desc.loop = shape.boolean("loop", false);
+  desc.kinematic = shape.boolean("kinematic", true);
+  desc.spacing = shape.number("spacing", 0, 0, 1e6);
+  out.fixed = desc.kinematic;  // the engine moves the particles along the frames
+  const std::string sample = shape.text("sample", "surface");
+  if (sample == "surface") desc.sampling = AnimationSampling::surface;
+  else if (sample == "volume") desc.sampling = AnimationSampling::volume;
+  else if (sample == "vertices") desc.sampling = AnimationSampling::vertices;
+  else shape.error(shape.at_pointer("sample"), fmt::format("unknown sampling '{}'{}", sample, suggest(sample, {"surface", "volume", "vertices"})));
+  const std::size_t errors_before = errors.size();
+  shape.reject_unknown_keys();
+  if (errors.size() != errors_before || desc.pattern.empty() || !(scene.spacing > 0)) return;
+  try {
+    auto animation = std::make_shared<Animation>(Animation::load(desc, scene.spacing, scene.dimension));
+    const auto rest = animation->rest_positions();
+    out.min = out.max = rest.front();
+    for (const auto& p : rest)
+      for (int c = 0; c < 3; ++c) out.min[c] = std::min(out.min[c], p[c]), out.max[c] = std::max(out.max[c], p[c]);
+    out.animation = std::move(animation);
+  } catch (const std::invalid_argument& e) {
+    shape.error(shape.at_pointer("frames"), e.what());
+  }
+}
+
+void read_shape(ObjectReader& set, ParticleSetDesc& out, const SceneDesc& scene, SceneErrors& errors) {
+  const int dimension = scene.dimension;
+  if (set.has("animation")) {
+    for (const char* other : {"box", "sphere", "container", "cylinder", "sheet", "shell", "empty"})
+      if (set.has(other)) set.error(set.pointer(), fmt::format("more than one shape: 'animation' and '{}'", other));
+    read_animation(set, out, scene, errors);
+    return;
+  }
   const std::vector<std::string> shapes = {"box", "sphere", "container", "cylinder", "sheet", "shell"};
   int found = 0;
   for (const auto& name : shapes) found += set.has(name) ? 1 : 0;
@@ -333,7 +376,7 @@ void read_shape(ObjectReader& set, ParticleSetDesc& out, int dimension, SceneErr
     if (empty || found == 0) return;
   }
   if (found != 1) {
-    set.error(set.pointer(), found == 0 ? "missing shape: expected one of 'box', 'sphere', 'container', 'cylinder', 'sheet', 'shell' (or 'empty': true)"
+    set.error(set.pointer(), found == 0 ? "missing shape: expected one of 'box', 'sphere', 'container', 'cylinder', 'sheet', 'shell', 'animation' (or 'empty': true)"
                                         : "more than one shape: give one of 'box', 'sphere', 'container', 'cylinder', 'sheet', 'shell'");
     return;
   }
@@ -425,7 +468,7 @@ void read_periodic(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
 // onto others.
 void check_sets_in_domain(const SceneDesc& out, SceneErrors& errors) {
   for (const ParticleSetDesc& set : out.sets) {
-    if (set.shape == ShapeKind::none) continue;  // emitted particles: the emitter's business
+    if (set.shape == ShapeKind::none || set.shape == ShapeKind::animation) continue;  // emitted or animated: not a fixed extent
     Vec3d lo = set.min, hi = set.max;
     for (int a = 0; a < out.dimension; ++a) {
       if (set.shape == ShapeKind::sphere) lo[a] = set.center[a] - set.radius, hi[a] = set.center[a] + set.radius;
@@ -461,10 +504,13 @@ void read_sets(ObjectReader& scene, SceneDesc& out, SceneErrors& errors) {
     d.name = set.text("name", fmt::format("set{}", k), true);
     for (const auto& other : out.sets)
       if (other.name == d.name) set.error(set.at_pointer("name"), fmt::format("duplicate particle set name '{}'", d.name));
-    read_shape(set, d, out.dimension, errors);
+    read_shape(set, d, out, errors);
     d.density = set.number("density", d.density, 0, 1e6, true);
     d.velocity = set.vec("velocity", d.velocity, out.dimension);
+    if (d.shape == ShapeKind::animation && d.fixed && set.has("fixed") && !set.boolean("fixed", true))
+      set.error(set.at_pointer("fixed"), "an animated set is kinematic (the engine moves it along its frames): it cannot be 'fixed': false");
     d.fixed = set.boolean("fixed", d.fixed);
+    d.volume = set.number("volume", d.volume, 0, 1e6);
     if (set.has("fields")) {
       ObjectReader fields(set.at("fields"), set.at_pointer("fields"), errors);
       if (fields.valid())

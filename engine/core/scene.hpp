@@ -3,6 +3,7 @@
 // in one pass rather than stopping at the first.
 #pragma once
 
+#include "animation.hpp"
 #include "registry.hpp"
 #include "timeline.hpp"
 
@@ -11,6 +12,7 @@
 #include <array>
 #include <filesystem>
 #include <map>
+#include <memory>
 #include <set>
 #include <string>
 #include <vector>
@@ -42,7 +44,7 @@ class SceneErrors {
   std::map<std::string, std::set<std::string>> known_keys_;
 };
 
-enum class ShapeKind { box, sphere, container, cylinder, sheet, shell, none };  // none: `empty`, filled by emit passes
+enum class ShapeKind { box, sphere, container, cylinder, sheet, shell, none, animation };  // none: `empty`, filled by emit passes
 
 // A box or a sphere of space: a track's region's form, also a `shell`'s parts and openings.
 struct Region {
@@ -67,6 +69,10 @@ struct ParticleSetDesc {
   bool fixed = false;                // not integrated
   std::vector<std::pair<std::string, double>> field_values;  // initial values of named fields
   std::vector<Region> parts, openings;  // shell: walls `layers` deep around the union of parts, none in openings
+  // `animation`: the sampled sequence that moves the set's particles (kinematic: fixed, their
+  // position and velocity set by the engine every step); loaded by read_scene.
+  std::shared_ptr<const Animation> animation;
+  double volume = -1;  // m^3 per particle; < 0: spacing^dimension. 0: takes up no volume (control particles)
 };
 
 // One property value of an instance: numbers (scalar, int, bool, enum index, vec3) or a string;

@@ -98,6 +98,7 @@ Simulation::Simulation(const SceneDesc& scene) : scene_(scene), share_candidates
   check_tracks_select_particles();
   check_set_minimums();
   set_up_lifecycle();
+  set_up_animated_sets();
   step_durations_.reserve(1 << 16);
   prepare();
 }
@@ -115,6 +116,7 @@ void Simulation::refuse_field_clashes() const {
 }
 
 // Two sets sharing space put particles on top of each other, which no SPH force resolves.
+// Sets of particles that take up no volume ("volume": 0: control particles) share space freely.
 void Simulation::check_overlaps() {
   const float radius = static_cast<float>(0.5 * scene_.spacing);
   const unsigned dim = static_cast<unsigned>(scene_.dimension);
@@ -131,6 +133,7 @@ void Simulation::check_overlaps() {
       if (set[i] == set[j]) continue;
       const auto& a = scene_.sets[set[i]];
       const auto& b = scene_.sets[set[j]];
+      if (a.volume == 0 || b.volume == 0) continue;
       throw std::invalid_argument(fmt::format("{}:{}: particle set '{}' overlaps particle set '{}' near ({:.4g}, {:.4g}, {:.4g}); sets must not share space",
                                               scene_.file.string(), a.pointer, a.name, b.name, p.x[i], p.y[i], p.z[i]));
     }
@@ -316,7 +319,7 @@ bool takes_cells(const GraphNode& node, bool lists_forced) {
 NeighborNeeds neighbor_needs(const PassGraph& graph, bool lists_forced) {
   NeighborNeeds needs;
   for (const GraphNode& node : graph.nodes())
-    if (node.pass->kind == USPH_PASS_NEIGHBOR && !runs_on_transitions(*node.pass))
+    if (node.pass->kind == USPH_PASS_NEIGHBOR && !runs_on_transitions(*node.pass) && node.pass->radius_property.empty())
       (takes_cells(node, lists_forced) ? needs.cells : needs.lists) = true;
   return needs;
 }
@@ -412,6 +415,7 @@ void Simulation::prepare_contexts(double dt) {
                         static_cast<unsigned>(scene_.dimension), needs, lists_built_, cells_built_);
     times_.neighbor_search += seconds_since(start);
   }
+  build_own_lists();
   if (!cells_built_) return;
 
   // Cell batches: per cell-batch pass, the arrays its candidates are packed from.
@@ -638,6 +642,9 @@ void Simulation::run_group(const PassGroup& group) {
             // Cells where the pass's type has no weight need no candidates (it skips their particles).
             batch = cell_batch(search_, first, last, packing_[node], field_views_[node], views.data(),
                                &cell_active_[graph_node.slot], types);
+          } else if (!graph_node.pass->radius_property.empty()) {
+            batch.neighbor_offsets = own_search_.offsets();
+            batch.neighbor_indices = own_search_.indices();
           } else if (lists_built_) {
             batch.neighbor_offsets = search_.offsets();
             batch.neighbor_indices = search_.indices();
@@ -685,6 +692,9 @@ void Simulation::run_group(const PassGroup& group) {
         batch.reduction = batch_reduction(node, b);
         const auto start = Clock::now();
         const GraphNode& graph_node = graph_.nodes()[node];
+        const bool own = !graph_node.pass->radius_property.empty();
+        batch.neighbor_offsets = own ? own_search_.offsets() : search_.offsets();
+        batch.neighbor_indices = own ? own_search_.indices() : search_.indices();
         InFlight::enter(running, graph_node.type, graph_node.pass->name.c_str(), batch.begin, batch.end,
                         start.time_since_epoch().count());
         const uint32_t status = graph_node.pass->run(&contexts_[node], &batch, &message);
@@ -1167,6 +1177,7 @@ void Simulation::step() {
     last_dt_ = dt;
     ++steps_;
   }
+  if (!animated_.empty()) move_animated_sets();  // where the animation has them at the new time
   const double duration = seconds_since(start);
   times_.total += duration;
   step_durations_.push_back(duration);

@@ -214,6 +214,12 @@ class Simulation {
   SceneDesc scene_;
   ParticleStore particles_;
   NeighborSearch search_;
+  // ABI 1.2: the lists of passes with a radius property, at the largest radius they ask for
+  // (own_radius.cpp), so the other passes keep their search radius.
+  NeighborSearch own_search_;
+  float own_radius_ = 0;  // of the last build; 0: no such pass
+  float own_search_radius() const;
+  void build_own_lists();
   std::unique_ptr<Blender> blender_;
   std::vector<int> scheduled_types_;  // blender type indices, by the graph's slot index
   std::vector<int> active_scratch_;
@@ -330,6 +336,14 @@ class Simulation {
     std::vector<float> set_weight;
   };
   std::vector<Emitter> emitters_;
+  // Animated sets (animated_sets.cpp): their particles, ids first_id.., follow the animation.
+  struct AnimatedSet {
+    const Animation* animation = nullptr;
+    uint32_t first_id = 0;
+  };
+  std::vector<AnimatedSet> animated_;
+  void set_up_animated_sets();
+  void move_animated_sets();  // to the animation at time_: positions and velocities
   uint64_t next_id_ = 0;
   uint64_t created_ = 0, removed_ = 0;
   int expired_ = -1;                     // the shared field `expired`, when a behavior declares it

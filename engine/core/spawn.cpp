@@ -101,6 +101,9 @@ void visit_set(const ParticleSetDesc& set, double s, int dim, const Visit& visit
         if (dx * dx + dz * dz <= set.radius * set.radius) visit(p);
       });
       return;
+    case ShapeKind::animation:
+      for (const auto& p : set.animation->rest_positions()) visit(p);
+      return;
     case ShapeKind::none:
       return;
     case ShapeKind::sheet:
@@ -152,6 +155,7 @@ double approximate_particle_count(const SceneDesc& scene) {
       case ShapeKind::cylinder: count += inner * (d == 3 ? 0.785398 : 1.0); break;  // pi r^2 h over its box's 4 r^2 h
       case ShapeKind::sheet: count += length(set.edge_u) / s * (d == 3 ? length(set.edge_v) / s : 1.0); break;
       case ShapeKind::shell: count += outer - inner; break;  // walls about as many as a container's of its bounds
+      case ShapeKind::animation: count += set.animation ? double(set.animation->size()) : 0.0; break;
       case ShapeKind::none: break;
     }
   }
@@ -190,10 +194,11 @@ void initialize_set_particles(const SceneDesc& scene, std::size_t k, ParticleSto
   const int velocity = particles.find(USPH_FIELD_VELOCITY), mass = particles.find(USPH_FIELD_MASS);
   const int id = particles.find(USPH_FIELD_ID), volume_field = particles.find(USPH_FIELD_VOLUME);
   const int set_field = particles.find(USPH_FIELD_SET), fixed = particles.find(USPH_FIELD_FIXED);
-  const double volume = std::pow(scene.spacing, scene.dimension);
+  const double lattice_volume = std::pow(scene.spacing, scene.dimension);
+  const double volume = set.volume >= 0 ? set.volume : lattice_volume;
   for (uint32_t i = first; i < particles.size(); ++i) {
     for (int c = 0; c < 3; ++c) particles.floats(velocity, c)[i] = static_cast<float>(set.velocity[c]);
-    particles.floats(mass)[i] = static_cast<float>(set.density * volume);
+    particles.floats(mass)[i] = static_cast<float>(set.density * lattice_volume);
     particles.floats(volume_field)[i] = static_cast<float>(volume);
     particles.ints(id)[i] = static_cast<int32_t>(first_id + (i - first));
     particles.ints(set_field)[i] = static_cast<int32_t>(k);

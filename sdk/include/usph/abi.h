@@ -14,7 +14,7 @@
  *     the engine keeps the library loaded while anything made from it exists.
  *   - Nothing crosses per particle or per pair: passes receive batches (ranges of particles,
  *     with neighbor lists, cells with packed candidates, or cluster members) and loop themselves.
- *   - Members marked "1.1" were appended in ABI 1.1. The host reads a plugin's struct only up to
+ *   - Members marked "1.1" (and "1.2") were appended in ABI 1.1 (1.2). The host reads a plugin's struct only up to
  *     the struct_size it declares and gives the missing members their zero value, which always
  *     means "as in 1.0". A plugin reads a host struct's 1.1 members only when the struct_size the
  *     host wrote covers them (USPH_HAS_MEMBER).
@@ -279,6 +279,14 @@ typedef struct usph_pass_decl {
   uint32_t cluster_state_count;
   usph_pass_fn reduce;               /* member chunk by member chunk; required with reduction_count */
   usph_cluster_update_fn update;     /* once per cluster after the reduction; may be NULL */
+  /* 1.2 */
+  /* Neighbor passes: the name of a scalar property of the behavior that gives this pass's search
+   * radius in support radii (the largest blended value over the particles the behavior is on,
+   * each step; in (0, 8]): a pass that reaches farther than the others (control particles reach
+   * twice the support). The engine builds this pass its own neighbor lists at that radius, so
+   * every other pass keeps its search; the pass takes lists (not cell batches) and radius_factor
+   * is not used. NULL: the search radius is radius_factor, as in 1.1. */
+  const char* radius_property;
 } usph_pass_decl;
 
 /* 1.1: passes of one behavior repeated as a group until converged (an incompressible solver's

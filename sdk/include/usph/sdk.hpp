@@ -638,6 +638,9 @@ class PassBuilder {
     return *this;
   }
   PassBuilder& radius_factor(float f) { d_.radius_factor = f; return *this; }
+  // 1.2: the search radius, in support radii, is the value of this scalar property (the largest
+  // over the particles the behavior is on); the pass gets neighbor lists of its own at it.
+  PassBuilder& radius_property(const char* property) { d_.radius_property = pool_.keep(property); return *this; }
   PassBuilder& cluster_field(std::string field) {
     d_.cluster_field = pool_.keep(std::move(field));
     return *this;

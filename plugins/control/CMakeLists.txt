@@ -1,0 +1,6 @@
+cmake_minimum_required(VERSION 3.25)
+project(usph_control LANGUAGES CXX)
+if(NOT TARGET usph::sdk)
+  find_package(usph 0.1 REQUIRED)
+endif()
+usph_add_behavior_plugin(control SOURCES control.cpp)
