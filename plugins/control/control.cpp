@@ -67,7 +67,7 @@ void steer(const usph::Pass& pass) {
     const float w = weight[i];
     if (w == 0.0f || (alpha[i] == 0.0f && beta[i] == 0.0f)) continue;  // not steered: adds nothing
     const int32_t control = pass.find_set(set_name[i]);
-    if (control < 0) throw usph::PassError(std::string("control_set '") + set_name[i] + "' names no particle set of the scene");
+    if (control < 0) continue;  // no such set in the scene: nothing steers it
     const float H = range[i] * pass.support_radius();
     const Steering s = usph::with_kernel(pass.kernel_type(), H, pass.dimension(), [&](const auto& W) {
       return gather(pass, i, control, W, 1.0f / W.value(0.0f));
@@ -109,7 +109,7 @@ usph::Behavior declare() {
       .doc("Rate beta at which a particle's velocity relaxes to that of the control particles in reach.");
   b.scalar(kSupportRange, 2).range(0.5, 8).unit("1")
       .doc("Reach of the control particles in support radii (the paper: 2); the pass's own neighbor radius.");
-  b.string(kControlSet, "control").doc("Name of the particle set whose particles are the control particles.");
+  b.string(kControlSet, "control").doc("Name of the particle set whose particles are the control particles (none such: no steering).");
   b.pass("steer", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
       .reads_neighbors(USPH_FIELD_POSITION)
       .reads_neighbors(USPH_FIELD_VELOCITY)

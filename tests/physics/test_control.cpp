@@ -271,3 +271,4 @@ TEST_CASE("control: a fluid blob follows a target moving at 0.5 m/s along a circ
   check_follows(0.005, 2000, 90);
   check_follows(0.0065, 500, 40);
 }
+
