@@ -14,7 +14,7 @@
  *     the engine keeps the library loaded while anything made from it exists.
  *   - Nothing crosses per particle or per pair: passes receive batches (ranges of particles,
  *     with neighbor lists, cells with packed candidates, or cluster members) and loop themselves.
- *   - Members marked "1.1" (and "1.2") were appended in ABI 1.1 (1.2). The host reads a plugin's struct only up to
+ *   - Members marked "1.1" were appended in ABI 1.1. The host reads a plugin's struct only up to
  *     the struct_size it declares and gives the missing members their zero value, which always
  *     means "as in 1.0". A plugin reads a host struct's 1.1 members only when the struct_size the
  *     host wrote covers them (USPH_HAS_MEMBER).
