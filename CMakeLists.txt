@@ -9,6 +9,9 @@ if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
 endif()
 
 option(USPH_BUILD_TESTS "Build the test suite" ON)
+# OpenVDB's templates take most of a build's compile time; the checked builds (.ci/run) leave
+# them out. OFF: `usph surface`, `usph export` and a scene's output.surface are refused.
+option(USPH_WITH_SURFACE "Build surface meshes and viewer exports (usph surface, usph export; OpenVDB)" ON)
 option(USPH_FUZZ "Build the scene-loader fuzz target (clang and libFuzzer; see tests/fuzz/)" OFF)
 # USPH_SANITIZE=address,undefined | thread: checked builds (README, "Checked builds").
 include(cmake/Sanitizers.cmake)

@@ -43,10 +43,14 @@ target_compile_definitions(usph_engine PUBLIC USPH_VERSION="${PROJECT_VERSION}"
   USPH_PLUGIN_DIR_RELATIVE="${USPH_PLUGIN_DIR}" USPH_BIN_DIR_RELATIVE="${CMAKE_INSTALL_BINDIR}")
 
 add_subdirectory(render)
-add_subdirectory(surface)
 
 add_executable(usph cli/main.cpp cli/progress.cpp cli/render_command.cpp cli/surface_command.cpp)
 # usph::usph in the package too, so a plugin's own tests run `usph conform` through the target.
 add_executable(usph::usph ALIAS usph)
-target_link_libraries(usph PRIVATE usph_engine usph_render usph_surface CLI11::CLI11)
+target_link_libraries(usph PRIVATE usph_engine usph_render CLI11::CLI11)
+if(USPH_WITH_SURFACE)
+  add_subdirectory(surface)
+  target_link_libraries(usph PRIVATE usph_surface)
+  target_compile_definitions(usph PRIVATE USPH_WITH_SURFACE=1)
+endif()
 install(TARGETS usph EXPORT usphTargets RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})

@@ -255,13 +255,19 @@ add_test(NAME conform_sand_pressure COMMAND usph conform $<TARGET_FILE:sand> --s
 
 # Surface meshes and viewer formats (usph surface, usph export; engine/surface, OpenVDB):
 # their own binary, outside usph_unit_tests (ThreadSanitizer): OpenVDB is not instrumented.
-add_executable(usph_surface_tests unit/main.cpp unit/test_surface.cpp unit/test_viewer_files.cpp)
-find_package(Imath CONFIG REQUIRED)  # OpenVDB's headers, to read the points back
-target_include_directories(usph_surface_tests SYSTEM PRIVATE ${OPENVDB_INCLUDE_DIR})
-target_link_libraries(usph_surface_tests PRIVATE usph_surface doctest::doctest ${OPENVDB_LIBRARY} Imath::Imath)
-add_test(NAME surface_unit COMMAND usph_surface_tests)
-add_test(NAME cli_surface COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_surface.sh $<TARGET_FILE:usph>
-  ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/surface_work)
+if(USPH_WITH_SURFACE)
+  add_executable(usph_surface_tests unit/main.cpp unit/test_surface.cpp unit/test_viewer_files.cpp)
+  find_package(Imath CONFIG REQUIRED)  # OpenVDB's headers, to read the points back
+  target_include_directories(usph_surface_tests SYSTEM PRIVATE ${OPENVDB_INCLUDE_DIR})
+  target_link_libraries(usph_surface_tests PRIVATE usph_surface doctest::doctest ${OPENVDB_LIBRARY} Imath::Imath)
+  add_test(NAME surface_unit COMMAND usph_surface_tests)
+  add_test(NAME cli_surface COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_surface.sh $<TARGET_FILE:usph>
+    ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/surface_work)
+else()
+  # Built without them (the checked builds): the commands and the scene key are refused, named.
+  add_test(NAME cli_without_surface COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_without_surface.sh
+    $<TARGET_FILE:usph> ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/without_surface_work)
+endif()
 # Sharp density contrasts (plugins/fluid, density_formulation "number"): layering, a 1:10 jump
 # at rest, Rayleigh-Taylor (He, Chen & Zhang 1999).
 target_sources(usph_physics_tests PRIVATE physics/test_densities.cpp)

@@ -164,6 +164,10 @@ extern "C" void on_stop_signal(int) { request_stop(); }
 int command_run(const RunArguments& args, const std::vector<fs::path>& plugin_path) {
   auto loaded = load_scene(args.scene, plugin_path);
   if (!loaded) return kFailure;
+  if (const auto why = usph::cli::surface_refusal(loaded->scene); !why.empty()) {
+    print_error(fmt::format("{}:/output/surface: {}", args.scene.string(), why));
+    return kFailure;
+  }
   if (!fits_in_memory(loaded->scene, args.force)) return kFailure;
   const int threads = args.threads > 0 ? args.threads : tbb::info::default_concurrency();
   tbb::global_control parallelism(tbb::global_control::max_allowed_parallelism, std::size_t(threads));

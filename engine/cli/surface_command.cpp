@@ -1,8 +1,10 @@
 #include "surface_command.hpp"
 
-#include "export_folder.hpp"
 #include "progress.hpp"
+#ifdef USPH_WITH_SURFACE
+#include "export_folder.hpp"
 #include "surface_folder.hpp"
+#endif
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -11,6 +13,8 @@
 
 namespace usph::cli {
 namespace {
+
+#ifdef USPH_WITH_SURFACE
 
 // "meshing frame 3/40" in place on a terminal; nothing otherwise.
 std::function<void(std::size_t, std::size_t)> counter(const char* what) {
@@ -35,6 +39,15 @@ template <typename T>
 void set_if(const std::optional<T>& value, T& target) {
   if (value) target = *value;
 }
+#else
+constexpr const char* kBuiltWithout =
+    "this usph was built without surface meshes and viewer exports (CMake option USPH_WITH_SURFACE=OFF)";
+
+int refuse(const char* command) {
+  fmt::print(stderr, "usph: error: {}: {}\n", command, kBuiltWithout);
+  return 1;
+}
+#endif
 
 }  // namespace
 
@@ -67,6 +80,16 @@ CLI::App* add_export_command(CLI::App& app, ExportArguments& args) {
   return command;
 }
 
+std::string surface_refusal(const engine::SceneDesc& scene) {
+#ifdef USPH_WITH_SURFACE
+  (void)scene;
+  return {};
+#else
+  return scene.surface.given ? kBuiltWithout : "";
+#endif
+}
+
+#ifdef USPH_WITH_SURFACE
 int command_surface(const SurfaceArguments& args) {
   const int threads = args.threads > 0 ? args.threads : tbb::info::default_concurrency();
   tbb::global_control parallelism(tbb::global_control::max_allowed_parallelism, std::size_t(threads));
@@ -117,5 +140,13 @@ int command_export(const ExportArguments& args) {
     return 1;
   }
 }
+
+#else
+int command_surface(const SurfaceArguments&) { return refuse("surface"); }
+int surface_after_run(const engine::SceneDesc& scene, const std::filesystem::path&) {
+  return scene.surface.given ? refuse("output.surface") : 0;
+}
+int command_export(const ExportArguments&) { return refuse("export"); }
+#endif
 
 }  // namespace usph::cli

@@ -35,6 +35,8 @@ CLI::App* add_export_command(CLI::App& app, ExportArguments& args);
 // Return the exit status; errors printed as "usph: error: ...".
 int command_surface(const SurfaceArguments& args);
 int command_export(const ExportArguments& args);
+// Empty, or why this build cannot do what the scene's output.surface asks (checked before a run).
+std::string surface_refusal(const engine::SceneDesc& scene);
 // After `usph run`: the frames in `frames` meshed as the scene's output.surface asks, if it does.
 int surface_after_run(const engine::SceneDesc& scene, const std::filesystem::path& frames);
 
