@@ -102,9 +102,10 @@ inline void gather_cell(usph::PropertyView<float> property, const uint32_t* inde
 // kUniform: nu, alpha and c the same on every particle (the three sources are then unused);
 // kArtificial: alpha is not 0 somewhere; kWall: the particle has walls in reach, so its
 // pressure part is summed apart and extrapolated into them (extrapolate_into_walls);
-// kNumberForm: the particle's fluid pairs take the number-density pressure force (Formulation).
-template <bool kUniform, bool kArtificial, bool kWall, bool kNumberForm = false, class Kernel, class Nu, class Alpha,
-          class Sound>
+// kNumberForm: the particle's fluid pairs take the number-density pressure force (Formulation);
+// kSolids: some candidate may be a solid (else every particle is fluid: no Akinci terms, the same sums).
+template <bool kUniform, bool kArtificial, bool kWall, bool kNumberForm = false, bool kSolids = true, class Kernel,
+          class Nu, class Alpha, class Sound>
 void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
                     const Alpha& alpha_at, const Sound& c_at) {
   using F = typename S::F;
@@ -158,10 +159,17 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
       const F pi_ij = alpha_ij * c_ij * h * mu * inv_rho_mean;  // = -Pi_ij
       fluid = fluid + S::select(S::lt(vx, zero), mj * pi_ij, zero);
     }
-    const F psi = rho0 * S::load(a.cvolume + k);
-    const F solid = psi * S::fma(solid_viscous, mu, -own_p2);
-    const auto is_fluid = S::gt(S::load(a.cweight + k), zero);
-    const F s = S::select(is_fluid, fluid, solid) * gradient;
+    // Padding slots (weight 0, far away) add 0 either way: their gradient factor is 0.
+    [[maybe_unused]] F psi = zero;
+    [[maybe_unused]] typename S::M is_fluid{};
+    F s = fluid;
+    if constexpr (kSolids) {
+      psi = rho0 * S::load(a.cvolume + k);
+      const F solid = psi * S::fma(solid_viscous, mu, -own_p2);
+      is_fluid = S::gt(S::load(a.cweight + k), zero);
+      s = S::select(is_fluid, fluid, solid);
+    }
+    s = s * gradient;
     ax = S::fma(s, dx, ax);
     ay = S::fma(s, dy, ay);
     az = S::fma(s, dz, az);
@@ -169,7 +177,9 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
       F fluid_pressure;
       if constexpr (kNumberForm) fluid_pressure = number_pressure;
       else fluid_pressure = -(own_p + pj) * mj;
-      const F pressure = S::select(is_fluid, fluid_pressure, -(psi * own_p2)) * gradient;
+      F pressure = fluid_pressure;
+      if constexpr (kSolids) pressure = S::select(is_fluid, fluid_pressure, -(psi * own_p2));
+      pressure = pressure * gradient;
       px = S::fma(pressure, dx, px);
       py = S::fma(pressure, dy, py);
       pz = S::fma(pressure, dz, pz);
@@ -209,7 +219,7 @@ template <bool kUniform, bool kArtificial, class Kernel, class Nu, class Alpha, 
 // force_particle for particle i, with its pressure extrapolated into walls where it has any.
 // kAnyNumber: some particle of the batch takes the number form (else none, as by default: the
 // default path has no test per particle).
-template <bool kUniform, bool kArtificial, bool kAnyNumber, class Kernel, class Nu, class Alpha, class Sound>
+template <bool kUniform, bool kArtificial, bool kAnyNumber, bool kSolids, class Kernel, class Nu, class Alpha, class Sound>
 [[gnu::always_inline]] inline void force_one(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last, const Nu& nu_at,
                       const Alpha& alpha_at, const Sound& c_at) {
   if (kAnyNumber && number_form(a.formulation, i)) {
@@ -217,12 +227,12 @@ template <bool kUniform, bool kArtificial, bool kAnyNumber, class Kernel, class 
     return;
   }
   if (a.wall_mxx[i] + a.wall_myy[i] + a.wall_mzz[i] > 0.0f)
-    force_particle<kUniform, kArtificial, true>(a, W, i, first, last, nu_at, alpha_at, c_at);
+    force_particle<kUniform, kArtificial, true, false, kSolids>(a, W, i, first, last, nu_at, alpha_at, c_at);
   else
-    force_particle<kUniform, kArtificial, false>(a, W, i, first, last, nu_at, alpha_at, c_at);
+    force_particle<kUniform, kArtificial, false, false, kSolids>(a, W, i, first, last, nu_at, alpha_at, c_at);
 }
 
-template <bool kUniform, bool kArtificial, bool kAnyNumber, class Kernel>
+template <bool kUniform, bool kArtificial, bool kAnyNumber, bool kSolids, class Kernel>
 void force_loop(const ForceCells& a, const Kernel& W) {
   alignas(64) float cell_nu[kUniform ? 1 : kCellSlots];
   alignas(64) float cell_alpha[kUniform || !kArtificial ? 1 : kCellSlots];
@@ -233,7 +243,7 @@ void force_loop(const ForceCells& a, const Kernel& W) {
     if (kUniform || last - first > std::min(a.gather_limit, kCellSlots)) {
       const ByIndex nu{a.nu, a.cindex}, alpha{a.alpha, a.cindex}, sound{a.c, a.cindex};
       for (uint32_t i = begin; i < end; ++i)
-        if (a.weight[i] != 0.0f) force_one<kUniform, kArtificial, kAnyNumber>(a, W, i, first, last, nu, alpha, sound);
+        if (a.weight[i] != 0.0f) force_one<kUniform, kArtificial, kAnyNumber, kSolids>(a, W, i, first, last, nu, alpha, sound);
       continue;
     }
     if constexpr (!kUniform) {
@@ -244,33 +254,37 @@ void force_loop(const ForceCells& a, const Kernel& W) {
       }
       const FromCell nu{cell_nu, first}, alpha{cell_alpha, first}, sound{cell_c, first};
       for (uint32_t i = begin; i < end; ++i)
-        if (a.weight[i] != 0.0f) force_one<kUniform, kArtificial, kAnyNumber>(a, W, i, first, last, nu, alpha, sound);
+        if (a.weight[i] != 0.0f) force_one<kUniform, kArtificial, kAnyNumber, kSolids>(a, W, i, first, last, nu, alpha, sound);
     }
   }
 }
 
-template <bool kAnyNumber, class Kernel>
+template <bool kAnyNumber, bool kSolids, class Kernel>
 void force_kernel_formulation(const ForceCells& a, const Kernel& W) {
   if (a.uniform) {
-    if (a.artificial) force_loop<true, true, kAnyNumber>(a, W);
-    else force_loop<true, false, kAnyNumber>(a, W);
+    if (a.artificial) force_loop<true, true, kAnyNumber, kSolids>(a, W);
+    else force_loop<true, false, kAnyNumber, kSolids>(a, W);
   } else {
-    if (a.artificial) force_loop<false, true, kAnyNumber>(a, W);
-    else force_loop<false, false, kAnyNumber>(a, W);
+    if (a.artificial) force_loop<false, true, kAnyNumber, kSolids>(a, W);
+    else force_loop<false, false, kAnyNumber, kSolids>(a, W);
   }
 }
 
 // Batches with number-form particles: out of line, so the default path compiles as before.
 template <class Kernel>
 [[gnu::noinline]] void force_kernel_any_number(const ForceCells& a, const Kernel& W) {
-  force_kernel_formulation<true>(a, W);
+  force_kernel_formulation<true, true>(a, W);
 }
 
 template <class Kernel>
 void force_kernel(const ForceCells& a, const Kernel& W) {
   const bool none = a.formulation.data == nullptr || (a.formulation.uniform() && a.formulation[0] != kNumber);
-  if (none) force_kernel_formulation<false>(a, W);
-  else force_kernel_any_number(a, W);
+  // The fluid on every particle with one weight: every candidate is fluid (the common case, a
+  // scene of one fluid with walls as volume maps).
+  const bool all_fluid = a.weight.uniform() && a.weight[0] > 0.0f;
+  if (!none) force_kernel_any_number(a, W);
+  else if (all_fluid) force_kernel_formulation<false, false>(a, W);
+  else force_kernel_formulation<false, true>(a, W);
 }
 
 inline void density_cells(const DensityCells& a) {

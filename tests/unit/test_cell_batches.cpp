@@ -350,8 +350,18 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
   std::vector<float> mass_mixed(m);
   for (uint32_t i = 0; i < n; i += 3) mass_mixed[i] *= 10.0f;
   const int32_t number = usph_fluid::kNumber;
+  // All fluid: the floor is fluid too, by one uniform weight (the loops then leave out the solid
+  // terms) or by a weight per particle.
+  enum class AllFluid { no, uniform, per_particle };
+  const float one = 1.0f;
+  const std::vector<float> ones(n, 1.0f);
   const auto run = [&](usph::simd::Level level, Props props = Props::uniform,
-                       uint32_t gather_limit = usph_fluid::kCellSlots, bool number_form = false, bool mixed = false) {
+                       uint32_t gather_limit = usph_fluid::kCellSlots, bool number_form = false, bool mixed = false,
+                       AllFluid all_fluid = AllFluid::no) {
+    const usph::PropertyView<float> weights_used = all_fluid == AllFluid::no        ? weights
+                                                   : all_fluid == AllFluid::uniform ? usph::PropertyView<float>{&one, 0}
+                                                                                    : usph::PropertyView<float>{ones.data(), 1};
+    const std::vector<float>& w_used = all_fluid == AllFluid::no ? w : ones;
     const std::vector<float>& m_used = mixed ? mass_mixed : m;
     const usph_fluid::CellPaths paths = usph_fluid::cell_paths_for(level);
     const bool varied = props == Props::per_particle_varied, uniform = props == Props::uniform;
@@ -370,7 +380,7 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
     };
     for (uint32_t first = 0; first < search.cell_count(); first += 8) {
       const uint32_t last = std::min(search.cell_count(), first + 8);
-      NeighborSearch::PackSource weight_source = pos(w.data(), true);
+      NeighborSearch::PackSource weight_source = pos(w_used.data(), true);
       weight_source.pad = 0;
       [[maybe_unused]] const auto& m = m_used;
       const NeighborSearch::PackSource density_sources[] = {pos(p.x.data(), true), pos(p.y.data(), true),
@@ -379,14 +389,14 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
       const auto col = [&](int s) { return reinterpret_cast<const float*>(k.columns[s]); };
       const usph_fluid::CellView cells{last - first, search.cell_starts() + first, k.slot_begin};
       usph_fluid::DensityCells density{cells, p.x.data(), p.y.data(), p.z.data(), m.data(), col(0), col(1), col(2),
-                                       col(3), col(4), wall.data(), r.rho.data(), r.pressure.data(), weights, rest, sound,
+                                       col(3), col(4), wall.data(), r.rho.data(), r.pressure.data(), weights_used, rest, sound,
                                        exponent, USPH_KERNEL_CUBIC_SPLINE, h, 1.0f, 3};
       density.p_over_rho2 = r.p_over_rho2.data();
       paths.density(density);
     }
     for (uint32_t first = 0; first < search.cell_count(); first += 8) {
       const uint32_t last = std::min(search.cell_count(), first + 8);
-      NeighborSearch::PackSource weight_source = pos(w.data(), true);
+      NeighborSearch::PackSource weight_source = pos(w_used.data(), true);
       weight_source.pad = 0;
       const auto& m = m_used;
       const NeighborSearch::PackSource force_sources[] = {
@@ -401,7 +411,7 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
                                          wall_m[1].data(), wall_m[2].data(), wall_m[3].data(), wall_m[4].data(),
                                          wall_m[5].data(), col(0), col(1), col(2), col(3), col(4), col(5),
                                          col(6), col(7), col(8), col(9), col(10), k.index, r.ax.data(), r.ay.data(),
-                                         r.az.data(), weights, rest, nu_view, alpha_view, c_view, uniform, true,
+                                         r.az.data(), weights_used, rest, nu_view, alpha_view, c_view, uniform, true,
                                          USPH_KERNEL_CUBIC_SPLINE, h, 0.01f * h * h, 10.0f, h, 1.0f, 3, gather_limit};
       force.m = m.data();
       if (number_form) force.formulation = usph::PropertyView<int32_t>{&number, 0};
@@ -421,6 +431,21 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
   CHECK(*std::max_element(reference.rho.begin(), reference.rho.end()) > 500.0f);  // the loops did run
   unsetenv("USPH_SIMD");
   const usph::simd::Level best = usph::simd::best_level();
+  // Every particle fluid by one weight (no solid terms in the loops) or by one per particle (solid
+  // terms selected away): the same sums on every path, within the round-off of the compiler fusing
+  // multiply-adds differently in the two instantiations.
+  for (usph::simd::Level level : {usph::simd::Level::portable, usph::simd::Level::avx2, usph::simd::Level::avx512}) {
+    if (static_cast<int>(level) > static_cast<int>(best)) continue;
+    INFO("all fluid, path " << usph::simd::level_name(level));
+    const auto all = [&](AllFluid how) {
+      return run(level, Props::uniform, usph_fluid::kCellSlots, false, false, how);
+    };
+    const Result by_one = all(AllFluid::uniform), by_each = all(AllFluid::per_particle);
+    CHECK(max_relative(by_each.ax, by_one.ax) < 1e-6);
+    CHECK(max_relative(by_each.ay, by_one.ay) < 1e-6);
+    CHECK(max_relative(by_each.az, by_one.az) < 1e-6);
+    CHECK(max_relative(reference.ay, by_one.ay) > 1e-3);  // the floor's terms did change
+  }
   for (usph::simd::Level level : {usph::simd::Level::avx2, usph::simd::Level::avx512}) {
     if (static_cast<int>(level) > static_cast<int>(best)) continue;
     INFO("path " << usph::simd::level_name(level));
