@@ -36,8 +36,6 @@ constexpr const char* kDensity = "density";
 constexpr const char* kPressure = "pressure";
 constexpr const char* kViscosity = "kinematic_viscosity";
 constexpr const char* kFormulation = "density_formulation";
-// p / rho^2, the density pass's by-product the force pass gathers instead of the pressure.
-constexpr const char* kPressureTerm = "pressure_over_density_squared";
 
 // ---- cell batches (fluid_cells.hpp) ----------------------------------------------------------
 
@@ -74,7 +72,6 @@ void density(const usph::Pass& pass) {
   const auto wall = pass.read(USPH_FIELD_WALL_VOLUME);
   const auto rho = pass.write(kDensity);
   const auto p = pass.write(kPressure);
-  const auto q = pass.write(kPressureTerm);
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
   const auto c = pass.scalar_property(USPH_PROP_SPEED_OF_SOUND);
   const auto gamma = pass.scalar_property("exponent");
@@ -84,12 +81,10 @@ void density(const usph::Pass& pass) {
 
   if (pass.cell_count() > 0) {
     const auto cx = pass.candidates_vec3(USPH_FIELD_POSITION);
-    DensityCells cells{cells_of(pass), x.x, x.y, x.z, m.data, cx.x, cx.y, cx.z,
-                       pass.candidates(USPH_FIELD_VOLUME), pass.candidate_weights(), wall.data, rho.data,
-                       p.data, weight, rho0, c, gamma, pass.kernel_type(), pass.support_radius(),
-                       inv_lattice_sum, pass.dimension()};
-    cells.p_over_rho2 = q.data;
-    cell_paths().density(cells);
+    cell_paths().density(DensityCells{cells_of(pass), x.x, x.y, x.z, m.data, cx.x, cx.y, cx.z,
+                                      pass.candidates(USPH_FIELD_VOLUME), pass.candidate_weights(), wall.data, rho.data,
+                                      p.data, weight, rho0, c, gamma, pass.kernel_type(), pass.support_radius(),
+                                      inv_lattice_sum, pass.dimension()});
     return;
   }
   usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
@@ -106,8 +101,6 @@ void density(const usph::Pass& pass) {
       const float sum = (m[i] * fluid + rho0[i] * (solid + wall[i])) * inv_lattice_sum;
       rho[i] = sum;
       p[i] = tait_pressure(sum, rho0[i], c[i], gamma[i]);
-      const float inv_rho = safe_inverse(sum);
-      q[i] = p[i] * inv_rho * inv_rho;
     }
   });
 }
@@ -117,7 +110,7 @@ void density(const usph::Pass& pass) {
 // Views and per-batch constants of the force pass, taken once per batch.
 struct ForceInput {
   usph::Vec3ReadView x, v, wall_gradient, wall_moment, wall_cross;
-  usph::ReadView<float> m, volume, rho, q;  // q = p / rho^2
+  usph::ReadView<float> m, volume, rho, p;
   usph::PropertyView<float> weight, rho0, nu, alpha, c;
   usph::PropertyView<int32_t> formulation;  // Formulation (fluid_cells.hpp)
   float h;             // support radius
@@ -147,7 +140,8 @@ inline usph::Vec3 fluid_pair(const ForceInput& in, const Own& i, uint32_t j, usp
                              float r2, usph::Vec3 grad, usph::Vec3& pressure) {
   const float mj = in.m[j];
   const float rhoj = in.rho[j];
-  const float pj_over_rho2 = in.q[j];
+  const float inv_rhoj = safe_inverse(rhoj);
+  const float pj_over_rho2 = in.p[j] * inv_rhoj * inv_rhoj;
   const float ps = pair_pressure(i, mj, pj_over_rho2) / in.gradient;  // (viscous terms: calibrated)
   pressure += ps * grad;
   float s = ps;
@@ -185,7 +179,7 @@ template <class Kernel>
 usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, const Kernel& W,
                               uint32_t i) {
   const float inv_rho = safe_inverse(in.rho[i]);
-  const Own own{in.x[i], in.v[i], in.rho[i], in.rho0[i], in.q[i],
+  const Own own{in.x[i], in.v[i], in.rho[i], in.rho0[i], in.p[i] * inv_rho * inv_rho,
                 in.nu[i], in.alpha[i], in.c[i], in.m[i], number_form(in.formulation, i)};
   // Walls without particles: the mirrored pressure (p_wall = p_i), so a uniform pressure
   // field is in balance at a wall as it is inside the fluid.
@@ -216,7 +210,7 @@ void pressure_viscosity(const usph::Pass& pass) {
   const ForceInput in{pass.read_vec3(USPH_FIELD_POSITION), pass.read_vec3(USPH_FIELD_VELOCITY),
                       pass.read_vec3(USPH_FIELD_WALL_GRADIENT), pass.read_vec3(USPH_FIELD_WALL_MOMENT),
                       pass.read_vec3(USPH_FIELD_WALL_MOMENT_CROSS), pass.read(USPH_FIELD_MASS), pass.read(USPH_FIELD_VOLUME), pass.read(kDensity),
-                      pass.read(kPressureTerm), pass.weights(), pass.scalar_property(USPH_PROP_REST_DENSITY),
+                      pass.read(kPressure), pass.weights(), pass.scalar_property(USPH_PROP_REST_DENSITY),
                       pass.scalar_property(USPH_PROP_VISCOSITY),
                       pass.scalar_property("artificial_viscosity"),
                       pass.scalar_property(USPH_PROP_SPEED_OF_SOUND), pass.int_property(kFormulation),
@@ -230,10 +224,10 @@ void pressure_viscosity(const usph::Pass& pass) {
     const bool uniform = in.nu.uniform() && in.alpha.uniform() && in.c.uniform();
     bool artificial = in.alpha.uniform() ? in.alpha[0] > 0.0f : true;
     ForceCells cells{cells_of(pass), in.x.x, in.x.y, in.x.z, in.v.x, in.v.y, in.v.z, in.rho.data,
-                                  in.q.data, in.wall_gradient.x, in.wall_gradient.y, in.wall_gradient.z, in.wall_moment.x, in.wall_moment.y,
+                                  in.p.data, in.wall_gradient.x, in.wall_gradient.y, in.wall_gradient.z, in.wall_moment.x, in.wall_moment.y,
                                   in.wall_moment.z, in.wall_cross.x, in.wall_cross.y, in.wall_cross.z, cx.x, cx.y, cx.z, cv.x, cv.y, cv.z, pass.candidates(USPH_FIELD_MASS),
                                   pass.candidates(USPH_FIELD_VOLUME), pass.candidates(kDensity),
-                                  pass.candidates(kPressureTerm), pass.candidate_weights(), pass.candidate_indices(),
+                                  pass.candidates(kPressure), pass.candidate_weights(), pass.candidate_indices(),
                                   acceleration.x, acceleration.y, acceleration.z, in.weight, in.rho0, in.nu,
                                   in.alpha, in.c, uniform, artificial, pass.kernel_type(), h, in.eta2,
                                   in.laminar_factor * in.gradient, h * in.gradient, 1.0f / in.gradient,
@@ -304,8 +298,6 @@ usph::Behavior declare() {
 
   usph::declare_fluid_fields(b);  // density, pressure, kinematic_viscosity
   usph::declare_wall_fields(b);
-  b.field(kPressureTerm, USPH_FIELD_FLOAT, 0.0, "m^5/(kg s^2)",
-          "pressure / density^2, written by the density pass for the pressure force's pair terms.");
 
   b.pass("mass", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
       .reads(USPH_FIELD_VOLUME)
@@ -321,10 +313,9 @@ usph::Behavior declare() {
       .reads(USPH_FIELD_WALL_VOLUME)
       .writes(kDensity)
       .writes(kPressure)
-      .writes(kPressureTerm)
       .cell_batches()
       .doc("Density m_i sum W over fluid neighbors plus rho0_i V_j W over solids and rho0_i wall_volume; Tait "
-           "pressure, and pressure / density^2 for the force pass.")
+           "pressure.")
       .run<density>();
   b.pass("pressure_viscosity", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
       .antisymmetric()
@@ -334,7 +325,7 @@ usph::Behavior declare() {
       .reads_neighbors(USPH_FIELD_MASS)
       .reads_neighbors(USPH_FIELD_VOLUME)
       .reads_neighbors(kDensity)
-      .reads_neighbors(kPressureTerm)
+      .reads_neighbors(kPressure)
       .reads(USPH_FIELD_WALL_GRADIENT)
       .reads(USPH_FIELD_WALL_MOMENT)
       .reads(USPH_FIELD_WALL_MOMENT_CROSS)

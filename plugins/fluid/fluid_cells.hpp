@@ -111,9 +111,6 @@ struct DensityCells {
   float h;
   float inv_lattice_sum;  // 1 / the rest lattice's kernel sum (usph::lattice_sums)
   unsigned dimension;
-  // p / rho^2 (0 where rho is 0), written beside p when given: what the force pass gathers from
-  // its candidates instead of p, saving a reciprocal per pair.
-  float* p_over_rho2 = nullptr;
 };
 
 // Non-uniform viscosity, artificial viscosity and speed of sound of a cell's candidates are
@@ -123,11 +120,11 @@ constexpr uint32_t kCellSlots = 2048;
 
 struct ForceCells {
   CellView cells;
-  const float *x, *y, *z, *vx, *vy, *vz, *rho, *q;  // own particles; q = p / rho^2 (DensityCells)
+  const float *x, *y, *z, *vx, *vy, *vz, *rho, *p;  // own particles
   const float *wall_gx, *wall_gy, *wall_gz;        // own wall_gradient
   const float *wall_mxx, *wall_myy, *wall_mzz;     // own wall_moment (diagonal)
   const float *wall_mxy, *wall_mxz, *wall_myz;     // own wall_moment_cross
-  const float *cx, *cy, *cz, *cvx, *cvy, *cvz, *cm, *cvolume, *crho, *cq, *cweight;  // candidates
+  const float *cx, *cy, *cz, *cvx, *cvy, *cvz, *cm, *cvolume, *crho, *cp, *cweight;  // candidates
   const uint32_t* cindex;
   float *ax, *ay, *az;
   usph::PropertyView<float> weight, rho0, nu, alpha, c;

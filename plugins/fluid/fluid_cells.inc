@@ -36,10 +36,6 @@ void density_loop(const DensityCells& a, const Kernel& W) {
         (S::sum(S::fma(S::set1(a.m[i]), fluid, S::set1(a.rho0[i]) * solid)) + a.rho0[i] * a.wall[i]) * a.inv_lattice_sum;
     a.rho[i] = sum;
     a.p[i] = tait_pressure(sum, a.rho0[i], a.c[i], a.gamma[i]);
-    if (a.p_over_rho2) {
-      const float inv_rho = safe_inverse(sum);
-      a.p_over_rho2[i] = a.p[i] * inv_rho * inv_rho;
-    }
   };
   for (uint32_t c = 0; c < a.cells.count; ++c) {
     const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
@@ -117,7 +113,7 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
   const float inv_rho_i = safe_inverse(rho_i);
   const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
   const F vxi = S::set1(a.vx[i]), vyi = S::set1(a.vy[i]), vzi = S::set1(a.vz[i]);
-  const F own_p = S::set1(a.q[i]), own_rho = S::set1(rho_i);
+  const F own_p = S::set1(a.p[i] * inv_rho_i * inv_rho_i), own_rho = S::set1(rho_i);
   [[maybe_unused]] F own_q = zero, inv_m_i = zero;  // kNumberForm: p_i / delta_i^2 and 1 / m_i
   if constexpr (kNumberForm) own_q = own_p * S::set1(a.m[i] * a.m[i]), inv_m_i = S::set1(safe_inverse(a.m[i]));
   const F own_nu = S::set1(a.nu[i]), own_alpha = S::set1(a.alpha[i]), own_c = S::set1(a.c[i]);
@@ -136,7 +132,8 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
     const F vx = S::fma(dvz, dz, S::fma(dvy, dy, dvx * dx));
     const F mu = vx * S::rcp(r2 + eta2);
     const F mj = S::load(a.cm + k), rhoj = S::load(a.crho + k);
-    const F pj = S::load(a.cq + k);  // p_j / rho_j^2
+    const F inv_rhoj = S::select(S::gt(rhoj, zero), S::rcp(rhoj), zero);
+    const F pj = S::load(a.cp + k) * inv_rhoj * inv_rhoj;
     const F rho_mean = half * (own_rho + rhoj);
     const F inv_rho_mean = S::select(S::gt(rho_mean, zero), S::rcp(rho_mean), zero);
     F nu_ij = own_nu;
@@ -185,7 +182,7 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
       pz = S::fma(pressure, dz, pz);
     }
   }
-  const float wall = -2.0f * a.rho0[i] * a.q[i];  // walls without particles
+  const float wall = -2.0f * a.rho0[i] * a.p[i] * inv_rho_i * inv_rho_i;  // walls without particles
   float total[3] = {S::sum(ax) + wall * a.wall_gx[i], S::sum(ay) + wall * a.wall_gy[i], S::sum(az) + wall * a.wall_gz[i]};
   if constexpr (kWall) {
     float pressure[3] = {S::sum(px) + wall * a.wall_gx[i], S::sum(py) + wall * a.wall_gy[i],

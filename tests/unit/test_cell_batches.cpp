@@ -324,7 +324,7 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
       viscosity{&nu, 0}, artificial{&alpha, 0};
 
   struct Result {
-    std::vector<float> rho, pressure, ax, ay, az, p_over_rho2;
+    std::vector<float> rho, pressure, ax, ay, az;
   };
   // Per-particle properties (stride 1): the same values as the uniform ones, or varied.
   std::vector<float> nu_each(n, nu), alpha_each(n, alpha), c_each(n, c), nu_varied(n), alpha_varied(n), c_varied(n);
@@ -370,7 +370,7 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
         uniform ? artificial : usph::PropertyView<float>{(varied ? alpha_varied : alpha_each).data(), 1};
     const usph::PropertyView<float> c_view = uniform ? sound : usph::PropertyView<float>{(varied ? c_varied : c_each).data(), 1};
     Result r{std::vector<float>(n, 0), std::vector<float>(n, 0), std::vector<float>(n, 0), std::vector<float>(n, 0),
-             std::vector<float>(n, 0), std::vector<float>(n, 0)};
+             std::vector<float>(n, 0)};
     const auto pos = [&](const float* data, bool position) {
       NeighborSearch::PackSource src;
       src.data = data;
@@ -388,11 +388,9 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
       auto k = search.pack(first, last, density_sources, 5);
       const auto col = [&](int s) { return reinterpret_cast<const float*>(k.columns[s]); };
       const usph_fluid::CellView cells{last - first, search.cell_starts() + first, k.slot_begin};
-      usph_fluid::DensityCells density{cells, p.x.data(), p.y.data(), p.z.data(), m.data(), col(0), col(1), col(2),
-                                       col(3), col(4), wall.data(), r.rho.data(), r.pressure.data(), weights_used, rest, sound,
-                                       exponent, USPH_KERNEL_CUBIC_SPLINE, h, 1.0f, 3};
-      density.p_over_rho2 = r.p_over_rho2.data();
-      paths.density(density);
+      paths.density(usph_fluid::DensityCells{cells, p.x.data(), p.y.data(), p.z.data(), m.data(), col(0), col(1), col(2),
+                                             col(3), col(4), wall.data(), r.rho.data(), r.pressure.data(), weights_used, rest,
+                                             sound, exponent, USPH_KERNEL_CUBIC_SPLINE, h, 1.0f, 3});
     }
     for (uint32_t first = 0; first < search.cell_count(); first += 8) {
       const uint32_t last = std::min(search.cell_count(), first + 8);
@@ -402,12 +400,12 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
       const NeighborSearch::PackSource force_sources[] = {
           pos(p.x.data(), true), pos(p.y.data(), true), pos(p.z.data(), true), pos(u.data(), false),
           pos(v.data(), false),  pos(q.data(), false),  pos(m.data(), false),  pos(V.data(), false),
-          pos(r.rho.data(), false), pos(r.p_over_rho2.data(), false), weight_source};
+          pos(r.rho.data(), false), pos(r.pressure.data(), false), weight_source};
       auto k = search.pack(first, last, force_sources, 11);
       const auto col = [&](int s) { return reinterpret_cast<const float*>(k.columns[s]); };
       const usph_fluid::CellView cells{last - first, search.cell_starts() + first, k.slot_begin};
       usph_fluid::ForceCells force{cells, p.x.data(), p.y.data(), p.z.data(), u.data(), v.data(), q.data(),
-                                         r.rho.data(), r.p_over_rho2.data(), wall_gx.data(), wall_gy.data(), wall_gz.data(), wall_m[0].data(),
+                                         r.rho.data(), r.pressure.data(), wall_gx.data(), wall_gy.data(), wall_gz.data(), wall_m[0].data(),
                                          wall_m[1].data(), wall_m[2].data(), wall_m[3].data(), wall_m[4].data(),
                                          wall_m[5].data(), col(0), col(1), col(2), col(3), col(4), col(5),
                                          col(6), col(7), col(8), col(9), col(10), k.index, r.ax.data(), r.ay.data(),

@@ -44,7 +44,7 @@ TEST_CASE("dam break graph: volumes and masses fused, then density, then fused f
   // density reads the walls' volumes of neighbors: it needs the volume pass done everywhere.
   CHECK(has_edge(g, "boundary.volume", "fluid.density", "volume", true));
   CHECK(has_edge(g, "boundary.volume", "fluid.mass", "volume", false));
-  CHECK(has_edge(g, "fluid.density", "fluid.pressure_viscosity", "pressure_over_density_squared", true));
+  CHECK(has_edge(g, "fluid.density", "fluid.pressure_viscosity", "pressure", true));
   CHECK(g.max_radius_factor() == 1.0f);
   CHECK(g.dot().find("digraph usph_passes") == 0);
 }
