@@ -8,16 +8,37 @@
 // Stateless: when to emit follows from the particles already emitted (the nearest layer in the
 // nozzle's footprint), so a resumed checkpoint emits exactly as the run it continues.
 //
+// Over a surface (`shape` "surface"; the paper's dress, Figure 8: "extra fluid is emitted over
+// the entire surface of the dress to keep the dress sampled with fluid") — the particles of
+// another set (`surface_set`: a cloth, an animation) are the places new particles may appear, at
+// such a particle's position and with its velocity, wherever no particle that takes up volume is
+// within `clearance` spacings (so new particles never overlap others, and a surface already
+// covered gets none). By time t it has created floor(rate t) particles into its set: each step
+// the particles due, at most 1024, at free places visited in a fixed pseudo-random order
+// (counter-based on the scene's seed and the step, over the surface's particles in id order:
+// independent of thread count and sorting); places it cannot find now are owed and made when
+// room appears. The count so far is kept in the particles themselves (`emitter_tally`: every
+// particle of a batch holds the set's total after it; the largest present is the count), so a
+// resumed checkpoint continues bit for bit. Give each surface emitter its own empty set (they
+// count per set).
+//
 // sink — particles where its weight is positive expire (the engine removes them at the end of
 // the step); the scene's track `region` makes it a box.
 #include <usph/sdk.hpp>
 
+#include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
+#include <numeric>
+#include <vector>
 
 namespace {
 
-enum Shape { kRectangle = 0, kDisc = 1 };
+enum Shape { kRectangle = 0, kDisc = 1, kSurface = 2 };
+
+constexpr const char* kTally = "emitter_tally";
+constexpr const char* kSurfaceSet = "surface_set";
 
 // The nozzle as its properties say (one value for all: an emit pass has no particles yet).
 struct Nozzle {
@@ -127,9 +148,174 @@ Layers layers_due(const usph::Pass& pass, const Nozzle& n, int32_t set, uint32_t
   return {count, nearest - first * s};
 }
 
+// ---- over a surface --------------------------------------------------------------------------
+
+constexpr uint32_t kMostPerStep = 1024;  // bounds a step's search; what is owed follows later
+
+// A hash grid of the particles that take up volume (cell: the clearance), rebuilt when needed.
+struct Occupancy {
+  float cell = 1;
+  std::vector<uint32_t> start, order;  // particles by bucket: order[start[b] .. start[b + 1])
+  std::vector<uint32_t> key, cursor;   // each particle's bucket (~0: no volume); scatter cursors
+  uint32_t mask = 0;
+
+  static uint32_t bucket_of(int64_t a, int64_t b, int64_t c, uint32_t mask) {
+    const uint64_t h = uint64_t(a) * 73856093ull ^ uint64_t(b) * 19349663ull ^ uint64_t(c) * 83492791ull;
+    return static_cast<uint32_t>(usph::splitmix64(h)) & mask;
+  }
+  int64_t coordinate(float x) const { return static_cast<int64_t>(std::floor(x / cell)); }
+  uint32_t bucket(usph::Vec3 p) const { return bucket_of(coordinate(p.x), coordinate(p.y), coordinate(p.z), mask); }
+};
+
+// The plan of one step's emission: made in `emit`, placed by the `run` that follows it.
+struct Plan {
+  uint64_t step = ~0ull;
+  uint32_t old_count = 0;
+  int32_t set = -1;
+  int32_t tally = 0;  // the set's count after this batch
+  std::vector<usph::Vec3> x, v;
+  std::vector<uint32_t> sites;  // the surface's particles in id order
+  Occupancy occupancy;
+};
+
+thread_local Plan plan;  // emit passes run serially: the emit and its run on one thread
+
+int32_t surface_of(const usph::Pass& pass, int32_t target) {
+  const char* name = pass.string_property(kSurfaceSet)[0];
+  const int32_t surface = pass.find_set(name);
+  if (surface < 0) {
+    std::string sets;
+    for (uint32_t s = 0; s < pass.set_count(); ++s) sets += (s ? ", " : "") + std::string(pass.set_name(s));
+    throw usph::PassError("property 'surface_set' is '" + std::string(name) + "', which names no particle set of the scene (sets: " + sets + ")");
+  }
+  if (surface == target)
+    throw usph::PassError("property 'surface_set' is '" + std::string(name) + "', the set it emits into; name another set's particles");
+  return surface;
+}
+
+// How many particles the emitter has created into `set`: the largest tally its particles hold.
+int32_t tally_of(const usph::Pass& pass, int32_t set, uint32_t count) {
+  const auto sets = pass.read_int(USPH_FIELD_SET);
+  const auto tally = pass.read_int(kTally);
+  int32_t most = 0;
+  for (uint32_t i = 0; i < count; ++i)
+    if (sets[i] == set) most = std::max(most, tally[i]);
+  return most;
+}
+
+// Counting sort of the particles that take up volume by bucket (cell: the clearance).
+void fill_occupancy(const usph::Pass& pass, Occupancy& grid, float clearance, uint32_t count) {
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto volume = pass.read(USPH_FIELD_VOLUME);
+  grid.cell = clearance;
+  uint32_t buckets = 64;
+  while (buckets < 2 * count) buckets *= 2;
+  grid.mask = buckets - 1;
+  grid.start.assign(buckets + 1, 0);
+  grid.key.resize(count);
+  for (uint32_t i = 0; i < count; ++i) {
+    grid.key[i] = volume[i] > 0.0f ? grid.bucket(x[i]) : ~0u;
+    if (grid.key[i] != ~0u) ++grid.start[grid.key[i] + 1];
+  }
+  std::partial_sum(grid.start.begin(), grid.start.end(), grid.start.begin());
+  grid.order.resize(grid.start.back());
+  grid.cursor.assign(grid.start.begin(), grid.start.end() - 1);
+  for (uint32_t i = 0; i < count; ++i)
+    if (grid.key[i] != ~0u) grid.order[grid.cursor[grid.key[i]]++] = i;
+}
+
+bool is_free(const usph::Pass& pass, const Occupancy& grid, usph::Vec3 p, float clearance) {
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const float c2 = clearance * clearance;
+  const int64_t a = grid.coordinate(p.x), b = grid.coordinate(p.y), c = grid.coordinate(p.z);
+  const int64_t reach_z = pass.dimension() == 3 ? 1 : 0;
+  for (int64_t dz = -reach_z; dz <= reach_z; ++dz)
+    for (int64_t dy = -1; dy <= 1; ++dy)
+      for (int64_t dx = -1; dx <= 1; ++dx) {
+        const uint32_t k = Occupancy::bucket_of(a + dx, b + dy, c + dz, grid.mask);
+        for (uint32_t o = grid.start[k]; o < grid.start[k + 1]; ++o)
+          if ((x[grid.order[o]] - p).squared_norm() < c2) return false;
+      }
+  for (const usph::Vec3& q : plan.x)
+    if ((q - p).squared_norm() < c2) return false;
+  return true;
+}
+
+// The surface's particles in id order (independent of how the particles are sorted).
+void collect_sites(const usph::Pass& pass, int32_t surface) {
+  const auto sets = pass.read_int(USPH_FIELD_SET);
+  const usph_pass_context& ctx = pass.context();
+  plan.sites.clear();
+  for (uint32_t id = 0; id < ctx.id_count; ++id) {
+    const uint32_t i = ctx.index_of_id[id];
+    if (i != USPH_NO_PARTICLE && i < ctx.particle_count && sets[i] == surface) plan.sites.push_back(i);
+  }
+}
+
+// A step through all n sites that spreads consecutive visits over the surface: about n / phi,
+// made coprime to n.
+uint32_t stride_for(uint32_t n) {
+  uint32_t stride = std::max(1u, static_cast<uint32_t>(0.6180339887 * n));
+  while (std::gcd(stride, n) != 1) ++stride;
+  return stride;
+}
+
+// This step's new particles: the ones due, at free places of the surface.
+void make_plan(const usph::Pass& pass, int32_t set) {
+  const uint32_t count = pass.particle_count();
+  plan.step = pass.step();
+  plan.old_count = count;
+  plan.set = set;
+  plan.x.clear();
+  plan.v.clear();
+  const int32_t surface = surface_of(pass, set);
+  const int32_t tally = tally_of(pass, set, count);
+  plan.tally = tally;
+  const double budget = std::floor(double(pass.scalar_property("rate")[0]) * pass.time());
+  const double owed = std::min<double>(kMostPerStep, budget - tally);
+  if (!(owed >= 1.0)) return;
+  collect_sites(pass, surface);
+  const auto n = static_cast<uint32_t>(plan.sites.size());
+  if (n == 0) return;
+  const float clearance = pass.scalar_property("clearance")[0] * pass.particle_spacing();
+  fill_occupancy(pass, plan.occupancy, clearance, count);
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto v = pass.read_vec3(USPH_FIELD_VELOCITY);
+  const uint32_t stride = stride_for(n);
+  uint32_t k = std::min(n - 1, static_cast<uint32_t>(pass.random(0, static_cast<uint32_t>(set)) * float(n)));
+  for (uint32_t visited = 0; visited < n && plan.x.size() < owed; ++visited, k = (k + stride) % n) {
+    const uint32_t i = plan.sites[k];
+    if (!is_free(pass, plan.occupancy, x[i], clearance)) continue;
+    plan.x.push_back(x[i]);
+    plan.v.push_back(v[i]);
+  }
+  plan.tally = tally + static_cast<int32_t>(plan.x.size());
+}
+
+usph::Emission emit_over_surface(const usph::Pass& pass, int32_t set) {
+  make_plan(pass, set);
+  return {static_cast<uint32_t>(plan.x.size()), set};
+}
+
+void place_over_surface(const usph::Pass& pass) {
+  const int32_t set = pass.read_int(USPH_FIELD_SET)[pass.begin()];
+  if (plan.step != pass.step() || plan.old_count != pass.begin() || plan.set != set ||
+      plan.x.size() != pass.end() - pass.begin())
+    throw usph::PassError("surface emission: the particles to place are not the ones planned this step");
+  const auto x = pass.write_vec3(USPH_FIELD_POSITION);
+  const auto v = pass.write_vec3(USPH_FIELD_VELOCITY);
+  const auto tally = pass.write_int(kTally);
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+    x.set(i, plan.x[i - pass.begin()]);
+    v.set(i, plan.v[i - pass.begin()]);
+    tally[i] = plan.tally;
+  }
+}
+
 usph::Emission emit(const usph::Pass& pass) {
   const int32_t set = target_set(pass);
   if (set < 0) return {};
+  if (pass.int_property("shape")[0] == kSurface) return emit_over_surface(pass, set);
   const Nozzle n = nozzle_of(pass);
   const Layers layers = layers_due(pass, n, set, pass.particle_count());
   return {layers.count * static_cast<uint32_t>(n.points.size()), set};
@@ -137,6 +323,7 @@ usph::Emission emit(const usph::Pass& pass) {
 
 // The batch is the new particles, layer after layer; the particles before it are the old ones.
 void place(const usph::Pass& pass) {
+  if (pass.int_property("shape")[0] == kSurface) return place_over_surface(pass);
   const Nozzle n = nozzle_of(pass);
   const int32_t set = pass.read_int(USPH_FIELD_SET)[pass.begin()];
   const Layers layers = layers_due(pass, n, set, pass.begin());
@@ -159,20 +346,28 @@ void expire(const usph::Pass& pass) {
 }
 
 usph::Behavior declare_emitter() {
-  usph::Behavior b("emitter", "1.0.0",
-                   "A nozzle: lattice-spaced layers of particles emitted at a speed, one each time the previous layer has moved a spacing.");
+  usph::Behavior b("emitter", "1.1.0",
+                   "A nozzle: lattice-spaced layers of particles emitted at a speed, one each time the previous layer has moved a spacing; or particles over a moving surface at a rate.");
   b.vec3("centre", {0, 0, 0}).range(-1e6, 1e6).unit("m").doc("Centre of the nozzle, where each layer starts.");
   b.vec3("direction", {1, 0, 0}).range(-1, 1).unit("1").doc("Direction of the jet (normalized; in 2D its z is dropped).");
   b.scalar("speed", 1.0).range(1e-6, 1e3).unit("m/s").doc("Speed of the emitted particles along the direction.");
-  b.enumeration("shape", {"rectangle", "disc"}, kRectangle).doc("Cross-section: a rectangle (a segment in 2D) or a disc.");
+  b.enumeration("shape", {"rectangle", "disc", "surface"}, kRectangle)
+      .doc("Cross-section: a rectangle (a segment in 2D) or a disc; or \"surface\": over the particles of surface_set, at rate.");
   b.scalar("width", 0.1).range(1e-6, 1e3).unit("m").doc("Rectangle: extent across the jet (2D: the segment's length).");
   b.scalar("height", 0.1).range(1e-6, 1e3).unit("m").doc("Rectangle in 3D: the second extent across the jet.");
   b.scalar("radius", 0.05).range(1e-6, 1e3).unit("m").doc("Disc: radius of the cross-section (2D: half the segment).");
+  b.string(kSurfaceSet, "").doc("Surface: the set over whose particles it emits (a cloth, an animation), at their positions and velocities.");
+  b.scalar("rate", 1000).range(0, 1e9).unit("1/s").doc("Surface: particles per second; by time t, floor(rate t) (what finds no room now follows later).");
+  b.scalar("clearance", 1).range(0.5, 4).unit("1")
+      .doc("Surface: a new particle needs no particle taking up volume within this many spacings.");
+  b.field(kTally, USPH_FIELD_INT, 0.0, "1", "Surface emission: particles created into the set so far, when this one was (the largest present is the count).");
   b.pass("layer", USPH_PASS_EMIT, USPH_STAGE_STATE)
       .reads(USPH_FIELD_SET)
+      .reads(USPH_FIELD_VOLUME)
       .writes(USPH_FIELD_POSITION)
       .writes(USPH_FIELD_VELOCITY)
-      .doc("Adds a layer of particles at the nozzle whenever the previous one has moved a spacing on.")
+      .writes(kTally)
+      .doc("Adds a layer of particles at the nozzle whenever the previous one has moved a spacing on; or, over a surface, the particles due at free places.")
       .emit<emit>()
       .run<place>();
   return b;
@@ -190,4 +385,4 @@ usph::Behavior declare_sink() {
 
 }  // namespace
 
-USPH_PLUGIN("emitter", "1.0.0", "A nozzle that emits fluid, and a sink that removes it.", declare_emitter, declare_sink)
+USPH_PLUGIN("emitter", "1.1.0", "A nozzle or a surface that emits fluid, and a sink that removes it.", declare_emitter, declare_sink)
