@@ -44,6 +44,12 @@
 // so momentum is conserved between the two: water pushes and drags a sheet, a sheet pushes and
 // holds back water. (Taken at the fluid's full weight.)
 //
+// Sewn to a body (`attach_set`, the paper's dress on its dancer, Figure 8): when the cloth takes
+// a particle on, it bonds also to the particles of that set within h (an animated body's
+// kinematic samples), with the same spring law, its own stiffness and damping and its own mass
+// as the pair's (the anchor is moved, not pushed): the garment hangs from the body where it was
+// put on it, and follows it as it turns, while the rest of it swings free.
+//
 // Forces are weight-linear (a = w F / m). The time step is bounded by the stiffest bond
 // oscillation: omega^2 <= (2 sum_j k_j + 6 kappa D) / m over the rest lattice (Gershgorin), and
 // symplectic Euler with damping ratio zeta is stable for omega dt <= 2 (sqrt(1 + zeta^2) - zeta);
@@ -65,6 +71,7 @@ constexpr const char* kStiffness = "stretch_stiffness";
 constexpr const char* kDamping = "bond_damping";
 constexpr const char* kArealDensity = "areal_density";
 constexpr const char* kDrag = "drag";
+constexpr const char* kAttachSet = "attach_set";
 constexpr const char* kBending = "bending_stiffness";
 constexpr const char* kInterior = "cloth_interior";
 constexpr const char* kCurvature = "cloth_curvature";
@@ -162,6 +169,19 @@ bool is_interior(const usph::Pass& pass, const usph::Vec3ReadView& x, const usph
   });
 }
 
+// The set the cloth particle i is sewn to (attach_set), -1 for none.
+int32_t attach_set_of(const usph::Pass& pass, uint32_t i) {
+  const char* name = pass.string_property(kAttachSet)[i];
+  if (name[0] == '\0') return -1;
+  const int32_t set = pass.find_set(name);
+  if (set < 0) {
+    std::string sets;
+    for (uint32_t k = 0; k < pass.set_count(); ++k) sets += (k ? ", " : "") + std::string(pass.set_name(k));
+    throw usph::PassError("property 'attach_set' is '" + std::string(name) + "', which names no particle set of the scene (sets: " + sets + ")");
+  }
+  return set;
+}
+
 void store_bonds(const usph::Pass& pass) {
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto id = pass.read_int(USPH_FIELD_ID);
@@ -177,9 +197,12 @@ void store_bonds(const usph::Pass& pass) {
     }
     if (!pass.rose(i)) continue;
     bonds.clear(i);
+    const int32_t anchors = attach_set_of(pass, i);
     for (const uint32_t j : pass.neighbors(i)) {
       const float rest = (x[j] - x[i]).norm();
-      if (rest >= h || !(rest > 0.0f) || pass.weight(j) == 0.0f || set[j] != set[i]) continue;
+      if (rest >= h || !(rest > 0.0f)) continue;
+      const bool cloth = pass.weight(j) != 0.0f && set[j] == set[i];
+      if (!cloth && set[j] != anchors) continue;
       if (bonds.full(i)) throw usph::PassError("cloth: more neighbors within the support than the bond list holds (64); is the cloth on a sheet?");
       uint32_t* entry = bonds.append(i);
       entry[0] = static_cast<uint32_t>(id[j]);
@@ -255,9 +278,11 @@ usph::Vec3 bond_force(const usph::Pass& pass, const ForceInput& in, const Kernel
     const float r = d.norm();
     if (!(r > 0.0f)) continue;
     const usph::Vec3 n = d * (1.0f / r);
-    const float k = static_cast<float>(scale * W.value(rest)) * 0.5f * (in.stiffness[i] + in.stiffness[j]);
-    const float mu = in.m[i] * in.m[j] / (in.m[i] + in.m[j]);
-    const float gamma = in.damping[i] + in.damping[j];  // 2 zeta, zeta the pair's mean
+    // An anchor (no cloth there: a body it is sewn to) is moved, not pushed: i's own values.
+    const bool anchor = pass.weight(j) == 0.0f;
+    const float k = static_cast<float>(scale * W.value(rest)) * (anchor ? in.stiffness[i] : 0.5f * (in.stiffness[i] + in.stiffness[j]));
+    const float mu = anchor ? in.m[i] : in.m[i] * in.m[j] / (in.m[i] + in.m[j]);
+    const float gamma = anchor ? 2 * in.damping[i] : in.damping[i] + in.damping[j];  // 2 zeta, zeta the pair's mean
     const float c = gamma * std::sqrt(k * mu);
     f += n * (k * (r - rest) + c * (in.v[j] - in.v[i]).dot(n));
     strain = std::max(strain, (r - rest) / rest);
@@ -368,7 +393,7 @@ double time_step(const usph::Pass& pass) {
 // ---- declaration ----------------------------------------------------------------------------
 
 usph::Behavior declare() {
-  usph::Behavior b("cloth", "1.1.0",
+  usph::Behavior b("cloth", "1.2.0",
                    "Sheets (lines in 2D) that resist stretching: springs to the reference neighbors, bond damping, the fluid's pressure.");
   b.scalar(kStiffness, 1000).range(0, 1e9).unit("N/m")
       .doc("Membrane tension per unit strain of a uniformly stretched sheet (in 2D: of the line, per unit depth).");
@@ -380,6 +405,8 @@ usph::Behavior declare() {
       .doc("Bending stiffness D of the plate energy 1/2 D (lap w)^2 per area (in 2D: of the line, E I per unit depth); 0: none.");
   b.scalar(kDrag, 0).range(0, 1e4).unit("1/s")
       .doc("Linear drag against still air: a -= drag * v, the damping that brings a swinging sheet to rest.");
+  b.string(kAttachSet, "")
+      .doc("A set the cloth is sewn to (an animated body): it bonds also to that set's particles within the support when it takes a particle on; empty: none.");
   b.list_field(kBonds, 2, kCapacity, "1", "Reference neighbors: per bond the neighbor's id and the rest distance (m, as float bits).");
   b.field(kStrain, USPH_FIELD_FLOAT, 0.0, "1", "Largest strain (r - L) / L of the particle's bonds.");
   b.field(kInterior, USPH_FIELD_INT, 0.0, "1", "1 where the particle's rest neighborhood is full (bending acts), 0 at edges.");
@@ -394,7 +421,7 @@ usph::Behavior declare() {
       .reads_neighbors(USPH_FIELD_SET)
       .writes(kBonds)
       .writes(kInterior)
-      .doc("On a rise: stores the cloth neighbors of the same set within the support (ids, rest distances); on a fall: drops them.")
+      .doc("On a rise: stores the cloth neighbors of the same set (and of attach_set) within the support (ids, rest distances); on a fall: drops them.")
       .run<store_bonds>();
   b.pass("mass", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
       .writes(USPH_FIELD_MASS)
@@ -438,4 +465,4 @@ usph::Behavior declare() {
 
 }  // namespace
 
-USPH_PLUGIN("cloth", "1.1.0", "Cloth: sheets resisting stretch, pinned by the pin behavior.", declare)
+USPH_PLUGIN("cloth", "1.2.0", "Cloth: sheets resisting stretch, pinned by the pin behavior.", declare)
