@@ -274,3 +274,8 @@ target_sources(usph_physics_tests PRIVATE physics/test_densities.cpp)
 add_test(NAME physics_density_jump COMMAND usph_physics_tests "--test-case=density contrast: a 1:10 jump*")
 add_test(NAME physics_layering COMMAND usph_physics_tests "--test-case=density contrast: three fluids*")
 add_test(NAME physics_rayleigh_taylor COMMAND usph_physics_tests "--test-case=rayleigh taylor: bubble and spike*")
+# The paper's dress (Figure 8, scenes/dress_ci.json): cloth on an animated dancer carrying control
+# particles that steer paint, emitted over the dress's surface (plugins/emitter, shape "surface").
+target_sources(usph_physics_tests PRIVATE physics/test_dress.cpp)
+add_test(NAME scene_dress COMMAND usph_physics_tests "--test-case=dress: the dress follows*")
+add_test(NAME physics_emitter_surface COMMAND usph_physics_tests "--test-case=dress emitter:*")
