@@ -278,4 +278,4 @@ add_test(NAME physics_rayleigh_taylor COMMAND usph_physics_tests "--test-case=ra
 # particles that steer paint, emitted over the dress's surface (plugins/emitter, shape "surface").
 target_sources(usph_physics_tests PRIVATE physics/test_dress.cpp)
 add_test(NAME scene_dress COMMAND usph_physics_tests "--test-case=dress: the dress follows*")
-add_test(NAME physics_emitter_surface COMMAND usph_physics_tests "--test-case=dress emitter:*")
+add_test(NAME physics_emitter_surface COMMAND usph_physics_tests "--test-case=dress emitter:*,dress cloth:*")

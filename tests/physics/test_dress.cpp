@@ -26,6 +26,7 @@
 #include <cmath>
 #include <cstring>
 #include <map>
+#include <set>
 
 using namespace usph;
 
@@ -195,6 +196,13 @@ TEST_CASE("dress emitter: over a moving surface, floor(rate t) particles, at its
     }
   }
   CHECK(whole.created_particles() >= 149);
+  {  // every id once, the new ones above the line's
+    const auto& p = whole.particles();
+    const int32_t* id = p.ints(p.find(USPH_FIELD_ID));
+    std::set<int32_t> ids(id, id + p.size());
+    CHECK(ids.size() == p.size());
+    CHECK(uint64_t(*ids.rbegin()) < whole.next_id());
+  }
   const auto drops = points_of(positions_by_id(whole, "drops"));
   double closest = 1e30;
   for (std::size_t a = 0; a < drops.size(); ++a)
@@ -241,4 +249,22 @@ TEST_CASE("dress emitter: a surface_set naming no set, or its own set, is refuse
           "property 'surface_set' is 'lime', which names no particle set of the scene (sets: line, drops)");
   refused("surface_own.json", R"({ "shape": "surface", "surface_set": "drops", "rate": 10 })",
           "property 'surface_set' is 'drops', the set it emits into");
+}
+
+TEST_CASE("dress cloth: attach_set naming no set is refused with its place") {
+  const auto file = test::write_temp("attach_unknown.json", R"({ "dimension": 2, "spacing": 0.01,
+    "particle_sets": [ { "name": "rope", "sheet": { "origin": [0, 0.5], "u": [0.2, 0] } } ],
+    "behaviors": [ { "type": "cloth", "particles": ["rope"], "properties": { "attach_set": "body" } } ] })");
+  auto loaded = test::load_scene(file);
+  engine::Simulation sim(loaded.scene);
+  try {
+    sim.step();
+    FAIL("the step should have failed");
+  } catch (const engine::SimulationError& e) {
+    const std::string message = e.what();
+    CAPTURE(message);
+    CHECK(message.find("behavior 'cloth'") != std::string::npos);
+    CHECK(message.find(file.string() + ":/behaviors/0") != std::string::npos);
+    CHECK(message.find("property 'attach_set' is 'body', which names no particle set of the scene (sets: rope)") != std::string::npos);
+  }
 }
