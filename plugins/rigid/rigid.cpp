@@ -43,14 +43,7 @@ void mass(const usph::Pass& pass) {
 
 // Contacts are as stiff as a fluid of the same speed of sound: the acoustic CFL 0.2 h / c.
 double time_step(const usph::Pass& pass) {
-  const auto c = pass.scalar_property(USPH_PROP_SPEED_OF_SOUND);
-  float c_max = c[0];
-  if (!c.uniform()) {
-    const usph_pass_context& ctx = pass.context();
-    c_max = 0.0f;
-    for (uint32_t i = 0; i < ctx.particle_count; ++i)
-      if (ctx.weight[i * ctx.weight_stride] > 0.0f) c_max = std::max(c_max, c[i]);
-  }
+  const float c_max = usph::largest_over_active(pass, pass.scalar_property(USPH_PROP_SPEED_OF_SOUND));
   return c_max > 0.0f ? 0.2 * pass.support_radius() / c_max : 0.0;
 }
 

@@ -286,14 +286,7 @@ void force(const usph::Pass& pass) {
 
 // The shear wave adds to the fluid's pressure wave: dt <= 0.2 h / (2 c_shear), over sand particles.
 double time_step(const usph::Pass& pass) {
-  const auto c = pass.scalar_property(kShearWaveSpeed);
-  float c_max = c[0];
-  if (!c.uniform()) {
-    const usph_pass_context& ctx = pass.context();
-    c_max = 0.0f;
-    for (uint32_t i = 0; i < ctx.particle_count; ++i)
-      if (ctx.weight[i * ctx.weight_stride] > 0.0f) c_max = std::max(c_max, c[i]);
-  }
+  const float c_max = usph::largest_over_active(pass, pass.scalar_property(kShearWaveSpeed));
   return c_max > 0.0f ? 0.1 * pass.support_radius() / c_max : 0.0;
 }
 

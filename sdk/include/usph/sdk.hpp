@@ -459,6 +459,21 @@ inline LatticeConstants lattice_constants(const Pass& pass) {
 
 inline float laminar_factor(const Pass& pass) { return lattice_constants(pass).laminar_factor; }
 
+// ---- the largest property value over the active particles, for time-step bounds --------------
+
+// The largest value of a blended property over the particles the behavior is on (weight > 0) —
+// what a time-step bound needs from a wave speed or a viscosity. A uniform property needs no loop;
+// an absent one is 0.
+inline float largest_over_active(const Pass& pass, PropertyView<float> prop) {
+  if (!prop.data) return 0.0f;
+  if (prop.uniform()) return prop[0];
+  const usph_pass_context& ctx = pass.context();
+  float largest = 0.0f;
+  for (uint32_t i = 0; i < ctx.particle_count; ++i)
+    if (!ctx.weight || ctx.weight[i * ctx.weight_stride] > 0.0f) largest = std::max(largest, prop[i]);
+  return largest;
+}
+
 // ---- the reaction to a fluid's boundary term, for solids coupled both ways ----------------------
 //
 // The fluid (plugins/fluid) treats a neighbor b it is not on as an Akinci et al. 2012 boundary
