@@ -19,7 +19,11 @@
 // flattens and a silo settles for ever. Zhu & Bridson's projection needs the connected rigid
 // regions found every step and a cluster pass on them (the engine builds cluster batches from the
 // cluster field when the pass runs, so a STATE pass could write it — but regions that split and
-// merge every step have no body state to keep, and nothing else here needs them). So the rigid part
+// merge every step have no body state to keep, and nothing else here needs them). Finding them is
+// global: a batch writes only its own particles, so the labels (the least id of each region of
+// non-yielding neighbors) spread one neighbor hop per round of an SDK iteration — as many rounds
+// as a region is hops across (15-40 in these heaps and silos), each a neighbor pass, every step —
+// before the cluster pass can project. So the rigid part
 // is the elastic predictor of an elastic–perfectly-plastic model (as Bui et al. 2008 do for soils
 // in SPH): ds/dt = 2 G D' + Omega s - s Omega (Jaumann rate; G = rho0 shear_wave_speed^2), returned
 // to the yield surface where it is outside. A slope or a silo then holds by its stored stress with
@@ -37,7 +41,20 @@
 // skin's weight, so its pressure is high), a heap stands at 33-34 degrees, but the column
 // collapse stops short (run-out 2.3 at a = 2, below the band's 2.4). The factor 1/2 is calibrated
 // between the two (heap 29-30 degrees, run-out 2.8 at two resolutions), not derived. Inside the
-// sand the particle's own pressure wins.
+// sand the particle's own pressure wins. Derived rules tried instead (2D heap of scenes/sand_pile,
+// column of scenes/sand_column, spacing 0.005): the pressure at the skin particle's centre,
+// interpolated linearly between the loaded neighbors' kernel mean at their centroid and p = 0
+// half a particle beyond it, over-strengthens the skin (heap 36 degrees, run-out 1.85); the
+// kernel mean of the pair pressures (p_i + p_j) / 2 the momentum equation transmits weakens the
+// second layer (heap 26, run-out 3.4); pouring from 2 cm above the apex instead of from the
+// fixed spout does not steepen the heap (27). The heap's flanks are straight between the toe and
+// the rounded apex, so the measurement is not what keeps it below 30.
+//
+// The yield condition is Drucker-Prager matched to Mohr-Coulomb in plane strain for the flow
+// this return mapping makes (it scales the deviator only: no dilatancy, psi = 0), which is
+// sqrt(J2) <= alpha I1 + k with alpha = sin(phi) / 3, k = c cos(phi), I1 = 3p; Bui et al. 2008's
+// alpha = tan(phi) / sqrt(9 + 12 tan^2 phi) is the match for associated flow (psi = phi) and
+// would be weaker (an equivalent 30.5 degrees for phi = 32).
 //
 //   reset (STATE, on weight rise): a particle that becomes sand starts with no stored stress.
 //   stress (STATE, neighbors): velocity gradient L = sum_j V_j (v_j - v_i) (x) grad W_ij / G

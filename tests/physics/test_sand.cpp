@@ -9,8 +9,8 @@
 // within 1.5 spacings of each other (a grain thrown ahead is no deposit), plus half a spacing.
 //
 // Angle of repose: sand poured from a spout onto the floor heaps up with flanks at 30-35 degrees
-// for an angle of internal friction of 32 (dry sand; VALIDATION.md) — here at 28-30, so the check
-// is weaker than that (see the test). The flank is the
+// for an angle of internal friction of 32 (dry sand; VALIDATION.md) — here at 28-30, about 3 below
+// phi (22 at phi = 25), so the check is weaker than that (see the tests). The flank is the
 // least-squares line through the top of each column one spacing wide between 20% and 80% of the
 // heap's height (above the toe, below the rounded apex), on either side of the apex.
 //
@@ -157,8 +157,11 @@ TEST_CASE("sand: column collapse a = 2 at spacing 0.004") {
   CHECK(r <= 3.6);
 }
 
-TEST_CASE("sand: a poured heap stands (scenes/sand_pile.json)") {
-  auto loaded = test::load_scene(test::scene_dir / "sand_pile.json");
+namespace {
+
+// Pours the heap of `file` and returns its flank angles (left, right) once it has stopped.
+std::array<double, 2> poured_heap(const std::filesystem::path& file) {
+  auto loaded = test::load_scene(file);
   engine::Simulation sim(loaded.scene);
   const double s = sim.scene().spacing;
   std::vector<Point> before;
@@ -168,19 +171,38 @@ TEST_CASE("sand: a poured heap stands (scenes/sand_pile.json)") {
   }
   const auto heap = deposit(points_of(sim, "sand"), 1.5 * s);
   const auto angle = flank_angles(heap, s), angle_before = flank_angles(before, s);
-  const double mean = 0.5 * (angle[0] + angle[1]);
-  MESSAGE("flanks " << angle[0] << " and " << angle[1] << " degrees (0.3 s before: " << angle_before[0] << ", "
-                    << angle_before[1] << ")");
+  MESSAGE("spacing " << s << ": flanks " << angle[0] << " and " << angle[1] << " degrees (0.3 s before: "
+                     << angle_before[0] << ", " << angle_before[1] << ")");
   CHECK(double(heap.size()) > 0.97 * double(points_of(sim, "sand").size()));  // one heap, a few grains thrown
   // At rest: the flanks have not moved in the last 0.3 s.
   CHECK(std::abs(angle[0] - angle_before[0]) < 1.0);
   CHECK(std::abs(angle[1] - angle_before[1]) < 1.0);
-  // A cohesionless Mohr-Coulomb slope stands at most at phi = 32 degrees; the issue asks 30-35 for
-  // a poured heap, and this one stands at 28-30 (the free surface's skin, see plugins/sand): the
-  // check is that it stands at all (without the skin's pressure it flattens to 24-27 and creeps)
-  // and no steeper than the band allows.
-  CHECK(mean >= 27.0);
-  CHECK(mean <= 35.0);
+  return angle;
+}
+
+// A cohesionless Mohr-Coulomb slope stands at most at phi; the issue asks 30-35 degrees for a
+// poured heap of phi = 32 and this one stands about 3 degrees below phi (28-30 at phi = 32, 22 at
+// phi = 25: the free surface's skin, see plugins/sand). The checks are that it stands at all
+// (without the skin's pressure it flattens to 24-27 and creeps) and no steeper than the band
+// allows, [phi - 5, phi + 3], at two resolutions and at a second friction angle.
+void check_heap_angle(const std::array<double, 2>& angle, double phi) {
+  const double mean = 0.5 * (angle[0] + angle[1]);
+  CHECK(mean >= phi - 5.0);
+  CHECK(mean <= phi + 3.0);
+}
+
+}  // namespace
+
+TEST_CASE("sand: a poured heap stands (scenes/sand_pile.json)") {
+  check_heap_angle(poured_heap(test::scene_dir / "sand_pile.json"), 32.0);
+}
+
+TEST_CASE("sand: a poured heap stands at spacing 0.004") {
+  check_heap_angle(poured_heap(scene_variant("sand_pile.json", "\"spacing\": 0.005", "\"spacing\": 0.004")), 32.0);
+}
+
+TEST_CASE("sand: a poured heap of friction angle 25 stands") {
+  check_heap_angle(poured_heap(scene_variant("sand_pile.json", "\"friction_angle\": 32", "\"friction_angle\": 25")), 25.0);
 }
 
 TEST_CASE("sand: settled in a silo, it does not creep") {
