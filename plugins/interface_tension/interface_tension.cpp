@@ -20,6 +20,9 @@
 // mean of its two fluids' values (give both the same value for a pair). It is not the shared
 // `surface_tension`, which would blend with a free surface's on the same particles.
 //
+// Time step: the capillary bound of Brackbill et al. (csf.hpp), from the tension and each fluid's
+// density (property `fluid_density`, as the bound has properties only).
+//
 // Passes: `identify` (STATE) writes the fluid's set index into `phase`; `normal` (STATE) the
 // colour gradient and colour into `interface_normal` and `interface_colour`; `force` (FORCE) the
 // force. Weight-linear.
@@ -37,6 +40,7 @@ constexpr const char* kNormal = "interface_normal";
 constexpr const char* kColour = "interface_colour";
 constexpr const char* kFluid = "fluid";
 constexpr const char* kTension = "interface_tension";
+constexpr const char* kFluidDensity = "fluid_density";
 
 // The set index the `fluid` property names, or `own` for "" (the particle's own set).
 int32_t fluid_set(const usph::Pass& pass, const char* name, int32_t own) {
@@ -72,6 +76,15 @@ void force(const usph::Pass& pass) {
                       [&](uint32_t i, uint32_t j) { return weight[j] > 0.0f && phase[j] == phase[i]; });
 }
 
+// The capillary step (csf.hpp) with each particle's own density and tension: an interface has the
+// mean of its two sides' densities and tensions, and (rho_a + rho_b) / (sigma_a + sigma_b) is at
+// least the smaller of rho_a / sigma_a and rho_b / sigma_b, so the smallest bound over the
+// behavior's particles holds for every interface.
+double time_step(const usph::Pass& pass) {
+  return usph_csf::capillary_step(pass, pass.scalar_property(kTension), pass.scalar_property(kFluidDensity),
+                                  [](double own) { return own; });
+}
+
 usph::Behavior declare() {
   usph::Behavior b("interface_tension", "1.0.0",
                    "Tension of the interface between fluids: continuum surface force on a colour field.");
@@ -79,6 +92,11 @@ usph::Behavior declare() {
       .doc("Tension of this fluid's interfaces with the other fluids of the behavior; an interface gets the mean "
            "of its two fluids' values. The pressure inside a drop of radius R exceeds the outside's by sigma / R "
            "(2 sigma / R in 3D).");
+  // Not the shared rest_density: that would blend into the fluid's own on the same particles.
+  b.scalar(kFluidDensity, 1000).range(1e-3, 1e5).unit("kg/m^3")
+      .doc("Density of this fluid (give its rest_density), for the capillary time-step bound only (Brackbill, "
+           "Kothe & Zemach 1992): dt <= sqrt(rho s^3 / (2 pi sigma)), smallest over the behavior's particles, which "
+           "holds for the mean density and tension of any interface between them.");
   b.string(kFluid, "")
       .doc("The particle set whose fluid these particles are; empty: each particle's own set.");
   b.field(kPhase, USPH_FIELD_INT, -1.0, "1", "Index of the particle set naming the particle's fluid.");
@@ -117,6 +135,7 @@ usph::Behavior declare() {
       .doc("a = sigma kappa grad c V / m; kappa: -div n over the own fluid's normals (divergence corrected for the "
            "cut-off support), extrapolated to the interface.")
       .run<force>();
+  b.time_step_bound<time_step>();
   return b;
 }
 

@@ -27,6 +27,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <numbers>
 
 namespace usph_csf {
 namespace {
@@ -188,6 +189,31 @@ void csf_force(const usph::Pass& pass, const char* normal_field, const char* col
       a.add(i, (weight[i] * factor * sigma[i] * kappa * volume[i] / mass[i]) * gi);
     });
   });
+}
+
+
+// ---- the capillary time step ------------------------------------------------------------------
+
+// Brackbill, Kothe & Zemach (1992), eq. 61: an explicit step must resolve the fastest capillary
+// wave the particles carry (wavelength about twice the spacing), dt <= sqrt(rho_avg dx^3 /
+// (2 pi sigma)), rho_avg the mean density of the interface's two sides; beyond it the tension
+// pumps energy into particle-scale ripples faster than anything else damps them. Smallest over
+// the particles the behavior is on (both properties may vary per particle); `average` maps a
+// particle's density property to the rho_avg of its interface. <= 0: no tension, no bound.
+template <class Average>
+double capillary_step(const usph::Pass& pass, usph::PropertyView<float> sigma, usph::PropertyView<float> density,
+                      Average&& average) {
+  const usph_pass_context& ctx = pass.context();
+  const double dx = pass.particle_spacing();
+  const bool uniform = sigma.uniform() && density.uniform();
+  double best = 0.0;
+  for (uint32_t i = 0; i < (uniform ? 1u : ctx.particle_count); ++i) {
+    if (!uniform && ctx.weight && ctx.weight[i * ctx.weight_stride] <= 0.0f) continue;
+    if (sigma[i] <= 0.0f) continue;
+    const double dt = std::sqrt(average(double(density[i])) * dx * dx * dx / (2.0 * std::numbers::pi * double(sigma[i])));
+    best = best > 0.0 ? std::min(best, dt) : dt;
+  }
+  return best;
 }
 
 }  // namespace

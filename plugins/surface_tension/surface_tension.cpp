@@ -15,6 +15,9 @@
 // doubled. Walls and particles the behavior is not on are neither liquid nor vapour: the colour
 // counts only the behavior's particles, so a wall neither pulls nor repels (no adhesion).
 //
+// Time step: the capillary bound of Brackbill et al. (csf.hpp), from the tension and the
+// liquid's density (property `liquid_density`, as the bound has properties only).
+//
 // Passes: `normal` (STATE) writes grad c and c into `surface_normal` and `surface_colour`;
 // `force` (FORCE, so after every normal) takes the curvature from the neighbors' normals.
 // Weight-linear: a particle's weight scales its force; neighbors count when the behavior is on
@@ -27,6 +30,7 @@ namespace {
 
 constexpr const char* kNormal = "surface_normal";
 constexpr const char* kColour = "surface_colour";
+constexpr const char* kLiquidDensity = "liquid_density";
 
 void normal(const usph::Pass& pass) {
   const auto weight = pass.weights();
@@ -39,12 +43,23 @@ void force(const usph::Pass& pass) {
                       [&](uint32_t, uint32_t j) { return weight[j] > 0.0f; });
 }
 
+// The capillary step (csf.hpp) of a free surface: the vapour weighs nothing beside the liquid, so
+// the mean density of the two sides is half the liquid's.
+double time_step(const usph::Pass& pass) {
+  return usph_csf::capillary_step(pass, pass.scalar_property(USPH_PROP_SURFACE_TENSION), pass.scalar_property(kLiquidDensity),
+                                  [](double liquid) { return 0.5 * liquid; });
+}
+
 usph::Behavior declare() {
   usph::Behavior b("surface_tension", "1.0.0",
                    "Tension of a free liquid surface: continuum surface force with a corrected curvature.");
   b.scalar(USPH_PROP_SURFACE_TENSION, 0.0728).range(0, 1e4).unit("N/m")
       .doc("Surface tension sigma: the pressure inside a drop of radius R exceeds the outside's by sigma / R "
            "(2 sigma / R in 3D).");
+  // Not the shared rest_density: that would blend into the fluid's own on the same particles.
+  b.scalar(kLiquidDensity, 1000).range(1e-3, 1e5).unit("kg/m^3")
+      .doc("Density of the liquid (give the fluid's rest_density), for the capillary time-step bound only "
+           "(Brackbill, Kothe & Zemach 1992): dt <= sqrt(rho_avg s^3 / (2 pi sigma)), rho_avg = liquid_density / 2.");
   b.field(kNormal, USPH_FIELD_VEC3, 0.0, "1/m",
           "Colour gradient sum_j V_j grad W_ij / S over the behavior's particles: points into the liquid, "
           "about 1/(2h) in the surface's band (h the support radius), 0 inside.");
@@ -73,6 +88,7 @@ usph::Behavior declare() {
       .doc("a = 2 sigma kappa grad c V / m; kappa: -div n (divergence corrected for the cut-off support), "
            "extrapolated to the surface.")
       .run<force>();
+  b.time_step_bound<time_step>();
   return b;
 }
 

@@ -62,7 +62,7 @@ std::string free_drop_scene(double spacing, const std::string& shape, double sig
       "time": {{ "end": {1}, "max_step": {6} }},
       "particle_sets": [ {{ "name": "drop", {2}, "density": {3} }} ],
       "behaviors": [ {4},
-        {{ "type": "surface_tension", "particles": ["drop"], "properties": {{ "surface_tension": {5} }} }} ] }})",
+        {{ "type": "surface_tension", "particles": ["drop"], "properties": {{ "surface_tension": {5}, "liquid_density": {3} }} }} ] }})",
                      spacing, end, shape, kRestDensity, fluid_behavior("liquid", R"("drop")", viscosity), sigma,
                      viscous_step(spacing, viscosity));
 }
@@ -165,9 +165,9 @@ std::string bath_scene(double spacing, double sigma, double end) {
         {{ "name": "bath_right", "box": {{ "min": [0.65, 0.35], "max": [0.8, 0.65] }}, "density": {4} }} ],
       "behaviors": [ {5},
         {{ "name": "drop_tension", "type": "interface_tension", "particles": ["drop"],
-           "properties": {{ "interface_tension": {6} }} }},
+           "properties": {{ "interface_tension": {6}, "fluid_density": {4} }} }},
         {{ "name": "bath_tension", "type": "interface_tension", "particles": [{7}],
-           "properties": {{ "interface_tension": {6}, "fluid": "bath_bottom" }} }} ] }})",
+           "properties": {{ "interface_tension": {6}, "fluid": "bath_bottom", "fluid_density": {4} }} }} ] }})",
                      spacing, end, viscous_step(spacing, kViscosity), kSquare, kRestDensity,
                      fluid_behavior("liquid", std::string(R"("drop", )") + bath_sets, kViscosity), sigma, bath_sets);
 }
@@ -240,4 +240,83 @@ TEST_CASE("interface tension: a fluid naming no particle set is refused with its
     CHECK(message.find("property 'fluid' is 'bsth', which names no particle set of the scene (sets: drop, bath)") !=
           std::string::npos);
   }
+}
+
+// ---- the capillary time step (Brackbill, Kothe & Zemach 1992, eq. 61) ------------------------
+
+namespace {
+
+// dt <= sqrt(rho_avg s^3 / (2 pi sigma)): a free surface's rho_avg is half the liquid's (its
+// vapour weighs nothing), an interface's the mean of its two fluids'.
+double capillary_bound(double rho_avg, double spacing, double sigma) {
+  return std::sqrt(rho_avg * spacing * spacing * spacing / (2 * std::numbers::pi * sigma));
+}
+
+// A drop of rest density 1 (its liquid_density too) at s = 0.01 m under tension sigma; the
+// fluid's own bound is the acoustic 0.2 h / c = 1.33e-4 s (its viscous one 2.5e-3 s).
+std::string capillary_drop_scene(double sigma, const std::string& step) {
+  return fmt::format(R"({{ "usph_scene": 1, "dimension": 2, "spacing": 0.01, "time": {{ "end": 0.01, {0} }},
+      "particle_sets": [ {{ "name": "drop", "sphere": {{ "center": [0.5, 0.5], "radius": 0.1 }}, "density": 1 }} ],
+      "behaviors": [ {{ "name": "liquid", "type": "fluid", "particles": ["drop"],
+                       "properties": {{ "rest_density": 1, "speed_of_sound": 30, "viscosity": 0.005 }} }},
+        {{ "name": "tension", "type": "surface_tension", "particles": ["drop"],
+           "properties": {{ "surface_tension": {1}, "liquid_density": 1 }} }} ] }})",
+                     step, sigma);
+}
+
+double first_step(const std::string& scene, const std::string& name) {
+  auto loaded = test::load_scene(test::write_temp(name, scene));
+  engine::Simulation sim(loaded.scene);
+  sim.step();
+  return sim.last_dt();
+}
+
+}  // namespace
+
+TEST_CASE("surface tension: the capillary step bounds the time step where it is below the fluid's") {
+  const double acoustic = 0.2 * 0.02 / 30;
+  // sigma = 10 N/m: the capillary step 8.9e-5 s is below the acoustic one; the engine takes it.
+  const double strong = capillary_bound(0.5, 0.01, 10);
+  REQUIRE(strong < 0.9 * acoustic);
+  const double dt = first_step(capillary_drop_scene(10, R"("max_step": 0.001)"), "capillary_strong.json");
+  MESSAGE("sigma 10 N/m: step " << dt << " s, capillary bound " << strong << " s, acoustic " << acoustic << " s");
+  CHECK(dt == doctest::Approx(strong).epsilon(1e-5));
+  // sigma = 0.1 N/m: the capillary step 8.9e-4 s is above the acoustic one, which stays the step.
+  REQUIRE(capillary_bound(0.5, 0.01, 0.1) > acoustic);
+  CHECK(first_step(capillary_drop_scene(0.1, R"("max_step": 0.001)"), "capillary_weak.json") ==
+        doctest::Approx(acoustic).epsilon(1e-5));
+}
+
+TEST_CASE("surface tension: a fixed step above the capillary step is refused, naming it") {
+  // 1e-4 s: within the fluid's acoustic step (1.33e-4 s), above the capillary one (8.9e-5 s).
+  const auto file = test::write_temp("capillary_fixed.json", capillary_drop_scene(10, R"("fixed_step": 0.0001)"));
+  auto loaded = test::load_scene(file);
+  engine::Simulation sim(loaded.scene);
+  const auto message = sim.unstable_fixed_step();
+  REQUIRE(message);
+  CAPTURE(*message);
+  const double bound = std::floor(capillary_bound(0.5, 0.01, 10) * 1e7) / 1e7;  // the message's three digits
+  CHECK(message->find(fmt::format("{}:/time/fixed_step: 0.0001 s is above the stable step {:.3g} s of behavior "
+                                  "'tension' (surface_tension, /behaviors/1)",
+                                  file.string(), bound)) != std::string::npos);
+  CHECK_THROWS_AS(sim.step(), engine::SimulationError);
+}
+
+// Interface tension: each particle's own density and tension; the smallest holds for every
+// interface ((rho_a + rho_b) / (sigma_a + sigma_b) is at least the smaller of the two ratios).
+TEST_CASE("interface tension: the capillary step of the lighter fluid bounds the time step") {
+  const auto scene = R"({ "usph_scene": 1, "dimension": 2, "spacing": 0.01, "time": { "end": 0.01, "max_step": 0.001 },
+      "particle_sets": [ { "name": "drop", "sphere": { "center": [0.5, 0.5], "radius": 0.1 }, "density": 1 },
+                         { "name": "bath", "box": { "min": [0.2, 0.2], "max": [0.35, 0.8] }, "density": 3 } ],
+      "behaviors": [ { "name": "light", "type": "fluid", "particles": ["drop"],
+                       "properties": { "rest_density": 1, "speed_of_sound": 30, "viscosity": 0.005 } },
+        { "name": "heavy", "type": "fluid", "particles": ["bath"],
+          "properties": { "rest_density": 3, "speed_of_sound": 30, "viscosity": 0.005 } },
+        { "name": "light_tension", "type": "interface_tension", "particles": ["drop"],
+          "properties": { "interface_tension": 10, "fluid_density": 1 } },
+        { "name": "heavy_tension", "type": "interface_tension", "particles": ["bath"],
+          "properties": { "interface_tension": 10, "fluid_density": 3 } } ] })";
+  const double expected = capillary_bound(1, 0.01, 10);  // 1.26e-4 s, below the acoustic 1.33e-4 s
+  REQUIRE(expected < 0.2 * 0.02 / 30);
+  CHECK(first_step(scene, "capillary_interface.json") == doctest::Approx(expected).epsilon(1e-5));
 }
