@@ -86,7 +86,7 @@ double time_step(const usph::Pass& pass) {
 }
 
 usph::Behavior declare() {
-  usph::Behavior b("interface_tension", "1.0.0",
+  usph::Behavior b("interface_tension", "1.1.0",
                    "Tension of the interface between fluids: continuum surface force on a colour field.");
   b.scalar(kTension, 0.03).range(0, 1e4).unit("N/m")
       .doc("Tension of this fluid's interfaces with the other fluids of the behavior; an interface gets the mean "
@@ -141,4 +141,4 @@ usph::Behavior declare() {
 
 }  // namespace
 
-USPH_PLUGIN("interface_tension", "1.0.0", "Tension of interfaces between fluids (CSF).", declare)
+USPH_PLUGIN("interface_tension", "1.1.0", "Tension of interfaces between fluids (CSF).", declare)

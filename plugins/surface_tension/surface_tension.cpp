@@ -51,7 +51,7 @@ double time_step(const usph::Pass& pass) {
 }
 
 usph::Behavior declare() {
-  usph::Behavior b("surface_tension", "1.0.0",
+  usph::Behavior b("surface_tension", "1.1.0",
                    "Tension of a free liquid surface: continuum surface force with a corrected curvature.");
   b.scalar(USPH_PROP_SURFACE_TENSION, 0.0728).range(0, 1e4).unit("N/m")
       .doc("Surface tension sigma: the pressure inside a drop of radius R exceeds the outside's by sigma / R "
@@ -94,4 +94,4 @@ usph::Behavior declare() {
 
 }  // namespace
 
-USPH_PLUGIN("surface_tension", "1.0.0", "Surface tension of free liquid surfaces (CSF).", declare)
+USPH_PLUGIN("surface_tension", "1.1.0", "Surface tension of free liquid surfaces (CSF).", declare)
