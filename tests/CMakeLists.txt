@@ -123,7 +123,9 @@ add_test(NAME physics_fluid_reaction COMMAND usph_physics_tests "--test-case=flu
 # The ducky (paper Fig. 7): scenes/ducky_2d.json, a `shell` mould, emitter, rigid, sink.
 target_sources(usph_unit_tests PRIVATE unit/test_shell.cpp)
 target_sources(usph_physics_tests PRIVATE physics/test_ducky.cpp)
-add_test(NAME scene_ducky COMMAND usph_physics_tests "--test-case=ducky*")
+add_test(NAME scene_ducky COMMAND usph_physics_tests "--test-case=ducky (paper*")
+# The 3D scene (scenes/ducky.json) at spacing 0.025 m: scenes/ducky_3d_ci.json.
+add_test(NAME scene_ducky_3d COMMAND usph_physics_tests "--test-case=ducky 3D*")
 
 # Plugins the tests load: ones made to be refused, and test-only behaviors.
 add_subdirectory(bad_plugins)

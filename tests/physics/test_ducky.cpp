@@ -33,6 +33,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
 #include <map>
 
 using namespace usph;
@@ -124,16 +125,18 @@ double capacity(const std::vector<engine::Region>& regions, const engine::Partic
 }
 
 // The water's level beside the body: its top particles plus half a spacing, in bands five
-// spacings wide on both sides (the median of their columns' tops).
+// spacings wide on both sides in x (in 3D, over the body's extent in z), the median of their
+// columns' tops.
 double water_level(const engine::Simulation& sim, int body, int water, double s) {
   const auto bx = test::sample(sim, sim.scene().sets[body].name);
   const double left = *std::min_element(bx.x.begin(), bx.x.end()), right = *std::max_element(bx.x.begin(), bx.x.end());
+  const double front = *std::min_element(bx.z.begin(), bx.z.end()), back = *std::max_element(bx.z.begin(), bx.z.end());
   const auto w = test::sample(sim, sim.scene().sets[water].name);
-  std::map<long, double> column_top;
+  std::map<std::pair<long, long>, double> column_top;
   for (std::size_t i = 0; i < w.x.size(); ++i) {
     const bool beside = (w.x[i] > left - 6 * s && w.x[i] < left - s) || (w.x[i] > right + s && w.x[i] < right + 6 * s);
-    if (!beside) continue;
-    const long column = long(std::floor(w.x[i] / s));
+    if (!beside || w.z[i] < front || w.z[i] > back) continue;
+    const std::pair<long, long> column{long(std::floor(w.x[i] / s)), long(std::floor(w.z[i] / s))};
     const auto it = column_top.find(column);
     column_top[column] = it == column_top.end() ? w.y[i] : std::max(it->second, w.y[i]);
   }
@@ -160,8 +163,10 @@ double above_water(const engine::Simulation& sim, int body, int water, double s)
 
 }  // namespace
 
-TEST_CASE("ducky (paper Fig. 7): poured into a mould, it fills, hardens, floats at its draft and melts") {
-  auto loaded = test::load_scene(test::scene_dir / "ducky_2d.json");
+namespace {
+
+void check_ducky(const std::filesystem::path& file) {
+  auto loaded = test::load_scene(file);
   const engine::SceneDesc& scene = loaded.scene;
   const double s = scene.spacing, end = scene.end_time;
   const int dim = scene.dimension;
@@ -249,4 +254,16 @@ TEST_CASE("ducky (paper Fig. 7): poured into a mould, it fills, hardens, floats 
                      << above_floating << " of the body floating, " << above_melted << " melted");
   CHECK(melted.mean > 0.05 * melted.mean_distance);
   CHECK(above_melted < 0.5 * above_floating);  // as dense as the water now: it no longer stands above it
+}
+
+}  // namespace
+
+TEST_CASE("ducky (paper Fig. 7): poured into a mould, it fills, hardens, floats at its draft and melts") {
+  check_ducky(test::scene_dir / "ducky_2d.json");
+}
+
+// scenes/ducky_3d_ci.json: scenes/ducky.json itself (its mould, keys and properties) at spacing
+// 0.025 m instead of 0.015 m.
+TEST_CASE("ducky 3D (paper Fig. 7): the 3D scene at a coarser spacing fills, hardens, floats at its draft and melts") {
+  check_ducky(test::scene_dir / "ducky_3d_ci.json");
 }
