@@ -19,7 +19,13 @@
 // at 2 spacings holds the interface as a lattice: tips 60-75% behind) and c = 50 m/s (Mach 0.012;
 // at 25 m/s the spike is 15-20% behind). The mass form misses the table by 50-70%.
 // CI runs 40 particles across W (6,400); 60 across is the finer check, on request
-// (--test-case="rayleigh taylor: finer*"); it measured bubble within 7%, spike within 12.6%.
+// (--test-case="rayleigh taylor: finer*"; 34 s of CPU); it measured bubble within 7%, spike within
+// 12.6%: the spike falls behind between t* 0.7 and 1.7 and then keeps that lag. What it is not:
+// the tip measure (the heavy fraction's 0.5 crossing on the axis gives the same to 1%), the
+// float positions (the column centred on y = 0 gives the same), the time step (half the step:
+// the same). It grows with the speed of sound, not with the Mach number: at 100 m/s the spike is
+// 24% behind and the bubble 19% (pressure noise ~ c^2 times the density error of disordered
+// particles), and halving nu, which the reference does not allow, leaves 9.7%.
 #include "../support.hpp"
 #include "measure.hpp"
 
