@@ -104,6 +104,8 @@ add_test(NAME physics_laplace_radius COMMAND usph_physics_tests "--test-case=sur
 add_test(NAME physics_square_drop COMMAND usph_physics_tests "--test-case=surface tension: a square drop*")
 add_test(NAME physics_square_drop_in_bath COMMAND usph_physics_tests "--test-case=interface tension: a square drop*")
 add_test(NAME interface_tension_unknown_fluid COMMAND usph_physics_tests "--test-case=interface tension: a fluid naming*")
+# The capillary time step (Brackbill, Kothe & Zemach 1992) of surface and interface tension.
+add_test(NAME physics_capillary_step COMMAND usph_physics_tests "--test-case=*the capillary step*,*above the capillary step*")
 
 # Heat conduction (plugins/heat) and its scenes.
 add_dependencies(usph_unit_tests heat)
@@ -121,7 +123,9 @@ add_test(NAME physics_fluid_reaction COMMAND usph_physics_tests "--test-case=flu
 # The ducky (paper Fig. 7): scenes/ducky_2d.json, a `shell` mould, emitter, rigid, sink.
 target_sources(usph_unit_tests PRIVATE unit/test_shell.cpp)
 target_sources(usph_physics_tests PRIVATE physics/test_ducky.cpp)
-add_test(NAME scene_ducky COMMAND usph_physics_tests "--test-case=ducky*")
+add_test(NAME scene_ducky COMMAND usph_physics_tests "--test-case=ducky (paper*")
+# The 3D scene (scenes/ducky.json) at spacing 0.025 m: scenes/ducky_3d_ci.json.
+add_test(NAME scene_ducky_3d COMMAND usph_physics_tests "--test-case=ducky 3D*")
 
 # Plugins the tests load: ones made to be refused, and test-only behaviors.
 add_subdirectory(bad_plugins)
