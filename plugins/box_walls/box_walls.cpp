@@ -10,7 +10,7 @@
 // obstacles add up; fluids read them: rho += rho0 V / S, a -= 2 rho0 (p / rho^2) grad V / G.
 // The weight scales the walls, so keyed weights let them appear or fade (with no wall active,
 // the engine sets the shared fields back to 0). Viscous friction (wall_viscosity) and a contact
-// pass that keeps particles one radius from the faces complete them.
+// pass that keeps particles a contact distance from the faces complete them.
 #include "face_friction.hpp"
 #include "lattice_table.hpp"
 
@@ -191,7 +191,7 @@ double time_step(const usph::Pass& pass) {
   return h * h / (usph::laminar_factor(pass) * nu_max * t_max);
 }
 
-// No step ends closer than one particle radius to a face: the velocity into it is cut to what
+// No step ends closer than the contact distance to a face: the velocity into it is cut to what
 // reaches that distance. The volume terms push back only through pressure, which a splash or a
 // lone droplet does not have (its density stays below rest however deep it sinks: fluid and
 // wall shares still add up to at most one), so without this contact a droplet would fall
@@ -201,20 +201,28 @@ double time_step(const usph::Pass& pass) {
 // Each cut is counted per particle in the field contact_cuts, so a run shows how often the
 // walls had to act by contact rather than by pressure (in a resting tank: almost never).
 constexpr const char* kContactCuts = "contact_cuts";
+constexpr double kDefaultContact = 0.5;
+
+// The contact distance in metres: the property, in particle spacings (one value per scene).
+float contact_distance(const usph::Pass& pass) {
+  const auto distance = pass.scalar_property("contact_distance");
+  if (!distance.uniform()) throw usph::PassError("contact_distance must be the same on every particle of a scene");
+  return distance[0] * pass.particle_spacing();
+}
 
 // What the contact passes read: positions, velocities, the box, weights, 1 / dt and the
-// particle radius (the contact distance).
+// contact distance.
 struct Contact {
   usph::Vec3ReadView x;
   usph::Vec3WriteView v;
   usph::WriteView<int32_t> cuts;
   Box box;
   usph::PropertyView<float> weight;
-  float inv_dt, radius;
+  float inv_dt, radius;  // radius: the contact distance
   explicit Contact(const usph::Pass& pass)
       : x(pass.read_vec3(USPH_FIELD_POSITION)), v(pass.write_vec3(USPH_FIELD_VELOCITY)),
         cuts(pass.write_int(kContactCuts)), box(pass), weight(pass.weights()), inv_dt(1.0f / pass.dt()),
-        radius(0.5f * pass.particle_spacing()) {}
+        radius(contact_distance(pass)) {}
 };
 
 // Along axis k of a tank, the velocity that keeps x within [low, high] after a step of
@@ -257,7 +265,7 @@ void tank_contact(const usph::Pass& pass) {
   }
 }
 
-// An obstacle: the box grown by one radius is kept out of. Beside a face (within the grown
+// An obstacle: the box grown by the contact distance is kept out of. Beside a face (within the grown
 // box's span on the other axes), the velocity towards it is cut as at a tank's face; a particle
 // already inside the grown box may not move deeper along the axis it is least deep on.
 template <std::size_t D>
@@ -306,6 +314,9 @@ usph::Behavior declare_box(const char* id, const char* doc, const char* max_doc,
   b.scalar("wall_viscosity", 0).range(0, 1e3).unit("m^2/s")
       .doc("Kinematic viscosity of the fluid against the walls: no slip in proportion (as the fluid's own viscosity "
            "against Akinci wall particles); 0: frictionless walls.");
+  b.scalar("contact_distance", kDefaultContact).range(0.2, 0.5).unit("1")
+      .doc("Distance from the faces that no step ends closer than, in particle spacings. Below one half (the rest "
+           "lattice's), a compressed first layer rests on the walls' pressure instead of on the contact.");
   usph::declare_wall_fields(b);
   b.field(kContactCuts, USPH_FIELD_INT, 0, "1",
           "Velocity cuts by the contact pass so far (per axis in a tank): how often the walls acted by contact.");
@@ -344,7 +355,7 @@ usph::Behavior declare_tank() {
       "box_walls", "The walls of an axis-aligned box that holds the particles (a tank), as a volume map of the rest "
                    "lattice continued into the solid, no wall particles.",
       "Upper corner of the box; at least twice the support radius from min on every axis.",
-      "The velocity into a face is cut so that no step ends closer to it than one particle radius.");
+      "The velocity into a face is cut so that no step ends closer to it than the contact distance.");
 }
 
 usph::Behavior declare_obstacle() {
@@ -353,7 +364,7 @@ usph::Behavior declare_obstacle() {
                       "no wall particles. Adds to the walls of box_walls.",
       "Upper corner of the box; at least twice the support radius from min on every axis, and the box at least a "
       "support radius from other walls (their shares add up).",
-      "The velocity towards the box is cut so that no step ends closer to it than one particle radius.");
+      "The velocity towards the box is cut so that no step ends closer to it than the contact distance.");
 }
 
 }  // namespace
