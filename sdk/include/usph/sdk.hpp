@@ -903,6 +903,13 @@ inline void declare_wall_fields(Behavior& b) {
   b.field(USPH_FIELD_WALL_MOMENT_CROSS, USPH_FIELD_VEC3, 0.0, "1", "Walls' moment, off-diagonal (xy, xz, yz).");
 }
 
+// Declares the body_acceleration field of usph/standard_names.h: body forces (gravity) accumulate
+// into it, fluids read it to extrapolate their pressure into walls.
+inline void declare_body_acceleration_field(Behavior& b) {
+  b.field(USPH_FIELD_BODY_ACCELERATION, USPH_FIELD_VEC3, 0.0, "m/s^2",
+          "Body acceleration (gravity) of the particle, times the body force's weight.");
+}
+
 // Declares the temperature field of usph/standard_names.h (float, K, 293.15 K at the start) with
 // its doc: for behaviors that heat, conduct or read it, so that they all share one column.
 inline void declare_temperature_field(Behavior& b) {

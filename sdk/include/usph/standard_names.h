@@ -27,10 +27,15 @@
 #define USPH_FIELD_WALL_GRADIENT "wall_gradient" /* vec3, 1/m: gradient of wall_volume */
 /* The walls' moment M = sum over the wall's (virtual) particles b of V_b grad W(x - x_b) (x_b - x)^T,
  * a symmetric tensor: its diagonal (xx, yy, zz) and off-diagonal (xy, xz, yz). With it a fluid
- * extrapolates its pressure into the wall along its own gradient (p_b = p + grad p . (x_b - x)),
- * so a wall supports a pressure that varies along it, as the hydrostatic one does. */
+ * extrapolates its pressure into the wall (p_b = p + grad p . (x_b - x): along its own gradient,
+ * or with grad p = rho g, g the body_acceleration below), so a wall supports a pressure that
+ * varies along it, as the hydrostatic one does. */
 #define USPH_FIELD_WALL_MOMENT "wall_moment"             /* vec3, 1 */
 #define USPH_FIELD_WALL_MOMENT_CROSS "wall_moment_cross" /* vec3, 1 */
+/* The body acceleration (gravity) of the particle, g: body forces accumulate into it besides
+ * the acceleration. With it a fluid extrapolates its pressure into walls hydrostatically,
+ * p_b = p + rho (g - a_w) . (x_b - x) (Adami et al. 2012; the walls at rest, a_w = 0). */
+#define USPH_FIELD_BODY_ACCELERATION "body_acceleration" /* vec3, m/s^2 */
 
 /* 1.1: a behavior writes 1 into a particle's `expired` (a shared int field, initial value 0) to
  * remove the particle at the end of the step (a sink, an emitter's particles leaving the domain);
