@@ -19,7 +19,10 @@
 // a_p = (I - c M)^-1 b with b the pressure acceleration with the walls at the particle's own
 // pressure (-2 rho0_i (p_i / rho_i^2) grad V / G from them): the walls' pressure extrapolated
 // along the particle's own gradient (extrapolate_into_walls), so a wall carries a pressure that
-// varies along it, as the hydrostatic one does.
+// varies along it, as the hydrostatic one does. With wall_pressure "hydrostatic" the walls'
+// pressure is extrapolated with the shared body_acceleration g instead, p_b = p_i + rho_i g .
+// (x_b - x_i): Adami et al. 2012's wall pressure for walls at rest, a += -c M g
+// (add_hydrostatic_walls), which lets a resting tank rest on the walls' pressure.
 #include "fluid_cells.hpp"
 
 #include <usph/kernels.hpp>
@@ -109,7 +112,7 @@ void density(const usph::Pass& pass) {
 
 // Views and per-batch constants of the force pass, taken once per batch.
 struct ForceInput {
-  usph::Vec3ReadView x, v, wall_gradient, wall_moment, wall_cross;
+  usph::Vec3ReadView x, v, wall_gradient, wall_moment, wall_cross, body;
   usph::ReadView<float> m, volume, rho, p;
   usph::PropertyView<float> weight, rho0, nu, alpha, c;
   usph::PropertyView<int32_t> formulation;  // Formulation (fluid_cells.hpp)
@@ -117,6 +120,7 @@ struct ForceInput {
   float eta2;          // 0.01 h^2: keeps the viscous terms finite as r -> 0
   float laminar_factor;  // 2 (d + 2), Morris et al. 1997, over its lattice share
   float gradient;        // the rest lattice's gradient sum G: pressure terms are divided by it
+  bool hydrostatic_walls;  // wall_pressure "hydrostatic"
 };
 
 // Per-particle quantities of i that every pair term uses.
@@ -195,7 +199,13 @@ usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, cons
       a += solid_pair(in, own, j, xij, r2, grad, pressure);
   }
   const usph::Vec3 m = in.wall_moment[i], cross = in.wall_cross[i];
-  if (m.x + m.y + m.z > 0.0f) {  // walls in reach: their pressure follows the particle's gradient
+  if (m.x + m.y + m.z > 0.0f && in.hydrostatic_walls) {  // walls in reach: their pressure grows with depth
+    const usph::Vec3 body = in.body[i];
+    const float diagonal[3] = {m.x, m.y, m.z}, off[3] = {cross.x, cross.y, cross.z}, g[3] = {body.x, body.y, body.z};
+    float walls[3] = {0.0f, 0.0f, 0.0f};
+    add_hydrostatic_walls(own.rho0 * inv_rho / in.gradient, diagonal, off, g, walls);
+    a += usph::Vec3(walls[0], walls[1], walls[2]);
+  } else if (m.x + m.y + m.z > 0.0f) {  // walls in reach: their pressure follows the particle's gradient
     const float diagonal[3] = {m.x, m.y, m.z}, off[3] = {cross.x, cross.y, cross.z};
     float p[3] = {pressure.x, pressure.y, pressure.z};
     extrapolate_into_walls(own.rho0 * inv_rho / in.gradient, diagonal, off, pass.dimension(), p);
@@ -204,17 +214,25 @@ usph::Vec3 fluid_acceleration(const usph::Pass& pass, const ForceInput& in, cons
   return a;
 }
 
+enum WallPressure : int32_t { kGradient = 0, kHydrostatic = 1 };
+
+bool hydrostatic_walls(const usph::Pass& pass) {
+  const auto model = pass.int_property("wall_pressure");
+  if (!model.uniform()) throw usph::PassError("wall_pressure must be the same on every fluid particle of a scene");
+  return model[0] == kHydrostatic;
+}
+
 void pressure_viscosity(const usph::Pass& pass) {
   const float h = pass.support_radius();
   const usph::LatticeConstants& lattice = usph::lattice_constants(pass);
   const ForceInput in{pass.read_vec3(USPH_FIELD_POSITION), pass.read_vec3(USPH_FIELD_VELOCITY),
                       pass.read_vec3(USPH_FIELD_WALL_GRADIENT), pass.read_vec3(USPH_FIELD_WALL_MOMENT),
-                      pass.read_vec3(USPH_FIELD_WALL_MOMENT_CROSS), pass.read(USPH_FIELD_MASS), pass.read(USPH_FIELD_VOLUME), pass.read(kDensity),
+                      pass.read_vec3(USPH_FIELD_WALL_MOMENT_CROSS), pass.read_vec3(USPH_FIELD_BODY_ACCELERATION), pass.read(USPH_FIELD_MASS), pass.read(USPH_FIELD_VOLUME), pass.read(kDensity),
                       pass.read(kPressure), pass.weights(), pass.scalar_property(USPH_PROP_REST_DENSITY),
                       pass.scalar_property(USPH_PROP_VISCOSITY),
                       pass.scalar_property("artificial_viscosity"),
                       pass.scalar_property(USPH_PROP_SPEED_OF_SOUND), pass.int_property(kFormulation),
-                      h, 0.01f * h * h, lattice.laminar_factor, lattice.sums.gradient};
+                      h, 0.01f * h * h, lattice.laminar_factor, lattice.sums.gradient, hydrostatic_walls(pass)};
   const auto acceleration = pass.write_vec3(USPH_FIELD_ACCELERATION);
   const uint32_t begin = pass.begin(), end = pass.end();
 
@@ -234,6 +252,8 @@ void pressure_viscosity(const usph::Pass& pass) {
                                   pass.dimension()};
     cells.m = in.m.data;
     cells.formulation = in.formulation;
+    cells.hydrostatic_walls = in.hydrostatic_walls;
+    cells.body_x = in.body.x, cells.body_y = in.body.y, cells.body_z = in.body.z;
     cell_paths().force(cells);
     return;
   }
@@ -297,7 +317,12 @@ usph::Behavior declare() {
            "pairs: give all fluid instances of a scene the same.");
 
   usph::declare_fluid_fields(b);  // density, pressure, kinematic_viscosity
+  b.enumeration("wall_pressure", {"gradient", "hydrostatic"}, kGradient)
+      .doc("Pressure of walls without particles (box_walls): gradient, the particle's own extrapolated along its "
+           "gradient (holds impacts); hydrostatic, extrapolated with body_acceleration (Adami et al. 2012: a tank at "
+           "rest rests on it, with box_walls' contact_distance below 0.5). The same on every fluid of a scene.");
   usph::declare_wall_fields(b);
+  usph::declare_body_acceleration_field(b);
 
   b.pass("mass", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
       .reads(USPH_FIELD_VOLUME)
@@ -329,6 +354,7 @@ usph::Behavior declare() {
       .reads(USPH_FIELD_WALL_GRADIENT)
       .reads(USPH_FIELD_WALL_MOMENT)
       .reads(USPH_FIELD_WALL_MOMENT_CROSS)
+      .reads(USPH_FIELD_BODY_ACCELERATION)
       .accumulates(USPH_FIELD_ACCELERATION)
       .cell_batches()
       .doc("Pressure force, laminar and artificial viscosity; Akinci pressure and laminar friction from solids, "

@@ -78,6 +78,18 @@ inline void extrapolate_into_walls(float c, const float* diagonal, const float* 
   for (unsigned k = 0; k < 3; ++k) a[k] = x[k];
 }
 
+// wall_pressure "hydrostatic": the walls carry the particle's pressure extrapolated with the
+// body acceleration g instead (Adami, Hu & Adams 2012, J. Comput. Phys. 231, 7057, the walls at
+// rest): p_b = p + rho g . (x_b - x). Beyond the mirrored pressure (the wall_gradient term) their
+// pair terms add -c M g, c = rho0 / (G rho). g does not depend on the particle's state, so the
+// walls add no feedback: a resting tank's first layers rest on the walls' pressure (with a
+// contact distance below half a spacing), where the own gradient's amplification grows a mode.
+inline void add_hydrostatic_walls(float c, const float* diagonal, const float* off, const float* g, float* a) {
+  a[0] -= c * (diagonal[0] * g[0] + off[0] * g[1] + off[1] * g[2]);
+  a[1] -= c * (off[0] * g[0] + diagonal[1] * g[1] + off[2] * g[2]);
+  a[2] -= c * (off[1] * g[0] + off[2] * g[1] + diagonal[2] * g[2]);
+}
+
 // ---- the pressure force's formulation (property density_formulation) ------------------------
 
 // How a fluid pair's pressure term weighs the pair. Both take the density from the number-density
@@ -141,6 +153,10 @@ struct ForceCells {
   // `formulation` every particle takes the mass form.
   const float* m = nullptr;
   usph::PropertyView<int32_t> formulation{};
+  // wall_pressure "hydrostatic" (add_hydrostatic_walls, with the own body_acceleration), else
+  // along the own gradient (extrapolate_into_walls).
+  bool hydrostatic_walls = false;
+  const float *body_x = nullptr, *body_y = nullptr, *body_z = nullptr;
 };
 
 #define USPH_SIMD_PATHS_FILE "fluid_cells.inc"

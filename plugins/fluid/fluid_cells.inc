@@ -193,17 +193,33 @@ void force_particle(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t f
   a.az[i] += scale * total[2];
 }
 
+// The walls' hydrostatic part of particle i (wall_pressure "hydrostatic").
+[[gnu::noinline]] inline void add_hydrostatic_part(const ForceCells& a, uint32_t i) {
+  const float diagonal[3] = {a.wall_mxx[i], a.wall_myy[i], a.wall_mzz[i]};
+  const float off[3] = {a.wall_mxy[i], a.wall_mxz[i], a.wall_myz[i]};
+  const float g[3] = {a.body_x[i], a.body_y[i], a.body_z[i]};
+  float walls[3] = {0.0f, 0.0f, 0.0f};
+  add_hydrostatic_walls(a.rho0[i] * a.inv_gradient * safe_inverse(a.rho[i]), diagonal, off, g, walls);
+  a.ax[i] += a.weight[i] * walls[0];
+  a.ay[i] += a.weight[i] * walls[1];
+  a.az[i] += a.weight[i] * walls[2];
+}
+
 // force_particle in the number-density form (density_formulation "number").
 template <bool kUniform, bool kArtificial, class Kernel, class Nu, class Alpha, class Sound>
 [[gnu::noinline]] void force_one_number(const ForceCells& a, const Kernel& W, uint32_t i, uint32_t first, uint32_t last,
                                         const Nu& nu_at, const Alpha& alpha_at, const Sound& c_at) {
-  if (a.wall_mxx[i] + a.wall_myy[i] + a.wall_mzz[i] > 0.0f)
+  const bool walls = a.wall_mxx[i] + a.wall_myy[i] + a.wall_mzz[i] > 0.0f;
+  if (walls && !a.hydrostatic_walls) {
     force_particle<kUniform, kArtificial, true, true>(a, W, i, first, last, nu_at, alpha_at, c_at);
-  else
-    force_particle<kUniform, kArtificial, false, true>(a, W, i, first, last, nu_at, alpha_at, c_at);
+    return;
+  }
+  force_particle<kUniform, kArtificial, false, true>(a, W, i, first, last, nu_at, alpha_at, c_at);
+  if (walls) add_hydrostatic_part(a, i);
 }
 
-// force_particle for particle i, with its pressure extrapolated into walls where it has any.
+// force_particle for particle i, with its pressure extrapolated into walls where it has any:
+// along its own gradient, or hydrostatically (wall_pressure).
 // kAnyNumber: some particle of the batch takes the number form (else none, as by default: the
 // default path has no test per particle).
 template <bool kUniform, bool kArtificial, bool kAnyNumber, class Kernel, class Nu, class Alpha, class Sound>
@@ -213,10 +229,13 @@ template <bool kUniform, bool kArtificial, bool kAnyNumber, class Kernel, class 
     force_one_number<kUniform, kArtificial>(a, W, i, first, last, nu_at, alpha_at, c_at);
     return;
   }
-  if (a.wall_mxx[i] + a.wall_myy[i] + a.wall_mzz[i] > 0.0f)
+  const bool walls = a.wall_mxx[i] + a.wall_myy[i] + a.wall_mzz[i] > 0.0f;
+  if (walls && !a.hydrostatic_walls) {
     force_particle<kUniform, kArtificial, true>(a, W, i, first, last, nu_at, alpha_at, c_at);
-  else
-    force_particle<kUniform, kArtificial, false>(a, W, i, first, last, nu_at, alpha_at, c_at);
+    return;
+  }
+  force_particle<kUniform, kArtificial, false>(a, W, i, first, last, nu_at, alpha_at, c_at);
+  if (walls) add_hydrostatic_part(a, i);
 }
 
 template <bool kUniform, bool kArtificial, bool kAnyNumber, class Kernel>
