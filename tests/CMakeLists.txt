@@ -51,7 +51,7 @@ add_executable(usph_physics_tests physics/main.cpp physics/test_hydrostatic.cpp 
   physics/test_rest_density.cpp physics/test_settle.cpp physics/test_fade.cpp physics/test_poiseuille.cpp
   physics/test_dam_break_convergence.cpp physics/test_emitter.cpp physics/test_reference_strain.cpp
   physics/test_implicit_diffusion.cpp physics/test_rigid.cpp physics/test_elastic.cpp physics/test_surface_tension.cpp
-  physics/test_cloth.cpp physics/test_dfsph.cpp physics/test_control.cpp)
+  physics/test_cloth.cpp physics/test_hydrostatic_walls.cpp physics/test_dfsph.cpp physics/test_control.cpp)
 target_link_libraries(usph_physics_tests PRIVATE usph_engine doctest::doctest)
 target_compile_definitions(usph_physics_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 target_include_directories(usph_physics_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR})
@@ -60,6 +60,8 @@ add_dependencies(usph_physics_tests gravity fluid boundary box_walls heat_source
 add_test(NAME physics_hydrostatic COMMAND usph_physics_tests "--test-case=hydrostatic column:*")
 add_test(NAME physics_hydrostatic_box_walls COMMAND usph_physics_tests "--test-case=hydrostatic column with box walls*")
 add_test(NAME physics_hydrostatic_obstacle COMMAND usph_physics_tests "--test-case=hydrostatic column around*")
+add_test(NAME physics_hydrostatic_walls_2d COMMAND usph_physics_tests "--test-case=hydrostatic walls: 2D*")
+add_test(NAME physics_hydrostatic_walls_3d COMMAND usph_physics_tests "--test-case=hydrostatic walls: 3D")
 add_test(NAME physics_dam_break COMMAND usph_physics_tests "--test-case=dam break:*")
 add_test(NAME physics_dam_break_convergence COMMAND usph_physics_tests "--test-case=dam break convergence: box walls")
 add_test(NAME physics_dam_break_convergence_particles COMMAND usph_physics_tests

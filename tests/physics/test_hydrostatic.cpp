@@ -86,15 +86,18 @@ void check_hydrostatic(const char* scene, Walls walls) {
     }
   } else {
     // The walls' contact cut keeps particles inside by construction, so how often it acts is
-    // what tells whether the walls hold the water by pressure. Measured and reported, not yet
-    // checked: the first layers rest on the contact distance (their compressed equilibrium lies
-    // just inside it; a smaller contact distance lets corner particles run away), see README.
+    // what tells whether the walls hold the water by pressure: on fewer than 0.1% of the
+    // particle-steps (the bound), in the first layer as above it. The scene's contact
+    // distance is 0.3 spacings: a compressed first layer rests just inside the rest lattice's
+    // half spacing, on the walls' hydrostatic pressure (Adami et al. 2012).
     const Cuts end = contact_cuts(sim);
     const double steps = double(sim.step_count() - steps_at_start);
     const double others = (end.others - cuts_at_start.others) / (end.other_count * steps);
     const double floor_layer = (end.floor_layer - cuts_at_start.floor_layer) / (end.floor_count * steps);
     MESSAGE("contact cuts on " << 100 * others << "% of particle-steps above the first layer, " << 100 * floor_layer
                                << "% in it");
+    CHECK(others < 1e-3);
+    CHECK(floor_layer < 1e-3);
   }
   // At rest: with box walls the largest speed is under 1% of sqrt(g H) at the end. Wall
   // particles do not yet extrapolate the pressure along the wall (box walls do, through their
