@@ -350,8 +350,10 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
   std::vector<float> mass_mixed(m);
   for (uint32_t i = 0; i < n; i += 3) mass_mixed[i] *= 10.0f;
   const int32_t number = usph_fluid::kNumber;
+  std::vector<float> body_x(n), body_y(n), body_z(n);
   const auto run = [&](usph::simd::Level level, Props props = Props::uniform,
-                       uint32_t gather_limit = usph_fluid::kCellSlots, bool number_form = false, bool mixed = false) {
+                       uint32_t gather_limit = usph_fluid::kCellSlots, bool number_form = false, bool mixed = false,
+                       const float* body = nullptr) {
     const std::vector<float>& m_used = mixed ? mass_mixed : m;
     const usph_fluid::CellPaths paths = usph_fluid::cell_paths_for(level);
     const bool varied = props == Props::per_particle_varied, uniform = props == Props::uniform;
@@ -403,6 +405,13 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
                                          USPH_KERNEL_CUBIC_SPLINE, h, 0.01f * h * h, 10.0f, h, 1.0f, 3, gather_limit};
       force.m = m.data();
       if (number_form) force.formulation = usph::PropertyView<int32_t>{&number, 0};
+      if (body != nullptr) {  // wall_pressure "hydrostatic", the body acceleration the same on every particle
+        std::fill(body_x.begin(), body_x.end(), body[0]);
+        std::fill(body_y.begin(), body_y.end(), body[1]);
+        std::fill(body_z.begin(), body_z.end(), body[2]);
+        force.hydrostatic_walls = true;
+        force.body_x = body_x.data(), force.body_y = body_y.data(), force.body_z = body_z.data();
+      }
       paths.force(force);
     }
     return r;
@@ -470,6 +479,30 @@ TEST_CASE("the fluid's vector paths agree with its scalar path") {
     CHECK(max_relative(reference_r.ax, r.ax) < 1e-4);
     CHECK(max_relative(reference_r.ay, r.ay) < 1e-4);
     CHECK(max_relative(reference_r.az, r.az) < 1e-4);
+  }
+  // wall_pressure "hydrostatic" (Adami et al. 2012): the walls add -w rho0 / (G rho) M g to
+  // what they give at g = 0, on the particles with walls in reach and nowhere else (G = 1 here).
+  const float g[3] = {0.5f, -9.81f, 0.25f}, none[3] = {0.0f, 0.0f, 0.0f};
+  for (usph::simd::Level level : {usph::simd::Level::portable, usph::simd::Level::avx2, usph::simd::Level::avx512}) {
+    if (static_cast<int>(level) > static_cast<int>(best)) continue;
+    INFO("path " << usph::simd::level_name(level) << ", hydrostatic walls");
+    const Result at_rest = run(level, Props::uniform, usph_fluid::kCellSlots, false, false, none);
+    const Result with_g = run(level, Props::uniform, usph_fluid::kCellSlots, false, false, g);
+    double worst = 0, largest = 0;
+    for (uint32_t i = 0; i < n; ++i) {
+      const double xx = wall_m[0][i], yy = wall_m[1][i], zz = wall_m[2][i], xy = wall_m[3][i], xz = wall_m[4][i],
+                   yz = wall_m[5][i];
+      const double c = w[i] * rho0 / double(with_g.rho[i]);
+      const double expected[3] = {-c * (xx * g[0] + xy * g[1] + xz * g[2]), -c * (xy * g[0] + yy * g[1] + yz * g[2]),
+                                  -c * (xz * g[0] + yz * g[1] + zz * g[2])};
+      const double got[3] = {with_g.ax[i] - at_rest.ax[i], with_g.ay[i] - at_rest.ay[i], with_g.az[i] - at_rest.az[i]};
+      for (int k = 0; k < 3; ++k) {
+        worst = std::max(worst, std::abs(got[k] - expected[k]));
+        largest = std::max(largest, std::abs(expected[k]));
+      }
+    }
+    CHECK(largest > 1.0);  // walls in reach on some particles
+    CHECK(worst < 1e-4 * largest + 1e-3);
   }
 }
 
