@@ -104,8 +104,10 @@ TEST_CASE("the library stays loaded while a behavior made from it lives") {
   }
   REQUIRE(gravity);
   // The registry is gone; calling the pass must still work (its code is still mapped).
-  float ax[2] = {0, 0}, ay[2] = {0, 0}, az[2] = {0, 0};
-  usph_field_view view{sizeof(usph_field_view), USPH_FIELD_VEC3, USPH_ACCUMULATE, "acceleration", {ax, ay, az}};
+  float ax[2] = {0, 0}, ay[2] = {0, 0}, az[2] = {0, 0}, bx[2] = {0, 0}, by[2] = {0, 0}, bz[2] = {0, 0};
+  const usph_field_view views[2] = {
+      {sizeof(usph_field_view), USPH_FIELD_VEC3, USPH_ACCUMULATE, "acceleration", {ax, ay, az}},
+      {sizeof(usph_field_view), USPH_FIELD_VEC3, USPH_ACCUMULATE, "body_acceleration", {bx, by, bz}}};
   const float g[3] = {0, -9.81f, 0};
   usph_property_view property{sizeof(usph_property_view), USPH_PROP_VEC3, "acceleration", g, 0};
   const float weight = 1.0f;
@@ -115,8 +117,8 @@ TEST_CASE("the library stays loaded while a behavior made from it lives") {
   ctx.kernel = USPH_KERNEL_CUBIC_SPLINE;
   ctx.particle_count = 2;
   ctx.support_radius = 0.1f;
-  ctx.fields = &view;
-  ctx.field_count = 1;
+  ctx.fields = views;
+  ctx.field_count = 2;
   ctx.properties = &property;
   ctx.property_count = 1;
   ctx.weight = &weight;
