@@ -36,6 +36,20 @@ inline Loaded load_scene(const std::filesystem::path& file) {
   return loaded;
 }
 
+// The message the first step of the scene in `file` stops with; fails the test if it does not.
+inline std::string first_step_error(const std::filesystem::path& file, bool debug = false) {
+  auto loaded = load_scene(file);
+  engine::Simulation sim(loaded.scene);
+  sim.set_debug(debug);
+  try {
+    sim.step();
+  } catch (const engine::SimulationError& e) {
+    return e.what();
+  }
+  FAIL("the first step should have failed");
+  return {};
+}
+
 // Writes `text` to a fresh file in the temp folder and returns its path.
 inline std::filesystem::path write_temp(const std::string& name, const std::string& text) {
   const auto folder = std::filesystem::temp_directory_path() / "usph_tests";

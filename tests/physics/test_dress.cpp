@@ -232,18 +232,11 @@ TEST_CASE("dress emitter: over a moving surface, floor(rate t) particles, at its
 TEST_CASE("dress emitter: a surface_set naming no set, or its own set, is refused with its place") {
   const auto refused = [](const std::string& name, const std::string& properties, const std::string& expected) {
     const auto file = test::write_temp(name, moving_line_scene(properties));
-    auto loaded = test::load_scene(file);
-    engine::Simulation sim(loaded.scene);
-    try {
-      sim.step();
-      FAIL("the step should have failed");
-    } catch (const engine::SimulationError& e) {
-      const std::string message = e.what();
-      CAPTURE(message);
-      CHECK(message.find("emit pass 'layer' of behavior 'emitter'") != std::string::npos);
-      CHECK(message.find(file.string() + ":/behaviors/1") != std::string::npos);
-      CHECK(message.find(expected) != std::string::npos);
-    }
+    const std::string message = test::first_step_error(file);
+    CAPTURE(message);
+    CHECK(message.find("emit pass 'layer' of behavior 'emitter'") != std::string::npos);
+    CHECK(message.find(file.string() + ":/behaviors/1") != std::string::npos);
+    CHECK(message.find(expected) != std::string::npos);
   };
   refused("surface_unknown.json", R"({ "shape": "surface", "surface_set": "lime", "rate": 10 })",
           "property 'surface_set' is 'lime', which names no particle set of the scene (sets: line, drops)");
@@ -255,16 +248,9 @@ TEST_CASE("dress cloth: attach_set naming no set is refused with its place") {
   const auto file = test::write_temp("attach_unknown.json", R"({ "dimension": 2, "spacing": 0.01,
     "particle_sets": [ { "name": "rope", "sheet": { "origin": [0, 0.5], "u": [0.2, 0] } } ],
     "behaviors": [ { "type": "cloth", "particles": ["rope"], "properties": { "attach_set": "body" } } ] })");
-  auto loaded = test::load_scene(file);
-  engine::Simulation sim(loaded.scene);
-  try {
-    sim.step();
-    FAIL("the step should have failed");
-  } catch (const engine::SimulationError& e) {
-    const std::string message = e.what();
-    CAPTURE(message);
-    CHECK(message.find("behavior 'cloth'") != std::string::npos);
-    CHECK(message.find(file.string() + ":/behaviors/0") != std::string::npos);
-    CHECK(message.find("property 'attach_set' is 'body', which names no particle set of the scene (sets: rope)") != std::string::npos);
-  }
+  const std::string message = test::first_step_error(file);
+  CAPTURE(message);
+  CHECK(message.find("behavior 'cloth'") != std::string::npos);
+  CHECK(message.find(file.string() + ":/behaviors/0") != std::string::npos);
+  CHECK(message.find("property 'attach_set' is 'body', which names no particle set of the scene (sets: rope)") != std::string::npos);
 }

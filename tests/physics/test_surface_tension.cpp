@@ -227,19 +227,12 @@ TEST_CASE("interface tension: a fluid naming no particle set is refused with its
                        { "name": "bath", "box": { "min": [0.6, 0.4], "max": [0.7, 0.6] } } ],
     "behaviors": [ { "type": "fluid", "particles": ["drop", "bath"] },
                    { "type": "interface_tension", "particles": ["bath"], "properties": { "fluid": "bsth" } } ] })");
-  auto loaded = test::load_scene(file);
-  engine::Simulation sim(loaded.scene);
-  try {
-    sim.step();
-    FAIL("the step should have failed");
-  } catch (const engine::SimulationError& e) {
-    const std::string message = e.what();
-    CAPTURE(message);
-    CHECK(message.find("pass 'identify' of behavior 'interface_tension'") != std::string::npos);
-    CHECK(message.find(file.string() + ":/behaviors/1") != std::string::npos);
-    CHECK(message.find("property 'fluid' is 'bsth', which names no particle set of the scene (sets: drop, bath)") !=
-          std::string::npos);
-  }
+  const std::string message = test::first_step_error(file);
+  CAPTURE(message);
+  CHECK(message.find("pass 'identify' of behavior 'interface_tension'") != std::string::npos);
+  CHECK(message.find(file.string() + ":/behaviors/1") != std::string::npos);
+  CHECK(message.find("property 'fluid' is 'bsth', which names no particle set of the scene (sets: drop, bath)") !=
+        std::string::npos);
 }
 
 // ---- the capillary time step (Brackbill, Kothe & Zemach 1992, eq. 61) ------------------------

@@ -94,17 +94,10 @@ TEST_CASE("a pass that throws is reported with plugin, behavior and pass; nothin
     "dimension": 2, "spacing": 0.05,
     "particle_sets": [ { "name": "a", "box": { "min": [0, 0], "max": [0.5, 0.5] } } ],
     "behaviors": [ { "type": "thrower", "particles": ["a"] } ] })");
-  auto loaded = test::load_scene(file);
-  engine::Simulation sim(loaded.scene);
-  try {
-    sim.step();
-    FAIL("the step should have failed");
-  } catch (const engine::SimulationError& e) {
-    const std::string message = e.what();
-    CHECK(message.find("pass 'fail' of behavior 'thrower'") != std::string::npos);
-    CHECK(message.find("deliberate failure") != std::string::npos);
-    CHECK(message.find("usph_thrower.so") != std::string::npos);
-  }
+  const std::string message = test::first_step_error(file);
+  CHECK(message.find("pass 'fail' of behavior 'thrower'") != std::string::npos);
+  CHECK(message.find("deliberate failure") != std::string::npos);
+  CHECK(message.find("usph_thrower.so") != std::string::npos);
 }
 
 TEST_CASE("cluster passes get one cluster's members per batch") {
@@ -151,20 +144,12 @@ TEST_CASE("a NaN is caught: the step, the particle and its behaviors are named; 
     "particle_sets": [ { "name": "a", "box": { "min": [0, 0], "max": [0.5, 0.5] } } ],
     "behaviors": [ { "type": "gravity", "particles": ["a"] }, { "name": "bad", "type": "nan_source", "particles": ["a"] } ] })");
   for (const bool debug : {false, true}) {
-    auto loaded = test::load_scene(file);
-    engine::Simulation sim(loaded.scene);
-    sim.set_debug(debug);
-    try {
-      sim.step();
-      FAIL("the step should have failed");
-    } catch (const engine::SimulationError& e) {
-      const std::string message = e.what();
-      CAPTURE(message);
-      CHECK(message.find("step 0 at t = 0 s") != std::string::npos);
-      CHECK(message.find("particle 0 of set 'a'") != std::string::npos);
-      CHECK(message.find("bad (nan_source) at weight 1") != std::string::npos);
-      CHECK((message.find("pass 'poison' of behavior 'nan_source'") != std::string::npos) == debug);
-    }
+    const std::string message = test::first_step_error(file, debug);
+    CAPTURE(message);
+    CHECK(message.find("step 0 at t = 0 s") != std::string::npos);
+    CHECK(message.find("particle 0 of set 'a'") != std::string::npos);
+    CHECK(message.find("bad (nan_source) at weight 1") != std::string::npos);
+    CHECK((message.find("pass 'poison' of behavior 'nan_source'") != std::string::npos) == debug);
   }
 }
 
