@@ -78,21 +78,11 @@ void steer(const usph::Pass& pass) {
   }
 }
 
-// The largest value of a property over the particles the behavior is on.
-float largest(const usph::Pass& pass, usph::PropertyView<float> p) {
-  if (p.uniform()) return p[0];
-  const usph_pass_context& ctx = pass.context();
-  float most = 0.0f;
-  for (uint32_t i = 0; i < ctx.particle_count; ++i)
-    if (ctx.weight[i * ctx.weight_stride] > 0.0f) most = std::max(most, p[i]);
-  return most;
-}
-
 // The spring resolved in >= 30 steps per period (dt <= 0.2 / sqrt(alpha)), the velocity
 // relaxation explicit-stable with margin (dt <= 0.5 / beta).
 double time_step(const usph::Pass& pass) {
-  const double alpha = largest(pass, pass.scalar_property(kAttraction));
-  const double beta = largest(pass, pass.scalar_property(kVelocityInfluence));
+  const double alpha = usph::largest_over_active(pass, pass.scalar_property(kAttraction));
+  const double beta = usph::largest_over_active(pass, pass.scalar_property(kVelocityInfluence));
   double dt = 0.0;
   if (alpha > 0.0) dt = 0.2 / std::sqrt(alpha);
   if (beta > 0.0) dt = dt > 0.0 ? std::min(dt, 0.5 / beta) : 0.5 / beta;

@@ -476,13 +476,7 @@ void viscosity(const usph::Pass& pass) {
 // Viscous diffusion dt <= 0.125 (h/2)^2 / nu_max: no acoustic bound, the engine's CFL (scene
 // cfl: dt <= cfl s / v_max, and its force bound) chooses the step as it does for WCSPH.
 double time_step(const usph::Pass& pass) {
-  const auto nu = pass.scalar_property(USPH_PROP_VISCOSITY);
-  const usph_pass_context& ctx = pass.context();
-  double nu_max = 0.0;
-  if (nu.uniform()) nu_max = nu[0];
-  else
-    for (uint32_t i = 0; i < ctx.particle_count; ++i)
-      if (!ctx.weight || ctx.weight[i * ctx.weight_stride] > 0.0f) nu_max = std::max<double>(nu_max, nu[i]);
+  const double nu_max = usph::largest_over_active(pass, pass.scalar_property(USPH_PROP_VISCOSITY));
   const double h = pass.support_radius();
   return nu_max > 0.0 ? 0.125 * (0.5 * h) * (0.5 * h) / nu_max : 0.0;
 }

@@ -269,23 +269,11 @@ void pressure_viscosity(const usph::Pass& pass) {
 
 // ---- time step -------------------------------------------------------------------------------
 
-// Largest value of a blended property over the particles the fluid is on. Uniform properties
-// need no loop.
-float max_over_fluid(const usph::Pass& pass, usph::PropertyView<float> prop) {
-  if (!prop.data) return 0.0f;
-  if (prop.uniform()) return prop[0];
-  const usph_pass_context& ctx = pass.context();
-  float best = 0.0f;
-  for (uint32_t i = 0; i < ctx.particle_count; ++i)
-    if (!ctx.weight || ctx.weight[i * ctx.weight_stride] > 0.0f) best = std::max(best, prop[i]);
-  return best;
-}
-
 // Acoustic CFL dt <= 0.2 h / c_max, and viscous diffusion dt <= 0.125 (h/2)^2 / nu_max.
 double time_step(const usph::Pass& pass) {
   const double h = pass.support_radius();
-  const double c_max = max_over_fluid(pass, pass.scalar_property(USPH_PROP_SPEED_OF_SOUND));
-  const double nu_max = max_over_fluid(pass, pass.scalar_property(USPH_PROP_VISCOSITY));
+  const double c_max = usph::largest_over_active(pass, pass.scalar_property(USPH_PROP_SPEED_OF_SOUND));
+  const double nu_max = usph::largest_over_active(pass, pass.scalar_property(USPH_PROP_VISCOSITY));
   double dt = 0.0;  // <= 0: no bound
   if (c_max > 0.0) dt = 0.2 * h / c_max;
   if (nu_max > 0.0) {
