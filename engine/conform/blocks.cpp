@@ -1,6 +1,7 @@
 #include "blocks.hpp"
 
 #include "conform.hpp"
+#include "time_step_fields.hpp"
 
 #include <usph/standard_names.h>
 
@@ -413,7 +414,8 @@ uint32_t Bench::reduction_count(int k) const {
   return node.iteration >= 0 ? graph_.iterations()[node.iteration].decl->reduction_count : 0;
 }
 
-// As Simulation::choose_time_step: properties and weights, no fields. NaN when it throws, so
+// As Simulation::choose_time_step: properties, weights and the standard fields the bound names
+// (ABI 1.3). NaN when it throws, so
 // passes.finite reports it.
 double Bench::call_time_step_bound() const {
   if (!type_->time_step_bound) return 0.0;
@@ -430,6 +432,7 @@ double Bench::call_time_step_bound() const {
   ctx.property_count = static_cast<uint32_t>(blender_->property_views(0).size());
   ctx.weight = contexts_.empty() ? &uniform_weight_ : contexts_[0].weight;
   ctx.weight_stride = contexts_.empty() ? 0 : contexts_[0].weight_stride;
+  give_time_step_fields(*type_, particles_, ctx, bound_field_views_, bound_field_extras_);
   try {
     return type_->time_step_bound(&ctx);
   } catch (...) {

@@ -189,6 +189,9 @@ class Bench {
   std::unique_ptr<Blender> blender_;  // the default property views, blended as in a scene
   ParticleStore initial_;
   ParticleStore particles_;
+  // ABI 1.3: the fields of the time-step bound.
+  mutable std::vector<usph_field_view> bound_field_views_;
+  mutable std::vector<usph_field_extra> bound_field_extras_;
   NeighborSearch search_;
   PassGraph graph_;
   std::vector<const PassDecl*> passes_;

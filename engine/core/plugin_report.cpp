@@ -1,6 +1,7 @@
 #include "plugin_report.hpp"
 
 #include <fmt/format.h>
+#include <fmt/ranges.h>
 
 namespace usph::engine {
 namespace {
@@ -140,7 +141,9 @@ std::string plugins_markdown(const Registry& registry) {
     out += fmt::format("\n## {}\n\n{}\n\nVersion {}, plugin `{}` {} (`{}`, ABI {}.{}).", b->id, b->doc, b->version,
                        b->plugin->name, b->plugin->version, b->plugin->file.filename().string(), b->plugin->abi_major,
                        b->plugin->abi_minor);
-    if (b->time_step_bound) out += " Bounds the time step.";
+    if (b->time_step_bound && b->time_step_fields.empty()) out += " Bounds the time step.";
+    if (!b->time_step_fields.empty())
+      out += fmt::format(" Bounds the time step, reading {}.", fmt::join(b->time_step_fields, ", "));
     if (b->min_set_particles > 1) out += fmt::format(" Needs at least {} particles in each set it acts on.", b->min_set_particles);
     out += "\n";
     if (!b->properties.empty()) {

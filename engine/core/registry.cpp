@@ -305,6 +305,22 @@ void require_int_cluster_fields(const BehaviorType& type, const std::string& at)
   }
 }
 
+// ABI 1.3: the time-step bound reads standard fields only (every particle has them), once each.
+void read_time_step_fields(const usph_behavior_decl& b, BehaviorType& type, const std::string& at) {
+  if (b.time_step_field_count > 0 && !b.time_step_bound)
+    refuse(LoadRule::types, "{}: names time-step fields but has no time-step bound", at);
+  if (b.time_step_field_count > 0 && !b.time_step_fields) refuse(LoadRule::types, "{}: time-step fields missing", at);
+  for (uint32_t k = 0; k < b.time_step_field_count; ++k) {
+    const std::string name = text(b.time_step_fields[k]);
+    const auto& standard = standard_fields();
+    if (std::none_of(standard.begin(), standard.end(), [&](const FieldInfo& f) { return f.name == name; }))
+      refuse(LoadRule::types, "{}: time-step field '{}' is not a standard field (usph/standard_names.h)", at, name);
+    if (std::count(type.time_step_fields.begin(), type.time_step_fields.end(), name))
+      refuse(LoadRule::identifiers, "{}: time-step field '{}' named twice", at, name);
+    type.time_step_fields.push_back(name);
+  }
+}
+
 std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& declared, uint32_t abi_minor, const std::string& where) {
   const usph_behavior_decl b = read_struct(declared, "behavior", where);
   auto type = std::make_shared<BehaviorType>();
@@ -326,6 +342,7 @@ std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& declared, 
   type->time_step_bound = b.time_step_bound;
   // 1.2 members may sit in a 1.1 struct's tail padding: read only from plugins of 1.2 on.
   type->min_set_particles = abi_minor >= 2 ? b.min_set_particles : 0;
+  if (abi_minor >= 3) read_time_step_fields(b, *type, at);
   for (uint32_t k = 0; k < b.iteration_count; ++k) type->iterations.push_back(read_iteration(element(b.iterations, k), *type, at));
   require_unique(type->iterations, at, "iteration");
   for (std::size_t k = 0; k < type->iterations.size(); ++k)

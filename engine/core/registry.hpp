@@ -92,6 +92,7 @@ struct BehaviorType {
   usph_time_step_fn time_step_bound = nullptr;
   std::vector<IterationDecl> iterations;  // ABI 1.1
   uint32_t min_set_particles = 0;           // ABI 1.2: the fewest particles it acts on in one set (0, 1: any)
+  std::vector<std::string> time_step_fields;  // ABI 1.3: standard fields its time-step bound reads
   std::shared_ptr<const PluginInfo> plugin;
   std::shared_ptr<boost::dll::shared_library> library;  // keeps the code of `passes` loaded
 

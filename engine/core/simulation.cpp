@@ -4,6 +4,7 @@
 #include "cluster_passes.hpp"
 #include "in_flight.hpp"
 #include "spawn.hpp"
+#include "time_step_fields.hpp"
 
 #include <usph/standard_names.h>
 
@@ -453,6 +454,7 @@ double Simulation::behavior_step_bound(int type) const {
   ctx.property_count = static_cast<uint32_t>(blender_->property_views(type).size());
   ctx.weight = blender_->weight_data(type);
   ctx.weight_stride = blender_->weight_stride(type);
+  give_time_step_fields(behavior, particles_, ctx, bound_field_views_, bound_field_extras_);
   InFlightSlot& running = in_flight().engine_slot();
   InFlight::enter(running, &behavior, "time_step_bound", 0, 0, steady_now_ns());
   const double bound = behavior.time_step_bound(&ctx);

@@ -236,6 +236,9 @@ class Simulation {
   std::vector<usph_pass_context> contexts_;
   std::vector<std::vector<usph_field_view>> field_views_;
   std::vector<std::vector<usph_field_extra>> field_extras_;  // parallel to field_views_ (ABI 1.1)
+  // ABI 1.3: the fields of the time-step bound being called (bounds are called one at a time).
+  mutable std::vector<usph_field_view> bound_field_views_;
+  mutable std::vector<usph_field_extra> bound_field_extras_;
   std::vector<uint32_t> index_of_id_;  // by particle id: its index, or USPH_NO_PARTICLE
   std::vector<const char*> set_names_;  // the scene's particle sets, for the contexts
   void scatter_index_of_id();

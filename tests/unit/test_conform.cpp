@@ -97,6 +97,7 @@ const std::vector<Fault>& faults() {
       {test::bad_plugin_dir, "bad_pass_kind", "declarations.types", "unknown pass kind 9"},
       {test::bad_plugin_dir, "bad_unknown_access", "declarations.types", "unknown access mode 0"},
       {test::bad_plugin_dir, "bad_cluster_field_type", "declarations.types", "cluster field 'body' is a float field"},
+      {test::bad_plugin_dir, "bad_time_step_field", "declarations.types", "time-step field 'density' is not a standard field"},
       {test::bad_plugin_dir, "bad_default_range", "declarations.defaults_in_range", "default 5 is outside its range"},
       {test::bad_plugin_dir, "bad_struct_size", "loading.abi", "pass struct_size 64 is smaller than the 72 bytes"},
   };

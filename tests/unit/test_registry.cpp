@@ -60,6 +60,8 @@ TEST_CASE("faulty plugins are refused with a message naming the fault") {
   CHECK(refusal_of("bad_cluster_field_type")
             .find("behavior 'bad_cluster_field_type': pass 'apply': cluster field 'body' is a float field; a cluster pass "
                   "groups particles by an int field") != std::string::npos);
+  CHECK(refusal_of("bad_time_step_field")
+            .find("behavior 'bad_time_step_field': time-step field 'density' is not a standard field") != std::string::npos);
   CHECK(refusal_of("bad_struct_size")
             .find(fmt::format("plugin 'bad_struct_size': behavior 'bad_struct_size': pass struct_size {} is smaller than "
                               "the {} bytes of its first ABI version",
@@ -75,7 +77,7 @@ TEST_CASE("faulty plugins are refused with a message naming the fault") {
 TEST_CASE("a folder of faulty plugins beside good ones: the good ones still load") {
   engine::Registry registry;
   registry.load_directories({test::bad_plugin_dir, test::plugin_dir});
-  CHECK(registry.failures().size() == 15);
+  CHECK(registry.failures().size() == 16);
   CHECK(registry.find("fluid") != nullptr);
   for (const auto& failure : registry.failures()) CHECK(failure.file.string().find("bad_") != std::string::npos);
 }

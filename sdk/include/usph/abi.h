@@ -217,8 +217,9 @@ typedef uint32_t (*usph_pass_fn)(const usph_pass_context* context, const usph_ba
                                  usph_message* error);
 
 /* Optional: the largest stable time step this behavior allows, given its blended properties
- * (fields are not provided). Return a value <= 0 for "no bound"; NaN is an error, which stops
- * the run naming the behavior. Called once per step. */
+ * (and, 1.3, the standard fields it names in usph_behavior_decl.time_step_fields; no other
+ * fields are provided). Return a value <= 0 for "no bound"; NaN is an error, which stops the run
+ * naming the behavior. Called once per step. */
 typedef double (*usph_time_step_fn)(const usph_pass_context* context);
 
 /* 1.1, emit passes: how many particles to create this step, and in which particle set (the index
@@ -343,6 +344,14 @@ typedef struct usph_behavior_decl {
    * naming the track and the set (a solid of one particle has no neighborhood to resist
    * deformation with). 0 or 1: no minimum, as in 1.1. */
   uint32_t min_set_particles;
+  /* 1.3 */
+  /* Standard fields (usph/standard_names.h: mass, volume, ...) the time-step bound reads: its
+   * context's fields hold them read-only, in this order, over every particle, as the previous
+   * step left them (at the first step, as the scene set them up). A capillary bound takes the
+   * liquid's density from mass / volume this way instead of a property of its own. NULL, 0: no
+   * fields, as in 1.2. */
+  const char* const* time_step_fields;
+  uint32_t time_step_field_count;
 } usph_behavior_decl;
 
 typedef struct usph_plugin {

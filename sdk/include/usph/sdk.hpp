@@ -835,6 +835,12 @@ class Behavior {
   template <double (*Fn)(const Pass&)>
   void time_step_bound() { time_step_bound_ = &detail::time_step_trampoline<Fn>; }
 
+  // 1.3: standard fields (USPH_FIELD_MASS, ...) the time-step bound reads with pass.read(...),
+  // as the previous step left them (usph_behavior_decl.time_step_fields).
+  void time_step_reads(std::initializer_list<const char*> fields) {
+    for (const char* f : fields) time_step_fields_.push_back(pool_.keep(f));
+  }
+
   // 1.2: the fewest particles the behavior can act on in one set; a scene giving it fewer is
   // refused before the run, naming the place (usph_behavior_decl.min_set_particles).
   void min_set_particles(uint32_t count) { min_set_particles_ = count; }
@@ -869,6 +875,8 @@ class Behavior {
     decl_.iterations = packed_iterations_.data();
     decl_.iteration_count = static_cast<uint32_t>(packed_iterations_.size());
     decl_.min_set_particles = min_set_particles_;
+    decl_.time_step_fields = time_step_fields_.data();
+    decl_.time_step_field_count = static_cast<uint32_t>(time_step_fields_.size());
     return decl_;
   }
 
@@ -907,6 +915,7 @@ class Behavior {
   std::vector<usph_iteration_decl> packed_iterations_;
   usph_time_step_fn time_step_bound_ = nullptr;
   uint32_t min_set_particles_ = 0;  // 1.2
+  std::vector<const char*> time_step_fields_;  // 1.3
   usph_behavior_decl decl_{};
 };
 
