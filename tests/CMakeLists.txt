@@ -113,7 +113,7 @@ add_test(NAME physics_square_drop COMMAND usph_physics_tests "--test-case=surfac
 add_test(NAME physics_square_drop_in_bath COMMAND usph_physics_tests "--test-case=interface tension: a square drop*")
 add_test(NAME interface_tension_unknown_fluid COMMAND usph_physics_tests "--test-case=interface tension: a fluid naming*")
 # The capillary time step (Brackbill, Kothe & Zemach 1992) of surface and interface tension.
-add_test(NAME physics_capillary_step COMMAND usph_physics_tests "--test-case=*the capillary step*,*above the capillary step*")
+add_test(NAME physics_capillary_step COMMAND usph_physics_tests "--test-case=*the capillary step*,*above the capillary step*,*deprecated liquid_density*")
 
 # Heat conduction (plugins/heat) and its scenes.
 add_dependencies(usph_unit_tests heat)

@@ -20,8 +20,10 @@
 // mean of its two fluids' values (give both the same value for a pair). It is not the shared
 // `surface_tension`, which would blend with a free surface's on the same particles.
 //
-// Time step: the capillary bound of Brackbill et al. (csf.hpp), from the tension and each fluid's
-// density (property `fluid_density`, as the bound has properties only).
+// Time step: the capillary bound of Brackbill et al. (csf.hpp), from the tension and each
+// particle's density, which the bound reads from the particles (mass / volume, ABI 1.3): its
+// fluid's rest density, so a scene gives it once. The property `fluid_density` that 1.1 needed
+// for it is still accepted (scenes written for 1.1 load) and no longer used.
 //
 // Passes: `identify` (STATE) writes the fluid's set index into `phase`; `normal` (STATE) the
 // colour gradient and colour into `interface_normal` and `interface_colour`; `force` (FORCE) the
@@ -81,22 +83,19 @@ void force(const usph::Pass& pass) {
 // least the smaller of rho_a / sigma_a and rho_b / sigma_b, so the smallest bound over the
 // behavior's particles holds for every interface.
 double time_step(const usph::Pass& pass) {
-  return usph_csf::capillary_step(pass, pass.scalar_property(kTension), pass.scalar_property(kFluidDensity),
-                                  [](double own) { return own; });
+  return usph_csf::capillary_step(pass, pass.scalar_property(kTension), [](double own) { return own; });
 }
 
 usph::Behavior declare() {
-  usph::Behavior b("interface_tension", "1.1.0",
+  usph::Behavior b("interface_tension", "1.2.0",
                    "Tension of the interface between fluids: continuum surface force on a colour field.");
   b.scalar(kTension, 0.03).range(0, 1e4).unit("N/m")
       .doc("Tension of this fluid's interfaces with the other fluids of the behavior; an interface gets the mean "
            "of its two fluids' values. The pressure inside a drop of radius R exceeds the outside's by sigma / R "
            "(2 sigma / R in 3D).");
-  // Not the shared rest_density: that would blend into the fluid's own on the same particles.
   b.scalar(kFluidDensity, 1000).range(1e-3, 1e5).unit("kg/m^3")
-      .doc("Density of this fluid (give its rest_density), for the capillary time-step bound only (Brackbill, "
-           "Kothe & Zemach 1992): dt <= sqrt(rho s^3 / (2 pi sigma)), smallest over the behavior's particles, which "
-           "holds for the mean density and tension of any interface between them.");
+      .doc("Deprecated, not used (accepted so scenes written for 1.1 load): the capillary time-step bound takes "
+           "each fluid's density from its particles, mass / volume.");
   b.string(kFluid, "")
       .doc("The particle set whose fluid these particles are; empty: each particle's own set.");
   b.field(kPhase, USPH_FIELD_INT, -1.0, "1", "Index of the particle set naming the particle's fluid.");
@@ -136,9 +135,10 @@ usph::Behavior declare() {
            "cut-off support), extrapolated to the interface.")
       .run<force>();
   b.time_step_bound<time_step>();
+  b.time_step_reads({USPH_FIELD_MASS, USPH_FIELD_VOLUME});
   return b;
 }
 
 }  // namespace
 
-USPH_PLUGIN("interface_tension", "1.1.0", "Tension of interfaces between fluids (CSF).", declare)
+USPH_PLUGIN("interface_tension", "1.2.0", "Tension of interfaces between fluids (CSF).", declare)

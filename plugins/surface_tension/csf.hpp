@@ -198,22 +198,24 @@ void csf_force(const usph::Pass& pass, const char* normal_field, const char* col
 // wave the particles carry (wavelength about twice the spacing), dt <= sqrt(rho_avg dx^3 /
 // (2 pi sigma)), rho_avg the mean density of the interface's two sides; beyond it the tension
 // pumps energy into particle-scale ripples faster than anything else damps them. Smallest over
-// the particles the behavior is on (both properties may vary per particle); `average` maps a
-// particle's density property to the rho_avg of its interface. <= 0: no tension, no bound.
+// the particles the behavior is on (the tension may vary per particle); a particle's density is
+// its mass over its volume — the fluid's rest density, which its mass rule sets (ABI 1.3: the
+// bound reads these standard fields; declare them with time_step_reads) — and `average` maps it
+// to the rho_avg of its interface. Particles of no volume (control particles, tracers) carry no
+// interface. <= 0: no tension, no bound.
 template <class Average>
-double capillary_step(const usph::Pass& pass, usph::PropertyView<float> sigma, usph::PropertyView<float> density,
-                      Average&& average) {
+double capillary_step(const usph::Pass& pass, usph::PropertyView<float> sigma, Average&& average) {
   const usph_pass_context& ctx = pass.context();
-  const double dx = pass.particle_spacing();
-  const bool uniform = sigma.uniform() && density.uniform();
-  double best = 0.0;
-  for (uint32_t i = 0; i < (uniform ? 1u : ctx.particle_count); ++i) {
-    if (!uniform && ctx.weight && ctx.weight[i * ctx.weight_stride] <= 0.0f) continue;
-    if (sigma[i] <= 0.0f) continue;
-    const double dt = std::sqrt(average(double(density[i])) * dx * dx * dx / (2.0 * std::numbers::pi * double(sigma[i])));
-    best = best > 0.0 ? std::min(best, dt) : dt;
+  const auto mass = pass.read(USPH_FIELD_MASS);
+  const auto volume = pass.read(USPH_FIELD_VOLUME);
+  const double dx3 = double(pass.particle_spacing()) * pass.particle_spacing() * pass.particle_spacing();
+  double smallest = 0.0;  // the smallest rho_avg / sigma
+  for (uint32_t i = 0; i < ctx.particle_count; ++i) {
+    if ((ctx.weight && ctx.weight[i * ctx.weight_stride] <= 0.0f) || sigma[i] <= 0.0f || !(volume[i] > 0.0f)) continue;
+    const double ratio = average(double(mass[i]) / volume[i]) / sigma[i];
+    smallest = smallest > 0.0 ? std::min(smallest, ratio) : ratio;
   }
-  return best;
+  return smallest > 0.0 ? std::sqrt(smallest * dx3 / (2.0 * std::numbers::pi)) : 0.0;
 }
 
 }  // namespace

@@ -16,7 +16,9 @@
 // counts only the behavior's particles, so a wall neither pulls nor repels (no adhesion).
 //
 // Time step: the capillary bound of Brackbill et al. (csf.hpp), from the tension and the
-// liquid's density (property `liquid_density`, as the bound has properties only).
+// liquid's density, which the bound reads from the particles (mass / volume, ABI 1.3): the
+// fluid's rest density, so a scene gives it once. The property `liquid_density` that 1.1 needed
+// for it is still accepted (scenes written for 1.1 load) and no longer used.
 //
 // Passes: `normal` (STATE) writes grad c and c into `surface_normal` and `surface_colour`;
 // `force` (FORCE, so after every normal) takes the curvature from the neighbors' normals.
@@ -46,20 +48,19 @@ void force(const usph::Pass& pass) {
 // The capillary step (csf.hpp) of a free surface: the vapour weighs nothing beside the liquid, so
 // the mean density of the two sides is half the liquid's.
 double time_step(const usph::Pass& pass) {
-  return usph_csf::capillary_step(pass, pass.scalar_property(USPH_PROP_SURFACE_TENSION), pass.scalar_property(kLiquidDensity),
+  return usph_csf::capillary_step(pass, pass.scalar_property(USPH_PROP_SURFACE_TENSION),
                                   [](double liquid) { return 0.5 * liquid; });
 }
 
 usph::Behavior declare() {
-  usph::Behavior b("surface_tension", "1.1.0",
+  usph::Behavior b("surface_tension", "1.2.0",
                    "Tension of a free liquid surface: continuum surface force with a corrected curvature.");
   b.scalar(USPH_PROP_SURFACE_TENSION, 0.0728).range(0, 1e4).unit("N/m")
       .doc("Surface tension sigma: the pressure inside a drop of radius R exceeds the outside's by sigma / R "
            "(2 sigma / R in 3D).");
-  // Not the shared rest_density: that would blend into the fluid's own on the same particles.
   b.scalar(kLiquidDensity, 1000).range(1e-3, 1e5).unit("kg/m^3")
-      .doc("Density of the liquid (give the fluid's rest_density), for the capillary time-step bound only "
-           "(Brackbill, Kothe & Zemach 1992): dt <= sqrt(rho_avg s^3 / (2 pi sigma)), rho_avg = liquid_density / 2.");
+      .doc("Deprecated, not used (accepted so scenes written for 1.1 load): the capillary time-step bound takes "
+           "the liquid's density from its particles, mass / volume.");
   b.field(kNormal, USPH_FIELD_VEC3, 0.0, "1/m",
           "Colour gradient sum_j V_j grad W_ij / S over the behavior's particles: points into the liquid, "
           "about 1/(2h) in the surface's band (h the support radius), 0 inside.");
@@ -89,9 +90,10 @@ usph::Behavior declare() {
            "extrapolated to the surface.")
       .run<force>();
   b.time_step_bound<time_step>();
+  b.time_step_reads({USPH_FIELD_MASS, USPH_FIELD_VOLUME});
   return b;
 }
 
 }  // namespace
 
-USPH_PLUGIN("surface_tension", "1.1.0", "Surface tension of free liquid surfaces (CSF).", declare)
+USPH_PLUGIN("surface_tension", "1.2.0", "Surface tension of free liquid surfaces (CSF).", declare)

@@ -62,7 +62,7 @@ std::string free_drop_scene(double spacing, const std::string& shape, double sig
       "time": {{ "end": {1}, "max_step": {6} }},
       "particle_sets": [ {{ "name": "drop", {2}, "density": {3} }} ],
       "behaviors": [ {4},
-        {{ "type": "surface_tension", "particles": ["drop"], "properties": {{ "surface_tension": {5}, "liquid_density": {3} }} }} ] }})",
+        {{ "type": "surface_tension", "particles": ["drop"], "properties": {{ "surface_tension": {5} }} }} ] }})",
                      spacing, end, shape, kRestDensity, fluid_behavior("liquid", R"("drop")", viscosity), sigma,
                      viscous_step(spacing, viscosity));
 }
@@ -165,9 +165,9 @@ std::string bath_scene(double spacing, double sigma, double end) {
         {{ "name": "bath_right", "box": {{ "min": [0.65, 0.35], "max": [0.8, 0.65] }}, "density": {4} }} ],
       "behaviors": [ {5},
         {{ "name": "drop_tension", "type": "interface_tension", "particles": ["drop"],
-           "properties": {{ "interface_tension": {6}, "fluid_density": {4} }} }},
+           "properties": {{ "interface_tension": {6} }} }},
         {{ "name": "bath_tension", "type": "interface_tension", "particles": [{7}],
-           "properties": {{ "interface_tension": {6}, "fluid": "bath_bottom", "fluid_density": {4} }} }} ] }})",
+           "properties": {{ "interface_tension": {6}, "fluid": "bath_bottom" }} }} ] }})",
                      spacing, end, viscous_step(spacing, kViscosity), kSquare, kRestDensity,
                      fluid_behavior("liquid", std::string(R"("drop", )") + bath_sets, kViscosity), sigma, bath_sets);
 }
@@ -245,16 +245,17 @@ double capillary_bound(double rho_avg, double spacing, double sigma) {
   return std::sqrt(rho_avg * spacing * spacing * spacing / (2 * std::numbers::pi * sigma));
 }
 
-// A drop of rest density 1 (its liquid_density too) at s = 0.01 m under tension sigma; the
-// fluid's own bound is the acoustic 0.2 h / c = 1.33e-4 s (its viscous one 2.5e-3 s).
-std::string capillary_drop_scene(double sigma, const std::string& step) {
+// A drop of rest density 1 at s = 0.01 m under tension sigma (more properties of the tension in
+// `extra`); the fluid's own bound is the acoustic 0.2 h / c = 1.33e-4 s (its viscous one 2.5e-3 s).
+// The capillary bound takes the density from the particles (mass / volume).
+std::string capillary_drop_scene(double sigma, const std::string& step, const std::string& extra = "") {
   return fmt::format(R"({{ "usph_scene": 1, "dimension": 2, "spacing": 0.01, "time": {{ "end": 0.01, {0} }},
       "particle_sets": [ {{ "name": "drop", "sphere": {{ "center": [0.5, 0.5], "radius": 0.1 }}, "density": 1 }} ],
       "behaviors": [ {{ "name": "liquid", "type": "fluid", "particles": ["drop"],
                        "properties": {{ "rest_density": 1, "speed_of_sound": 30, "viscosity": 0.005 }} }},
         {{ "name": "tension", "type": "surface_tension", "particles": ["drop"],
-           "properties": {{ "surface_tension": {1}, "liquid_density": 1 }} }} ] }})",
-                     step, sigma);
+           "properties": {{ "surface_tension": {1}{2} }} }} ] }})",
+                     step, sigma, extra);
 }
 
 double first_step(const std::string& scene, const std::string& name) {
@@ -278,6 +279,15 @@ TEST_CASE("surface tension: the capillary step bounds the time step where it is 
   REQUIRE(capillary_bound(0.5, 0.01, 0.1) > acoustic);
   CHECK(first_step(capillary_drop_scene(0.1, R"("max_step": 0.001)"), "capillary_weak.json") ==
         doctest::Approx(acoustic).epsilon(1e-5));
+}
+
+// Scenes written for surface_tension 1.1 gave the liquid's density as `liquid_density`: still
+// accepted, no longer used (the particles' own density bounds the step, whatever it says).
+TEST_CASE("surface tension: the deprecated liquid_density loads and does not change the step") {
+  const double strong = capillary_bound(0.5, 0.01, 10);
+  const double dt = first_step(capillary_drop_scene(10, R"("max_step": 0.001)", R"(, "liquid_density": 1000)"),
+                               "capillary_deprecated.json");
+  CHECK(dt == doctest::Approx(strong).epsilon(1e-5));
 }
 
 TEST_CASE("surface tension: a fixed step above the capillary step is refused, naming it") {
@@ -306,9 +316,9 @@ TEST_CASE("interface tension: the capillary step of the lighter fluid bounds the
         { "name": "heavy", "type": "fluid", "particles": ["bath"],
           "properties": { "rest_density": 3, "speed_of_sound": 30, "viscosity": 0.005 } },
         { "name": "light_tension", "type": "interface_tension", "particles": ["drop"],
-          "properties": { "interface_tension": 10, "fluid_density": 1 } },
+          "properties": { "interface_tension": 10 } },
         { "name": "heavy_tension", "type": "interface_tension", "particles": ["bath"],
-          "properties": { "interface_tension": 10, "fluid_density": 3 } } ] })";
+          "properties": { "interface_tension": 10 } } ] })";
   const double expected = capillary_bound(1, 0.01, 10);  // 1.26e-4 s, below the acoustic 1.33e-4 s
   REQUIRE(expected < 0.2 * 0.02 / 30);
   CHECK(first_step(scene, "capillary_interface.json") == doctest::Approx(expected).epsilon(1e-5));
