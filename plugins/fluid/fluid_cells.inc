@@ -6,8 +6,9 @@
 #include <usph/kernels_simd.inc>
 
 // The kernel sums of one particle over the cell's candidates: over fluid candidates (weight > 0)
-// and V-weighted over solids.
-template <class Kernel>
+// and V-weighted over solids. kSolids false: every candidate is fluid (padding adds 0 either way:
+// its kernel value is 0), so the solid sum stays 0 and the fluid one takes every value.
+template <bool kSolids, class Kernel>
 [[gnu::always_inline]] inline void density_sums(const DensityCells& a, const Kernel& W, uint32_t i, uint32_t first,
                                                 uint32_t last, typename S::F& fluid, typename S::F& solid) {
   using F = typename S::F;
@@ -19,15 +20,83 @@ template <class Kernel>
     const F r2 = S::fma(dz, dz, S::fma(dy, dy, dx * dx));
     if (S::beyond(r2, h2)) continue;  // scalar only: far candidates add exactly 0
     const F w = W.value(r2);
-    const auto is_fluid = S::gt(S::load(a.cweight + k), zero);
-    fluid = fluid + S::select(is_fluid, w, zero);
-    solid = S::fma(S::select(is_fluid, zero, S::load(a.cvolume + k)), w, solid);
+    if constexpr (kSolids) {
+      const auto is_fluid = S::gt(S::load(a.cweight + k), zero);
+      fluid = fluid + S::select(is_fluid, w, zero);
+      solid = S::fma(S::select(is_fluid, zero, S::load(a.cvolume + k)), w, solid);
+    } else {
+      fluid = fluid + w;
+    }
   }
 }
 
-// Two particles per sweep over the candidates when both are on (the candidates are loaded once
-// for both, and the two chains overlap).
-template <class Kernel>
+// ---- windows: the vectors of a cell's candidates a particle reaches ---------------------------
+
+// Candidates come in ascending index, and the grid's row-major cells make that ascending in the
+// slowest axis (z in 3D, y in 2D) row by row: the candidates of the rows below a cell come first,
+// those above last. A particle in the lower half of its cell is beyond the support of the
+// topmost candidates, one in the upper half of the lowest (18% of the 16-lane vectors at the
+// rest lattice, 23% of the 8-lane ones). Per vector of S::width slots the range of that
+// coordinate; a particle loops from the first vector that reaches down to it to the last that
+// reaches up to it. A vector skipped has every candidate at least `reach` = (1 - 1e-4) h away
+// along that axis alone: at the rest lattice many lie at h to round-off, and what such a
+// candidate adds is below a float's resolution (the cubic spline's gradient goes as (1 - q)^2,
+// 1e-8 there; its value and the Wendland kernel's as (1 - q)^3 and faster), so the sums are the
+// whole range's within round-off, and still the same for any thread count.
+struct SlowAxisWindows {
+  static constexpr uint32_t kCapacity = S::width > 1 ? kCellSlots / S::width : 1;
+  float lo[kCapacity], hi[kCapacity];
+  uint32_t first = 0, vectors = 0;  // vectors 0: the whole range for every particle
+  float reach = 0.0f;
+
+  // Slots [begin, end) of a cell (a multiple of S::width), coordinates `slow` by slot.
+  void compute(const float* slow, uint32_t begin, uint32_t end, float h) {
+    first = begin;
+    vectors = 0;
+    if constexpr (S::width == 1) return;  // the scalar path skips each far candidate itself
+    if (end - begin > kCellSlots) return;
+    reach = h * 0.9999f;
+    const uint32_t count = (end - begin) / S::width;
+    constexpr float kInfinity = std::numeric_limits<float>::infinity();
+    for (uint32_t v = 0; v < count; ++v) {
+      const typename S::F at = S::load(slow + begin + v * S::width);
+      const bool nan = S::any_nan(at);  // never skipped
+      lo[v] = nan ? -kInfinity : S::min_of(at);
+      hi[v] = nan ? kInfinity : S::max_of(at);
+    }
+    vectors = count;
+  }
+  // The slots a particle at slow coordinate s reaches, within the cell's [begin, end).
+  void range(float s, uint32_t& begin, uint32_t& end) const {
+    if (vectors == 0) return;
+    uint32_t f = 0, l = vectors;
+    const float below = s - reach, above = s + reach;
+    while (f < l && hi[f] <= below) ++f;
+    while (l > f && lo[l - 1] >= above) --l;
+    begin = first + f * S::width;
+    end = first + l * S::width;
+  }
+};
+
+// The cell's particles [begin, end) with weight, at most `capacity` from `from` on, by their slow
+// coordinate (insertion sort: a cell holds a few): neighbors in that order reach nearly the same
+// vectors. Returns how many; `from` moves past those looked at.
+inline uint32_t weighted_by_slow_axis(const DensityCells& a, const float* slow, uint32_t& from, uint32_t end,
+                                      uint32_t* order, uint32_t capacity) {
+  uint32_t n = 0;
+  for (; from < end && n < capacity; ++from) {
+    if (a.weight[from] == 0.0f) continue;
+    uint32_t k = n++;
+    for (; k > 0 && slow[order[k - 1]] > slow[from]; --k) order[k] = order[k - 1];
+    order[k] = from;
+  }
+  return n;
+}
+
+// Two particles per sweep over the candidates they reach (the candidates are loaded once for
+// both, and the two chains overlap), paired by their slow coordinate so that they reach the same
+// vectors.
+template <bool kSolids, class Kernel>
 void density_loop(const DensityCells& a, const Kernel& W) {
   using F = typename S::F;
   const F zero = S::zero();
@@ -37,36 +106,54 @@ void density_loop(const DensityCells& a, const Kernel& W) {
     a.rho[i] = sum;
     a.p[i] = tait_pressure(sum, a.rho0[i], a.c[i], a.gamma[i]);
   };
+  const float* slow = a.dimension == 3 ? a.z : a.y;
+  const float* candidate_slow = a.dimension == 3 ? a.cz : a.cy;
+  SlowAxisWindows windows;
+  constexpr uint32_t kBatch = 32;
+  uint32_t order[kBatch];
   for (uint32_t c = 0; c < a.cells.count; ++c) {
     const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
-    const uint32_t end = a.cells.cell_begin[c + 1];
-    uint32_t i = a.cells.cell_begin[c];
-    for (; S::width > 1 && i + 1 < end; i += 2) {
-      if (a.weight[i] == 0.0f || a.weight[i + 1] == 0.0f) break;
-      const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
-      const F xj = S::set1(a.x[i + 1]), yj = S::set1(a.y[i + 1]), zj = S::set1(a.z[i + 1]);
-      F fluid_i = zero, solid_i = zero, fluid_j = zero, solid_j = zero;
-      for (uint32_t k = first; k < last; k += S::width) {
-        const F cx = S::load(a.cx + k), cy = S::load(a.cy + k), cz = S::load(a.cz + k);
-        const auto is_fluid = S::gt(S::load(a.cweight + k), zero);
-        const F volume = S::select(is_fluid, zero, S::load(a.cvolume + k));
-        const F dxi = xi - cx, dyi = yi - cy, dzi = zi - cz;
-        const F dxj = xj - cx, dyj = yj - cy, dzj = zj - cz;
-        const F wi = W.value(S::fma(dzi, dzi, S::fma(dyi, dyi, dxi * dxi)));
-        const F wj = W.value(S::fma(dzj, dzj, S::fma(dyj, dyj, dxj * dxj)));
-        fluid_i = fluid_i + S::select(is_fluid, wi, zero);
-        fluid_j = fluid_j + S::select(is_fluid, wj, zero);
-        solid_i = S::fma(volume, wi, solid_i);
-        solid_j = S::fma(volume, wj, solid_j);
+    windows.compute(candidate_slow, first, last, a.h);
+    for (uint32_t from = a.cells.cell_begin[c], end = a.cells.cell_begin[c + 1]; from < end;) {
+      const uint32_t n = weighted_by_slow_axis(a, slow, from, end, order, kBatch);
+      uint32_t q = 0;
+      for (; S::width > 1 && q + 1 < n; q += 2) {
+        const uint32_t i = order[q], j = order[q + 1];
+        uint32_t begin_i = first, end_i = last, begin_j = first, end_j = last;
+        windows.range(slow[i], begin_i, end_i);
+        windows.range(slow[j], begin_j, end_j);
+        const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
+        const F xj = S::set1(a.x[j]), yj = S::set1(a.y[j]), zj = S::set1(a.z[j]);
+        F fluid_i = zero, solid_i = zero, fluid_j = zero, solid_j = zero;
+        for (uint32_t k = std::min(begin_i, begin_j), stop = std::max(end_i, end_j); k < stop; k += S::width) {
+          const F cx = S::load(a.cx + k), cy = S::load(a.cy + k), cz = S::load(a.cz + k);
+          const F dxi = xi - cx, dyi = yi - cy, dzi = zi - cz;
+          const F dxj = xj - cx, dyj = yj - cy, dzj = zj - cz;
+          const F wi = W.value(S::fma(dzi, dzi, S::fma(dyi, dyi, dxi * dxi)));
+          const F wj = W.value(S::fma(dzj, dzj, S::fma(dyj, dyj, dxj * dxj)));
+          if constexpr (kSolids) {
+            const auto is_fluid = S::gt(S::load(a.cweight + k), zero);
+            const F volume = S::select(is_fluid, zero, S::load(a.cvolume + k));
+            fluid_i = fluid_i + S::select(is_fluid, wi, zero);
+            fluid_j = fluid_j + S::select(is_fluid, wj, zero);
+            solid_i = S::fma(volume, wi, solid_i);
+            solid_j = S::fma(volume, wj, solid_j);
+          } else {
+            fluid_i = fluid_i + wi;
+            fluid_j = fluid_j + wj;
+          }
+        }
+        finish(i, fluid_i, solid_i);
+        finish(j, fluid_j, solid_j);
       }
-      finish(i, fluid_i, solid_i);
-      finish(i + 1, fluid_j, solid_j);
-    }
-    for (; i < end; ++i) {
-      if (a.weight[i] == 0.0f) continue;
-      F fluid = zero, solid = zero;
-      density_sums(a, W, i, first, last, fluid, solid);
-      finish(i, fluid, solid);
+      for (; q < n; ++q) {
+        const uint32_t i = order[q];
+        uint32_t begin = first, stop = last;
+        windows.range(slow[i], begin, stop);
+        F fluid = zero, solid = zero;
+        density_sums<kSolids>(a, W, i, begin, stop, fluid, solid);
+        finish(i, fluid, solid);
+      }
     }
   }
 }
@@ -286,18 +373,28 @@ template <bool kUniform, bool kArtificial, bool kAnyNumber, bool kSolids, class 
   force_particle<kUniform, kArtificial, false, false, kSolids>(a, W, i, first, last, nu_at, alpha_at, c_at);
 }
 
+// Each particle over the vectors of candidates it reaches (SlowAxisWindows).
 template <bool kUniform, bool kArtificial, bool kAnyNumber, bool kSolids, class Kernel>
 void force_loop(const ForceCells& a, const Kernel& W) {
   alignas(64) float cell_nu[kUniform ? 1 : kCellSlots];
   alignas(64) float cell_alpha[kUniform || !kArtificial ? 1 : kCellSlots];
   alignas(64) float cell_c[kUniform || !kArtificial ? 1 : kCellSlots];
+  const float* slow = a.dimension == 3 ? a.z : a.y;
+  SlowAxisWindows windows;
+  const auto each_particle = [&](uint32_t c, const auto& nu, const auto& alpha, const auto& sound) {
+    const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
+    for (uint32_t i = a.cells.cell_begin[c], end = a.cells.cell_begin[c + 1]; i < end; ++i) {
+      if (a.weight[i] == 0.0f) continue;
+      uint32_t begin = first, stop = last;
+      windows.range(slow[i], begin, stop);
+      force_one<kUniform, kArtificial, kAnyNumber, kSolids>(a, W, i, begin, stop, nu, alpha, sound);
+    }
+  };
   for (uint32_t c = 0; c < a.cells.count; ++c) {
     const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
-    const uint32_t begin = a.cells.cell_begin[c], end = a.cells.cell_begin[c + 1];
+    windows.compute(a.dimension == 3 ? a.cz : a.cy, first, last, a.h);
     if (kUniform || last - first > std::min(a.gather_limit, kCellSlots)) {
-      const ByIndex nu{a.nu, a.cindex}, alpha{a.alpha, a.cindex}, sound{a.c, a.cindex};
-      for (uint32_t i = begin; i < end; ++i)
-        if (a.weight[i] != 0.0f) force_one<kUniform, kArtificial, kAnyNumber, kSolids>(a, W, i, first, last, nu, alpha, sound);
+      each_particle(c, ByIndex{a.nu, a.cindex}, ByIndex{a.alpha, a.cindex}, ByIndex{a.c, a.cindex});
       continue;
     }
     if constexpr (!kUniform) {
@@ -306,9 +403,7 @@ void force_loop(const ForceCells& a, const Kernel& W) {
         gather_cell(a.alpha, a.cindex, first, last, cell_alpha);
         gather_cell(a.c, a.cindex, first, last, cell_c);
       }
-      const FromCell nu{cell_nu, first}, alpha{cell_alpha, first}, sound{cell_c, first};
-      for (uint32_t i = begin; i < end; ++i)
-        if (a.weight[i] != 0.0f) force_one<kUniform, kArtificial, kAnyNumber, kSolids>(a, W, i, first, last, nu, alpha, sound);
+      each_particle(c, FromCell{cell_nu, first}, FromCell{cell_alpha, first}, FromCell{cell_c, first});
     }
   }
 }
@@ -341,9 +436,16 @@ void force_kernel(const ForceCells& a, const Kernel& W) {
   else force_kernel_formulation<false, true>(a, W);
 }
 
+// The fluid on every particle with one weight: every candidate is fluid (as in force_kernel).
+template <class Kernel>
+void density_kernel(const DensityCells& a, const Kernel& W) {
+  if (a.weight.uniform() && a.weight[0] > 0.0f) density_loop<false>(a, W);
+  else density_loop<true>(a, W);
+}
+
 inline void density_cells(const DensityCells& a) {
-  if (a.kernel == USPH_KERNEL_WENDLAND_C2) density_loop(a, simd_kernel(usph::WendlandC2Kernel(a.h, a.dimension)));
-  else density_loop(a, simd_kernel(usph::CubicSplineKernel(a.h, a.dimension)));
+  if (a.kernel == USPH_KERNEL_WENDLAND_C2) density_kernel(a, simd_kernel(usph::WendlandC2Kernel(a.h, a.dimension)));
+  else density_kernel(a, simd_kernel(usph::CubicSplineKernel(a.h, a.dimension)));
 }
 
 inline void force_cells(const ForceCells& a) {

@@ -100,6 +100,10 @@ struct Scalar {
   static M both(M a, M b) { return a && b; }
   static F select(M m, F a, F b) { return m ? a : b; }
   static float sum(F a) { return a; }
+  // The smallest and largest lane, and whether some lane is NaN (min_of and max_of skip it).
+  static float min_of(F a) { return a; }
+  static float max_of(F a) { return a; }
+  static bool any_nan(F a) { return a != a; }
   static F gather(const float* base, const uint32_t* index) { return base[*index]; }
   // true when a candidate at squared distance r2 lies beyond `limit`: the scalar path may skip
   // it (what a far candidate adds is exactly 0); vector paths never skip (always false).
@@ -148,6 +152,17 @@ struct Avx2 {
     const __m128 t = _mm_add_ps(s, _mm_movehl_ps(s, s));
     return _mm_cvtss_f32(_mm_add_ss(t, _mm_movehdup_ps(t)));
   }
+  static float min_of(F a) {
+    const __m128 s = _mm_min_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps(a, 1));
+    const __m128 t = _mm_min_ps(s, _mm_movehl_ps(s, s));
+    return _mm_cvtss_f32(_mm_min_ss(t, _mm_movehdup_ps(t)));
+  }
+  static float max_of(F a) {
+    const __m128 s = _mm_max_ps(_mm256_castps256_ps128(a), _mm256_extractf128_ps(a, 1));
+    const __m128 t = _mm_max_ps(s, _mm_movehl_ps(s, s));
+    return _mm_cvtss_f32(_mm_max_ss(t, _mm_movehdup_ps(t)));
+  }
+  static bool any_nan(F a) { return _mm256_movemask_ps(_mm256_cmp_ps(a, a, _CMP_UNORD_Q)) != 0; }
   static F gather(const float* base, const uint32_t* index) {
     return _mm256_i32gather_ps(base, _mm256_loadu_si256(reinterpret_cast<const __m256i*>(index)), 4);
   }
@@ -186,6 +201,9 @@ struct Avx512 {
   static M both(M a, M b) { return static_cast<M>(a & b); }
   static F select(M m, F a, F b) { return _mm512_mask_blend_ps(m, b, a); }
   static float sum(F a) { return _mm512_reduce_add_ps(a); }
+  static float min_of(F a) { return _mm512_reduce_min_ps(a); }
+  static float max_of(F a) { return _mm512_reduce_max_ps(a); }
+  static bool any_nan(F a) { return _mm512_cmp_ps_mask(a, a, _CMP_UNORD_Q) != 0; }
   static F gather(const float* base, const uint32_t* index) {
     return _mm512_i32gather_ps(_mm512_loadu_si512(index), base, 4);
   }
