@@ -37,44 +37,41 @@ template <bool kSolids, class Kernel>
 // those above last. A particle in the lower half of its cell is beyond the support of the
 // topmost candidates, one in the upper half of the lowest (18% of the 16-lane vectors at the
 // rest lattice, 23% of the 8-lane ones). Per vector of S::width slots the range of that
-// coordinate; a particle loops from the first vector that reaches down to it to the last that
-// reaches up to it. A vector skipped has every candidate at least `reach` = (1 - 1e-4) h away
+// coordinate on the first and last few; a particle loops from the first vector that reaches down
+// to it to the last that reaches up to it. A vector skipped has every candidate at least `reach` = (1 - 1e-4) h away
 // along that axis alone: at the rest lattice many lie at h to round-off, and what such a
 // candidate adds is below a float's resolution (the cubic spline's gradient goes as (1 - q)^2,
 // 1e-8 there; its value and the Wendland kernel's as (1 - q)^3 and faster), so the sums are the
 // whole range's within round-off, and still the same for any thread count.
 struct SlowAxisWindows {
-  static constexpr uint32_t kCapacity = S::width > 1 ? kCellSlots / S::width : 1;
-  float lo[kCapacity], hi[kCapacity];
-  uint32_t first = 0, vectors = 0;  // vectors 0: the whole range for every particle
+  // Vectors looked at on each end: the rows below (or above) a cell fill about 16 slots.
+  static constexpr uint32_t kEnds = S::width > 1 ? 32 / S::width : 1;
+  float front_hi[kEnds], back_lo[kEnds];  // of vectors 0, 1, ... and of the last, the one before, ...
+  uint32_t first = 0, vectors = 0, ends = 0;  // ends 0: the whole range for every particle
   float reach = 0.0f;
 
   // Slots [begin, end) of a cell (a multiple of S::width), coordinates `slow` by slot.
   void compute(const float* slow, uint32_t begin, uint32_t end, float h) {
-    first = begin;
-    vectors = 0;
-    if constexpr (S::width == 1) return;  // the scalar path skips each far candidate itself
-    if (end - begin > kCellSlots) return;
-    reach = h * 0.9999f;
-    const uint32_t count = (end - begin) / S::width;
     constexpr float kInfinity = std::numeric_limits<float>::infinity();
-    for (uint32_t v = 0; v < count; ++v) {
-      const typename S::F at = S::load(slow + begin + v * S::width);
-      const bool nan = S::any_nan(at);  // never skipped
-      lo[v] = nan ? -kInfinity : S::min_of(at);
-      hi[v] = nan ? kInfinity : S::max_of(at);
+    first = begin;
+    vectors = (end - begin) / S::width;
+    ends = S::width > 1 ? std::min(kEnds, vectors / 2) : 0;  // the scalar path skips far candidates itself
+    reach = h * 0.9999f;
+    for (uint32_t v = 0; v < ends; ++v) {
+      const typename S::F front = S::load(slow + begin + v * S::width);
+      const typename S::F back = S::load(slow + end - (v + 1) * S::width);
+      front_hi[v] = S::any_nan(front) ? kInfinity : S::max_of(front);  // NaN: never skipped
+      back_lo[v] = S::any_nan(back) ? -kInfinity : S::min_of(back);
     }
-    vectors = count;
   }
   // The slots a particle at slow coordinate s reaches, within the cell's [begin, end).
   void range(float s, uint32_t& begin, uint32_t& end) const {
-    if (vectors == 0) return;
-    uint32_t f = 0, l = vectors;
+    uint32_t f = 0, b = 0;
     const float below = s - reach, above = s + reach;
-    while (f < l && hi[f] <= below) ++f;
-    while (l > f && lo[l - 1] >= above) --l;
+    while (f < ends && front_hi[f] <= below) ++f;
+    while (b < ends && back_lo[b] >= above) ++b;
     begin = first + f * S::width;
-    end = first + l * S::width;
+    end = first + (vectors - b) * S::width;
   }
 };
 
