@@ -36,9 +36,9 @@ template <bool kSolids, class Kernel>
 // slowest axis (z in 3D, y in 2D) row by row: the candidates of the rows below a cell come first,
 // those above last. A particle in the lower half of its cell is beyond the support of the
 // topmost candidates, one in the upper half of the lowest (18% of the 16-lane vectors at the
-// rest lattice, 23% of the 8-lane ones). Per vector of S::width slots the range of that
-// coordinate on the first and last few; a particle loops from the first vector that reaches down
-// to it to the last that reaches up to it. A vector skipped has every candidate at least `reach` = (1 - 1e-4) h away
+// rest lattice, 23% of the 8-lane ones). From the range of that coordinate in the first and last
+// few vectors, a particle loops from the first vector that reaches down to it to the last that
+// reaches up to it. A vector skipped has every candidate at least `reach` = (1 - 1e-4) h away
 // along that axis alone: at the rest lattice many lie at h to round-off, and what such a
 // candidate adds is below a float's resolution (the cubic spline's gradient goes as (1 - q)^2,
 // 1e-8 there; its value and the Wendland kernel's as (1 - q)^3 and faster), so the sums are the
@@ -116,7 +116,7 @@ void density_loop(const DensityCells& a, const Kernel& W) {
       uint32_t q = 0;
       for (; S::width > 1 && q + 1 < n; q += 2) {
         const uint32_t i = order[q], j = order[q + 1];
-        uint32_t begin_i = first, end_i = last, begin_j = first, end_j = last;
+        uint32_t begin_i, end_i, begin_j, end_j;
         windows.range(slow[i], begin_i, end_i);
         windows.range(slow[j], begin_j, end_j);
         const F xi = S::set1(a.x[i]), yi = S::set1(a.y[i]), zi = S::set1(a.z[i]);
@@ -145,7 +145,7 @@ void density_loop(const DensityCells& a, const Kernel& W) {
       }
       for (; q < n; ++q) {
         const uint32_t i = order[q];
-        uint32_t begin = first, stop = last;
+        uint32_t begin, stop;
         windows.range(slow[i], begin, stop);
         F fluid = zero, solid = zero;
         density_sums<kSolids>(a, W, i, begin, stop, fluid, solid);
@@ -379,10 +379,9 @@ void force_loop(const ForceCells& a, const Kernel& W) {
   const float* slow = a.dimension == 3 ? a.z : a.y;
   SlowAxisWindows windows;
   const auto each_particle = [&](uint32_t c, const auto& nu, const auto& alpha, const auto& sound) {
-    const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
     for (uint32_t i = a.cells.cell_begin[c], end = a.cells.cell_begin[c + 1]; i < end; ++i) {
       if (a.weight[i] == 0.0f) continue;
-      uint32_t begin = first, stop = last;
+      uint32_t begin, stop;
       windows.range(slow[i], begin, stop);
       force_one<kUniform, kArtificial, kAnyNumber, kSolids>(a, W, i, begin, stop, nu, alpha, sound);
     }
