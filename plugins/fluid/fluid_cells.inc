@@ -42,7 +42,8 @@ template <bool kSolids, class Kernel>
 // along that axis alone: at the rest lattice many lie at h to round-off, and what such a
 // candidate adds is below a float's resolution (the cubic spline's gradient goes as (1 - q)^2,
 // 1e-8 there; its value and the Wendland kernel's as (1 - q)^3 and faster), so the sums are the
-// whole range's within round-off, and still the same for any thread count.
+// whole range's within round-off, and still the same for any thread count. Only where every
+// candidate is fluid (kSolids false).
 struct SlowAxisWindows {
   // Vectors looked at on each end: the rows below (or above) a cell fill about 16 slots.
   static constexpr uint32_t kEnds = S::width > 1 ? 32 / S::width : 1;
@@ -63,6 +64,13 @@ struct SlowAxisWindows {
       front_hi[v] = S::any_nan(front) ? kInfinity : S::max_of(front);  // NaN: never skipped
       back_lo[v] = S::any_nan(back) ? -kInfinity : S::min_of(back);
     }
+  }
+  // No window: every particle takes the whole range (scenes with solids keep today's sums bit for
+  // bit: a box settling on a film of water, physics_rigid_sink, follows round-off that far).
+  void whole(uint32_t begin, uint32_t end) {
+    first = begin;
+    vectors = (end - begin) / S::width;
+    ends = 0;
   }
   // The slots a particle at slow coordinate s reaches, within the cell's [begin, end).
   void range(float s, uint32_t& begin, uint32_t& end) const {
@@ -110,7 +118,8 @@ void density_loop(const DensityCells& a, const Kernel& W) {
   uint32_t order[kBatch];
   for (uint32_t c = 0; c < a.cells.count; ++c) {
     const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
-    windows.compute(candidate_slow, first, last, a.h);
+    if constexpr (kSolids) windows.whole(first, last);
+    else windows.compute(candidate_slow, first, last, a.h);
     for (uint32_t from = a.cells.cell_begin[c], end = a.cells.cell_begin[c + 1]; from < end;) {
       const uint32_t n = weighted_by_slow_axis(a, slow, from, end, order, kBatch);
       uint32_t q = 0;
@@ -388,7 +397,8 @@ void force_loop(const ForceCells& a, const Kernel& W) {
   };
   for (uint32_t c = 0; c < a.cells.count; ++c) {
     const uint32_t first = a.cells.candidate_begin[c], last = a.cells.candidate_begin[c + 1];
-    windows.compute(a.dimension == 3 ? a.cz : a.cy, first, last, a.h);
+    if constexpr (kSolids) windows.whole(first, last);
+    else windows.compute(a.dimension == 3 ? a.cz : a.cy, first, last, a.h);
     if (kUniform || last - first > std::min(a.gather_limit, kCellSlots)) {
       each_particle(c, ByIndex{a.nu, a.cindex}, ByIndex{a.alpha, a.cindex}, ByIndex{a.c, a.cindex});
       continue;
