@@ -561,6 +561,7 @@ void Bench::run_pass(int k, const RunSettings& settings, std::vector<PassFailure
 // As Simulation::run_group for a cell-batch pass: blocks of whole cells, each with the
 // candidates of the cells the behavior is on packed; fixed blocks (simple partitioner).
 void Bench::run_cell_pass(int k, std::vector<PassFailure>& failures) {
+  if (size() == 0) return;  // no cells were built (Bench::run): as the engine, no call
   const uint8_t in_group[2] = {1, 1};
   // A dependency is on every cell: the second slot.
   const uint8_t* active = cell_active_.data() + (under_test(k) ? 0 : 1);
