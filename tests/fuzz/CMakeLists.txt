@@ -1,10 +1,12 @@
-# The scene-loader fuzz target (libFuzzer). A build of its own, with clang 16 (.ci/setup --checked):
+# The scene-loader fuzz target (libFuzzer), with clang 16 (.ci/setup --checked). A build of its own:
 #   CC=clang-16 CXX=clang++-16 cmake -S . -B build-fuzz -G Ninja -DCMAKE_BUILD_TYPE=RelWithDebInfo \
 #     -DUSPH_FUZZ=ON -DUSPH_BUILD_TESTS=OFF -DUSPH_SANITIZE=address,undefined
 #   cmake --build build-fuzz -j2 --target fuzz_scene
 #   tests/fuzz/run_fuzz.sh build-fuzz 60
-# Only the engine library, the in-tree plugins it loads and the target are built. Inputs that
-# once failed go in regressions/ (run_fuzz.sh runs each first).
+# Only the engine library, the in-tree plugins it loads and the target are built. Or, as .ci/run
+# does, inside a clang ASan + UBSan tree with the tests (USPH_BUILD_TESTS on): the tests then run
+# on an engine that also carries the coverage instrumentation. Inputs that once failed go in
+# regressions/ (run_fuzz.sh runs each first).
 if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
   message(FATAL_ERROR "USPH_FUZZ needs clang (libFuzzer): configure with CC=clang-16 CXX=clang++-16")
 endif()
