@@ -11,6 +11,7 @@ find_package(assimp REQUIRED)  # PLY frames of animations, meshes and points, AS
 # The engine as a library, so tests drive the same code the CLI does.
 add_library(usph_engine STATIC
   core/particles.cpp
+  core/places.cpp
   core/neighbor_search.cpp
   core/ply_writer.cpp
   core/ply_reader.cpp

@@ -14,6 +14,7 @@ add_executable(usph_unit_tests
   unit/test_box_walls.cpp
   unit/test_periodic_scene.cpp
   unit/test_lifecycle.cpp
+  unit/test_places.cpp
   unit/test_context.cpp
   unit/test_rigid_cluster.cpp
   unit/test_rigid.cpp

@@ -440,6 +440,38 @@ double Bench::call_time_step_bound() const {
   }
 }
 
+// As the engine's check before the run (engine/core/places.cpp): the instance's properties,
+// no fields.
+std::string Bench::place_problem() const {
+  std::string problem;
+  const auto check = [&](usph_place_fn fn, const char* name) {
+    if (!fn || !problem.empty()) return;
+    usph_pass_context ctx{};
+    ctx.struct_size = sizeof(usph_pass_context);
+    ctx.dimension = block_.dimension;
+    ctx.kernel = block_.kernel;
+    ctx.support_radius = kSupportFactor * block_.spacing;
+    ctx.particle_spacing = block_.spacing;
+    ctx.behavior_id = type_->id.c_str();
+    ctx.pass_name = name;
+    ctx.properties = blender_->property_views(0).data();
+    ctx.property_count = static_cast<uint32_t>(blender_->property_views(0).size());
+    ctx.weight = &uniform_weight_;
+    float a[3] = {0, 0, 0}, b[3] = {0, 0, 0};
+    if (fn(&ctx, a, b) == 0) return;
+    const bool finite = std::all_of(a, a + 3, [](float v) { return std::isfinite(v); }) &&
+                        std::all_of(b, b + 3, [](float v) { return std::isfinite(v); });
+    const bool ordered = fn != type_->confines || (a[0] <= b[0] && a[1] <= b[1] && a[2] <= b[2]);
+    if (!finite || !ordered)
+      problem = fmt::format("{}.{} on {} gave ({}, {}, {}), ({}, {}, {}){}", type_->id, name, block_.name, a[0], a[1],
+                            a[2], b[0], b[1], b[2],
+                            finite ? ": the lower corner is above the upper" : " (an SDK place is NaN when it throws)");
+  };
+  check(type_->confines, "confines");
+  check(type_->source, "source");
+  return problem;
+}
+
 Trace Bench::run(const RunSettings& settings) {
   particles_ = initial_;
   particles_.zero(accumulated_);

@@ -142,6 +142,9 @@ class Bench {
 
   const Block& block() const { return block_; }
   const BehaviorType& type() const { return *type_; }
+  // What is wrong with the behavior's places (ABI 1.3 confines, source) on this block's
+  // properties: a non-finite vector, a box whose lower corner is above its upper; "" when none.
+  std::string place_problem() const;
   uint32_t size() const { return initial_.size(); }
   const std::vector<const PassDecl*>& passes() const { return passes_; }
   const std::vector<Column>& columns() const { return columns_; }

@@ -54,7 +54,7 @@ const std::vector<CheckInfo> kChecks = {
     {"declarations.units_docs", true, "the behavior, its properties, fields and passes have docs; properties and fields have units"},
     {"declarations.fields_produced", true, "every field a pass accesses is a standard field or declared by the plugin, and the passes can be ordered"},
     {"declarations.standard_names", true, "shared property names (usph/standard_names.h) are declared with their standard type and unit"},
-    {"passes.finite", true, "every value a pass writes or accumulates, and the time-step bound, is finite"},
+    {"passes.finite", true, "every value a pass writes or accumulates, the time-step bound and the places (confines, source) are finite, a confined box is ordered"},
     {"passes.declared_writes", true, "a pass changes no field it does not declare write or accumulate"},
     {"passes.writes_own_batch", true, "a batch changes no particle outside itself (gather, never scatter): the batches run one at a time, the particles outside each compared"},
     {"passes.hidden_state", true, "a block's results are the same bit for bit before and after running another block"},
@@ -366,6 +366,7 @@ void inspect_finite(const Bench& bench, const Trace& trace, const RunSettings& s
     verdict.fail(fmt::format("{}.time_step_bound on {} ({}) returned {}{}", bench.type().id, bench.block().name,
                              settings.label(), trace.time_step_bound,
                              std::isnan(trace.time_step_bound) ? " (an SDK bound returns NaN when it throws; usph run stops on it)" : ""));
+  if (const std::string problem = bench.place_problem(); !problem.empty()) verdict.fail(problem);
   for (int k = 0; k < static_cast<int>(bench.passes().size()); ++k)
     for (std::size_t c = 0; c < bench.columns().size() && bench.under_test(k); ++c) {
       const Column& column = bench.columns()[c];

@@ -145,6 +145,8 @@ std::string plugins_markdown(const Registry& registry) {
     if (!b->time_step_fields.empty())
       out += fmt::format(" Bounds the time step, reading {}.", fmt::join(b->time_step_fields, ", "));
     if (b->min_set_particles > 1) out += fmt::format(" Needs at least {} particles in each set it acts on.", b->min_set_particles);
+    if (b->confines) out += " Keeps particles inside a box, which emitters must lie in or aim at.";
+    if (b->source) out += " Creates particles at a place, refused before the run when outside every wall and aimed at none.";
     out += "\n";
     if (!b->properties.empty()) {
       out += "\n### Properties\n\n| name | type | default | range | unit | blend | description |\n|---|---|---|---|---|---|---|\n";

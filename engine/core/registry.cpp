@@ -342,7 +342,11 @@ std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& declared, 
   type->time_step_bound = b.time_step_bound;
   // 1.2 members may sit in a 1.1 struct's tail padding: read only from plugins of 1.2 on.
   type->min_set_particles = abi_minor >= 2 ? b.min_set_particles : 0;
-  if (abi_minor >= 3) read_time_step_fields(b, *type, at);
+  if (abi_minor >= 3) {
+    read_time_step_fields(b, *type, at);
+    type->confines = b.confines;
+    type->source = b.source;
+  }
   for (uint32_t k = 0; k < b.iteration_count; ++k) type->iterations.push_back(read_iteration(element(b.iterations, k), *type, at));
   require_unique(type->iterations, at, "iteration");
   for (std::size_t k = 0; k < type->iterations.size(); ++k)

@@ -93,6 +93,8 @@ struct BehaviorType {
   std::vector<IterationDecl> iterations;  // ABI 1.1
   uint32_t min_set_particles = 0;           // ABI 1.2: the fewest particles it acts on in one set (0, 1: any)
   std::vector<std::string> time_step_fields;  // ABI 1.3: standard fields its time-step bound reads
+  usph_place_fn confines = nullptr;            // ABI 1.3: the box it keeps particles inside (walls)
+  usph_place_fn source = nullptr;              // ABI 1.3: where it creates particles (emitters)
   std::shared_ptr<const PluginInfo> plugin;
   std::shared_ptr<boost::dll::shared_library> library;  // keeps the code of `passes` loaded
 

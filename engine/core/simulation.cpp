@@ -3,6 +3,7 @@
 #include "cell_batches.hpp"
 #include "cluster_passes.hpp"
 #include "in_flight.hpp"
+#include "places.hpp"
 #include "spawn.hpp"
 #include "time_step_fields.hpp"
 
@@ -95,6 +96,7 @@ Simulation::Simulation(const SceneDesc& scene) : scene_(scene), share_candidates
   refresh_index_of_id();
   wrap_periodic_positions();
   check_overlaps();
+  check_emitters_within_walls(scene_, particles_, scene_context("", "", 0.0));
   blender_ = std::make_unique<Blender>(scene_, particles_);
   check_tracks_select_particles();
   check_set_minimums();

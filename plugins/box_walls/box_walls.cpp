@@ -305,9 +305,17 @@ void by_dimension(const usph::Pass& pass) {
   else Fn2(pass);
 }
 
+// A tank's box: where it keeps particles, for the engine's check before the run that every
+// emitter has a wall to emit into (ABI 1.3 `confines`).
+bool tank_box(const usph::Pass& pass, usph::Vec3& lo, usph::Vec3& hi) {
+  lo = pass.vec3_property("min")[0];
+  hi = pass.vec3_property("max")[0];
+  return true;
+}
+
 template <Side kSide>
 usph::Behavior declare_box(const char* id, const char* doc, const char* max_doc, const char* contact_doc) {
-  usph::Behavior b(id, "1.1.0", doc);
+  usph::Behavior b(id, "1.2.0", doc);
   b.vec3("min", {0, 0, 0}).range(-1e6, 1e6).unit("m").blend(USPH_BLEND_DOMINANT)
       .doc("Lower corner of the box.");
   b.vec3("max", {1, 1, 1}).range(-1e6, 1e6).unit("m").blend(USPH_BLEND_DOMINANT).doc(max_doc);
@@ -339,6 +347,7 @@ usph::Behavior declare_box(const char* id, const char* doc, const char* max_doc,
            "tensor of each face in reach.")
       .run<by_dimension<friction_pass<kSide, 3>, friction_pass<kSide, 2>>>();
   b.time_step_bound<time_step>();
+  if constexpr (kSide == kInside) b.confines<tank_box>();  // an obstacle keeps particles out
   constexpr auto contact3 = kSide == kInside ? tank_contact<3> : obstacle_contact<3>;
   constexpr auto contact2 = kSide == kInside ? tank_contact<2> : obstacle_contact<2>;
   b.pass("contact", USPH_PASS_PARTICLE, USPH_STAGE_UPDATE)
@@ -369,4 +378,4 @@ usph::Behavior declare_obstacle() {
 
 }  // namespace
 
-USPH_PLUGIN("box_walls", "1.1.0", "Box walls and box obstacles as volume maps.", declare_tank, declare_obstacle)
+USPH_PLUGIN("box_walls", "1.2.0", "Box walls and box obstacles as volume maps.", declare_tank, declare_obstacle)

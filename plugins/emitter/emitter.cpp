@@ -345,8 +345,17 @@ void expire(const usph::Pass& pass) {
     if (weight[i] > 0.0f) expired[i] = 1;  // never 0: another behavior may have marked it
 }
 
+// The nozzle, for the engine's check before the run that it emits into a wall (ABI 1.3
+// `source`); a surface emitter has no single place.
+bool nozzle(const usph::Pass& pass, usph::Vec3& point, usph::Vec3& direction) {
+  if (pass.int_property("shape")[0] == kSurface) return false;
+  point = pass.vec3_property("centre")[0];
+  direction = pass.vec3_property("direction")[0];
+  return true;
+}
+
 usph::Behavior declare_emitter() {
-  usph::Behavior b("emitter", "1.1.0",
+  usph::Behavior b("emitter", "1.2.0",
                    "A nozzle: lattice-spaced layers of particles emitted at a speed, one each time the previous layer has moved a spacing; or particles over a moving surface at a rate.");
   b.vec3("centre", {0, 0, 0}).range(-1e6, 1e6).unit("m").doc("Centre of the nozzle, where each layer starts.");
   b.vec3("direction", {1, 0, 0}).range(-1, 1).unit("1").doc("Direction of the jet (normalized; in 2D its z is dropped).");
@@ -370,6 +379,7 @@ usph::Behavior declare_emitter() {
       .doc("Adds a layer of particles at the nozzle whenever the previous one has moved a spacing on; or, over a surface, the particles due at free places.")
       .emit<emit>()
       .run<place>();
+  b.source<nozzle>();
   return b;
 }
 
@@ -385,4 +395,4 @@ usph::Behavior declare_sink() {
 
 }  // namespace
 
-USPH_PLUGIN("emitter", "1.1.0", "A nozzle or a surface that emits fluid, and a sink that removes it.", declare_emitter, declare_sink)
+USPH_PLUGIN("emitter", "1.2.0", "A nozzle or a surface that emits fluid, and a sink that removes it.", declare_emitter, declare_sink)

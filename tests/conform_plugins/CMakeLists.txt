@@ -8,7 +8,7 @@ set(faults
   writes_undeclared_field keeps_hidden_state nondeterministic depends_on_batches produces_nan
   throws breaks_momentum default_out_of_range ignores_weight not_weight_linear bad_version
   undocumented reads_unproduced_field misused_standard_name cell_path_disagrees crashes caches_indices
-  keeps_state_outside_fields reuses_ids hangs allocates_without_bound scatters bound_throws)
+  keeps_state_outside_fields reuses_ids hangs allocates_without_bound scatters bound_throws place_throws)
 set(USPH_FAULTY_PLUGIN_TARGETS "")
 foreach(name ${faults})
   usph_add_behavior_plugin(faulty_${name} SOURCES ${name}.cpp OUTPUT_DIR ${CMAKE_CURRENT_BINARY_DIR} NO_INSTALL)

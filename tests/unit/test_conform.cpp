@@ -86,6 +86,8 @@ const std::vector<Fault>& faults() {
        "scatters.mark on lattice_2d (weight 1, 1 thread, batches of at most 24): its batch of particles [0, "},
       {conform_plugin_dir, "faulty_bound_throws", "passes.finite",
        "bound_throws.time_step_bound on lattice_2d (weight 1, 2 threads, batches of at most 64) returned nan (an SDK bound returns NaN when it throws"},
+      {conform_plugin_dir, "faulty_place_throws", "passes.finite",
+       "place_throws.confines on lattice_2d gave (nan, nan, nan), (nan, nan, nan) (an SDK place is NaN when it throws)"},
       // The loader's refusals (tests/bad_plugins) are reported as their checks.
       {test::bad_plugin_dir, "bad_no_entry", "loading.entry_point", "no exported 'usph_plugin_entry'"},
       {test::bad_plugin_dir, "bad_null_entry", "loading.abi", "returned no plugin"},

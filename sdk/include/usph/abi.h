@@ -222,6 +222,11 @@ typedef uint32_t (*usph_pass_fn)(const usph_pass_context* context, const usph_ba
  * naming the behavior. Called once per step. */
 typedef double (*usph_time_step_fn)(const usph_pass_context* context);
 
+/* 1.3, optional: a behavior instance's place in the scene, for the checks before the run. Given
+ * the instance's context at t = 0 (its own property values, one each, stride 0; no fields, no
+ * particles), writes two vectors and returns 1, or returns 0 when the instance has no such place. */
+typedef uint32_t (*usph_place_fn)(const usph_pass_context* context, float first[3], float second[3]);
+
 /* 1.1, emit passes: how many particles to create this step, and in which particle set (the index
  * of a set of the scene, usph_pass_context.set_names). Return 0 for none. No batch; the context
  * holds the instance's own property values (stride 0), its weight on set s as weight[s]
@@ -352,6 +357,15 @@ typedef struct usph_behavior_decl {
    * fields, as in 1.2. */
   const char* const* time_step_fields;
   uint32_t time_step_field_count;
+  /* The box the behavior keeps particles inside (walls such as box_walls): first = its lower
+   * corner, second = its upper one. NULL: it keeps none. */
+  usph_place_fn confines;
+  /* Where the behavior creates particles (an emitter's nozzle): first = the point, second = the
+   * direction they leave it along (any length; zero: none). A scene with walls (behaviors that
+   * confine, fixed particle sets) is refused when an emitter's point lies outside every wall's box
+   * grown by one support radius and its ray along the direction meets none of them: its particles
+   * would fall where no wall is. NULL: it creates none at a single place (a surface emitter). */
+  usph_place_fn source;
 } usph_behavior_decl;
 
 typedef struct usph_plugin {

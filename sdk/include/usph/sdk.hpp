@@ -594,6 +594,23 @@ double time_step_trampoline(const usph_pass_context* context) noexcept {
   }
 }
 
+// 1.3: a place (usph_place_fn): Fn(pass, first, second) -> whether the instance has one. An
+// exception gives NaN, which the engine refuses naming the behavior (the C signature carries no
+// message), as it does a bound's.
+template <bool (*Fn)(const Pass&, Vec3&, Vec3&)>
+uint32_t place_trampoline(const usph_pass_context* context, float first[3], float second[3]) noexcept {
+  Vec3 a{}, b{};
+  try {
+    if (!Fn(Pass(*context, nullptr), a, b)) return 0u;
+  } catch (...) {
+    const float nan = std::numeric_limits<float>::quiet_NaN();
+    a = b = Vec3{nan, nan, nan};
+  }
+  first[0] = a.x, first[1] = a.y, first[2] = a.z;
+  second[0] = b.x, second[1] = b.y, second[2] = b.z;
+  return 1u;
+}
+
 // 1.1: `converged` of an iteration: Fn(pass, sum of the round's reductions, round).
 template <bool (*Fn)(const Pass&, const double*, uint32_t)>
 uint32_t converged_trampoline(const usph_pass_context* context, const double* reduction, uint32_t round) noexcept {
@@ -841,6 +858,16 @@ class Behavior {
     for (const char* f : fields) time_step_fields_.push_back(pool_.keep(f));
   }
 
+  // 1.3: the box the behavior keeps particles inside, from its properties at t = 0:
+  // Fn(pass, lower, upper) (usph_behavior_decl.confines; walls such as box_walls).
+  template <bool (*Fn)(const Pass&, Vec3&, Vec3&)>
+  void confines() { confines_ = &detail::place_trampoline<Fn>; }
+  // 1.3: where the behavior creates particles, from its properties at t = 0: Fn(pass, point,
+  // direction) (usph_behavior_decl.source; an emitter's nozzle). The engine refuses an emitter
+  // outside every wall that aims at none.
+  template <bool (*Fn)(const Pass&, Vec3&, Vec3&)>
+  void source() { source_ = &detail::place_trampoline<Fn>; }
+
   // 1.2: the fewest particles the behavior can act on in one set; a scene giving it fewer is
   // refused before the run, naming the place (usph_behavior_decl.min_set_particles).
   void min_set_particles(uint32_t count) { min_set_particles_ = count; }
@@ -877,6 +904,8 @@ class Behavior {
     decl_.min_set_particles = min_set_particles_;
     decl_.time_step_fields = time_step_fields_.data();
     decl_.time_step_field_count = static_cast<uint32_t>(time_step_fields_.size());
+    decl_.confines = confines_;
+    decl_.source = source_;
     return decl_;
   }
 
@@ -916,6 +945,8 @@ class Behavior {
   usph_time_step_fn time_step_bound_ = nullptr;
   uint32_t min_set_particles_ = 0;  // 1.2
   std::vector<const char*> time_step_fields_;  // 1.3
+  usph_place_fn confines_ = nullptr;            // 1.3
+  usph_place_fn source_ = nullptr;              // 1.3
   usph_behavior_decl decl_{};
 };
 
