@@ -98,22 +98,7 @@ void Simulation::set_up_lifecycle() {
         const FieldInfo& info = particles_.info(field);
         e.extras.push_back({info.components, info.capacity, {nullptr, nullptr, nullptr}});
       }
-      const std::size_t properties = b.type->properties.size();
-      e.properties.resize(properties);
-      e.floats.resize(properties);
-      e.ints.resize(properties);
-      e.strings.resize(properties);
-      for (std::size_t p = 0; p < properties; ++p) {
-        usph_property_view& view = e.properties[p];
-        view.struct_size = sizeof(usph_property_view);
-        view.type = b.type->properties[p].type;
-        view.name = b.type->properties[p].name.c_str();
-        view.stride = 0;
-        const bool is_float = view.type == USPH_PROP_SCALAR || view.type == USPH_PROP_VEC3;
-        view.data = is_float ? static_cast<const void*>(e.floats[p].data())
-                    : view.type == USPH_PROP_STRING ? static_cast<const void*>(&e.strings[p])
-                                                    : static_cast<const void*>(&e.ints[p]);
-      }
+      e.properties = InstanceProperties(b);
       e.set_weight.assign(scene_.sets.size(), 0.0f);
       emitters_.push_back(std::move(e));
     }
@@ -249,14 +234,7 @@ void Simulation::emit_instance(std::size_t index) {
     any = any || e.set_weight[s] > 0;
   }
   if (!any) return;  // weight 0: no emission
-  // The instance's own property values now: one value for all (stride 0).
-  for (std::size_t p = 0; p < e.properties.size(); ++p) {
-    const PropertyValue& value = b.values[p];
-    const std::array<double, 3> v = value.curve.at(time_);
-    for (int c = 0; c < 3; ++c) e.floats[p][c] = static_cast<float>(v[c]);
-    e.ints[p] = static_cast<int32_t>(v[0]);
-    e.strings[p] = value.text.c_str();
-  }
+  e.properties.at(b, time_);  // the instance's own property values now: one value for all (stride 0)
   const auto point_views = [&] {
     for (std::size_t k = 0; k < e.field_ids.size(); ++k)
       for (int c = 0; c < 3; ++c)
@@ -270,8 +248,8 @@ void Simulation::emit_instance(std::size_t index) {
   ctx.fields = e.views.data();
   ctx.field_count = static_cast<uint32_t>(e.views.size());
   ctx.field_extras = e.extras.data();
-  ctx.properties = e.properties.data();
-  ctx.property_count = static_cast<uint32_t>(e.properties.size());
+  ctx.properties = e.properties.views();
+  ctx.property_count = e.properties.count();
   ctx.weight = e.set_weight.data();  // emit: the weight on set s is weight[s]
   ctx.weight_stride = 1;
 

@@ -1,5 +1,6 @@
 #include "places.hpp"
 
+#include "instance_properties.hpp"
 #include "registry.hpp"
 
 #include <usph/standard_names.h>
@@ -21,42 +22,6 @@ namespace {
 struct Box {
   Vec3d lo, hi;
   std::string what;  // "box_walls 'tank'", "fixed set 'tank'"
-};
-
-// One instance's own property values at t = 0, one each (stride 0), as its emit passes see them.
-class InstanceProperties {
- public:
-  explicit InstanceProperties(const BehaviorInstanceDesc& b) {
-    const std::size_t n = b.type->properties.size();
-    views_.resize(n);
-    floats_.resize(n);
-    ints_.resize(n);
-    strings_.resize(n);
-    for (std::size_t p = 0; p < n; ++p) {
-      const PropertyValue& value = b.values[p];
-      const std::array<double, 3> v = value.curve.at(0.0);
-      for (int c = 0; c < 3; ++c) floats_[p][c] = static_cast<float>(v[c]);
-      ints_[p] = static_cast<int32_t>(v[0]);
-      strings_[p] = value.text.c_str();
-      usph_property_view& view = views_[p];
-      view.struct_size = sizeof(usph_property_view);
-      view.type = b.type->properties[p].type;
-      view.name = b.type->properties[p].name.c_str();
-      view.stride = 0;
-      const bool is_float = view.type == USPH_PROP_SCALAR || view.type == USPH_PROP_VEC3;
-      view.data = is_float ? static_cast<const void*>(floats_[p].data())
-                  : view.type == USPH_PROP_STRING ? static_cast<const void*>(&strings_[p])
-                                                  : static_cast<const void*>(&ints_[p]);
-    }
-  }
-  const usph_property_view* views() const { return views_.data(); }
-  uint32_t count() const { return static_cast<uint32_t>(views_.size()); }
-
- private:
-  std::vector<usph_property_view> views_;
-  std::vector<std::array<float, 3>> floats_;
-  std::vector<int32_t> ints_;
-  std::vector<const char*> strings_;
 };
 
 // Calls a place function of instance b; false when it has no place. A non-finite place is an

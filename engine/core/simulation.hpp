@@ -10,6 +10,7 @@
 #include "blending.hpp"
 #include "cell_batches.hpp"
 #include "cluster_passes.hpp"
+#include "instance_properties.hpp"
 #include "neighbor_search.hpp"
 #include "own_lists.hpp"
 #include "pass_graph.hpp"
@@ -335,10 +336,7 @@ class Simulation {
     std::vector<int> field_ids;
     std::vector<usph_field_view> views;
     std::vector<usph_field_extra> extras;  // parallel to views
-    std::vector<usph_property_view> properties;
-    std::vector<std::array<float, 3>> floats;  // property storage
-    std::vector<int32_t> ints;
-    std::vector<const char*> strings;
+    InstanceProperties properties;
     std::vector<float> set_weight;
   };
   std::vector<Emitter> emitters_;
