@@ -414,11 +414,9 @@ uint32_t Bench::reduction_count(int k) const {
   return node.iteration >= 0 ? graph_.iterations()[node.iteration].decl->reduction_count : 0;
 }
 
-// As Simulation::choose_time_step: properties, weights and the standard fields the bound names
-// (ABI 1.3). NaN when it throws, so
-// passes.finite reports it.
-double Bench::call_time_step_bound() const {
-  if (!type_->time_step_bound) return 0.0;
+// The behavior's own context outside passes (its time-step bound, its places): the block's
+// properties and weights, no fields.
+usph_pass_context Bench::behavior_context(const char* name) const {
   usph_pass_context ctx{};
   ctx.struct_size = sizeof(usph_pass_context);
   ctx.dimension = block_.dimension;
@@ -427,11 +425,19 @@ double Bench::call_time_step_bound() const {
   ctx.support_radius = kSupportFactor * block_.spacing;
   ctx.particle_spacing = block_.spacing;
   ctx.behavior_id = type_->id.c_str();
-  ctx.pass_name = "time_step_bound";
+  ctx.pass_name = name;
   ctx.properties = blender_->property_views(0).data();
   ctx.property_count = static_cast<uint32_t>(blender_->property_views(0).size());
   ctx.weight = contexts_.empty() ? &uniform_weight_ : contexts_[0].weight;
   ctx.weight_stride = contexts_.empty() ? 0 : contexts_[0].weight_stride;
+  return ctx;
+}
+
+// As Simulation::choose_time_step: properties, weights and the standard fields the bound names
+// (ABI 1.3). NaN when it throws, so passes.finite reports it.
+double Bench::call_time_step_bound() const {
+  if (!type_->time_step_bound) return 0.0;
+  usph_pass_context ctx = behavior_context("time_step_bound");
   give_time_step_fields(*type_, particles_, ctx, bound_field_views_, bound_field_extras_);
   try {
     return type_->time_step_bound(&ctx);
@@ -446,17 +452,7 @@ std::string Bench::place_problem() const {
   std::string problem;
   const auto check = [&](usph_place_fn fn, const char* name) {
     if (!fn || !problem.empty()) return;
-    usph_pass_context ctx{};
-    ctx.struct_size = sizeof(usph_pass_context);
-    ctx.dimension = block_.dimension;
-    ctx.kernel = block_.kernel;
-    ctx.support_radius = kSupportFactor * block_.spacing;
-    ctx.particle_spacing = block_.spacing;
-    ctx.behavior_id = type_->id.c_str();
-    ctx.pass_name = name;
-    ctx.properties = blender_->property_views(0).data();
-    ctx.property_count = static_cast<uint32_t>(blender_->property_views(0).size());
-    ctx.weight = &uniform_weight_;
+    const usph_pass_context ctx = behavior_context(name);
     float a[3] = {0, 0, 0}, b[3] = {0, 0, 0};
     if (fn(&ctx, a, b) == 0) return;
     const bool finite = std::all_of(a, a + 3, [](float v) { return std::isfinite(v); }) &&

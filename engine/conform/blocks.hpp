@@ -176,6 +176,7 @@ class Bench {
   void run_passes(const RunSettings& settings, tbb::task_arena& arena, Trace& trace);
   void second_step(const RunSettings& settings, Trace& trace);
   void refresh_index_of_id();
+  usph_pass_context behavior_context(const char* name) const;
   double call_time_step_bound() const;
   void copy_previous_values(int pass);
   uint32_t reduction_count(int pass) const;
