@@ -12,6 +12,8 @@
 #include <memory>
 #include <string>
 
+#include <unistd.h>
+
 namespace usph::test {
 
 inline const std::filesystem::path plugin_dir = USPH_TEST_PLUGIN_DIR;          // in-tree plugins
@@ -50,11 +52,17 @@ inline std::string first_step_error(const std::filesystem::path& file, bool debu
   return {};
 }
 
-// Writes `text` to a fresh file in the temp folder and returns its path.
-inline std::filesystem::path write_temp(const std::string& name, const std::string& text) {
-  const auto folder = std::filesystem::temp_directory_path() / "usph_tests";
+// This test process's own folder for the files it writes: ctest runs test cases of one
+// executable as parallel processes, which must never read each other's half-written files.
+inline std::filesystem::path scratch_dir() {
+  const auto folder = std::filesystem::temp_directory_path() / "usph_tests" / std::to_string(::getpid());
   std::filesystem::create_directories(folder);
-  const auto file = folder / name;
+  return folder;
+}
+
+// Writes `text` to a fresh file in this process's scratch folder and returns its path.
+inline std::filesystem::path write_temp(const std::string& name, const std::string& text) {
+  const auto file = scratch_dir() / name;
   FILE* f = std::fopen(file.string().c_str(), "wb");
   REQUIRE(f != nullptr);
   std::fwrite(text.data(), 1, text.size(), f);

@@ -36,7 +36,7 @@ namespace {
 using Vec = std::array<double, 3>;
 
 std::filesystem::path fresh_folder(const std::string& name) {
-  const auto folder = std::filesystem::temp_directory_path() / "usph_tests" / name;
+  const auto folder = usph::test::scratch_dir() / name;
   std::filesystem::remove_all(folder);
   std::filesystem::create_directories(folder);
   return folder;

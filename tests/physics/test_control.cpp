@@ -37,7 +37,7 @@ using namespace usph;
 namespace {
 
 std::filesystem::path temp_folder(const std::string& name) {
-  const auto folder = std::filesystem::temp_directory_path() / "usph_tests" / name;
+  const auto folder = usph::test::scratch_dir() / name;
   std::filesystem::remove_all(folder);
   std::filesystem::create_directories(folder);
   return folder;

@@ -174,7 +174,7 @@ TEST_CASE("dfsph hydrostatic column: pressure rho0 g (H - y)") {
 // at weight 1 and at 0.5: the change beyond gravity's must be exactly half, to float rounding.
 TEST_CASE("dfsph blending: half the weight, half the pressure acceleration") {
   auto velocity_change = [](double weight) {
-    const auto file = std::filesystem::temp_directory_path() / ("usph_dfsph_blend_" + std::to_string(weight) + ".json");
+    const auto file = usph::test::scratch_dir() / ("dfsph_blend_" + std::to_string(weight) + ".json");
     std::ofstream(file) << R"({ "usph_scene": 1, "dimension": 2, "spacing": 0.01,
       "time": { "end": 1, "max_step": 0.002 },
       "particle_sets": [ { "name": "water", "box": { "min": [0, 0], "max": [0.1, 0.1] } },

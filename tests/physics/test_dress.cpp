@@ -212,7 +212,7 @@ TEST_CASE("dress emitter: over a moving surface, floor(rate t) particles, at its
 
   engine::Simulation first(loaded.scene);
   for (int k = 0; k < 150; ++k) first.step();
-  const auto checkpoint = std::filesystem::temp_directory_path() / "usph_tests" / "surface_emitter.usph";
+  const auto checkpoint = usph::test::scratch_dir() / "surface_emitter.usph";
   engine::write_checkpoint(checkpoint, first, 1);
   engine::Simulation resumed(loaded.scene);
   CHECK(engine::read_checkpoint(checkpoint, resumed) == 1);

@@ -167,7 +167,7 @@ TEST_CASE("reference_strain: checkpoint and resume halfway give the uninterrupte
 
     engine::Simulation first(loaded.scene);
     for (int s = 0; s < 30; ++s) first.step();
-    const auto checkpoint = std::filesystem::temp_directory_path() / "usph_tests" / fmt::format("strain_{}d.usph", dimension);
+    const auto checkpoint = usph::test::scratch_dir() / fmt::format("strain_{}d.usph", dimension);
     engine::write_checkpoint(checkpoint, first, 3);
     engine::Simulation resumed(loaded.scene);
     CHECK(engine::read_checkpoint(checkpoint, resumed) == 3);

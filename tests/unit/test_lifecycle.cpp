@@ -165,7 +165,7 @@ TEST_CASE("emission and removal are the same bit for bit on 1 and 2 threads") {
 }
 
 TEST_CASE("a checkpoint mid-emission resumes bit for bit: particles, ids and the id counter") {
-  const auto folder = std::filesystem::temp_directory_path() / "usph_tests" / "jet_checkpoint";
+  const auto folder = usph::test::scratch_dir() / "jet_checkpoint";
   std::filesystem::create_directories(folder);
   const auto file = folder / "checkpoint.usph";
   Run straight;
@@ -190,7 +190,7 @@ TEST_CASE("a checkpoint mid-emission resumes bit for bit: particles, ids and the
 TEST_CASE("frames hold the particles of their step: a PLY of the jet has the current count") {
   auto loaded = test::load_scene(test::write_temp("jet.json", jet_scene()));
   engine::Simulation sim(loaded.scene);
-  const auto file = std::filesystem::temp_directory_path() / "usph_tests" / "jet_frame.ply";
+  const auto file = usph::test::scratch_dir() / "jet_frame.ply";
   for (int k = 0; k < 70; ++k) sim.step();
   REQUIRE(sim.removed_particles() > 0);
   engine::write_ply(file, sim.particles());

@@ -182,7 +182,7 @@ TEST_CASE("rigid: the same bits with 1 and 2 threads and after a checkpoint") {
   test::Loaded loaded = test::load_scene(file);
   engine::Simulation whole(loaded.scene);
   for (int n = 0; n < 40; ++n) whole.step();
-  const auto checkpoint = std::filesystem::temp_directory_path() / "usph_tests" / "rigid_plugin_checkpoint.usph";
+  const auto checkpoint = usph::test::scratch_dir() / "rigid_plugin_checkpoint.usph";
   engine::write_checkpoint(checkpoint, whole, 0);
   for (int n = 0; n < 40; ++n) whole.step();
   test::Loaded again = test::load_scene(file);

@@ -179,7 +179,7 @@ TEST_CASE("rigid_cluster: the same bits with 1 and 2 threads, and from a checkpo
   test::Loaded loaded = test::load_scene(file);
   engine::Simulation whole(loaded.scene);
   for (int n = 0; n < 30; ++n) whole.step();
-  const auto checkpoint = std::filesystem::temp_directory_path() / "usph_tests" / "rigid_checkpoint.usph";
+  const auto checkpoint = usph::test::scratch_dir() / "rigid_checkpoint.usph";
   engine::write_checkpoint(checkpoint, whole, 0);
   for (int n = 0; n < 30; ++n) whole.step();
   REQUIRE(whole.cluster_states().size() == 1);
