@@ -29,6 +29,7 @@ add_library(usph_engine STATIC
   core/pass_graph.cpp
   core/cell_batches.cpp
   core/cluster_passes.cpp
+  core/connected_pieces.cpp
   core/simulation.cpp
   core/settle.cpp
   core/lifecycle.cpp

@@ -15,12 +15,12 @@ add_executable(usph_unit_tests
   unit/test_periodic_scene.cpp
   unit/test_lifecycle.cpp
   unit/test_places.cpp
+  unit/test_connected_pieces.cpp
   unit/test_context.cpp
   unit/test_rigid_cluster.cpp
   unit/test_rigid.cpp
   unit/test_robustness.cpp
   unit/test_field_clash.cpp
-  unit/test_context.cpp
   unit/test_own_lists.cpp
 )
 target_link_libraries(usph_unit_tests PRIVATE usph_engine doctest::doctest)
@@ -140,12 +140,13 @@ add_test(NAME scene_ducky_3d COMMAND usph_physics_tests "--test-case=ducky 3D*")
 add_subdirectory(bad_plugins)
 add_subdirectory(plugins)
 # Plugins of ABI 1.0 (frozen headers, and declarations of the 1.0 sizes made by hand), and of
-# ABI 1.1 and 1.2 (frozen headers); the current ABI, as the frames of their builds against it say it.
+# ABI 1.1, 1.2 and 1.3 (frozen headers); the current ABI, as the frames of their builds against it say it.
 file(STRINGS ${PROJECT_SOURCE_DIR}/sdk/include/usph/abi.h abi_defines REGEX "^#define USPH_ABI_M(AJOR|INOR) ")
 string(REGEX REPLACE ".*USPH_ABI_MAJOR ([0-9]+)u.*USPH_ABI_MINOR ([0-9]+)u.*" "\\1.\\2" USPH_CURRENT_ABI "${abi_defines}")
 add_subdirectory(abi_1_0)
 add_subdirectory(abi_1_1)
 add_subdirectory(abi_1_2)
+add_subdirectory(abi_1_3)
 add_dependencies(usph_unit_tests cohesion_abi_1_0 number_density_abi_1_0 sized_1_0 reference_strain_abi_1_1 padding_1_1 padding_1_2)
 # docs/scene-format.md against the scene reader's keys.
 target_sources(usph_unit_tests PRIVATE unit/test_scene_format.cpp)

@@ -623,11 +623,27 @@ void Bench::run_cell_pass(int k, std::vector<PassFailure>& failures) {
 // starts at zero (a cluster first seen).
 void Bench::run_clusters(int k, std::vector<PassFailure>& failures) {
   const PassDecl& pass = *passes_[k];
+  if (!pass.connect_field.empty()) label_pieces(pass);
   membership_.build(particles_.ints(particles_.find(pass.cluster_field)), particles_.size());
   ClusterState state;
   state.doubles = pass.cluster_state_count;
   if (auto failure = run_cluster_pass(pass, contexts_[k], membership_, cluster_scratch_, &state))
     failures.push_back({k, failure->batch, failure->message});
+}
+
+// As Simulation::label_pieces, on the lists of the particles being run.
+void Bench::label_pieces(const PassDecl& pass) {
+  const int position = particles_.find(USPH_FIELD_POSITION);
+  PieceInput in;
+  in.offsets = lists_->offsets();
+  in.indices = lists_->indices();
+  in.positions = {particles_.floats(position, 0), particles_.floats(position, 1), particles_.floats(position, 2),
+                  particles_.size()};
+  in.dimension = block_.dimension;
+  in.radius = kSupportFactor * block_.spacing * pass.radius_factor;
+  in.flag = std::as_const(particles_).ints(particles_.find(pass.connect_field));
+  in.id = std::as_const(particles_).ints(particles_.find(USPH_FIELD_ID));
+  label_connected_pieces(in, particles_.ints(particles_.find(pass.cluster_field)), piece_scratch_);
 }
 
 // After one batch of a watched run (one thread): every particle outside [begin, end) as the

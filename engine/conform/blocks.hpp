@@ -8,6 +8,7 @@
 #include "blending.hpp"
 #include "cell_batches.hpp"
 #include "cluster_passes.hpp"
+#include "connected_pieces.hpp"
 #include "neighbor_search.hpp"
 #include "particles.hpp"
 #include "pass_graph.hpp"
@@ -183,6 +184,7 @@ class Bench {
   void run_pass(int pass, const RunSettings& settings, std::vector<PassFailure>& failures);
   void run_cell_pass(int pass, std::vector<PassFailure>& failures);
   void run_clusters(int pass, std::vector<PassFailure>& failures);
+  void label_pieces(const PassDecl& pass);
   Snapshot snapshot() const;
   void watch_batch(int pass, uint32_t begin, uint32_t end, const std::string& batch);
 
@@ -233,6 +235,7 @@ class Bench {
   std::vector<OutsideWrite>* outside_writes_ = nullptr;
   ClusterMembership membership_;
   ClusterScratch cluster_scratch_;
+  PieceScratch piece_scratch_;
 };
 
 }  // namespace usph::engine::conform

@@ -249,6 +249,10 @@ PassGraph PassGraph::build(const std::vector<const BehaviorType*>& types, const 
         if (cluster < 0 || store.info(cluster).type != USPH_FIELD_INT)
           throw std::invalid_argument(fmt::format("cluster pass '{}' of behavior '{}' groups by '{}', which is not an int field",
                                                   pass.name, types[s]->id, pass.cluster_field));
+        const int connect = pass.connect_field.empty() ? -2 : store.find(pass.connect_field);
+        if (connect == -1 || (connect >= 0 && store.info(connect).type != USPH_FIELD_INT))
+          throw std::invalid_argument(fmt::format("cluster pass '{}' of behavior '{}' connects by '{}', which is not an int field",
+                                                  pass.name, types[s]->id, pass.connect_field));
       }
       g.nodes_.push_back(std::move(node));
     }
@@ -292,7 +296,8 @@ PassGraph PassGraph::build(const std::vector<const BehaviorType*>& types, const 
 float PassGraph::max_radius_factor() const {
   float factor = 0;
   for (const GraphNode& n : nodes_)
-    if (n.pass->kind == USPH_PASS_NEIGHBOR && n.pass->radius_property.empty())  // (1.2: those search on their own)
+    if ((n.pass->kind == USPH_PASS_NEIGHBOR && n.pass->radius_property.empty()) ||  // (1.2: those search on their own)
+        !n.pass->connect_field.empty())                                               // (1.4: pieces from the lists)
       factor = std::max(factor, n.pass->radius_factor);
   return factor;
 }

@@ -188,6 +188,27 @@ void read_pass_1_1(const usph_pass_decl& p, PassDecl& d, const std::string& at) 
     refuse(LoadRule::types, "{}: a cluster update without reduction or cluster state", at);
 }
 
+// ABI 1.4: a cluster pass whose clusters are the connected pieces of a flag field. It declares
+// the fields the engine reads and writes for it, so the pass graph orders it by them.
+void read_connect_field(const usph_pass_decl& p, PassDecl& d, const std::string& at) {
+  d.connect_field = text(p.connect_field);
+  if (d.connect_field.empty()) return;
+  if (d.kind != USPH_PASS_CLUSTER) refuse(LoadRule::types, "{}: a connect field is for cluster passes", at);
+  if (d.cluster_state_count > 0)
+    refuse(LoadRule::types, "{}: clusters of connected pieces keep no cluster state (they have no identity across steps)", at);
+  if (!(d.radius_factor > 0.0f && d.radius_factor <= 8.0f))
+    refuse(LoadRule::types, "{}: radius factor {} is outside (0, 8]", at, d.radius_factor);
+  const auto declared = [&](const std::string& field, bool write) {
+    return std::any_of(d.accesses.begin(), d.accesses.end(), [&](const FieldAccess& a) {
+      return a.field == field && (write ? a.access == USPH_WRITE : a.access == USPH_READ || a.access == USPH_READ_NEIGHBORS);
+    });
+  };
+  if (!declared(d.connect_field, false))
+    refuse(LoadRule::types, "{}: connect field '{}' is not declared read by the pass", at, d.connect_field);
+  if (!declared(d.cluster_field, true))
+    refuse(LoadRule::types, "{}: cluster field '{}' of connected pieces is not declared written by the pass", at, d.cluster_field);
+}
+
 PassDecl read_pass(const usph_pass_decl& declared, const std::string& where) {
   const usph_pass_decl p = read_struct(declared, "pass", where);
   PassDecl d;
@@ -227,6 +248,7 @@ PassDecl read_pass(const usph_pass_decl& declared, const std::string& where) {
   d.neighbor_set_property = text(p.neighbor_set_property);
   if (!d.neighbor_set_property.empty() && d.radius_property.empty())
     refuse(LoadRule::types, "{}: a neighbor set property is for passes with a radius property", at);
+  read_connect_field(p, d, at);
   return d;
 }
 
@@ -302,6 +324,10 @@ void require_int_cluster_fields(const BehaviorType& type, const std::string& at)
       if (f.name == pass.cluster_field && f.type != USPH_FIELD_INT)
         refuse(LoadRule::types, "{}: pass '{}': cluster field '{}' is a {} field; a cluster pass groups particles by an "
                "int field", at, pass.name, pass.cluster_field, to_string(f.type));
+    for (const FieldInfo& f : known)
+      if (f.name == pass.connect_field && f.type != USPH_FIELD_INT)
+        refuse(LoadRule::types, "{}: pass '{}': connect field '{}' is a {} field; connected pieces are found from an "
+               "int field", at, pass.name, pass.connect_field, to_string(f.type));
   }
 }
 

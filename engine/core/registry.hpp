@@ -59,6 +59,8 @@ struct PassDecl {
   std::string radius_property;
   // ABI 1.3: a string property naming the set of this pass's only neighbors (with radius_property)
   std::string neighbor_set_property;
+  // ABI 1.4: cluster passes whose clusters the engine labels from this int field's connected pieces
+  std::string connect_field;
 };
 
 // ABI 1.1: passes of a behavior repeated until converged.

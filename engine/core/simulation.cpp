@@ -324,6 +324,8 @@ NeighborNeeds neighbor_needs(const PassGraph& graph, bool lists_forced) {
   for (const GraphNode& node : graph.nodes())
     if (node.pass->kind == USPH_PASS_NEIGHBOR && !runs_on_transitions(*node.pass) && node.pass->radius_property.empty())
       (takes_cells(node, lists_forced) ? needs.cells : needs.lists) = true;
+    else if (!node.pass->connect_field.empty())  // ABI 1.4: connected pieces come from the lists
+      needs.lists = true;
   return needs;
 }
 
@@ -720,8 +722,10 @@ void Simulation::run_group(const PassGroup& group) {
 void Simulation::run_cluster_group(const PassGroup& group) {
   const int node_index = group.nodes.front();
   const GraphNode& node = graph_.nodes()[node_index];
+  const bool active = blender_->active(scheduled_types_[node.slot]);  // else scheduled for its fall passes only
+  if (active && !node.pass->connect_field.empty()) label_pieces(*node.pass);
   cluster_membership_.build(particles_.ints(particles_.find(node.pass->cluster_field)), particles_.size());
-  if (!blender_->active(scheduled_types_[node.slot])) return;  // scheduled for its fall passes only
+  if (!active) return;
   const auto start = Clock::now();
   InFlightSlot& running = in_flight().engine_slot();  // the pass's clusters, all of them
   InFlight::enter(running, node.type, node.pass->name.c_str(), 0, 0, start.time_since_epoch().count());
@@ -731,6 +735,24 @@ void Simulation::run_cluster_group(const PassGroup& group) {
   pass_nanoseconds_[node_index]->fetch_add(
       std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count());
   if (failure) fail_pass(node, fmt::format("{}: {}", failure->batch, failure->message));
+}
+
+// ABI 1.4: the pass's clusters are the connected pieces of its connect field, on this step's
+// lists (positions have not moved since they were built).
+void Simulation::label_pieces(const PassDecl& pass) {
+  const auto start = Clock::now();
+  PieceInput in;
+  in.offsets = search_.offsets();
+  in.indices = search_.indices();
+  in.positions = {particles_.floats(position_, 0), particles_.floats(position_, 1), particles_.floats(position_, 2),
+                  particles_.size()};
+  in.dimension = static_cast<unsigned>(scene_.dimension);
+  in.periodic = &search_.periodic();
+  in.radius = static_cast<float>(scene_.support_radius()) * pass.radius_factor;
+  in.flag = std::as_const(particles_).ints(particles_.find(pass.connect_field));
+  in.id = std::as_const(particles_).ints(particles_.find(USPH_FIELD_ID));
+  label_connected_pieces(in, particles_.ints(particles_.find(pass.cluster_field)), piece_scratch_);
+  times_.neighbor_search += seconds_since(start);
 }
 
 // The pass's persistent state, made (empty) the first time the pass runs; NULL without state.

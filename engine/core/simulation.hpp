@@ -10,6 +10,7 @@
 #include "blending.hpp"
 #include "cell_batches.hpp"
 #include "cluster_passes.hpp"
+#include "connected_pieces.hpp"
 #include "instance_properties.hpp"
 #include "neighbor_search.hpp"
 #include "own_lists.hpp"
@@ -183,6 +184,7 @@ class Simulation {
   void count_reduction_batches(const PassGroup& group, uint32_t batches);
   double* batch_reduction(int node, uint32_t batch);
   void run_cluster_group(const PassGroup& group);
+  void label_pieces(const PassDecl& pass);
   ClusterState* cluster_state_of(const GraphNode& node);
   void prepare_contexts(double dt);
   void integrate_velocities(double dt);
@@ -286,6 +288,7 @@ class Simulation {
   // partial sums of reductions, and the state of each pass that keeps one (by pass key).
   ClusterMembership cluster_membership_;
   ClusterScratch cluster_scratch_;
+  PieceScratch piece_scratch_;  // ABI 1.4: connected pieces' union-find
   std::vector<ClusterState> cluster_states_;
 
   int position_ = -1, velocity_ = -1, acceleration_ = -1, fixed_ = -1, set_ = -1;

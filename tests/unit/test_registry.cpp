@@ -72,12 +72,21 @@ TEST_CASE("faulty plugins are refused with a message naming the fault") {
   CHECK(refusal_of("bad_neighbor_set_type")
             .find("behavior 'bad_neighbor_set_type': pass 'apply': neighbor set property 'reach' is not a string "
                   "property of the behavior") != std::string::npos);
+  CHECK(refusal_of("bad_connect_field_type")
+            .find("behavior 'bad_connect_field_type': pass 'apply': connect field 'holds' is a float field; connected "
+                  "pieces are found from an int field") != std::string::npos);
+  CHECK(refusal_of("bad_connect_undeclared")
+            .find("behavior 'bad_connect_undeclared': pass 'apply': connect field 'holds' is not declared read by the pass") !=
+        std::string::npos);
+  CHECK(refusal_of("bad_connect_not_cluster")
+            .find("behavior 'bad_connect_not_cluster': pass 'apply': a connect field is for cluster passes") !=
+        std::string::npos);
 }
 
 TEST_CASE("a folder of faulty plugins beside good ones: the good ones still load") {
   engine::Registry registry;
   registry.load_directories({test::bad_plugin_dir, test::plugin_dir});
-  CHECK(registry.failures().size() == 16);
+  CHECK(registry.failures().size() == 19);
   CHECK(registry.find("fluid") != nullptr);
   for (const auto& failure : registry.failures()) CHECK(failure.file.string().find("bad_") != std::string::npos);
 }

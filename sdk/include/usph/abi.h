@@ -22,6 +22,7 @@
  *     plugin struct may lie in the tail padding of the older struct (same struct_size), so the
  *     host reads a plugin's members of minor m only from a plugin that declares abi_minor >= m.
  *   - Members marked "1.3" were appended in ABI 1.3, with the same rules.
+ *   - Members marked "1.4" were appended in ABI 1.4, with the same rules.
  *   - Arrays the host hands out (field views, property views, packed candidate fields) keep their
  *     element layout for the whole major version, because a plugin indexes them with its own
  *     sizeof; what a later minor has to say per element comes as a parallel array.
@@ -40,7 +41,7 @@ extern "C" {
 #endif
 
 #define USPH_ABI_MAJOR 1u
-#define USPH_ABI_MINOR 3u
+#define USPH_ABI_MINOR 4u
 
 /* Set by usph_add_behavior_plugin(): headers of another ABI major than the package's. */
 #if defined(USPH_EXPECTED_ABI_MAJOR) && (USPH_EXPECTED_ABI_MAJOR != USPH_ABI_MAJOR)
@@ -302,6 +303,17 @@ typedef struct usph_pass_decl {
    * cost what the particles it is on and their neighbors in that set do, not every particle's
    * wide neighborhood. NULL: every particle lists every particle within the radius, as in 1.2. */
   const char* neighbor_set_property;
+  /* 1.4 */
+  /* Cluster passes: an int field the engine finds the clusters from, each step, before the pass
+   * runs: the connected pieces of the particles whose connect field is nonzero, two of them joined
+   * when they lie within radius_factor support radii of each other (periodic images included).
+   * The engine writes cluster_field: the least particle index of each piece of two or more, -1
+   * everywhere else (a lone particle's rigid motion is its own). So regions that change every
+   * step — sand that stops shearing — move as clusters, found in one pass instead of one
+   * neighbor hop per round. The pass declares that it reads the connect field and writes the
+   * cluster field; it keeps no cluster state (its pieces have no identity across steps).
+   * NULL: the cluster field is what the passes before left in it, as in 1.3. */
+  const char* connect_field;
 } usph_pass_decl;
 
 /* 1.1: passes of one behavior repeated as a group until converged (an incompressible solver's

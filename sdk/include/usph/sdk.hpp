@@ -680,6 +680,15 @@ class PassBuilder {
     d_.cluster_field = pool_.keep(std::move(field));
     return *this;
   }
+  // 1.4, cluster passes: the engine labels `cluster` itself before the pass, with the connected
+  // pieces of the particles whose int field `connect` is nonzero (within radius_factor support
+  // radii of each other); declares the read of `connect` and the write of `cluster`.
+  PassBuilder& clusters_connected_by(std::string connect, std::string cluster) {
+    d_.connect_field = pool_.keep(connect);
+    cluster_field(cluster);
+    reads(std::move(connect));
+    return writes(std::move(cluster));
+  }
   PassBuilder& antisymmetric() { d_.flags |= USPH_PASS_ANTISYMMETRIC; return *this; }
   // Declares that what the pass accumulates is weight(i) times a weight-free term.
   PassBuilder& weight_linear() { d_.flags |= USPH_PASS_WEIGHT_LINEAR; return *this; }
