@@ -266,7 +266,10 @@ add_test(NAME physics_sand_column_fine COMMAND usph_physics_tests "--test-case=s
 add_test(NAME physics_sand_heap COMMAND usph_physics_tests "--test-case=sand: a poured heap stands (scenes*")
 add_test(NAME physics_sand_heap_fine COMMAND usph_physics_tests "--test-case=sand: a poured heap stands at spacing 0.004")
 add_test(NAME physics_sand_heap_phi25 COMMAND usph_physics_tests "--test-case=sand: a poured heap of friction angle 25*")
-add_test(NAME physics_sand_silo COMMAND usph_physics_tests "--test-case=sand: settled in a silo*")
+add_test(NAME physics_sand_silo COMMAND usph_physics_tests "--test-case=sand: a settled silo does not creep")
+add_test(NAME physics_sand_silo_rigid COMMAND usph_physics_tests "--test-case=sand: a settled silo with rigid regions*")
+add_test(NAME physics_sand_column_rigid COMMAND usph_physics_tests "--test-case=sand: column collapse a = 2 with rigid regions")
+add_test(NAME physics_sand_rigid_regions COMMAND usph_physics_tests "--test-case=sand: a held block*,sand: without rigid regions*")
 add_test(NAME conform_sand_pressure COMMAND usph conform $<TARGET_FILE:sand> --set cohesion=100
   --field density=1600 --field pressure=500)
 
@@ -309,3 +312,11 @@ function(usph_physics_tests_one_thread)
   endforeach()
 endfunction()
 cmake_language(DEFER CALL usph_physics_tests_one_thread)
+
+# Every test above that runs doctest cases by filter selects at least one (doctest passes on none).
+find_program(USPH_PYTHON3 python3)
+if(USPH_PYTHON3)
+  add_test(NAME test_filters COMMAND ${USPH_PYTHON3} ${CMAKE_CURRENT_SOURCE_DIR}/check_filters.py ${CMAKE_CTEST_COMMAND} ${CMAKE_BINARY_DIR})
+else()
+  message(STATUS "python3 not found: the test_filters check is not registered")
+endif()

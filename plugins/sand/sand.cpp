@@ -15,17 +15,11 @@
 // of each connected rigid region onto a rigid motion; Lenaerts & Dutré apply per particle the
 // stress that cancels its strain rate in one step, s = -rho D h^2 / dt.
 //
-// Why a stored stress instead: Lenaerts & Dutré's rigid stress is a viscosity h^2 / dt, past the
+// Why a stored stress as well: Lenaerts & Dutré's rigid stress is a viscosity h^2 / dt, past the
 // explicit stability limit; below it a loaded region creeps at D = tau / (rho nu), so a heap
-// flattens and a silo settles for ever. Zhu & Bridson's projection needs the connected rigid
-// regions found every step and a cluster pass on them (the engine builds cluster batches from the
-// cluster field when the pass runs, so a STATE pass could write it — but regions that split and
-// merge every step have no body state to keep, and nothing else here needs them). Finding them is
-// global: a batch writes only its own particles, so the labels (the least id of each region of
-// non-yielding neighbors) spread one neighbor hop per round of an SDK iteration — as many rounds
-// as a region is hops across (15-40 in these heaps and silos), each a neighbor pass, every step —
-// before the cluster pass can project. So the rigid part
-// is the elastic predictor of an elastic–perfectly-plastic model (as Bui et al. 2008 do for soils
+// flattens and a silo settles for ever. And Zhu & Bridson's projection alone locks: a region
+// whose velocities are made rigid has no strain rate left to decide that it should yield. So the
+// rigid part is the elastic predictor of an elastic–perfectly-plastic model (as Bui et al. 2008 do for soils
 // in SPH): ds/dt = 2 G D' + Omega s - s Omega (Jaumann rate; G = rho0 shear_wave_speed^2), returned
 // to the yield surface where it is outside. A slope or a silo then holds by its stored stress with
 // no strain rate at all — it does not creep. Per particle, the unyielded stress also carries a
@@ -64,19 +58,38 @@
 // at 30-33.5 degrees (30.2 and 30.7 at spacings 0.005 and 0.004; 33.3 with the spout 1 cm aside or
 // pouring at 0.45 m/s instead of 0.5): the last avalanches stop a little below the static angle,
 // often more on one flank than the other; the remaining deficit is the skin, thinner at finer spacing.
+// (Measured before the velocity gradient was made exact at surfaces, below; with it: 31.9 and 30.8
+// degrees, 24.8 for phi = 25, run-outs 2.67 and 2.80.)
+//
+// Rigid regions (`rigid_regions`, 0 by default; Zhu & Bridson's projection): the sand that holds
+// (does not yield in the stress pass) and touches other held sand within a support radius forms
+// regions the engine finds each step (ABI 1.4 connected pieces), and each region's velocities are
+// projected onto its rigid motion — momentum and angular momentum kept, deformation dropped — in
+// FORCE, before the forces read the velocities. The stress pass, at the start of the next step,
+// still sees the strain rate the last step's forces gave, so the stored stress builds and a
+// region can yield: the projection damps a held region's internal motion instead of replacing its
+// stress. Measured with it: a silo settles to 0.016 spacings of motion in a second (0.076
+// without); heaps stand at 31.1 degrees at spacing 0.005, 28.3 at 0.004 (below the 30-35 band)
+// and 25.1 for phi = 25; column run-outs 2.68 and 2.78.
 //
 //   reset (STATE, on weight rise): a particle that becomes sand starts with no stored stress.
-//   stress (STATE, neighbors): velocity gradient L = sum_j V_j (v_j - v_i) (x) grad W_ij / G
+//   stress (STATE, neighbors): velocity gradient L = G B^-1, G = sum_j V_j (v_j - v_i) (x) grad W_ij
 //     (walls at rest included, so sand sticks to them: a rough floor; volume-map walls through
-//     wall_gradient); the elastic predictor and viscous part, returned to the yield surface.
-//     `sand_shearing` is 1 where the sand yields (flows), 0 where it holds.
+//     wall_gradient), B = sum_j V_j (x_j - x_i) (x) grad W_ij plus the walls' moment (Bonet & Lok
+//     1999: exact for any linear velocity field, at free surfaces too, so a clump turning rigidly
+//     has no strain rate); the elastic predictor and viscous part, returned to the yield surface.
+//     `sand_shearing` is 1 where the sand yields (flows), 0 where it holds; `sand_holds` 1 where
+//     it holds and rigid_regions is on.
 //   force (FORCE, neighbors): a_i = w_i sum_j m_j (s_i / rho_i^2 + s_j / rho_j^2) grad W_ij / G
 //     over sand neighbors; a fixed neighbor (a wall) mirrors s_i (as the fluid mirrors its
 //     pressure), so walls carry the sand's shear — the floor's friction is the sand's own; a moving
 //     neighbor that is not sand (water) carries no deviatoric stress.
+//   rigid (FORCE, cluster over the connected pieces of sand_holds): v += w r (V + omega x (x - c) - v)
+//     with the region's centre c, V = P / M, omega = I^-1 L (w the weight, r rigid_regions).
 //
 // Weights: the force is the particle's weight times the full term (weight-linear), so a particle
-// half sand, half water gets half the frictional stress and otherwise flows as the fluid. The
+// half sand, half water gets half the frictional stress and otherwise flows as the fluid; it
+// takes half of its region's rigid motion and keeps half of its own velocity. The
 // stored stress is weight-free. The deviator is taken in the scene's dimension.
 //
 // The fluid on sand wants artificial_viscosity 0.1 (as in Bui et al. 2008): at the fluid's 0.02 a
@@ -95,17 +108,21 @@
 #include <array>
 #include <cmath>
 #include <numbers>
+#include <span>
 
 namespace {
 
 constexpr const char* kStress = "sand_stress";        // floats[6]: xx yy zz xy xz yz, Pa
 constexpr const char* kElastic = "sand_elastic_stress";  // floats[6]: its stored part
 constexpr const char* kShearing = "sand_shearing";    // float: 1 on the yield surface
+constexpr const char* kHolds = "sand_holds";          // int: 1 where rigid regions join it
+constexpr const char* kRegion = "sand_region";        // int: its held region (the engine labels it)
 constexpr const char* kDensity = "density";           // the fluid's
 constexpr const char* kPressure = "pressure";         // the fluid's
 constexpr const char* kFriction = "friction_angle";
 constexpr const char* kCohesion = "cohesion";
 constexpr const char* kShearWaveSpeed = "shear_wave_speed";
+constexpr const char* kRigidRegions = "rigid_regions";
 // The rigidity viscosity, nu = kRigidity c_shear h: damps the stored stress's shear waves (a
 // damping ratio of 2 pi kRigidity at a wavelength of two spacings) within the step the shear
 // wave speed allows (the explicit viscous bound 0.125 (h/2)^2 / nu is 1.5 times that step).
@@ -142,27 +159,72 @@ void reset(const usph::Pass& pass) {
 
 // ---- pass "stress" ---------------------------------------------------------------------------
 
+// The walls' moment M = sum_b V_b grad W (x_b - x)^T (shared fields; symmetric).
+struct WallMoment {
+  usph::Vec3 diagonal, cross;  // xx yy zz; xy xz yz
+};
+
+// B^-1 in the scene's dimension, or nothing when B is far from invertible (a particle with a
+// handful of neighbors): det B below 2% of the rest lattice's, which a corner of a free block
+// (1/16 in 2D) still passes.
+bool invert(Mat3& B, uint32_t dimension, double lattice) {
+  if (dimension == 2) {
+    const double det = double(B[0][0]) * B[1][1] - double(B[0][1]) * B[1][0];
+    if (!(det > 0.02 * lattice * lattice)) return false;
+    const float a = B[0][0], b = B[0][1], c = B[1][0], d = B[1][1];
+    B = {{{float(d / det), float(-b / det), 0.0f}, {float(-c / det), float(a / det), 0.0f}, {0.0f, 0.0f, 0.0f}}};
+    return true;
+  }
+  const double det = double(B[0][0]) * (double(B[1][1]) * B[2][2] - double(B[1][2]) * B[2][1]) -
+                     double(B[0][1]) * (double(B[1][0]) * B[2][2] - double(B[1][2]) * B[2][0]) +
+                     double(B[0][2]) * (double(B[1][0]) * B[2][1] - double(B[1][1]) * B[2][0]);
+  if (!(det > 0.02 * lattice * lattice * lattice)) return false;
+  Mat3 inv;
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) {
+      const int a1 = (b + 1) % 3, a2 = (b + 2) % 3, b1 = (a + 1) % 3, b2 = (a + 2) % 3;
+      inv[a][b] = float((double(B[a1][b1]) * B[a2][b2] - double(B[a1][b2]) * B[a2][b1]) / det);
+    }
+  B = inv;
+  return true;
+}
+
 // L_ab = dv_a / dx_b at particle i, from every neighbor (walls at rest included) and the
-// volume-map walls (at rest: -v_i (x) grad V), over the rest lattice's gradient sum.
+// volume-map walls (at rest: -v_i (x) grad V): G = sum_j V_j (v_j - v_i) (x) grad W_ij, made exact
+// for linear velocity fields by B = sum_j V_j (x_j - x_i) (x) grad W_ij + M (Bonet & Lok 1999):
+// L = G B^-1. On the rest lattice B is the lattice's gradient sum times 1; at a free surface or
+// a corner it is what is left of it, so a body turning rigidly has no strain rate there either
+// (with the lattice's sum alone it had, and the stress that built from it braked any spinning
+// clump). Where B is far from invertible, G over the lattice's sum.
 template <class Kernel>
 Mat3 velocity_gradient(const usph::Pass& pass, const Kernel& W, uint32_t i, usph::Vec3ReadView x,
                        usph::Vec3ReadView v, usph::ReadView<float> volume, usph::Vec3 wall_gradient,
-                       float inv_gradient_sum) {
+                       const WallMoment& wall_moment, float gradient_sum) {
   const usph::Vec3 xi = x[i], vi = v[i];
-  Sum3 dv[3];  // rows: sum V_j (v_j - v_i)_a grad W
+  Sum3 dv[3], dx[3];  // rows: sum V_j (v_j - v_i)_a grad W, sum V_j (x_j - x_i)_a grad W
   auto add = [&](usph::Vec3 dvel, usph::Vec3 grad) {
     dv[0].add(dvel.x, grad), dv[1].add(dvel.y, grad), dv[2].add(dvel.z, grad);
   };
   for (const uint32_t j : pass.neighbors(i)) {
     const usph::Vec3 xij = xi - x[j];
-    add(v[j] - vi, (volume[j] * W.gradient_factor(xij.norm())) * xij);
+    const usph::Vec3 grad = (volume[j] * W.gradient_factor(xij.norm())) * xij;
+    add(v[j] - vi, grad);
+    dx[0].add(-xij.x, grad), dx[1].add(-xij.y, grad), dx[2].add(-xij.z, grad);
   }
   add(-1.0f * vi, wall_gradient);
-  Mat3 L;
-  for (int a = 0; a < 3; ++a) {
-    L[a][0] = float(dv[a].x * inv_gradient_sum), L[a][1] = float(dv[a].y * inv_gradient_sum),
-    L[a][2] = float(dv[a].z * inv_gradient_sum);
+  const usph::Vec3 md = wall_moment.diagonal, mc = wall_moment.cross;
+  Mat3 B{{{float(dx[0].x + md.x), float(dx[0].y + mc.x), float(dx[0].z + mc.y)},
+          {float(dx[1].x + mc.x), float(dx[1].y + md.y), float(dx[1].z + mc.z)},
+          {float(dx[2].x + mc.y), float(dx[2].y + mc.z), float(dx[2].z + md.z)}}};
+  const double G[3][3] = {{dv[0].x, dv[0].y, dv[0].z}, {dv[1].x, dv[1].y, dv[1].z}, {dv[2].x, dv[2].y, dv[2].z}};
+  Mat3 L{};
+  if (!invert(B, pass.dimension(), gradient_sum)) {
+    for (int a = 0; a < 3; ++a)
+      for (int b = 0; b < 3; ++b) L[a][b] = float(G[a][b] / gradient_sum);
+    return L;
   }
+  for (int a = 0; a < 3; ++a)
+    for (int b = 0; b < 3; ++b) L[a][b] = float(G[a][0] * B[0][b] + G[a][1] * B[1][b] + G[a][2] * B[2][b]);
   return L;
 }
 
@@ -221,20 +283,26 @@ void stress(const usph::Pass& pass) {
   const auto mass = pass.read(USPH_FIELD_MASS);
   const auto p = pass.read(kPressure);
   const auto wall_gradient = pass.read_vec3(USPH_FIELD_WALL_GRADIENT);
+  const auto wall_moment = pass.read_vec3(USPH_FIELD_WALL_MOMENT);
+  const auto wall_cross = pass.read_vec3(USPH_FIELD_WALL_MOMENT_CROSS);
   const auto elastic = pass.write_floats(kElastic);
   const auto acting = pass.write_floats(kStress);
   const auto shearing = pass.write(kShearing);
+  const auto holds = pass.write_int(kHolds);
+  const auto rigid_regions = pass.scalar_property(kRigidRegions);
   const auto phi = pass.scalar_property(kFriction);
   const auto cohesion = pass.scalar_property(kCohesion);
   const auto wave_speed = pass.scalar_property(kShearWaveSpeed);
   const auto weight = pass.weights();
-  const float inv_gradient_sum = 1.0f / usph::lattice_constants(pass).sums.gradient;
+  const float gradient_sum = usph::lattice_constants(pass).sums.gradient;
   const float dt = pass.dt();
   constexpr float kRadian = std::numbers::pi_v<float> / 180.0f;
   usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
     for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+      holds[i] = 0;
       if (weight[i] == 0.0f) continue;
-      const Mat3 L = velocity_gradient(pass, W, i, x, v, volume, wall_gradient[i], inv_gradient_sum);
+      const Mat3 L = velocity_gradient(pass, W, i, x, v, volume, wall_gradient[i], {wall_moment[i], wall_cross[i]},
+                                       gradient_sum);
       const float rho0 = mass[i] / volume[i];
       const float shear_modulus = rho0 * wave_speed[i] * wave_speed[i];
       const Mat3 D = deviatoric_strain_rate(L, pass.dimension());
@@ -255,6 +323,7 @@ void stress(const usph::Pass& pass) {
       pack(s, elastic[i]);
       pack(total, acting[i]);
       shearing[i] = yielded ? 1.0f : 0.0f;
+      holds[i] = !yielded && rigid_regions[i] > 0.0f;
     }
   });
 }
@@ -307,6 +376,102 @@ void force(const usph::Pass& pass) {
   });
 }
 
+// ---- pass "rigid" (cluster: the held regions) ------------------------------------------------
+
+// The reduction over a region's members, each with mass w m: Zhu & Bridson's rigid projection
+// keeps the region's momentum and angular momentum and drops its deformation.
+enum RegionSum : uint32_t {
+  kMass = 0,
+  kMoment = 1,    // sum m x
+  kMomentum = 4,  // sum m v
+  kAngular = 7,   // sum x x m v
+  kSecond = 10,   // sum m x x^T: xx yy zz xy xz yz
+  kRegionSums = 16
+};
+
+using Vec = std::array<double, 3>;
+Vec cross(const Vec& a, const Vec& b) {
+  return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
+}
+
+void region_sums(const usph::Pass& pass) {
+  const auto weight = pass.weights();
+  const auto m = pass.read(USPH_FIELD_MASS);
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto v = pass.write_vec3(USPH_FIELD_VELOCITY);
+  const std::span<double> r = pass.reduction();
+  for (const uint32_t k : pass.members()) {
+    const double mass = double(weight[k]) * m[k];
+    const Vec p{x[k].x, x[k].y, x[k].z}, q{mass * v[k].x, mass * v[k].y, mass * v[k].z};
+    const Vec moment = cross(p, q);
+    r[kMass] += mass;
+    for (int c = 0; c < 3; ++c) r[kMoment + c] += mass * p[c], r[kMomentum + c] += q[c], r[kAngular + c] += moment[c];
+    const double second[6] = {p[0] * p[0], p[1] * p[1], p[2] * p[2], p[0] * p[1], p[0] * p[2], p[1] * p[2]};
+    for (int c = 0; c < 6; ++c) r[kSecond + c] += mass * second[c];
+  }
+}
+
+// The region's rigid motion: centre c, velocity V = P / M and angular velocity omega = I^-1 L
+// about c (in 2D about z only). A region along a line (no inertia about it) turns about the
+// other axes: I is regularised by a thousandth of its trace.
+struct RigidMotion {
+  Vec centre, velocity, omega;
+  Vec at(const usph::Vec3& x) const {
+    const Vec spin = cross(omega, {x.x - centre[0], x.y - centre[1], x.z - centre[2]});
+    return {velocity[0] + spin[0], velocity[1] + spin[1], velocity[2] + spin[2]};
+  }
+};
+
+RigidMotion rigid_motion(std::span<const double> r, uint32_t dimension) {
+  const double M = r[kMass];
+  RigidMotion motion{};
+  if (!(M > 0)) return motion;
+  const Vec c{r[kMoment] / M, r[kMoment + 1] / M, r[kMoment + 2] / M};
+  const Vec P{r[kMomentum], r[kMomentum + 1], r[kMomentum + 2]};
+  motion.centre = c;
+  motion.velocity = {P[0] / M, P[1] / M, P[2] / M};
+  const Vec orbit = cross(c, P);
+  Vec L;
+  for (int k = 0; k < 3; ++k) L[k] = r[kAngular + k] - orbit[k];
+  // Second moments about the centre, then I = tr(S) 1 - S.
+  const double S[6] = {r[kSecond] - M * c[0] * c[0],     r[kSecond + 1] - M * c[1] * c[1],
+                       r[kSecond + 2] - M * c[2] * c[2], r[kSecond + 3] - M * c[0] * c[1],
+                       r[kSecond + 4] - M * c[0] * c[2], r[kSecond + 5] - M * c[1] * c[2]};
+  if (dimension == 2) {
+    const double Izz = S[0] + S[1];
+    if (Izz > 0) motion.omega = {0, 0, L[2] / Izz};
+    return motion;
+  }
+  const double trace = S[0] + S[1] + S[2];
+  if (!(trace > 0)) return motion;
+  double I[6] = {trace - S[0], trace - S[1], trace - S[2], -S[3], -S[4], -S[5]};  // xx yy zz xy xz yz
+  for (int k = 0; k < 3; ++k) I[k] += 1e-3 * trace;
+  const double a = I[0], b = I[1], e = I[2], xy = I[3], xz = I[4], yz = I[5];
+  const double det = a * (b * e - yz * yz) - xy * (xy * e - yz * xz) + xz * (xy * yz - b * xz);
+  const double inv[6] = {(b * e - yz * yz) / det,   (a * e - xz * xz) / det,   (a * b - xy * xy) / det,
+                         (xz * yz - xy * e) / det,  (xy * yz - xz * b) / det,  (xy * xz - a * yz) / det};
+  motion.omega = {inv[0] * L[0] + inv[3] * L[1] + inv[4] * L[2], inv[3] * L[0] + inv[1] * L[1] + inv[5] * L[2],
+                  inv[4] * L[0] + inv[5] * L[1] + inv[2] * L[2]};
+  return motion;
+}
+
+// v += w r (V + omega x (x - c) - v): a particle all sand with rigid_regions 1 takes its
+// region's rigid motion; less weight keeps the rest of what the others gave it.
+void project_regions(const usph::Pass& pass) {
+  const auto weight = pass.weights();
+  const auto share = pass.scalar_property(kRigidRegions);
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto v = pass.write_vec3(USPH_FIELD_VELOCITY);
+  const RigidMotion motion = rigid_motion(pass.reduction(), pass.dimension());
+  for (const uint32_t k : pass.members()) {
+    const Vec rigid = motion.at(x[k]);
+    const float f = weight[k] * share[k];
+    const usph::Vec3 now = v[k];
+    v.set(k, {now.x + f * float(rigid[0] - now.x), now.y + f * float(rigid[1] - now.y),
+              pass.dimension() == 2 ? now.z : now.z + f * float(rigid[2] - now.z)});
+  }
+}
+
 // ---- time step -------------------------------------------------------------------------------
 
 // The shear wave adds to the fluid's pressure wave: dt <= 0.2 h / (2 c_shear), over sand particles.
@@ -318,7 +483,7 @@ double time_step(const usph::Pass& pass) {
 // ---- declaration -----------------------------------------------------------------------------
 
 usph::Behavior declare() {
-  usph::Behavior b("sand", "1.0.0",
+  usph::Behavior b("sand", "1.1.0",
                    "Sand as a fluid (Zhu & Bridson 2005; Lenaerts & Dutre 2009): Drucker-Prager frictional stress "
                    "where it shears, a stiff stored stress where it does not; with `fluid` on the same particles.");
   b.scalar(kFriction, 32).range(0.1, 89.9).unit("deg")
@@ -331,10 +496,17 @@ usph::Behavior declare() {
       .doc("Numerical stiffness of unyielded sand, as a shear wave speed: G = rest density x speed^2 (rigid in the "
            "limit; about half the fluid's speed of sound). Bounds the step to 0.1 h / speed.");
 
+  b.scalar(kRigidRegions, 0).range(0, 1).unit("1")
+      .doc("How much of its held region's rigid motion a sand particle takes each step (Zhu & Bridson 2005: 1): the "
+           "connected sand that does not yield moves as one rigid body, its momentum and angular momentum kept; "
+           "0: held sand holds by its stored stress alone.");
   b.floats_field(kStress, 6, 0.0, "Pa",
                  "Deviatoric stress acting (xx, yy, zz, xy, xz, yz), on or inside the yield surface.");
   b.floats_field(kElastic, 6, 0.0, "Pa", "Its stored (elastic) part, kept from step to step.");
   b.field(kShearing, USPH_FIELD_FLOAT, 0.0, "1", "1 where the sand yields (flows), 0 where it holds (rigid).");
+  b.field(kHolds, USPH_FIELD_INT, 0.0, "1", "1 where the sand holds and rigid_regions joins it to its held region.");
+  b.field(kRegion, USPH_FIELD_INT, -1.0, "1",
+          "Its held region: the least particle index of the connected sand that holds (-1: none, or alone).");
   b.field(kDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3", "The fluid's density (its field); rest density where it is 0.");
   b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "The fluid's pressure (its field): the yield grows with it.");
   usph::declare_wall_fields(b);
@@ -352,9 +524,12 @@ usph::Behavior declare() {
       .reads(USPH_FIELD_MASS)
       .reads_neighbors(kPressure)
       .reads(USPH_FIELD_WALL_GRADIENT)
+      .reads(USPH_FIELD_WALL_MOMENT)
+      .reads(USPH_FIELD_WALL_MOMENT_CROSS)
       .writes(kElastic)
       .writes(kStress)
       .writes(kShearing)
+      .writes(kHolds)
       .doc("Velocity gradient; stored stress advanced by the Jaumann rate 2 G D', plus a viscous part where it holds, "
            "returned to the Drucker-Prager surface sqrt(J2) <= p tan(phi) + c, p the confining pressure.")
       .run<stress>();
@@ -370,10 +545,19 @@ usph::Behavior declare() {
       .accumulates(USPH_FIELD_ACCELERATION)
       .doc("Divergence of the stored stress, sum m_j (s_i / rho_i^2 + s_j / rho_j^2) grad W; walls mirror s_i.")
       .run<force>();
+  b.pass("rigid", USPH_PASS_CLUSTER, USPH_STAGE_FORCE)
+      .clusters_connected_by(kHolds, kRegion)
+      .reads(USPH_FIELD_MASS)
+      .reads(USPH_FIELD_POSITION)
+      .writes(USPH_FIELD_VELOCITY)
+      .doc("Each connected region of sand that holds (neighbors within the support radius) takes its rigid motion: "
+           "velocities projected onto the region's momentum and angular momentum (Zhu & Bridson 2005), by weight x "
+           "rigid_regions, before the forces read them.")
+      .cluster_reduction<region_sums, nullptr, project_regions, kRegionSums, 0>();
   b.time_step_bound<time_step>();
   return b;
 }
 
 }  // namespace
 
-USPH_PLUGIN("sand", "1.0.0", "Sand as a fluid: Drucker-Prager friction, rigid where it does not shear.", declare)
+USPH_PLUGIN("sand", "1.1.0", "Sand as a fluid: Drucker-Prager friction, rigid where it does not shear.", declare)

@@ -18,16 +18,25 @@
 //
 // At rest: sand settled in a silo does not creep — over the second after settling no particle
 // moves more than 0.1 spacing.
+//
+// Rigid regions (rigid_regions 1, Zhu & Bridson 2005): the connected sand that holds takes its
+// rigid motion. A held block in simple shear v = (g (y - yc), 0) — a rotation at -g/2 plus a
+// pure strain — keeps its momentum and angular momentum and turns at exactly -g/2 after one
+// step (the analytic split; without the projection it keeps shearing); it then turns as a body,
+// its particles' mutual distances unchanged. The column and the silo hold their bands with it.
 #include "../support.hpp"
 #include "measure.hpp"
 
 #include <usph/standard_names.h>
+
+#include <fmt/format.h>
 
 #include <algorithm>
 #include <array>
 #include <cmath>
 #include <fstream>
 #include <map>
+#include <memory>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -205,19 +214,23 @@ TEST_CASE("sand: a poured heap of friction angle 25 stands") {
   check_heap_angle(poured_heap(scene_variant("sand_pile.json", "\"friction_angle\": 32", "\"friction_angle\": 25")), 25.0);
 }
 
-TEST_CASE("sand: settled in a silo, it does not creep") {
-  const std::string scene = R"({ "usph_scene": 1, "dimension": 2, "spacing": 0.005, "kernel": "cubic_spline",
-  "time": { "end": 1.2, "cfl": 0.4, "max_step": 0.001, "settle": { "duration": 1.0, "sets": ["sand"] } },
+namespace {
+
+// The largest displacement over the second after settling, in spacings, of sand in a silo.
+double silo_creep(const std::string& rigid_regions) {
+  const std::string scene = fmt::format(R"({{ "usph_scene": 1, "dimension": 2, "spacing": 0.005, "kernel": "cubic_spline",
+  "time": {{ "end": 1.2, "cfl": 0.4, "max_step": 0.001, "settle": {{ "duration": 1.0, "sets": ["sand"] }} }},
   "particle_sets": [
-    { "name": "sand", "box": { "min": [0.0, 0.0], "max": [0.1, 0.15] }, "density": 1600 },
-    { "name": "silo", "container": { "min": [0.0, 0.0], "max": [0.1, 0.2], "layers": 2, "open_top": true }, "fixed": true } ],
+    {{ "name": "sand", "box": {{ "min": [0.0, 0.0], "max": [0.1, 0.15] }}, "density": 1600 }},
+    {{ "name": "silo", "container": {{ "min": [0.0, 0.0], "max": [0.1, 0.2], "layers": 2, "open_top": true }}, "fixed": true }} ],
   "behaviors": [
-    { "type": "gravity", "particles": ["sand"], "properties": { "acceleration": [0, -9.81] } },
-    { "name": "grains", "type": "fluid", "particles": ["sand"],
-      "properties": { "rest_density": 1600, "speed_of_sound": 20, "artificial_viscosity": 0.1 } },
-    { "name": "sand", "type": "sand", "particles": ["sand"], "properties": { "friction_angle": 32, "shear_wave_speed": 10 } },
-    { "name": "walls", "type": "boundary", "particles": ["silo"] } ] })";
-  auto loaded = test::load_scene(test::write_temp("sand_silo.json", scene));
+    {{ "type": "gravity", "particles": ["sand"], "properties": {{ "acceleration": [0, -9.81] }} }},
+    {{ "name": "grains", "type": "fluid", "particles": ["sand"],
+      "properties": {{ "rest_density": 1600, "speed_of_sound": 20, "artificial_viscosity": 0.1 }} }},
+    {{ "name": "sand", "type": "sand", "particles": ["sand"],
+      "properties": {{ "friction_angle": 32, "shear_wave_speed": 10, "rigid_regions": {} }} }},
+    {{ "name": "walls", "type": "boundary", "particles": ["silo"] }} ] }})", rigid_regions);
+  auto loaded = test::load_scene(test::write_temp("sand_silo_" + rigid_regions + ".json", scene));
   engine::Simulation sim(loaded.scene);
   sim.step();  // settles, then the first step of the clock
   const auto& p = sim.particles();
@@ -240,6 +253,128 @@ TEST_CASE("sand: settled in a silo, it does not creep") {
     const Point a = start.at(particle);
     moved = std::max(moved, std::hypot(x.x - a.x, x.y - a.y));
   }
-  MESSAGE("largest displacement over 1 s: " << moved / sim.scene().spacing << " spacings");
-  CHECK(moved < 0.1 * sim.scene().spacing);
+  MESSAGE("rigid_regions " << rigid_regions << ": largest displacement over 1 s: " << moved / sim.scene().spacing
+                            << " spacings");
+  return moved / sim.scene().spacing;
+}
+
+}  // namespace
+
+TEST_CASE("sand: a settled silo does not creep") { CHECK(silo_creep("0") < 0.1); }
+
+TEST_CASE("sand: a settled silo with rigid regions does not creep") { CHECK(silo_creep("1") < 0.1); }
+
+TEST_CASE("sand: column collapse a = 2 with rigid regions") {
+  const double r = run_out(scene_variant("sand_column.json", "\"cohesion\": 0,", "\"cohesion\": 0, \"rigid_regions\": 1,"));
+  CHECK(r >= 2.4);
+  CHECK(r <= 3.6);
+}
+
+namespace {
+
+struct HeldBlock {
+  std::vector<double> x, y, vx, vy, m;
+  std::vector<int32_t> id;
+};
+
+HeldBlock held_block(const engine::Simulation& sim) {
+  const auto& p = sim.particles();
+  const int x = p.find(USPH_FIELD_POSITION), v = p.find(USPH_FIELD_VELOCITY), m = p.find(USPH_FIELD_MASS);
+  const int id = p.find(USPH_FIELD_ID);
+  HeldBlock b;
+  for (uint32_t i = 0; i < p.size(); ++i) {
+    b.x.push_back(p.floats(x, 0)[i]), b.y.push_back(p.floats(x, 1)[i]);
+    b.vx.push_back(p.floats(v, 0)[i]), b.vy.push_back(p.floats(v, 1)[i]);
+    b.m.push_back(p.floats(m)[i]), b.id.push_back(p.ints(id)[i]);
+  }
+  return b;
+}
+
+// Momentum, angular momentum about the centre of mass, the centre and the mass.
+std::array<double, 6> momenta(const HeldBlock& b) {
+  double M = 0, cx = 0, cy = 0, px = 0, py = 0, L = 0;
+  for (std::size_t k = 0; k < b.m.size(); ++k) M += b.m[k], cx += b.m[k] * b.x[k], cy += b.m[k] * b.y[k];
+  cx /= M, cy /= M;
+  for (std::size_t k = 0; k < b.m.size(); ++k) {
+    px += b.m[k] * b.vx[k], py += b.m[k] * b.vy[k];
+    L += b.m[k] * ((b.x[k] - cx) * b.vy[k] - (b.y[k] - cy) * b.vx[k]);
+  }
+  return {px, py, L, cx, cy, M};
+}
+
+// A 2D square of cohesive sand alone (no gravity, no walls) set shearing at g = 1/s about its centre.
+std::unique_ptr<engine::Simulation> shearing_block(test::Loaded& loaded, const std::string& rigid_regions, double spacing) {
+  const std::string scene = fmt::format(R"({{ "usph_scene": 1, "dimension": 2, "spacing": {}, "kernel": "cubic_spline",
+    "time": {{ "end": 1.0, "fixed_step": 1e-4 }},
+    "particle_sets": [ {{ "name": "block", "box": {{ "min": [0.4, 0.4], "max": [0.5, 0.5] }}, "density": 1600 }} ],
+    "behaviors": [ {{ "name": "sand", "type": "sand", "particles": ["block"],
+      "properties": {{ "friction_angle": 32, "cohesion": 1e4, "shear_wave_speed": 1, "rigid_regions": {} }} }} ] }})",
+                                        spacing, rigid_regions);
+  loaded = test::load_scene(test::write_temp(fmt::format("sand_held_block_{}_{}.json", rigid_regions, spacing), scene));
+  auto sim = std::make_unique<engine::Simulation>(loaded.scene);
+  auto& p = sim->particles();
+  const int x = p.find(USPH_FIELD_POSITION), v = p.find(USPH_FIELD_VELOCITY);
+  for (uint32_t i = 0; i < p.size(); ++i) p.floats(v, 0)[i] = 1.0f * (p.floats(x, 1)[i] - 0.45f);
+  return sim;
+}
+
+// The largest difference of a particle's velocity from the rigid rotation at `omega` about c.
+double off_rotation(const HeldBlock& b, double omega, double cx, double cy) {
+  double worst = 0;
+  for (std::size_t k = 0; k < b.m.size(); ++k)
+    worst = std::max(worst, std::hypot(b.vx[k] + omega * (b.y[k] - cy), b.vy[k] - omega * (b.x[k] - cx)));
+  return worst;
+}
+
+}  // namespace
+
+TEST_CASE("sand: a held block in simple shear takes its rigid motion with rigid regions") {
+  for (const double spacing : {0.01, 0.005}) {
+    test::Loaded loaded;
+    auto block = shearing_block(loaded, "1", spacing);
+    engine::Simulation& sim = *block;
+    const HeldBlock before = held_block(sim);
+    const auto m0 = momenta(before);
+    const double speed = 0.05;  // g times the half height: the fastest shear velocity
+    sim.step();
+    const HeldBlock after = held_block(sim);
+    const auto m1 = momenta(after);
+    const int32_t* holds = sim.particles().ints(sim.particles().find("sand_holds"));
+    CHECK(std::all_of(holds, holds + sim.particles().size(), [](int32_t h) { return h == 1; }));
+    CHECK(std::abs(m1[0]) < 1e-5 * speed * m1[5]);  // momentum stays 0
+    CHECK(std::abs(m1[1]) < 1e-5 * speed * m1[5]);
+    CHECK(m1[2] == doctest::Approx(m0[2]).epsilon(1e-3));
+    const double off = off_rotation(after, -0.5, m1[3], m1[4]);
+    MESSAGE("spacing " << spacing << ": after one step the velocity is off the rotation at -g/2 by " << off / speed
+                       << " of the shear speed; angular momentum " << m0[2] << " -> " << m1[2]);
+    CHECK(off < 0.01 * speed);
+
+    // Then it turns as a body: a quarter of a second at -1/2 rad/s, mutual distances kept.
+    while (sim.time() < 0.25 - 1e-9) sim.step();
+    const HeldBlock later = held_block(sim);
+    std::map<int32_t, std::size_t> at;
+    for (std::size_t k = 0; k < later.id.size(); ++k) at[later.id[k]] = k;
+    double stretch = 0;
+    for (std::size_t a = 0; a < before.id.size(); a += 7)
+      for (std::size_t b = a + 1; b < before.id.size(); b += 11) {
+        const std::size_t la = at.at(before.id[a]), lb = at.at(before.id[b]);
+        const double d0 = std::hypot(before.x[a] - before.x[b], before.y[a] - before.y[b]);
+        const double d1 = std::hypot(later.x[la] - later.x[lb], later.y[la] - later.y[lb]);
+        stretch = std::max(stretch, std::abs(d1 - d0));
+      }
+    MESSAGE("spacing " << spacing << ": mutual distances changed by at most " << stretch / spacing
+                       << " spacings over 0.25 s");
+    CHECK(stretch < 0.02 * spacing);  // shearing on, they would move by g t / 2 times the size: 1-3 spacings
+    CHECK(off_rotation(later, -0.5, momenta(later)[3], momenta(later)[4]) < 0.01 * speed);
+  }
+}
+
+TEST_CASE("sand: without rigid regions the held block keeps shearing") {
+  test::Loaded loaded;
+  auto block = shearing_block(loaded, "0", 0.01);
+  engine::Simulation& sim = *block;
+  sim.step();
+  const HeldBlock after = held_block(sim);
+  const auto m1 = momenta(after);
+  CHECK(off_rotation(after, -0.5, m1[3], m1[4]) > 0.3 * 0.05);
 }
