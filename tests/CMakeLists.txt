@@ -272,6 +272,7 @@ add_test(NAME physics_sand_column_rigid COMMAND usph_physics_tests "--test-case=
 add_test(NAME physics_sand_rigid_regions COMMAND usph_physics_tests "--test-case=sand: a held block*,sand: without rigid regions*")
 add_test(NAME conform_sand_pressure COMMAND usph conform $<TARGET_FILE:sand> --set cohesion=100
   --field density=1600 --field pressure=500)
+add_test(NAME conform_sand_rigid_regions COMMAND usph conform $<TARGET_FILE:sand> --set cohesion=100 --set rigid_regions=1)
 
 # Surface meshes and viewer formats (usph surface, usph export; engine/surface, OpenVDB):
 # their own binary, outside usph_unit_tests (ThreadSanitizer): OpenVDB is not instrumented.
