@@ -1,5 +1,7 @@
 #include "registry.hpp"
 
+#include <dlfcn.h>
+
 #include <usph/standard_names.h>
 
 #include <boost/dll/runtime_symbol_info.hpp>
@@ -469,6 +471,24 @@ void Registry::load_directories(const std::vector<std::filesystem::path>& folder
   }
 }
 
+namespace {
+
+// Boost.DLL's error code says only "Bad file descriptor"; dlerror() says why: not an ELF object,
+// a dependency or symbol missing.
+std::string load_failure(const std::filesystem::path& file, const boost::system::error_code& ec) {
+  std::error_code status;
+  if (!std::filesystem::exists(file, status)) return "no such file";
+  if (!std::filesystem::is_regular_file(file, status)) return "not a regular file";
+  if (void* handle = ::dlopen(file.c_str(), RTLD_NOW | RTLD_LOCAL)) {
+    ::dlclose(handle);
+    return ec.message();
+  }
+  const char* why = ::dlerror();
+  return why ? why : ec.message();
+}
+
+}  // namespace
+
 bool Registry::load_file(const std::filesystem::path& file) {
   const std::string where = file.string();
   try {
@@ -476,7 +496,7 @@ bool Registry::load_file(const std::filesystem::path& file) {
     boost::system::error_code ec;
     library->load(boost::dll::fs::path(file.string()),
                   boost::dll::load_mode::rtld_now | boost::dll::load_mode::rtld_local, ec);
-    if (ec) refuse(LoadRule::entry_point, "cannot load library: {}", ec.message());
+    if (ec) refuse(LoadRule::entry_point, "cannot load library: {}", load_failure(file, ec));
     if (!library->has(USPH_ENTRY_POINT_NAME))
       refuse(LoadRule::entry_point, "not a usph plugin: no exported '{}' entry point", USPH_ENTRY_POINT_NAME);
     auto entry = library->get<const usph_plugin*(uint32_t, uint32_t)>(USPH_ENTRY_POINT_NAME);

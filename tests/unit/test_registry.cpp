@@ -25,6 +25,19 @@ std::string refusal_of(const char* name) {
 
 }  // namespace
 
+TEST_CASE("a plugin file that is missing or not a library: the reason, not the error code") {
+  engine::Registry registry;
+  const auto folder = test::scratch_dir();
+  CHECK_FALSE(registry.load_file(folder / "usph_missing.so"));
+  const auto junk = test::write_temp("usph_junk.so", std::string(256, 'x'));  // text, longer than an ELF header
+  CHECK_FALSE(registry.load_file(junk));
+  REQUIRE(registry.failures().size() == 2);
+  CHECK(registry.failures()[0].reason.find("cannot load library: no such file") != std::string::npos);
+  CHECK(registry.failures()[1].reason.find("cannot load library: ") != std::string::npos);
+  CHECK(registry.failures()[1].reason.find("ELF") != std::string::npos);  // dlerror: "invalid ELF header"
+  CHECK(registry.failures()[1].reason.find("Bad file descriptor") == std::string::npos);
+}
+
 TEST_CASE("the in-tree plugins load with their declarations") {
   engine::Registry registry;
   registry.load_directories({test::plugin_dir});
