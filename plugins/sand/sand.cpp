@@ -413,7 +413,7 @@ void region_sums(const usph::Pass& pass) {
 
 // The region's rigid motion: centre c, velocity V = P / M and angular velocity omega = I^-1 L
 // about c (in 2D about z only). A region along a line (no inertia about it) turns about the
-// other axes: I is regularised by a thousandth of its trace.
+// other axes: I is regularised by a thousandth of its trace, only then.
 struct RigidMotion {
   Vec centre, velocity, omega;
   Vec at(const usph::Vec3& x) const {
@@ -445,9 +445,13 @@ RigidMotion rigid_motion(std::span<const double> r, uint32_t dimension) {
   const double trace = S[0] + S[1] + S[2];
   if (!(trace > 0)) return motion;
   double I[6] = {trace - S[0], trace - S[1], trace - S[2], -S[3], -S[4], -S[5]};  // xx yy zz xy xz yz
-  for (int k = 0; k < 3; ++k) I[k] += 1e-3 * trace;
+  const auto determinant = [&] {
+    return I[0] * (I[1] * I[2] - I[5] * I[5]) - I[3] * (I[3] * I[2] - I[5] * I[4]) + I[4] * (I[3] * I[5] - I[1] * I[4]);
+  };
+  if (determinant() <= 1e-9 * trace * trace * trace)
+    for (int k = 0; k < 3; ++k) I[k] += 1e-3 * trace;
   const double a = I[0], b = I[1], e = I[2], xy = I[3], xz = I[4], yz = I[5];
-  const double det = a * (b * e - yz * yz) - xy * (xy * e - yz * xz) + xz * (xy * yz - b * xz);
+  const double det = determinant();
   const double inv[6] = {(b * e - yz * yz) / det,   (a * e - xz * xz) / det,   (a * b - xy * xy) / det,
                          (xz * yz - xy * e) / det,  (xy * yz - xz * b) / det,  (xy * xz - a * yz) / det};
   motion.omega = {inv[0] * L[0] + inv[3] * L[1] + inv[4] * L[2], inv[3] * L[0] + inv[1] * L[1] + inv[5] * L[2],

@@ -20,7 +20,7 @@
 // moves more than 0.1 spacing.
 //
 // Rigid regions (rigid_regions 1, Zhu & Bridson 2005): the connected sand that holds takes its
-// rigid motion. A held block in simple shear v = (g (y - yc), 0) — a rotation at -g/2 plus a
+// rigid motion. A held block (2D, 3D) in simple shear v = (g (y - yc), 0) — a rotation at -g/2 plus a
 // pure strain — keeps its momentum and angular momentum and turns at exactly -g/2 after one
 // step (the analytic split; without the projection it keeps shearing); it then turns as a body,
 // its particles' mutual distances unchanged. The column and the silo hold their bands with it.
@@ -273,7 +273,7 @@ TEST_CASE("sand: column collapse a = 2 with rigid regions") {
 namespace {
 
 struct HeldBlock {
-  std::vector<double> x, y, vx, vy, m;
+  std::vector<double> x, y, vx, vy, vz, m;
   std::vector<int32_t> id;
 };
 
@@ -284,7 +284,7 @@ HeldBlock held_block(const engine::Simulation& sim) {
   HeldBlock b;
   for (uint32_t i = 0; i < p.size(); ++i) {
     b.x.push_back(p.floats(x, 0)[i]), b.y.push_back(p.floats(x, 1)[i]);
-    b.vx.push_back(p.floats(v, 0)[i]), b.vy.push_back(p.floats(v, 1)[i]);
+    b.vx.push_back(p.floats(v, 0)[i]), b.vy.push_back(p.floats(v, 1)[i]), b.vz.push_back(p.floats(v, 2)[i]);
     b.m.push_back(p.floats(m)[i]), b.id.push_back(p.ints(id)[i]);
   }
   return b;
@@ -302,15 +302,19 @@ std::array<double, 6> momenta(const HeldBlock& b) {
   return {px, py, L, cx, cy, M};
 }
 
-// A 2D square of cohesive sand alone (no gravity, no walls) set shearing at g = 1/s about its centre.
-std::unique_ptr<engine::Simulation> shearing_block(test::Loaded& loaded, const std::string& rigid_regions, double spacing) {
-  const std::string scene = fmt::format(R"({{ "usph_scene": 1, "dimension": 2, "spacing": {}, "kernel": "cubic_spline",
+// A square (a cube in 3D) of cohesive sand alone (no gravity, no walls) set shearing at g = 1/s
+// about its centre.
+std::unique_ptr<engine::Simulation> shearing_block(test::Loaded& loaded, const std::string& rigid_regions, double spacing,
+                                                   int dimension = 2) {
+  const char* corners = dimension == 2 ? R"("min": [0.4, 0.4], "max": [0.5, 0.5])" : R"("min": [0.4, 0.4, 0.4], "max": [0.5, 0.5, 0.5])";
+  const std::string scene = fmt::format(R"({{ "usph_scene": 1, "dimension": {}, "spacing": {}, "kernel": "cubic_spline",
     "time": {{ "end": 1.0, "fixed_step": 1e-4 }},
-    "particle_sets": [ {{ "name": "block", "box": {{ "min": [0.4, 0.4], "max": [0.5, 0.5] }}, "density": 1600 }} ],
+    "particle_sets": [ {{ "name": "block", "box": {{ {} }}, "density": 1600 }} ],
     "behaviors": [ {{ "name": "sand", "type": "sand", "particles": ["block"],
       "properties": {{ "friction_angle": 32, "cohesion": 1e4, "shear_wave_speed": 1, "rigid_regions": {} }} }} ] }})",
-                                        spacing, rigid_regions);
-  loaded = test::load_scene(test::write_temp(fmt::format("sand_held_block_{}_{}.json", rigid_regions, spacing), scene));
+                                        dimension, spacing, corners, rigid_regions);
+  loaded = test::load_scene(
+      test::write_temp(fmt::format("sand_held_block_{}_{}_{}d.json", rigid_regions, spacing, dimension), scene));
   auto sim = std::make_unique<engine::Simulation>(loaded.scene);
   auto& p = sim->particles();
   const int x = p.find(USPH_FIELD_POSITION), v = p.find(USPH_FIELD_VELOCITY);
@@ -322,16 +326,16 @@ std::unique_ptr<engine::Simulation> shearing_block(test::Loaded& loaded, const s
 double off_rotation(const HeldBlock& b, double omega, double cx, double cy) {
   double worst = 0;
   for (std::size_t k = 0; k < b.m.size(); ++k)
-    worst = std::max(worst, std::hypot(b.vx[k] + omega * (b.y[k] - cy), b.vy[k] - omega * (b.x[k] - cx)));
+    worst = std::max(worst, std::hypot(b.vx[k] + omega * (b.y[k] - cy), b.vy[k] - omega * (b.x[k] - cx), b.vz[k]));
   return worst;
 }
 
 }  // namespace
 
-TEST_CASE("sand: a held block in simple shear takes its rigid motion with rigid regions") {
-  for (const double spacing : {0.01, 0.005}) {
+TEST_CASE("sand: a held block in simple shear takes its rigid motion with rigid regions (2D and 3D)") {
+  for (const auto [dimension, spacing] : {std::pair{2, 0.01}, std::pair{2, 0.005}, std::pair{3, 0.02}}) {
     test::Loaded loaded;
-    auto block = shearing_block(loaded, "1", spacing);
+    auto block = shearing_block(loaded, "1", spacing, dimension);
     engine::Simulation& sim = *block;
     const HeldBlock before = held_block(sim);
     const auto m0 = momenta(before);
@@ -345,7 +349,7 @@ TEST_CASE("sand: a held block in simple shear takes its rigid motion with rigid 
     CHECK(std::abs(m1[1]) < 1e-5 * speed * m1[5]);
     CHECK(m1[2] == doctest::Approx(m0[2]).epsilon(1e-3));
     const double off = off_rotation(after, -0.5, m1[3], m1[4]);
-    MESSAGE("spacing " << spacing << ": after one step the velocity is off the rotation at -g/2 by " << off / speed
+    MESSAGE(dimension << "D, spacing " << spacing << ": after one step the velocity is off the rotation at -g/2 by " << off / speed
                        << " of the shear speed; angular momentum " << m0[2] << " -> " << m1[2]);
     CHECK(off < 0.01 * speed);
 
@@ -362,7 +366,7 @@ TEST_CASE("sand: a held block in simple shear takes its rigid motion with rigid 
         const double d1 = std::hypot(later.x[la] - later.x[lb], later.y[la] - later.y[lb]);
         stretch = std::max(stretch, std::abs(d1 - d0));
       }
-    MESSAGE("spacing " << spacing << ": mutual distances changed by at most " << stretch / spacing
+    MESSAGE(dimension << "D, spacing " << spacing << ": mutual distances changed by at most " << stretch / spacing
                        << " spacings over 0.25 s");
     CHECK(stretch < 0.02 * spacing);  // shearing on, they would move by g t / 2 times the size: 1-3 spacings
     CHECK(off_rotation(later, -0.5, momenta(later)[3], momenta(later)[4]) < 0.01 * speed);
