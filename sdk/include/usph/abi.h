@@ -307,8 +307,9 @@ typedef struct usph_pass_decl {
   /* Cluster passes: an int field the engine finds the clusters from, each step, before the pass
    * runs: the connected pieces of the particles whose connect field is nonzero, two of them joined
    * when they lie within radius_factor support radii of each other (periodic images included).
-   * The engine writes cluster_field: the least particle index of each piece of two or more, -1
-   * everywhere else (a lone particle's rigid motion is its own). So regions that change every
+   * The engine writes cluster_field: the least particle id (USPH_FIELD_ID) of each piece of two
+   * or more, the same for any thread count and storage order; -1 everywhere else (a lone
+   * particle's rigid motion is its own). So regions that change every
    * step — sand that stops shearing — move as clusters, found in one pass instead of one
    * neighbor hop per round. The pass declares that it reads the connect field and writes the
    * cluster field; it keeps no cluster state (its pieces have no identity across steps).
