@@ -5,6 +5,7 @@
 // of two roots (compare-and-swap), so each piece's root is its least index whatever the threads'
 // interleaving. A piece is labelled by its least particle id, which no re-sort changes: the same
 // labels for any thread count and any storage order; -1 for unflagged particles and pieces of one.
+// One sweep over the pairs and five light ones over the particles; no allocation once grown.
 #pragma once
 
 #include "neighbor_search.hpp"
