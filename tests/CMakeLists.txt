@@ -218,6 +218,9 @@ add_test(NAME robustness COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_robus
   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/conform_plugins ${USPH_PLUGIN_OUTPUT_DIR} ${CMAKE_CURRENT_BINARY_DIR}/robustness_work)
 add_test(NAME resume COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/test_resume.sh $<TARGET_FILE:usph>
   ${PROJECT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/resume_work)
+# The longest test in the sanitized runs (several scenes one after another): CTest starts it first,
+# so the others run beside it instead of after it (a fresh clone has no timings of its own yet).
+set_tests_properties(resume PROPERTIES COST 1000)
 
 # Checked builds (README, "Checked builds"): `usph_checked` builds what .ci/run runs under the
 # sanitizers — the unit tests, the CLI and every plugin anywhere in the tree (they are loaded
