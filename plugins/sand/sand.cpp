@@ -510,7 +510,7 @@ usph::Behavior declare() {
   b.field(kShearing, USPH_FIELD_FLOAT, 0.0, "1", "1 where the sand yields (flows), 0 where it holds (rigid).");
   b.field(kHolds, USPH_FIELD_INT, 0.0, "1", "1 where the sand holds and rigid_regions joins it to its held region.");
   b.field(kRegion, USPH_FIELD_INT, -1.0, "1",
-          "Its held region: the least particle index of the connected sand that holds (-1: none, or alone).");
+          "Its held region: the least particle id of the connected sand that holds (-1: none, or alone).");
   b.field(kDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3", "The fluid's density (its field); rest density where it is 0.");
   b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "The fluid's pressure (its field): the yield grows with it.");
   usph::declare_wall_fields(b);
