@@ -123,7 +123,9 @@ TEST_CASE("hydrostatic walls: 3D deep column") { check_tank({3, "wendland_c2", 2
 // gravity with a pressure off by the symmetric gradient's zeroth-order error. At a wider support
 // it gets worse (2.5 spacings: 7.9%, 3: 11.6% with speeds of 7 and 31% of sqrt(g H)): the
 // cubic spline's pairing instability (Dehnen & Aly 2012, MNRAS 425, 1068), which the Wendland
-// kernels do not have.
+// kernels do not have. A kernel-gradient correction and particle shifting were measured here
+// and are not enough (README, "Validation"): the first orders the lattice but lets the free
+// surface jitter, the second makes the column boil.
 TEST_CASE("hydrostatic walls: not met yet: cubic spline" * doctest::skip()) {
   check_tank({2, "cubic_spline", 2.0, 0.2, 0.4});
   check_tank({2, "cubic_spline", 2.0, 0.4, 0.1});
