@@ -22,6 +22,7 @@ add_executable(usph_unit_tests
   unit/test_robustness.cpp
   unit/test_field_clash.cpp
   unit/test_own_lists.cpp
+  unit/test_inertia.cpp
 )
 target_link_libraries(usph_unit_tests PRIVATE usph_engine doctest::doctest)
 

@@ -18,6 +18,7 @@
 // turns; at weight w < 1 both are w times that plus (1 - w) times what the others gave it.
 #pragma once
 
+#include <usph/inertia.hpp>
 #include <usph/sdk.hpp>
 
 #include <array>
@@ -101,25 +102,6 @@ void reduce(const usph::Pass& pass) {
 
 // ---- update ----------------------------------------------------------------------------------
 
-// Symmetric inverse; a body with no extent across some axis (a line of particles) gets a small
-// isotropic inertia added, so it does not spin about that axis without resistance.
-Symmetric inverse(Symmetric I) {
-  const double trace = I[0] + I[1] + I[2];
-  if (!(trace > 0)) return {};
-  const auto det = [&] {
-    return I[0] * (I[1] * I[2] - I[5] * I[5]) - I[3] * (I[3] * I[2] - I[5] * I[4]) + I[4] * (I[3] * I[5] - I[1] * I[4]);
-  };
-  if (det() <= 1e-9 * trace * trace * trace)
-    for (int c = 0; c < 3; ++c) I[c] += 1e-3 * trace;
-  const double d = det();
-  return {(I[1] * I[2] - I[5] * I[5]) / d, (I[0] * I[2] - I[4] * I[4]) / d, (I[0] * I[1] - I[3] * I[3]) / d,
-          (I[4] * I[5] - I[3] * I[2]) / d, (I[3] * I[5] - I[4] * I[1]) / d, (I[3] * I[4] - I[0] * I[5]) / d};
-}
-
-Vec times(const Symmetric& S, const Vec& v) {
-  return {S[0] * v[0] + S[3] * v[1] + S[4] * v[2], S[3] * v[0] + S[1] * v[1] + S[5] * v[2],
-          S[4] * v[0] + S[5] * v[1] + S[2] * v[2]};
-}
 
 // v rotated by the unit quaternion q, or by its inverse.
 Vec rotate(const Quaternion& q, const Vec& v, bool inverse_rotation = false) {
@@ -136,7 +118,7 @@ Vec angular_velocity(std::span<const double> s, const Vec& L) {
   const Quaternion q = load_quaternion(s);
   Symmetric inverse_inertia;
   for (int c = 0; c < 6; ++c) inverse_inertia[c] = s[kInverseInertia + c];
-  return rotate(q, times(inverse_inertia, rotate(q, L, true)));
+  return rotate(q, usph::times(inverse_inertia, rotate(q, L, true)));
 }
 
 // q <- exp(dt ω / 2) q, renormalized: a unit quaternion, so the body stays rigid.
@@ -158,13 +140,9 @@ void turn(std::span<double> s, const Vec& omega, double dt) {
 // frame now), orientation identity.
 void start(std::span<const double> r, std::span<double> s) {
   const double M = r[kMass];
-  const Vec c{r[kMoment] / M, r[kMoment + 1] / M, r[kMoment + 2] / M};
-  // Second moments about the centre J = S - M c c^T; inertia I = tr(J) 1 - J.
-  const double J[6] = {r[kSecond] - M * c[0] * c[0],     r[kSecond + 1] - M * c[1] * c[1],
-                       r[kSecond + 2] - M * c[2] * c[2], r[kSecond + 3] - M * c[0] * c[1],
-                       r[kSecond + 4] - M * c[0] * c[2], r[kSecond + 5] - M * c[1] * c[2]};
-  const double trace = J[0] + J[1] + J[2];
-  const Symmetric inverse_inertia = inverse({trace - J[0], trace - J[1], trace - J[2], -J[3], -J[4], -J[5]});
+  const usph::CentreAndInertia body = usph::centre_and_inertia(M, &r[kMoment], &r[kSecond]);
+  const Vec c = body.centre;
+  const Symmetric inverse_inertia = usph::inverse_inertia(body.inertia);
   s[kStarted] = 1;
   s[kFirst] = 1;
   s[kMembers] = r[kCount];

@@ -101,6 +101,7 @@
 // rate dependence (mu(I)); no friction against rigid or elastic bodies
 // (only fixed particles and volume-map walls mirror the stress); neighbor lists (not for periodic
 // scenes). Pressure comes from the fluid: sand alone has p = 0, and only its cohesion holds it.
+#include <usph/inertia.hpp>
 #include <usph/kernels.hpp>
 #include <usph/sdk.hpp>
 
@@ -426,36 +427,20 @@ RigidMotion rigid_motion(std::span<const double> r, uint32_t dimension) {
   const double M = r[kMass];
   RigidMotion motion{};
   if (!(M > 0)) return motion;
-  const Vec c{r[kMoment] / M, r[kMoment + 1] / M, r[kMoment + 2] / M};
+  const usph::CentreAndInertia body = usph::centre_and_inertia(M, &r[kMoment], &r[kSecond]);
+  const Vec c = body.centre;
   const Vec P{r[kMomentum], r[kMomentum + 1], r[kMomentum + 2]};
   motion.centre = c;
   motion.velocity = {P[0] / M, P[1] / M, P[2] / M};
   const Vec orbit = cross(c, P);
   Vec L;
   for (int k = 0; k < 3; ++k) L[k] = r[kAngular + k] - orbit[k];
-  // Second moments about the centre, then I = tr(S) 1 - S.
-  const double S[6] = {r[kSecond] - M * c[0] * c[0],     r[kSecond + 1] - M * c[1] * c[1],
-                       r[kSecond + 2] - M * c[2] * c[2], r[kSecond + 3] - M * c[0] * c[1],
-                       r[kSecond + 4] - M * c[0] * c[2], r[kSecond + 5] - M * c[1] * c[2]};
+  const usph::SymmetricTensor& I = body.inertia;
   if (dimension == 2) {
-    const double Izz = S[0] + S[1];
-    if (Izz > 0) motion.omega = {0, 0, L[2] / Izz};
+    if (I[2] > 0) motion.omega = {0, 0, L[2] / I[2]};
     return motion;
   }
-  const double trace = S[0] + S[1] + S[2];
-  if (!(trace > 0)) return motion;
-  double I[6] = {trace - S[0], trace - S[1], trace - S[2], -S[3], -S[4], -S[5]};  // xx yy zz xy xz yz
-  const auto determinant = [&] {
-    return I[0] * (I[1] * I[2] - I[5] * I[5]) - I[3] * (I[3] * I[2] - I[5] * I[4]) + I[4] * (I[3] * I[5] - I[1] * I[4]);
-  };
-  if (determinant() <= 1e-9 * trace * trace * trace)
-    for (int k = 0; k < 3; ++k) I[k] += 1e-3 * trace;
-  const double a = I[0], b = I[1], e = I[2], xy = I[3], xz = I[4], yz = I[5];
-  const double det = determinant();
-  const double inv[6] = {(b * e - yz * yz) / det,   (a * e - xz * xz) / det,   (a * b - xy * xy) / det,
-                         (xz * yz - xy * e) / det,  (xy * yz - xz * b) / det,  (xy * xz - a * yz) / det};
-  motion.omega = {inv[0] * L[0] + inv[3] * L[1] + inv[4] * L[2], inv[3] * L[0] + inv[1] * L[1] + inv[5] * L[2],
-                  inv[4] * L[0] + inv[5] * L[1] + inv[2] * L[2]};
+  motion.omega = usph::times(usph::inverse_inertia(I), L);
   return motion;
 }
 
