@@ -258,6 +258,7 @@ add_test(NAME physics_dfsph_hydrostatic COMMAND usph_physics_tests "--test-case=
 add_test(NAME physics_dfsph_dam_break_2d COMMAND usph_physics_tests "--test-case=dfsph dam break 2D*")
 add_test(NAME physics_dfsph_dam_break_3d COMMAND usph_physics_tests "--test-case=dfsph dam break 3D*")
 add_test(NAME physics_dfsph_blending COMMAND usph_physics_tests "--test-case=dfsph blending*")
+add_test(NAME physics_dfsph_warm_start COMMAND usph_physics_tests "--test-case=dfsph warm start*")
 
 # Sand (plugins/sand) with fluid: column collapse at two resolutions, angle of repose, no creep;
 # its conformance with a pressure and density on its particles (the yield grows with the pressure;

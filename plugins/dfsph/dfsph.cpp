@@ -37,11 +37,14 @@
 // walls' velocity is 0) and their moment: the pressure is extrapolated into them along the
 // walls (Extrapolation), as the fluid's is, but not across them: across, it multiplies the
 // walls' push by up to 2.2 at a face, and the Jacobi rounds diverge even with it in the factor.
-// No warm start (yet): with these push-only rounds (Bender & Koschier's, SPlisHSPlasH's) the
-// full last pressure only grows and a column blows up (SPlisHSPlasH starts from half of it);
-// relaxed Jacobi rounds that move the pressure both ways (IISPH's 0.5) hold a column from the
-// full last pressure with a third fewer rounds (2D dam break), but leave its time-averaged pressure 6% short of
-// rho0 g per metre.
+// Warm start (property warm_start, off by default): the density solve's first round applies a
+// share of the last step's summed stiffness (dfsph_total_stiffness) and measures nothing; the rounds
+// after it measure and push the rest (Bender & Koschier 2017; SPlisHSPlasH starts from half).
+// These rounds only push (Bender & Koschier's, SPlisHSPlasH's), so what the start over-pushes
+// stays: from the full last pressure a column blows up, from 0.75 it expands, and from 0.4 it
+// rests 4% short of its pressure slope (1.8% without). Relaxed Jacobi rounds that move the
+// pressure both ways (IISPH's 0.5) hold a column from the full last pressure with a third fewer
+// rounds (2D dam break), but leave its time-averaged pressure 6% short of rho0 g per metre.
 #include "dfsph_cells.hpp"
 
 #include <usph/kernels.hpp>
@@ -56,6 +59,8 @@ constexpr const char* kDensity = "density";
 constexpr const char* kPressure = "pressure";
 constexpr const char* kFactor = "dfsph_factor";
 constexpr const char* kStiffness = "dfsph_stiffness";
+constexpr const char* kTotalStiffness = "dfsph_total_stiffness";  // the density solve's sum of rounds
+constexpr const char* kWarmStart = "warm_start";
 constexpr const char* kSolverVelocity = "dfsph_velocity";
 constexpr const char* kStart = "dfsph_start";
 constexpr const char* kExtrapolation = "dfsph_extrapolation";             // B: xx, yy, zz
@@ -308,6 +313,8 @@ void error(const usph::Pass& pass) {
   const auto wall_gradient = pass.read_vec3(USPH_FIELD_WALL_GRADIENT);
   const auto stiffness = pass.write(kStiffness);
   const auto p = kSolve == Solve::density ? pass.write(kPressure) : usph::WriteView<float>{};
+  const auto total = kSolve == Solve::density ? pass.write(kTotalStiffness) : usph::WriteView<float>{};
+  const auto warm = kSolve == Solve::density ? pass.scalar_property(kWarmStart) : usph::PropertyView<float>{};
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
   const auto tolerance =
       pass.scalar_property(kSolve == Solve::density ? "tolerance" : "divergence_tolerance");
@@ -347,6 +354,11 @@ void error(const usph::Pass& pass) {
       if constexpr (kSolve == Solve::density) {
         excess = std::max(rho[i] + dt * rate - r0, 0.0f);
         k = excess * factor[i] / (dt * dt);
+        if (first_round && warm[i] > 0.0f) {  // the warm start alone; round 2 measures what it left
+          k = warm[i] * total[i];
+          reduction[2] += 1.0;
+        }
+        total[i] = (first_round ? 0.0f : total[i]) + k;
         p[i] = (first_round ? 0.0f : p[i]) + k * rho[i] * rho[i];  // the rounds' sum: the step's pressure
       } else {
         const float compression = rho[i] >= kFullNeighborhood * r0 ? std::max(rate, 0.0f) : 0.0f;
@@ -417,6 +429,12 @@ void correct(const usph::Pass& pass) {
 
 bool converged(const usph::Pass&, const double* reduction, uint32_t) {
   return reduction[1] <= 0.0 || reduction[0] < reduction[1];  // mean error / tolerance < 1
+}
+
+// A round 1 that only applied a warm start (reduction[2]: how many particles took one) has not
+// measured the error of the velocities it left.
+bool density_converged(const usph::Pass& pass, const double* reduction, uint32_t round) {
+  return !(round == 1 && reduction[2] > 0.0) && converged(pass, reduction, round);
 }
 
 // ---- FORCE: laminar viscosity ------------------------------------------------------------------
@@ -500,7 +518,7 @@ void declare_solve(usph::Behavior& b, usph_stage stage) {
       .reads(kFactor)
       .reads(USPH_FIELD_WALL_GRADIENT)
       .writes(kStiffness);
-  if constexpr (kDensitySolve) error_pass.writes(kPressure);
+  if constexpr (kDensitySolve) error_pass.writes(kPressure).writes(kTotalStiffness);
   error_pass
       .doc(kDensitySolve
                ? "Predicted compression (rho + dt Drho/Dt - rho0)+ from the solver's velocities, the stiffness, and "
@@ -522,7 +540,7 @@ void declare_solve(usph::Behavior& b, usph_stage stage) {
       .doc("Pressure velocity correction of the solver's velocity; velocity = start + weight (solver - start).")
       .run<correct>();
   if constexpr (kDensitySolve)
-    b.iteration<converged>("density_solve", {"density_error", "density_correct"}, 2)
+    b.iteration<density_converged>("density_solve", {"density_error", "density_correct"}, 3)
         .rounds(1, 100)
         .max_rounds_property("max_iterations")
         .doc("Rounds until the mean predicted compression over rest density is below tolerance.");
@@ -534,7 +552,7 @@ void declare_solve(usph::Behavior& b, usph_stage stage) {
 }
 
 usph::Behavior declare() {
-  usph::Behavior b("dfsph", "1.0.0", "Divergence-free SPH fluid (Bender & Koschier 2015): incompressible.");
+  usph::Behavior b("dfsph", "1.1.0", "Divergence-free SPH fluid (Bender & Koschier 2015): incompressible.");
   b.scalar(USPH_PROP_REST_DENSITY, 1000).range(1, 1e5).unit("kg/m^3").doc("Density of the fluid at rest.");
   b.scalar(USPH_PROP_VISCOSITY, 1e-6).range(0, 1e3).unit("m^2/s")
       .doc("Kinematic viscosity of the laminar (Morris) viscosity term.");
@@ -543,6 +561,11 @@ usph::Behavior declare() {
   b.scalar("divergence_tolerance", 1e-3).range(1e-6, 0.1).unit("1")
       .doc("Divergence solve: stop when the mean compressive density change over a step, over rest density, is "
            "below this.");
+  b.scalar(kWarmStart, 0).range(0, 1).unit("1")
+      .doc("Density solve: the share of the last step's pressure its first round applies before it measures "
+           "(Bender & Koschier 2017's warm start; SPlisHSPlasH starts from half). The rounds only push, so what it "
+           "over-pushes stays: 0.4 takes the 97k dam break's rounds from 8.2 to 6.0 per step but leaves a column at "
+           "rest 4% short of its pressure slope (1.8% without); above 0.5 a column at rest expands.");
   b.integer("max_iterations", 100).range(1, 10000).unit("1")
       .doc("Most rounds of the density solve per step.");
   b.integer("max_divergence_iterations", 100).range(1, 10000).unit("1")
@@ -553,6 +576,9 @@ usph::Behavior declare() {
   b.field(kFactor, USPH_FIELD_FLOAT, 0.0, "m^8/kg^2",
           "S G / D_i (3D units): the stiffness per unit density error, DFSPH's alpha_i over rho_i.");
   b.field(kStiffness, USPH_FIELD_FLOAT, 0.0, "m^5/(kg s^2)", "kappa_i / rho_i of the solve's current round.");
+  b.field(kTotalStiffness, USPH_FIELD_FLOAT, 0.0, "m^5/(kg s^2)",
+          "The density solve's stiffness summed over its rounds (pressure / rho^2): what the next step's warm start "
+          "takes its share of.");
   b.field(kSolverVelocity, USPH_FIELD_VEC3, 0.0, "m/s", "The solve's velocity of the particle at full weight.");
   b.field(kStart, USPH_FIELD_VEC3, 0.0, "m/s", "Velocity when the current solve began.");
   b.field(kExtrapolation, USPH_FIELD_VEC3, 1.0, "1",
@@ -605,4 +631,4 @@ usph::Behavior declare() {
 
 }  // namespace
 
-USPH_PLUGIN("dfsph", "1.0.0", "Divergence-free SPH fluid.", declare)
+USPH_PLUGIN("dfsph", "1.1.0", "Divergence-free SPH fluid.", declare)

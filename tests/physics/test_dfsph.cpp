@@ -9,6 +9,8 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <nlohmann/json.hpp>
+#include <fmt/format.h>
 #include <string>
 
 using namespace usph;
@@ -50,9 +52,10 @@ double wcsph_step() {
 }
 
 // Runs a dam break of column width a = 0.2 m (height 2a) to T = t sqrt(2 g / a) = 3.1 and checks
-// the front, the density error at every step and the step size.
-void check_dam_break(const char* scene) {
-  auto loaded = test::load_scene(test::scene_dir / scene);
+// the front, the density error at every step and the step size. Returns the density solve's
+// rounds per step.
+double check_dam_break(const std::filesystem::path& scene) {
+  auto loaded = test::load_scene(scene);
   const double a = 0.2, g = 9.81, rho0 = 1000, s = loaded.scene.spacing;
   const double time_scale = std::sqrt(2 * g / a);
   engine::Simulation sim(loaded.scene);
@@ -101,16 +104,42 @@ void check_dam_break(const char* scene) {
   CHECK(worst.mean < 0.01);
   CHECK(mean_step >= 5 * wcsph);
   test::check_fluid_mass(sim, "water", rho0);
+  for (const auto& stats : sim.iteration_stats())
+    if (stats.iteration == "density_solve") return double(stats.rounds) / double(stats.steps);
+  FAIL("no density solve ran");
+  return 0;
+}
+
+// The scene (a file of scenes/ with no paths in it) with dfsph's warm_start set.
+std::filesystem::path with_warm_start(const char* scene, double share) {
+  std::ifstream in(test::scene_dir / scene);
+  nlohmann::json j = nlohmann::json::parse(in);
+  for (auto& behavior : j.at("behaviors"))
+    if (behavior.at("type") == "dfsph") behavior["properties"]["warm_start"] = share;
+  return test::write_temp(fmt::format("warm_start_{}", scene), j.dump());
 }
 
 }  // namespace
 
 TEST_CASE("dfsph dam break 2D: Martin & Moyce front, density within 1%, steps 5x WCSPH's") {
-  check_dam_break("dam_break_dfsph.json");
+  check_dam_break(test::scene_dir / "dam_break_dfsph.json");
 }
 
 TEST_CASE("dfsph dam break 3D: Martin & Moyce front, density within 1%, steps 5x WCSPH's") {
-  check_dam_break("dam_break_3d_dfsph.json");
+  check_dam_break(test::scene_dir / "dam_break_3d_dfsph.json");
+}
+
+// warm_start 0.4 (the density solve's first round applies 0.4 of the last step's pressure): the
+// same front, density and step checks in 2D and 3D; in the 2D dam break, whose solve takes ten
+// rounds a step, at most 85% of the rounds (measured: 7.4 against 10.1). The 3D one takes three
+// rounds either way (the warm round is one of them); the 97k-particle bench goes from 8.2 to 5.9.
+TEST_CASE("dfsph warm start: the same dam breaks in fewer rounds where the solve takes many") {
+  const double cold = check_dam_break(test::scene_dir / "dam_break_dfsph.json");
+  const double warm = check_dam_break(with_warm_start("dam_break_dfsph.json", 0.4));
+  MESSAGE("2D: density solve " << warm << " rounds per step with warm_start 0.4, " << cold << " without");
+  CHECK(warm <= 0.85 * cold);
+  const double warm_3d = check_dam_break(with_warm_start("dam_break_3d_dfsph.json", 0.4));
+  MESSAGE("3D: density solve " << warm_3d << " rounds per step with warm_start 0.4");
 }
 
 // A column (scenes/hydrostatic_dfsph.json: 0.2 m wide, 0.4 m of water, box walls, started on the
