@@ -4,7 +4,7 @@ and compares it with the PLY frames it came from: every frame listed in frames.p
 recorded time, one vertex cell per particle, the positions and every field as point data
 (vec3 fields as 3-component arrays), value for value.
 
-usage: check_vtk_export.py FRAMES_DIR EXPORT_DIR   (exit 77: VTK's Python module is absent)"""
+usage: check_vtk_export.py FRAMES_DIR EXPORT_DIR   (exit 77: VTK's Python module or NumPy is absent)"""
 import os
 import re
 import struct
@@ -15,7 +15,7 @@ try:
     from vtkmodules.vtkIOXML import vtkXMLPolyDataReader
     from vtkmodules.util.numpy_support import vtk_to_numpy
 except ImportError:
-    print('skipped: VTK\'s Python module is absent (Debian: apt-get install python3-vtk9)')
+    print('skipped: VTK\'s Python module or NumPy is absent (Debian: apt-get install python3-vtk9 python3-numpy)')
     sys.exit(77)
 
 

@@ -40,12 +40,12 @@ check "usph export --format vtp" "$usph" export "$frames" --out "$work/vtp" --th
 check "  a .vtp per frame and frames.pvd" test -s "$work/vtp/frame_00002.vtp" -a -s "$work/vtp/frames.pvd"
 python=""
 for candidate in python3 /usr/bin/python3; do
-  if command -v "$candidate" >/dev/null && "$candidate" -c "import vtkmodules.vtkIOXML" 2>/dev/null; then python=$candidate; break; fi
+  if command -v "$candidate" >/dev/null && "$candidate" -c "import vtkmodules.vtkIOXML, vtkmodules.util.numpy_support" 2>/dev/null; then python=$candidate; break; fi
 done
 if [ -n "$python" ]; then
   check "  VTK's reader reads the series back equal to the frames" "$python" "$src/tests/cli/check_vtk_export.py" "$frames" "$work/vtp"
 else
-  skipped+=" VTK (python3-vtk9 absent: the .vtp files were not read back)"
+  skipped+=" VTK (python3-vtk9 or python3-numpy absent: the .vtp files were not read back)"
 fi
 check "usph export --format vdb" "$usph" export "$frames" --out "$work/vdb" --format vdb --threads 2
 check "  a .vdb per frame" test -s "$work/vdb/frame_00002.vdb"
