@@ -564,8 +564,8 @@ usph::Behavior declare() {
   b.scalar(kWarmStart, 0).range(0, 1).unit("1")
       .doc("Density solve: the share of the last step's pressure its first round applies before it measures "
            "(Bender & Koschier 2017's warm start; SPlisHSPlasH starts from half). The rounds only push, so what it "
-           "over-pushes stays: 0.4 takes the 97k dam break's rounds from 8.2 to 6.0 per step but leaves a column at "
-           "rest 4% short of its pressure slope (1.8% without); above 0.5 a column at rest expands.");
+           "over-pushes stays: 0.4 takes the 97k dam break's rounds from 8.2 to 5.9 per step but leaves a column at "
+           "rest 4% short of its pressure slope (1.8% without); at 0.75 a column at rest expands.");
   b.integer("max_iterations", 100).range(1, 10000).unit("1")
       .doc("Most rounds of the density solve per step.");
   b.integer("max_divergence_iterations", 100).range(1, 10000).unit("1")
