@@ -1,16 +1,17 @@
 // dfsph (divergence-free SPH, Bender & Koschier 2015/2017): a hydrostatic column against
 // p = rho0 g (H - y), blending by weight, and dam breaks in 2D (wall particles) and 3D (box walls) against Martin &
 // Moyce (1952) with the density held within 1% of rest at every step while the steps are at
-// least 5x the weakly compressible fluid's.
+// least 5x the weakly compressible fluid's; and the same dam breaks with the warm start.
 #include "../support.hpp"
 #include "measure.hpp"
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <nlohmann/json.hpp>
-#include <fmt/format.h>
 #include <string>
 
 using namespace usph;
