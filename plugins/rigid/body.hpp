@@ -29,9 +29,9 @@
 namespace usph_rigid {
 namespace {
 
-using Vec = std::array<double, 3>;
+using Vec = usph::Vector3d;
 using Quaternion = std::array<double, 4>;  // w, x, y, z: body frame to world
-using Symmetric = std::array<double, 6>;   // xx, yy, zz, xy, xz, yz
+using Symmetric = usph::SymmetricTensor;  // xx, yy, zz, xy, xz, yz
 
 constexpr const char* kBodyOffset = "body_offset";
 
@@ -101,7 +101,6 @@ void reduce(const usph::Pass& pass) {
 }
 
 // ---- update ----------------------------------------------------------------------------------
-
 
 // v rotated by the unit quaternion q, or by its inverse.
 Vec rotate(const Quaternion& q, const Vec& v, bool inverse_rotation = false) {

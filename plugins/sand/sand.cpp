@@ -390,7 +390,7 @@ enum RegionSum : uint32_t {
   kRegionSums = 16
 };
 
-using Vec = std::array<double, 3>;
+using Vec = usph::Vector3d;
 Vec cross(const Vec& a, const Vec& b) {
   return {a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]};
 }
