@@ -278,14 +278,17 @@ nlohmann::json run_statistics(const Simulation& simulation, const RunSummary& su
                       {"kind", to_string(node.pass->kind)},
                       {"stage", to_string(node.pass->stage)},
                       {"group", group},
-                      {"thread_ms_per_step", 1e3 * simulation.pass_seconds()[n] / steps}});
+                      {"thread_ms_per_step", 1e3 * simulation.pass_seconds(n) / steps}});
   }
+  // The groups of the last graph (the active behaviors set them), over the steps it ran.
+  const double graph_steps = std::max<double>(1, double(simulation.graph_steps()));
   json groups = json::array();
   for (std::size_t g = 0; g < graph.groups().size(); ++g)
     groups.push_back({{"group", g},
                       {"stage", to_string(graph.groups()[g].stage)},
                       {"passes", graph.groups()[g].nodes.size()},
-                      {"ms_per_step", 1e3 * simulation.group_seconds()[g] / steps}});
+                      {"steps", simulation.graph_steps()},
+                      {"ms_per_step", 1e3 * simulation.group_seconds()[g] / graph_steps}});
   // Rounds per step of each iteration, over the steps that ran it.
   json iterations = json::array();
   for (const auto& it : simulation.iteration_stats())

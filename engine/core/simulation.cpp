@@ -244,7 +244,10 @@ void Simulation::evaluate_behaviors() {
   for (int t = 0; t < blender_->type_count(); ++t)
     if (blender_->active(t) || type_pending_fall(t)) active.push_back(t);
   if (graph_built_ && active == scheduled_types_) return;
-  // The active set changed: rebuild the graph (rare; allocation is fine here).
+  // The active set changed: rebuild the graph (rare; allocation is fine here), keeping what its
+  // passes have cost so far for the statistics.
+  if (graph_built_)
+    for (std::size_t n = 0; n < graph_.nodes().size(); ++n) replaced_pass_seconds_[pass_key(n)] += pass_seconds_[n];
   std::vector<const BehaviorType*> types;
   for (int t : active) types.push_back(&blender_->type(t));
   try {
@@ -267,6 +270,7 @@ void Simulation::evaluate_behaviors() {
   field_extras_.assign(nodes, {});
   pass_seconds_.assign(nodes, 0.0);
   group_seconds_.assign(graph_.groups().size(), 0.0);
+  graph_steps_ = 0;
   group_longest_ns_.assign(graph_.groups().size(), 0);
   pass_nanoseconds_.clear();
   for (std::size_t n = 0; n < nodes; ++n) {
@@ -1207,6 +1211,17 @@ void Simulation::step() {
   const double duration = seconds_since(start);
   times_.total += duration;
   step_durations_.push_back(duration);
+  ++graph_steps_;
+}
+
+std::string Simulation::pass_key(std::size_t n) const {
+  const GraphNode& node = graph_.nodes()[n];
+  return node.type->id + "." + node.pass->name;
+}
+
+double Simulation::pass_seconds(std::size_t n) const {
+  const auto earlier = replaced_pass_seconds_.find(pass_key(n));
+  return pass_seconds_[n] + (earlier == replaced_pass_seconds_.end() ? 0.0 : earlier->second);
 }
 
 void Simulation::reset_timings() {
@@ -1214,6 +1229,8 @@ void Simulation::reset_timings() {
   step_durations_.clear();
   std::fill(group_seconds_.begin(), group_seconds_.end(), 0.0);
   std::fill(pass_seconds_.begin(), pass_seconds_.end(), 0.0);
+  replaced_pass_seconds_.clear();
+  graph_steps_ = 0;
   for (auto& nanoseconds : pass_nanoseconds_) nanoseconds->store(0, std::memory_order_relaxed);
 }
 

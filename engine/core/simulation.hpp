@@ -21,6 +21,7 @@
 #include <array>
 #include <atomic>
 #include <chrono>
+#include <map>
 #include <memory>
 #include <optional>
 #include <stdexcept>
@@ -132,8 +133,11 @@ class Simulation {
   const std::vector<uint32_t>& index_of_id() const { return index_of_id_; }
 
   // Timing: per graph node, thread-seconds summed over batches; per group, wall seconds.
-  const std::vector<double>& pass_seconds() const { return pass_seconds_; }
+  // Thread time of graph node n's pass over the timed steps, graphs it ran in before a rebuild included.
+  double pass_seconds(std::size_t n) const;
+  // Wall time of the current graph's groups, over the graph_steps() it has run since it was built.
   const std::vector<double>& group_seconds() const { return group_seconds_; }
+  uint64_t graph_steps() const { return graph_steps_; }
   const StepTimes& step_times() const { return times_; }
   // Rounds the iterations ran, per behavior type and iteration, over every step that ran them
   // (kept across graph rebuilds).
@@ -258,6 +262,9 @@ class Simulation {
   std::vector<std::size_t> iteration_stats_slot_;
   std::vector<IterationStats> iteration_stats_;
   std::vector<double> pass_seconds_;
+  std::map<std::string, double> replaced_pass_seconds_;  // by "behavior.pass": from graphs since replaced
+  uint64_t graph_steps_ = 0;  // timed steps of the current graph
+  std::string pass_key(std::size_t n) const;
   std::vector<double> group_seconds_;
   std::vector<int64_t> group_longest_ns_;  // per group: its longest run so far (the watchdog's history)
   // --debug: the written fields' words as the batches run so far left them, and the first batch

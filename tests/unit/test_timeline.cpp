@@ -278,6 +278,36 @@ TEST_CASE("scheduling: an instance at weight 0 everywhere has no pass and is nev
   CHECK(field_of_set(sim, "probe_value", 1) == 1.0f);  // what the pass wrote stays, sorted along
 }
 
+TEST_CASE("statistics: a graph rebuilt by a key keeps its passes' earlier time and counts its own steps") {
+  auto loaded = test::load_scene(test::write_temp("rebuilt_stats.json", two_sets(R"(
+    { "type": "gravity", "particles": ["a", "b"] },
+    { "name": "late", "type": "probe", "tracks": [ { "particles": ["b"], "interpolation": "step",
+        "keys": [[0, 0], [0.205, 1]] } ] })")));
+  loaded.scene.fixed_step = 0.01;
+  engine::Simulation sim(loaded.scene);
+  const auto gravity_seconds = [&] {
+    for (std::size_t n = 0; n < sim.graph().nodes().size(); ++n)
+      if (sim.graph().nodes()[n].type->id == "gravity") return sim.pass_seconds(n);
+    return -1.0;
+  };
+  while (sim.time() < 0.205) sim.step();  // 21 steps with gravity alone
+  CHECK(sim.graph_builds() == 1);
+  CHECK(sim.graph_steps() == 21);
+  const double before = gravity_seconds();
+  REQUIRE(before > 0.0);
+  sim.step();
+  sim.step();
+  CHECK(sim.graph_builds() == 2);  // the probe's key came: a new graph
+  // gravity's time runs on across the rebuild (it used to restart from 0 with the new graph, so
+  // a long run's --stats showed only the last graph's share, divided by every step) ...
+  CHECK(gravity_seconds() >= before);
+  // ... while the groups, which are the new graph's, count the steps it ran.
+  CHECK(sim.graph_steps() == 2);
+  sim.reset_timings();
+  CHECK(gravity_seconds() == 0.0);
+  CHECK(sim.graph_steps() == 0);
+}
+
 TEST_CASE("scheduling: walls keyed out leave no wall volume behind (shared fields go back to 0)") {
   // Box walls around set a (x, y in [0, 0.5]; h = 0.2), keyed from 1 to 0 at t = 0.05: while
   // on, the particles at the faces see a wall share; once the walls have no pass, none.
