@@ -44,7 +44,8 @@ target_compile_definitions(usph_unit_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 target_include_directories(usph_unit_tests PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/plugins/fluid
   ${PROJECT_SOURCE_DIR}/plugins/box_walls)
 add_dependencies(usph_unit_tests gravity fluid boundary heat_source probe thrower nan_source rest_position emitter nested_parallel
-  rigid_cluster grams_density box_walls implicit_diffusion xsph order_conflict rigid elastic surface_tension interface_tension)
+  rigid_cluster grams_density box_walls implicit_diffusion xsph order_conflict rigid elastic surface_tension interface_tension
+  cloth pin sand)  # the last three: bad_scenes' property checks
 add_test(NAME unit COMMAND usph_unit_tests)
 
 # Physics checks against analytic and experimental results; one CTest entry per case so
@@ -139,6 +140,7 @@ add_test(NAME scene_ducky_3d COMMAND usph_physics_tests "--test-case=ducky 3D*")
 
 # Plugins the tests load: ones made to be refused, and test-only behaviors.
 add_subdirectory(bad_plugins)
+add_dependencies(usph_unit_tests ${USPH_BAD_PLUGIN_TARGETS})
 add_subdirectory(plugins)
 # Plugins of ABI 1.0 (frozen headers, and declarations of the 1.0 sizes made by hand), and of
 # ABI 1.1, 1.2 and 1.3 (frozen headers); the current ABI, as the frames of their builds against it say it.

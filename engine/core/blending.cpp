@@ -20,12 +20,12 @@ namespace usph::engine {
 namespace {
 
 constexpr std::size_t kMaxContributors = 64;  // instances blending one property name
-constexpr uint32_t kBlock = 4096;             // particles per parallel task
+constexpr uint32_t kBlendBlock = 4096;             // particles per parallel task
 constexpr uint32_t kChunk = 512;              // particles per sweep of a track (stack buffers)
 
 template <class F>
 void for_blocks(uint32_t n, F&& f) {
-  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, n, kBlock),
+  tbb::parallel_for(tbb::blocked_range<uint32_t>(0, n, kBlendBlock),
                     [&](const tbb::blocked_range<uint32_t>& r) { f(r.begin(), r.end()); });
 }
 
@@ -217,7 +217,7 @@ void Blender::evaluate_type_weight(TypeSlot& slot, const ParticleStore& particle
   slot.weights.resize(n);
   float* weights = slot.weights.data();
   const float peak = tbb::parallel_reduce(
-      tbb::blocked_range<uint32_t>(0, n, kBlock), 0.0f,
+      tbb::blocked_range<uint32_t>(0, n, kBlendBlock), 0.0f,
       [&](const tbb::blocked_range<uint32_t>& r, float best) {
         std::fill(weights + r.begin(), weights + r.end(), 0.0f);
         for (int k : slot.instances) {

@@ -1303,12 +1303,12 @@ void NeighborSearch::remap_to_input_order(uint32_t count) {
 namespace usph::engine {
 namespace {
 
-struct Box {
+struct CellBounds {
   float lo[3], hi[3];
 };
 
-Box cell_box(const PositionArrays& p, uint32_t begin, uint32_t end) {
-  Box b{{kInfinity, kInfinity, kInfinity}, {-kInfinity, -kInfinity, -kInfinity}};
+CellBounds cell_box(const PositionArrays& p, uint32_t begin, uint32_t end) {
+  CellBounds b{{kInfinity, kInfinity, kInfinity}, {-kInfinity, -kInfinity, -kInfinity}};
   const float* axes[3] = {p.x, p.y, p.z};
   for (int a = 0; a < (p.z ? 3 : 2); ++a)
     for (uint32_t i = begin; i < end; ++i) {
@@ -1327,7 +1327,7 @@ inline float axis_gap(float x, float lo, float hi) {
 
 // The box moved by -shift (when given): candidates shifted by +shift are within the radius of
 // the box exactly when they are within the radius of this one.
-Box shifted(Box b, const float* shift) {
+CellBounds shifted(CellBounds b, const float* shift) {
   if (shift)
     for (int a = 0; a < 3; ++a) {
       b.lo[a] -= shift[a];
@@ -1356,7 +1356,7 @@ void index_portable(const IndexRange* ranges, uint32_t range_count, const uint16
 
 uint32_t prune_portable(const PositionArrays& p, const IndexRange* ranges, uint32_t range_count, uint32_t first,
                         uint32_t end, float r2, uint16_t* masks, const float* box_shift) {
-  const Box box = shifted(cell_box(p, first, end), box_shift);
+  const CellBounds box = shifted(cell_box(p, first, end), box_shift);
   uint32_t kept = 0;
   for (uint32_t r = 0; r < range_count; ++r) {
     const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
@@ -1399,8 +1399,8 @@ __attribute__((target("avx512f"))) inline __m512 gap2_avx512(__m512 x, float lo,
 }
 
 // The box of the cell's particles, 16 at a time (NaN skipped, as by std::min and max).
-__attribute__((target("avx512f"))) Box cell_box_avx512(const PositionArrays& p, uint32_t first, uint32_t end) {
-  Box b;
+__attribute__((target("avx512f"))) CellBounds cell_box_avx512(const PositionArrays& p, uint32_t first, uint32_t end) {
+  CellBounds b;
   const float* axes[3] = {p.x, p.y, p.z};
   for (int a = 0; a < 3; ++a) {
     if (!axes[a]) {
@@ -1423,7 +1423,7 @@ __attribute__((target("avx512f"))) Box cell_box_avx512(const PositionArrays& p, 
 __attribute__((target("avx512f,popcnt"))) uint32_t prune_avx512(const PositionArrays& p, const IndexRange* ranges,
                                                                 uint32_t range_count, uint32_t first, uint32_t end,
                                                                 float r2, uint16_t* masks, const float* box_shift) {
-  const Box box = shifted(cell_box_avx512(p, first, end), box_shift);
+  const CellBounds box = shifted(cell_box_avx512(p, first, end), box_shift);
   uint32_t kept = 0;
   const __m512 limit = _mm512_set1_ps(r2);
   for (uint32_t r = 0; r < range_count; ++r) {
@@ -1552,7 +1552,7 @@ __attribute__((target("avx2"))) inline __m256 gap2_avx2(__m256 x, float lo, floa
 __attribute__((target("avx2,popcnt"))) uint32_t prune_avx2(const PositionArrays& p, const IndexRange* ranges,
                                                           uint32_t range_count, uint32_t first, uint32_t end, float r2,
                                                           uint16_t* masks, const float* box_shift) {
-  const Box box = shifted(cell_box(p, first, end), box_shift);
+  const CellBounds box = shifted(cell_box(p, first, end), box_shift);
   const __m256 limit = _mm256_set1_ps(r2);
   uint32_t kept = 0;
   for (uint32_t r = 0; r < range_count; ++r) {

@@ -12,7 +12,7 @@ namespace usph::engine {
 
 namespace {
 
-constexpr uint32_t kBlock = 1024;
+constexpr uint32_t kListBlock = 1024;
 
 float coordinate(const PositionArrays& p, int axis, uint32_t i) { return axis == 0 ? p.x[i] : axis == 1 ? p.y[i] : p.z[i]; }
 
@@ -156,13 +156,13 @@ void OwnNeighborLists::build(const PositionArrays& p, const int32_t* set, const 
   build_grid(p, radius, dimension, domain);
   offsets_.resize(static_cast<std::size_t>(p.count) + 1);
   offsets_[0] = 0;
-  const uint32_t blocks = (p.count + kBlock - 1) / kBlock;
+  const uint32_t blocks = (p.count + kListBlock - 1) / kListBlock;
   if (block_lists_.size() < blocks) block_lists_.resize(blocks);
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, blocks, 1), [&](const tbb::blocked_range<uint32_t>& r) {
     for (uint32_t b = r.begin(); b < r.end(); ++b) {
       std::vector<uint32_t>& out = block_lists_[b];
       out.clear();
-      for (uint32_t i = b * kBlock; i < std::min(p.count, (b + 1) * kBlock); ++i) {
+      for (uint32_t i = b * kListBlock; i < std::min(p.count, (b + 1) * kListBlock); ++i) {
         const std::size_t before = out.size();
         if (wants_[i] != kNoList && !candidates_.empty()) for_each_candidate(p, i, [&](uint32_t j) { out.push_back(j); });
         offsets_[i + 1] = static_cast<uint32_t>(out.size() - before);
@@ -173,7 +173,7 @@ void OwnNeighborLists::build(const PositionArrays& p, const int32_t* set, const 
   indices_.resize(offsets_[p.count]);
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, blocks, 1), [&](const tbb::blocked_range<uint32_t>& r) {
     for (uint32_t b = r.begin(); b < r.end(); ++b)
-      std::copy(block_lists_[b].begin(), block_lists_[b].end(), indices_.begin() + offsets_[b * kBlock]);
+      std::copy(block_lists_[b].begin(), block_lists_[b].end(), indices_.begin() + offsets_[b * kListBlock]);
   });
 }
 

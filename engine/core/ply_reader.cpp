@@ -13,7 +13,7 @@
 namespace usph::engine {
 namespace {
 
-[[noreturn]] void fail(const std::filesystem::path& file, const std::string& reason) {
+[[noreturn]] void fail_reading(const std::filesystem::path& file, const std::string& reason) {
   throw std::runtime_error(fmt::format("{}: {}", file.string(), reason));
 }
 
@@ -37,14 +37,14 @@ void read_property(const std::filesystem::path& file, std::istringstream& words,
   std::string type, name;
   words >> type >> name;
   if (type != "float" && type != "int" && type != "float32" && type != "int32")
-    fail(file, fmt::format("property '{}' has type '{}'; expected float or int (a usph frame)", name, type));
+    fail_reading(file, fmt::format("property '{}' has type '{}'; expected float or int (a usph frame)", name, type));
   header.names.push_back(name);
   header.is_int.push_back(type.starts_with("int"));
 }
 
 Header read_header(const std::filesystem::path& file, const std::string& bytes) {
   const std::size_t end = bytes.find("end_header\n");
-  if (!bytes.starts_with("ply\n") || end == std::string::npos) fail(file, "not a PLY file (no 'ply' ... 'end_header')");
+  if (!bytes.starts_with("ply\n") || end == std::string::npos) fail_reading(file, "not a PLY file (no 'ply' ... 'end_header')");
   Header header;
   header.bytes = end + std::strlen("end_header\n");
   std::istringstream lines(bytes.substr(0, end));
@@ -56,7 +56,7 @@ Header read_header(const std::filesystem::path& file, const std::string& bytes) 
     if (keyword == "format") {
       std::string format;
       words >> format;
-      if (format != "binary_little_endian") fail(file, fmt::format("format '{}'; expected binary_little_endian", format));
+      if (format != "binary_little_endian") fail_reading(file, fmt::format("format '{}'; expected binary_little_endian", format));
     } else if (keyword == "comment") {
       std::string rest;
       std::getline(words, rest);
@@ -66,14 +66,14 @@ Header read_header(const std::filesystem::path& file, const std::string& bytes) 
       long long count = -1;
       words >> name >> count;
       if (name != "vertex" || vertex || count < 0 || count > 0xffffffffLL)
-        fail(file, fmt::format("element '{}'; expected one element 'vertex' (a usph frame)", name));
+        fail_reading(file, fmt::format("element '{}'; expected one element 'vertex' (a usph frame)", name));
       header.count = static_cast<uint32_t>(count);
       vertex = true;
     } else if (keyword == "property") {
       read_property(file, words, header);
     }
   }
-  if (!vertex) fail(file, "no 'element vertex' in the header");
+  if (!vertex) fail_reading(file, "no 'element vertex' in the header");
   return header;
 }
 
@@ -100,12 +100,12 @@ const std::vector<float>* PlyFrame::find(const std::string& name) const {
 
 PlyFrame read_ply_frame(const std::filesystem::path& file) {
   std::ifstream in(file, std::ios::binary);
-  if (!in) fail(file, "cannot open the frame file");
+  if (!in) fail_reading(file, "cannot open the frame file");
   const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
   const Header header = read_header(file, bytes);
   const std::size_t body = std::size_t(header.count) * 4 * header.names.size();
   if (bytes.size() < header.bytes + body)
-    fail(file, fmt::format("truncated: {} vertices need {} bytes after the header, found {}", header.count, body,
+    fail_reading(file, fmt::format("truncated: {} vertices need {} bytes after the header, found {}", header.count, body,
                            bytes.size() - header.bytes));
   PlyFrame frame{file, header.time, header.count, header.names, {}, header.is_int};
   for (std::size_t c = 0; c < header.names.size(); ++c)

@@ -122,7 +122,7 @@ std::vector<char> file_of(const std::string& header, const std::vector<Column>& 
   return bytes;
 }
 
-[[noreturn]] void fail(const std::filesystem::path& file, const std::string& reason) {
+[[noreturn]] void fail_writing(const std::filesystem::path& file, const std::string& reason) {
   throw std::runtime_error("cannot write '" + file.string() + "': " + reason);
 }
 
@@ -130,14 +130,14 @@ std::vector<char> file_of(const std::string& header, const std::vector<Column>& 
 void write_file(const std::filesystem::path& file, const std::filesystem::path& target,
                 const std::vector<char>& bytes) {
   std::FILE* out = std::fopen(file.string().c_str(), "wb");
-  if (out == nullptr) fail(target, std::strerror(errno));
+  if (out == nullptr) fail_writing(target, std::strerror(errno));
   const bool written = std::fwrite(bytes.data(), 1, bytes.size(), out) == bytes.size();
   const int write_error = errno;
   if (std::fclose(out) != 0 || !written) {
     const int error = written ? errno : write_error;
     std::error_code ignored;
     std::filesystem::remove(file, ignored);
-    fail(target, std::strerror(error));
+    fail_writing(target, std::strerror(error));
   }
 }
 
@@ -157,7 +157,7 @@ void write_ply(const std::filesystem::path& file, const ParticleStore& particles
   if (error) {
     std::error_code ignored;
     std::filesystem::remove(temporary, ignored);
-    fail(file, error.message());
+    fail_writing(file, error.message());
   }
 }
 
