@@ -13,6 +13,9 @@ add_library(usph_engine STATIC
   core/particles.cpp
   core/places.cpp
   core/neighbor_search.cpp
+  core/neighbor_kernels_portable.cpp
+  core/neighbor_kernels_avx2.cpp
+  core/neighbor_kernels_avx512.cpp
   core/ply_writer.cpp
   core/ply_reader.cpp
   core/animation.cpp

@@ -13,12 +13,13 @@
 // within the radius of the bounding box of its particles, and their index list; pack() copies
 // the masked candidates of each source array into the thread's buffers.
 // Passes run in parallel over cells, without locks, and the vector kernels exist for AVX-512,
-// AVX2 and portable C++ (chosen at run time, capped by USPH_SIMD).
+// AVX2 and portable C++ (neighbor_kernels_*.cpp; chosen at run time, capped by USPH_SIMD).
 // Periodic axes: cells tile the period, a cell's neighbor ranges wrap around it, each tagged
 // with its image (the shift by the period that brings it next to the cell); the lists' gathered
 // positions, the prune boxes and the packed position columns take that shift, so every
 // distance is the minimum image's. Grids without a periodic axis skip all of it per cell.
 
+#include "neighbor_kernels.hpp"
 #include "neighbor_search.hpp"
 
 #include <fmt/format.h>
@@ -37,65 +38,17 @@
 #include <limits>
 #include <stdexcept>
 
-#if defined(__x86_64__) || defined(__i386__)
-#include <immintrin.h>
-#define USPH_NSEARCH_X86 1
-#endif
-
 namespace usph::engine {
 
 namespace {
 
-constexpr unsigned kAxisBits = 21;  // Morton key: 3 x 21 bits
-constexpr uint32_t kMaxCoord = (1u << kAxisBits) - 1;
+using namespace nsearch;
+
 constexpr uint32_t kNoCell = std::numeric_limits<uint32_t>::max();
 constexpr std::size_t kParticleGrain = 4096;
 constexpr std::size_t kCellGrain = 16;
-constexpr uint32_t kSimdWidth = 16;  // candidates are padded to whole AVX-512 vectors
-constexpr float kInfinity = std::numeric_limits<float>::infinity();
-constexpr uint8_t kNoImage = 13;  // image code of (0, 0, 0) periods
 constexpr int kImageStride[3] = {1, 3, 9};
 constexpr float kNoShift[3] = {0.0f, 0.0f, 0.0f};
-
-// Spreads the low 21 bits of v to every third bit (bit b goes to bit 3b).
-constexpr uint64_t spread_bits(uint32_t v) {
-  uint64_t x = v & kMaxCoord;
-  x = (x | x << 32) & 0x1f00000000ffffull;
-  x = (x | x << 16) & 0x1f0000ff0000ffull;
-  x = (x | x << 8) & 0x100f00f00f00f00full;
-  x = (x | x << 4) & 0x10c30c30c30c30c3ull;
-  x = (x | x << 2) & 0x1249249249249249ull;
-  return x;
-}
-
-uint32_t compact_bits(uint64_t x) {
-  x &= 0x1249249249249249ull;
-  x = (x ^ (x >> 2)) & 0x10c30c30c30c30c3ull;
-  x = (x ^ (x >> 4)) & 0x100f00f00f00f00full;
-  x = (x ^ (x >> 8)) & 0x1f0000ff0000ffull;
-  x = (x ^ (x >> 16)) & 0x1f00000000ffffull;
-  x = (x ^ (x >> 32)) & kMaxCoord;
-  return static_cast<uint32_t>(x);
-}
-
-constexpr auto kSpreadByte = [] {
-  std::array<uint64_t, 256> table{};
-  for (uint32_t v = 0; v < 256; ++v) table[v] = spread_bits(v);
-  return table;
-}();
-
-// spread_bits by table, a byte at a time: the key is computed twice per particle and step.
-uint64_t spread_bits_fast(uint32_t v) {
-  return kSpreadByte[v & 255] | kSpreadByte[(v >> 8) & 255] << 24 | kSpreadByte[(v >> 16) & 31] << 48;
-}
-
-uint64_t morton_key(const uint32_t c[3]) {
-  return spread_bits_fast(c[0]) | spread_bits_fast(c[1]) << 1 | spread_bits_fast(c[2]) << 2;
-}
-
-void morton_decode(uint64_t key, uint32_t c[3]) {
-  for (int a = 0; a < 3; ++a) c[a] = compact_bits(key >> a);
-}
 
 // Morton order of a cell's 3^d neighbors, without computing and sorting their keys. Along each
 // axis the coordinates c-1, c, c+1 form a pair that differs only in bit 0 and a single one that
@@ -143,43 +96,10 @@ struct Bounds {
   }
 };
 
-// Smallest and largest value of values[begin, end), NaN skipped (it never compares true).
-void extent_portable(const float* values, uint32_t begin, uint32_t end, float& lo, float& hi) {
-  float low = lo, high = hi;
-  for (uint32_t i = begin; i < end; ++i) {
-    low = values[i] < low ? values[i] : low;
-    high = values[i] > high ? values[i] : high;
-  }
-  lo = low;
-  hi = high;
-}
-
-#ifdef USPH_NSEARCH_X86
-// min/max return their second operand when one is NaN, so NaN is skipped here as well.
-__attribute__((target("avx512f"))) void extent_avx512(const float* values, uint32_t begin, uint32_t end,
-                                                      float& lo, float& hi) {
-  __m512 low = _mm512_set1_ps(lo), high = _mm512_set1_ps(hi);
-  uint32_t i = begin;
-  for (; i + 16 <= end; i += 16) {
-    const __m512 v = _mm512_loadu_ps(values + i);
-    low = _mm512_min_ps(v, low);
-    high = _mm512_max_ps(v, high);
-  }
-  lo = _mm512_reduce_min_ps(low);
-  hi = _mm512_reduce_max_ps(high);
-  extent_portable(values, i, end, lo, hi);
-}
-#endif
-
-using ExtentKernel = void (*)(const float* values, uint32_t begin, uint32_t end, float& lo, float& hi);
-
-bool has_avx512();
+ListKernels select_kernels(unsigned dimension);
 
 Bounds compute_bounds(const PositionArrays& p, unsigned dimension) {
-  ExtentKernel extent = extent_portable;
-#ifdef USPH_NSEARCH_X86
-  if (has_avx512()) extent = extent_avx512;
-#endif
+  const ExtentKernel extent = select_kernels(dimension).extent;
   const float* axes[3] = {p.x, p.y, p.z};
   const auto add_range = [&](const tbb::blocked_range<uint32_t>& r, Bounds b) {
     for (unsigned a = 0; a < dimension; ++a) extent(axes[a], r.begin(), r.end(), b.lo[a], b.hi[a]);
@@ -194,49 +114,7 @@ Bounds compute_bounds(const PositionArrays& p, unsigned dimension) {
 
 }  // namespace
 
-// Maps positions to cells: coords = floor((x - min) / cell size), computed in double so that
-// two particles closer than the cell size never land more than one cell apart.
-struct detail::CellGrid {
-  unsigned dimension = 3;
-  double origin[3] = {0, 0, 0};
-  double inverse_cell_size[3] = {1, 1, 1};  // 1 / radius, or cells / period along periodic axes
-  uint32_t cells[3] = {1, 1, 1};  // occupied extent per axis (the whole period along periodic ones)
-  bool periodic[3] = {false, false, false};
-  float period[3] = {0, 0, 0};
-  uint32_t top[3] = {kMaxCoord, kMaxCoord, kMaxCoord};  // largest coordinate: cells - 1 along periodic axes
-  bool any_periodic() const { return periodic[0] || periodic[1] || periodic[2]; }
-  // Dense keys: the row-major index (z ny + y) nx + x of the cell, used when the grid is
-  // compact; else Morton keys. Row-major order makes a cell's 3^d neighbors 3^(d-1) runs of
-  // three consecutive cells, found by direct lookup.
-  bool dense = false;
-
-  uint32_t coord(float x, int axis) const {
-    const double q = (static_cast<double>(x) - origin[axis]) * inverse_cell_size[axis];
-    if (!(q >= 0.0)) return 0;  // NaN
-    return q >= top[axis] ? top[axis] : static_cast<uint32_t>(q);  // periodic: rounding at the far face
-  }
-  uint64_t key(const PositionArrays& p, uint32_t i) const {
-    const uint32_t c[3] = {coord(p.x[i], 0), coord(p.y[i], 1), dimension == 3 ? coord(p.z[i], 2) : 0u};
-    return dense ? dense_index(c) : morton_key(c);
-  }
-  unsigned key_bits() const {
-    if (dense) return std::max(1u, static_cast<unsigned>(std::bit_width(dense_size() - 1)));
-    const uint32_t widest = std::max({cells[0], cells[1], cells[2]}) - 1;
-    return 3 * static_cast<unsigned>(std::bit_width(widest));
-  }
-  // Dense keys fit 32 bits and the table of cell starts stays a few bytes per particle.
-  bool can_be_dense(uint32_t particles) const {
-    return dense_size() <= 4 * uint64_t{particles} + 65536 && dense_size() < (uint64_t{1} << 31);
-  }
-  uint64_t dense_size() const { return uint64_t{cells[0]} * cells[1] * cells[2]; }
-  uint64_t dense_index(const uint32_t c[3]) const {
-    return (uint64_t{c[2]} * cells[1] + c[1]) * cells[0] + c[0];
-  }
-};
-
 namespace {
-
-using detail::CellGrid;
 
 const char* const kAxisNames[3] = {"x", "y", "z"};
 
@@ -319,417 +197,12 @@ unsigned digit_bits_for(uint32_t n, unsigned key_bits) {
   return passes == 0 ? widest : (key_bits + passes - 1) / passes;
 }
 
-uint32_t mask_words(uint32_t candidates) { return (candidates + 63) / 64; }
-
 // The first 64-byte aligned element: vector loads that straddle cache lines cost two.
 template <class T>
 T* align_to_vector(T* p) {
   constexpr std::uintptr_t kAlign = kSimdWidth * 4;
   return reinterpret_cast<T*>((reinterpret_cast<std::uintptr_t>(p) + kAlign - 1) & ~(kAlign - 1));
 }
-
-uint32_t round_up(uint32_t n, uint32_t multiple) { return (n + multiple - 1) / multiple * multiple; }
-
-constexpr uint32_t kCopyChunk = 8;
-
-// Copies a short run in fixed chunks (inlined moves, not a library call per run); may write up
-// to kCopyChunk - 1 floats past dst + n, and reads past the run only inside the array.
-void copy_run(const float* array, uint32_t array_size, uint32_t begin, uint32_t n, float* dst) {
-  if (begin + round_up(n, kCopyChunk) > array_size) {
-    std::copy_n(array + begin, n, dst);
-    return;
-  }
-  for (uint32_t k = 0; k < n; k += kCopyChunk)
-    std::memcpy(dst + k, array + begin + k, kCopyChunk * sizeof(float));
-}
-
-// ---- SIMD kernels ------------------------------------------------------------------------------
-// One occupied cell at a time: its candidates (the particles of its 3^d neighbor cells) are
-// gathered contiguously, and each particle of the cell gets a mask with one bit per candidate
-// closer than the radius (pass 1); pass 2 turns the set bits into indices.
-//
-// Every path computes d2 = fma(dz, dz, fma(dy, dy, dx * dx)) with dx = x_j - x_i in float, so
-// all give the same lists (the fused form is the fast one on the vector units).
-
-using detail::IndexRange;
-
-struct CellJob {
-  PositionArrays positions;  // z is null in 2D
-  const IndexRange* ranges;  // ascending, disjoint
-  uint32_t range_count;
-  uint32_t candidates;    // particles in the ranges
-  uint32_t first, count;  // the cell's own particles
-  uint64_t* masks;        // count x mask_words(candidates)
-  const uint8_t* images;  // per range its periodic image (nullptr: no periodic axis)
-  const float (*image_shift)[3];
-};
-
-// Per-thread buffers, each with room for round_up(candidates, 64) + kSimdWidth, 64-byte aligned.
-struct CandidateBuffers {
-  float* x;
-  float* y;
-  float* z;
-  uint32_t* index;
-};
-
-using KeyKernel = void (*)(const CellGrid& grid, const PositionArrays& p, uint32_t begin, uint32_t end,
-                           uint64_t* keys);
-using MaskKernel = void (*)(const CellJob& job, const CandidateBuffers& buffers, float r2, uint32_t* counts);
-using DecodeKernel = void (*)(const CellJob& job, const CandidateBuffers& buffers, const uint32_t* offsets,
-                              uint32_t* indices);
-
-// Candidate position of the cell's first particle (its own cell is one of the ranges).
-uint32_t self_position(const CellJob& job) {
-  uint32_t k = 0;
-  for (uint32_t r = 0; r < job.range_count; ++r) {
-    const IndexRange range = job.ranges[r];
-    if (job.first >= range.begin && job.first < range.end) return k + (job.first - range.begin);
-    k += range.end - range.begin;
-  }
-  return k;
-}
-
-// Stores mask word `base / 64` without the particle itself (candidate `self`) and returns its
-// neighbor count; in registers, as reading the stored words back stalls on store forwarding.
-[[gnu::always_inline]] inline uint32_t store_mask_word(uint64_t* mask, uint32_t base, uint64_t word,
-                                                       uint32_t self) {
-  const uint64_t self_bit = base / 64 == self / 64 ? uint64_t{1} << (self % 64) : 0;
-  word &= ~self_bit;
-  mask[base / 64] = word;
-  return static_cast<uint32_t>(__builtin_popcountll(word));
-}
-
-// -- portable
-
-void keys_portable(const CellGrid& grid, const PositionArrays& p, uint32_t begin, uint32_t end,
-                   uint64_t* keys) {
-  for (uint32_t i = begin; i < end; ++i) keys[i] = grid.key(p, i);
-}
-
-// Periodic grids: the gathered positions of ranges across a face moved to their image.
-void shift_gathered_images(const CellJob& job, const CandidateBuffers& b) {
-  if (!job.images) return;
-  uint32_t k = 0;
-  for (uint32_t r = 0; r < job.range_count; ++r) {
-    const uint32_t n = job.ranges[r].end - job.ranges[r].begin;
-    if (job.images[r] != kNoImage) {
-      const float* shift = job.image_shift[job.images[r]];
-      float* axes[3] = {b.x, b.y, job.positions.z ? b.z : nullptr};
-      for (int a = 0; a < 3; ++a)
-        if (axes[a] && shift[a] != 0.0f)
-          for (uint32_t q = k; q < k + n; ++q) axes[a][q] += shift[a];
-    }
-    k += n;
-  }
-}
-
-// Positions of the candidates, then +inf (never within the radius) up to a whole vector.
-void gather_portable(const CellJob& job, const CandidateBuffers& b) {
-  const PositionArrays& p = job.positions;
-  uint32_t k = 0;
-  for (uint32_t r = 0; r < job.range_count; ++r) {
-    const uint32_t begin = job.ranges[r].begin, n = job.ranges[r].end - begin;
-    copy_run(p.x, p.count, begin, n, b.x + k);
-    copy_run(p.y, p.count, begin, n, b.y + k);
-    if (p.z) copy_run(p.z, p.count, begin, n, b.z + k);
-    k += n;
-  }
-  for (uint32_t pad = k; pad < round_up(k, kSimdWidth); ++pad) {
-    b.x[pad] = b.y[pad] = kInfinity;
-    if (p.z) b.z[pad] = kInfinity;
-  }
-  shift_gathered_images(job, b);
-}
-
-template <unsigned Dim>
-void cell_masks_portable(const CellJob& job, const CandidateBuffers& b, float r2, uint32_t* counts) {
-  gather_portable(job, b);
-  const uint32_t padded = round_up(job.candidates, kSimdWidth), words = mask_words(job.candidates);
-  const PositionArrays& p = job.positions;
-  uint64_t* masks = job.masks;
-  for (uint32_t i = 0, self = self_position(job); i < job.count; ++i, ++self, masks += words) {
-    const uint32_t q = job.first + i;
-    const float qx = p.x[q], qy = p.y[q], qz = Dim == 3 ? p.z[q] : 0.0f;
-    uint32_t count = 0;
-    for (uint32_t base = 0; base < padded; base += 64) {
-      uint64_t word = 0;
-      for (uint32_t k = base, end = std::min(padded, base + 64); k < end; ++k) {
-        const float dx = b.x[k] - qx, dy = b.y[k] - qy;
-        float d2 = std::fma(dy, dy, dx * dx);
-        if constexpr (Dim == 3) {
-          const float dz = b.z[k] - qz;
-          d2 = std::fma(dz, dz, d2);
-        }
-        word |= uint64_t{d2 < r2} << (k - base);
-      }
-      count += store_mask_word(masks, base, word, self);
-    }
-    counts[i] = count;
-  }
-}
-
-void decode_portable(const CellJob& job, const CandidateBuffers& b, const uint32_t* offsets,
-                     uint32_t* indices) {
-  uint32_t* index = b.index;
-  for (uint32_t r = 0; r < job.range_count; ++r)
-    for (uint32_t j = job.ranges[r].begin; j < job.ranges[r].end; ++j) *index++ = j;
-  const uint32_t words = mask_words(job.candidates);
-  const uint64_t* masks = job.masks;
-  for (uint32_t i = 0; i < job.count; ++i, masks += words) {
-    uint32_t* out = indices + offsets[i];
-    for (uint32_t w = 0; w < words; ++w)
-      for (uint64_t bits = masks[w]; bits != 0; bits &= bits - 1)
-        *out++ = b.index[w * 64 + static_cast<uint32_t>(std::countr_zero(bits))];
-  }
-}
-
-#ifdef USPH_NSEARCH_X86
-// -- AVX2: 8 candidates per instruction
-
-template <unsigned Dim>
-__attribute__((target("avx2,fma,popcnt"))) void cell_masks_avx2(const CellJob& job, const CandidateBuffers& b,
-                                                                float r2, uint32_t* counts) {
-  gather_portable(job, b);
-  const uint32_t padded = round_up(job.candidates, kSimdWidth), words = mask_words(job.candidates);
-  const PositionArrays& p = job.positions;
-  const __m256 limit = _mm256_set1_ps(r2);
-  uint64_t* masks = job.masks;
-  for (uint32_t i = 0, self = self_position(job); i < job.count; ++i, ++self, masks += words) {
-    const uint32_t q = job.first + i;
-    const __m256 qx = _mm256_set1_ps(p.x[q]), qy = _mm256_set1_ps(p.y[q]);
-    const __m256 qz = _mm256_set1_ps(Dim == 3 ? p.z[q] : 0.0f);
-    uint32_t count = 0;
-    for (uint32_t base = 0; base < padded; base += 64) {
-      uint64_t word = 0;
-      for (uint32_t k = base, end = std::min(padded, base + 64); k < end; k += 8) {
-        const __m256 dx = _mm256_sub_ps(_mm256_loadu_ps(b.x + k), qx);
-        const __m256 dy = _mm256_sub_ps(_mm256_loadu_ps(b.y + k), qy);
-        __m256 d2 = _mm256_fmadd_ps(dy, dy, _mm256_mul_ps(dx, dx));
-        if constexpr (Dim == 3) {
-          const __m256 dz = _mm256_sub_ps(_mm256_loadu_ps(b.z + k), qz);
-          d2 = _mm256_fmadd_ps(dz, dz, d2);
-        }
-        const auto inside = static_cast<uint32_t>(_mm256_movemask_ps(_mm256_cmp_ps(d2, limit, _CMP_LT_OQ)));
-        word |= uint64_t{inside} << (k - base);
-      }
-      count += store_mask_word(masks, base, word, self);
-    }
-    counts[i] = count;
-  }
-}
-
-// -- AVX-512: 16 candidates per instruction
-
-__attribute__((target("avx512f"))) inline __mmask16 first_lanes_avx512(uint32_t n) {
-  return n >= 16 ? static_cast<__mmask16>(0xffff) : static_cast<__mmask16>((1u << n) - 1);
-}
-
-__attribute__((target("avx512f"))) inline __m512i spread_bits_avx512(__m512i x) {
-  x = _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 32)), _mm512_set1_epi64(0x1f00000000ffffll));
-  x = _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 16)), _mm512_set1_epi64(0x1f0000ff0000ffll));
-  x = _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 8)), _mm512_set1_epi64(0x100f00f00f00f00fll));
-  x = _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 4)), _mm512_set1_epi64(0x10c30c30c30c30c3ll));
-  return _mm512_and_si512(_mm512_or_si512(x, _mm512_slli_epi64(x, 2)),
-                          _mm512_set1_epi64(0x1249249249249249ll));
-}
-
-// 8 keys at a time; the same arithmetic as CellGrid::coord (max/min return their second operand
-// for NaN, so NaN lands in cell 0 as there).
-__attribute__((target("avx512f"))) void keys_avx512(const CellGrid& grid, const PositionArrays& p,
-                                                    uint32_t begin, uint32_t end, uint64_t* keys) {
-  const float* axes[3] = {p.x, p.y, p.z};
-  const __m512d inverse = _mm512_set1_pd(grid.inverse_cell_size[0]);  // equal on every axis (not periodic)
-  const __m512d top = _mm512_set1_pd(kMaxCoord);
-  uint32_t i = begin;
-  for (; i + 8 <= end; i += 8) {
-    __m512i key = _mm512_setzero_si512();
-    __m512i coords[3] = {key, key, key};
-    for (unsigned a = 0; a < grid.dimension; ++a) {
-      const __m512d x = _mm512_cvtps_pd(_mm256_loadu_ps(axes[a] + i));
-      __m512d q = _mm512_mul_pd(_mm512_sub_pd(x, _mm512_set1_pd(grid.origin[a])), inverse);
-      q = _mm512_min_pd(_mm512_max_pd(q, _mm512_setzero_pd()), top);
-      coords[a] = _mm512_cvtepu32_epi64(_mm512_cvttpd_epu32(q));
-      if (!grid.dense)
-        key = _mm512_or_si512(
-            key, _mm512_sll_epi64(spread_bits_avx512(coords[a]), _mm_cvtsi32_si128(static_cast<int>(a))));
-    }
-    if (grid.dense) {  // (z ny + y) nx + x, below 2^31
-      const __m512i row = _mm512_add_epi64(coords[1], _mm512_mul_epu32(coords[2], _mm512_set1_epi64(grid.cells[1])));
-      key = _mm512_add_epi64(coords[0], _mm512_mul_epu32(row, _mm512_set1_epi64(grid.cells[0])));
-    }
-    _mm512_storeu_si512(keys + i, key);
-  }
-  keys_portable(grid, p, i, end, keys);
-}
-
-// Plain loads where the vector stays inside the array, masked ones at its end.
-__attribute__((target("avx512f"))) inline __m512 load_run_avx512(const float* array, uint32_t array_size,
-                                                                 uint32_t at, uint32_t remaining) {
-  if (at + 16 <= array_size) return _mm512_loadu_ps(array + at);
-  return _mm512_maskz_loadu_ps(first_lanes_avx512(remaining), array + at);
-}
-
-// Whole-vector copies; the lanes past a run are overwritten by the next run or the padding.
-__attribute__((target("avx512f"))) void gather_avx512(const CellJob& job, const CandidateBuffers& b) {
-  const PositionArrays& p = job.positions;
-  uint32_t k = 0;
-  for (uint32_t r = 0; r < job.range_count; ++r) {
-    const uint32_t begin = job.ranges[r].begin, n = job.ranges[r].end - begin;
-    for (uint32_t t = 0; t < n; t += 16) {
-      _mm512_storeu_ps(b.x + k + t, load_run_avx512(p.x, p.count, begin + t, n - t));
-      _mm512_storeu_ps(b.y + k + t, load_run_avx512(p.y, p.count, begin + t, n - t));
-      if (p.z) _mm512_storeu_ps(b.z + k + t, load_run_avx512(p.z, p.count, begin + t, n - t));
-    }
-    k += n;
-  }
-  const __m512 infinity = _mm512_set1_ps(kInfinity);
-  _mm512_storeu_ps(b.x + k, infinity);
-  _mm512_storeu_ps(b.y + k, infinity);
-  if (p.z) _mm512_storeu_ps(b.z + k, infinity);
-  shift_gathered_images(job, b);
-}
-
-// Candidates k .. k + 15 closer than the radius to the query (qx, qy, qz).
-template <unsigned Dim>
-__attribute__((target("avx512f"))) inline __mmask16 inside_avx512(const CandidateBuffers& b, uint32_t k,
-                                                                  __m512 qx, __m512 qy, __m512 qz,
-                                                                  __m512 limit) {
-  const __m512 dx = _mm512_sub_ps(_mm512_load_ps(b.x + k), qx);
-  const __m512 dy = _mm512_sub_ps(_mm512_load_ps(b.y + k), qy);
-  __m512 d2 = _mm512_fmadd_ps(dy, dy, _mm512_mul_ps(dx, dx));
-  if constexpr (Dim == 3) {
-    const __m512 dz = _mm512_sub_ps(_mm512_load_ps(b.z + k), qz);
-    d2 = _mm512_fmadd_ps(dz, dz, d2);
-  }
-  return _mm512_cmp_ps_mask(d2, limit, _CMP_LT_OQ);
-}
-
-// Whole mask words from four chunk masks joined in mask registers (no shifts and ors per chunk).
-template <unsigned Dim>
-__attribute__((target("avx512f,avx512bw,popcnt"))) void cell_masks_avx512(const CellJob& job,
-                                                                          const CandidateBuffers& b, float r2,
-                                                                          uint32_t* counts) {
-  gather_avx512(job, b);
-  const uint32_t padded = round_up(job.candidates, kSimdWidth), words = mask_words(job.candidates);
-  const PositionArrays& p = job.positions;
-  const __m512 limit = _mm512_set1_ps(r2);
-  uint64_t* masks = job.masks;
-  for (uint32_t i = 0, self = self_position(job); i < job.count; ++i, ++self, masks += words) {
-    const uint32_t q = job.first + i;
-    const __m512 qx = _mm512_set1_ps(p.x[q]), qy = _mm512_set1_ps(p.y[q]);
-    const __m512 qz = _mm512_set1_ps(Dim == 3 ? p.z[q] : 0.0f);
-    uint32_t count = 0, base = 0;
-    for (; base + 64 <= padded; base += 64) {
-      const __mmask16 m0 = inside_avx512<Dim>(b, base, qx, qy, qz, limit);
-      const __mmask16 m1 = inside_avx512<Dim>(b, base + 16, qx, qy, qz, limit);
-      const __mmask16 m2 = inside_avx512<Dim>(b, base + 32, qx, qy, qz, limit);
-      const __mmask16 m3 = inside_avx512<Dim>(b, base + 48, qx, qy, qz, limit);
-      const __mmask64 word = _mm512_kunpackd(_mm512_kunpackw(m3, m2), _mm512_kunpackw(m1, m0));
-      count += store_mask_word(masks, base, _cvtmask64_u64(word), self);
-    }
-    if (base < padded) {
-      uint64_t word = 0;
-      for (uint32_t k = base; k < padded; k += 16)
-        word |= uint64_t{inside_avx512<Dim>(b, k, qx, qy, qz, limit)} << (k - base);
-      count += store_mask_word(masks, base, word, self);
-    }
-    counts[i] = count;
-  }
-}
-
-// Compresses 16 candidates at a time by their mask bits: no branch per neighbor. Full-width
-// stores may spill past a list; the next store overwrites that, and the cell's last stores
-// are masked so nothing lands outside the cell's part of the output.
-__attribute__((target("avx512f,popcnt"))) void decode_avx512(const CellJob& job, const CandidateBuffers& b,
-                                                             const uint32_t* offsets, uint32_t* indices) {
-  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  uint32_t k = 0;
-  for (uint32_t r = 0; r < job.range_count; ++r) {
-    const uint32_t begin = job.ranges[r].begin, n = job.ranges[r].end - begin;
-    for (uint32_t t = 0; t < n; t += 16)
-      _mm512_storeu_si512(b.index + k + t,
-                          _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(begin + t)), lane));
-    k += n;
-  }
-  const uint32_t padded = round_up(job.candidates, kSimdWidth), words = mask_words(job.candidates);
-  // Positions, not pointers: `indices` is null when no particle has a neighbor.
-  const uint32_t cell_end = offsets[job.count];
-  const uint64_t* masks = job.masks;
-  for (uint32_t i = 0; i < job.count; ++i, masks += words) {
-    uint32_t at = offsets[i];
-    for (uint32_t t = 0; t < padded; t += 16) {
-      const auto bits = static_cast<__mmask16>(masks[t / 64] >> (t % 64));
-      const __m512i packed = _mm512_maskz_compress_epi32(bits, _mm512_loadu_si512(b.index + t));
-      const auto n = static_cast<uint32_t>(__builtin_popcount(bits));
-      if (at + 16 <= cell_end)
-        _mm512_storeu_si512(indices + at, packed);
-      else
-        _mm512_mask_storeu_epi32(indices + at, first_lanes_avx512(n), packed);
-      at += n;
-    }
-  }
-}
-
-// With VBMI2, one byte-compress gives the positions of all set bits of a 64-bit word; two
-// table permutes turn up to 16 of them into particle indices. Rows of more than 16 neighbors
-// in one word are rare and take the extra rounds.
-__attribute__((target("avx512f,avx512bw,avx512vbmi2,popcnt"))) void decode_vbmi2(const CellJob& job,
-                                                                                 const CandidateBuffers& b,
-                                                                                 const uint32_t* offsets,
-                                                                                 uint32_t* indices) {
-  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  uint32_t k = 0;
-  for (uint32_t r = 0; r < job.range_count; ++r) {
-    const uint32_t begin = job.ranges[r].begin, n = job.ranges[r].end - begin;
-    for (uint32_t t = 0; t < n; t += 16)
-      _mm512_storeu_si512(b.index + k + t,
-                          _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(begin + t)), lane));
-    k += n;
-  }
-  static constexpr auto kByteLanes = [] {
-    std::array<uint8_t, 64> lanes{};
-    for (uint8_t t = 0; t < 64; ++t) lanes[t] = t;
-    return lanes;
-  }();
-  const __m512i bit_positions = _mm512_loadu_si512(kByteLanes.data());
-  const __m512i upper_half = _mm512_set1_epi32(32);
-  const uint32_t words = mask_words(job.candidates);
-  const uint32_t cell_end = offsets[job.count];  // positions: `indices` may be null (no pairs)
-  const uint64_t* masks = job.masks;
-  for (uint32_t i = 0; i < job.count; ++i, masks += words) {
-    uint32_t slot = offsets[i];
-    for (uint32_t w = 0; w < words; ++w) {
-      const uint64_t bits = masks[w];
-      const auto n = static_cast<uint32_t>(__builtin_popcountll(bits));
-      __m512i positions = _mm512_maskz_compress_epi8(bits, bit_positions);  // kept in registers:
-      const uint32_t* table = b.index + 64 * w;                             // a store and reload stalls
-      const __m512i t0 = _mm512_loadu_si512(table), t1 = _mm512_loadu_si512(table + 16);
-      const __m512i t2 = _mm512_loadu_si512(table + 32), t3 = _mm512_loadu_si512(table + 48);
-      uint32_t done = 0;
-      do {  // once even for n = 0: a store of nothing beats a mispredicted branch
-        const __m512i at = _mm512_cvtepu8_epi32(_mm512_castsi512_si128(positions));
-        positions = _mm512_alignr_epi64(_mm512_setzero_si512(), positions, 2);  // next 16 bytes
-        const __m512i low = _mm512_permutex2var_epi32(t0, at, t1);
-        const __m512i high = _mm512_permutex2var_epi32(t2, at, t3);
-        const __m512i index = _mm512_mask_blend_epi32(_mm512_test_epi32_mask(at, upper_half), low, high);
-        const uint32_t stored = std::min(n - done, 16u);
-        if (slot + 16 <= cell_end)
-          _mm512_storeu_si512(indices + slot, index);
-        else
-          _mm512_mask_storeu_epi32(indices + slot, first_lanes_avx512(stored), index);
-        slot += stored;
-        done += 16;
-      } while (done < n);
-    }
-  }
-}
-#endif
-
-struct Kernels {
-  KeyKernel keys;
-  MaskKernel masks;
-  DecodeKernel decode;
-};
 
 // USPH_SIMD=portable|avx2|avx512f caps the instruction set, so tests cover every path on any
 // machine that has the best one.
@@ -769,16 +242,12 @@ bool has_avx2() {
   return false;
 #endif
 }
-
-Kernels select_kernels(unsigned dimension) {
-  const bool three = dimension == 3;
+ListKernels select_kernels(unsigned dimension) {
 #ifdef USPH_NSEARCH_X86
-  if (has_avx512())
-    return {keys_avx512, three ? cell_masks_avx512<3> : cell_masks_avx512<2>,
-            has_vbmi2() ? decode_vbmi2 : decode_avx512};
-  if (has_avx2()) return {keys_portable, three ? cell_masks_avx2<3> : cell_masks_avx2<2>, decode_portable};
+  if (has_avx512()) return avx512_list_kernels(dimension, has_vbmi2());
+  if (has_avx2()) return avx2_list_kernels(dimension);
 #endif
-  return {keys_portable, three ? cell_masks_portable<3> : cell_masks_portable<2>, decode_portable};
+  return portable_list_kernels(dimension);
 }
 
 // Exclusive prefix sum of counts[1..n] in place (counts[0] = 0); throws when it overflows.
@@ -1303,365 +772,15 @@ void NeighborSearch::remap_to_input_order(uint32_t count) {
 namespace usph::engine {
 namespace {
 
-struct CellBounds {
-  float lo[3], hi[3];
-};
-
-CellBounds cell_box(const PositionArrays& p, uint32_t begin, uint32_t end) {
-  CellBounds b{{kInfinity, kInfinity, kInfinity}, {-kInfinity, -kInfinity, -kInfinity}};
-  const float* axes[3] = {p.x, p.y, p.z};
-  for (int a = 0; a < (p.z ? 3 : 2); ++a)
-    for (uint32_t i = begin; i < end; ++i) {
-      b.lo[a] = std::min(b.lo[a], axes[a][i]);
-      b.hi[a] = std::max(b.hi[a], axes[a][i]);
-    }
-  if (!p.z) b.lo[2] = b.hi[2] = 0.0f;
-  return b;
-}
-
-// Squared distance from x to [lo, hi] along one axis, as max(lo - x, x - hi, 0)^2.
-inline float axis_gap(float x, float lo, float hi) {
-  const float g = std::max(std::max(lo - x, x - hi), 0.0f);
-  return g * g;
-}
-
-// The box moved by -shift (when given): candidates shifted by +shift are within the radius of
-// the box exactly when they are within the radius of this one.
-CellBounds shifted(CellBounds b, const float* shift) {
-  if (shift)
-    for (int a = 0; a < 3; ++a) {
-      b.lo[a] -= shift[a];
-      b.hi[a] -= shift[a];
-    }
-  return b;
-}
-
-// Masks of one cell's ranges: bit k of word t of a range: candidate begin + 16 t + k is within
-// the radius of the box of particles [first, end) (moved by -box_shift, when given: the ranges
-// are of one periodic image). Returns the number of set bits.
-using PruneKernel = uint32_t (*)(const PositionArrays& p, const IndexRange* ranges, uint32_t range_count,
-                                 uint32_t first, uint32_t end, float r2, uint16_t* masks, const float* box_shift);
-using PackKernel = void (*)(const IndexRange* ranges, uint32_t range_count, const uint16_t* masks,
-                            const NeighborSearch::PackSource* sources, uint32_t source_count, uint32_t particles,
-                            uint32_t* const* columns, uint32_t at);
-// The particle index of each candidate within the radius, in order (exactly, no spill).
-using IndexKernel = void (*)(const IndexRange* ranges, uint32_t range_count, const uint16_t* masks, uint32_t* index);
-
-void index_portable(const IndexRange* ranges, uint32_t range_count, const uint16_t* masks, uint32_t* index) {
-  for (uint32_t r = 0; r < range_count; ++r)
-    for (uint32_t t = 0, n = ranges[r].end - ranges[r].begin; t < n; t += 16)
-      for (uint32_t bits = *masks++; bits != 0; bits &= bits - 1)
-        *index++ = ranges[r].begin + t + static_cast<uint32_t>(std::countr_zero(bits));
-}
-
-uint32_t prune_portable(const PositionArrays& p, const IndexRange* ranges, uint32_t range_count, uint32_t first,
-                        uint32_t end, float r2, uint16_t* masks, const float* box_shift) {
-  const CellBounds box = shifted(cell_box(p, first, end), box_shift);
-  uint32_t kept = 0;
-  for (uint32_t r = 0; r < range_count; ++r) {
-    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
-    for (uint32_t t = 0; t < n; t += 16) {
-      uint32_t bits = 0;
-      for (uint32_t k = 0; k < 16 && t + k < n; ++k) {
-        const uint32_t j = begin + t + k;
-        float d2 = axis_gap(p.x[j], box.lo[0], box.hi[0]) + axis_gap(p.y[j], box.lo[1], box.hi[1]);
-        if (p.z) d2 += axis_gap(p.z[j], box.lo[2], box.hi[2]);
-        bits |= uint32_t{d2 < r2} << k;
-      }
-      *masks++ = static_cast<uint16_t>(bits);
-      kept += static_cast<uint32_t>(std::popcount(bits));
-    }
-  }
-  return kept;
-}
-
-void pack_portable(const IndexRange* ranges, uint32_t range_count, const uint16_t* masks,
-                   const NeighborSearch::PackSource* sources, uint32_t source_count, uint32_t /*particles*/,
-                   uint32_t* const* columns, uint32_t at) {
-  for (uint32_t r = 0; r < range_count; ++r) {
-    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
-    for (uint32_t t = 0; t < n; t += 16) {
-      for (uint32_t bits = *masks++; bits != 0; bits &= bits - 1) {
-        const uint32_t j = begin + t + static_cast<uint32_t>(std::countr_zero(bits));
-        for (uint32_t s = 0; s < source_count; ++s)
-          columns[s][at] = sources[s].data ? static_cast<const uint32_t*>(sources[s].data)[j] : sources[s].value;
-        ++at;
-      }
-    }
-  }
-}
-
-#ifdef USPH_NSEARCH_X86
-__attribute__((target("avx512f"))) inline __m512 gap2_avx512(__m512 x, float lo, float hi) {
-  const __m512 g = _mm512_max_ps(_mm512_max_ps(_mm512_sub_ps(_mm512_set1_ps(lo), x), _mm512_sub_ps(x, _mm512_set1_ps(hi))),
-                                 _mm512_setzero_ps());
-  return _mm512_mul_ps(g, g);
-}
-
-// The box of the cell's particles, 16 at a time (NaN skipped, as by std::min and max).
-__attribute__((target("avx512f"))) CellBounds cell_box_avx512(const PositionArrays& p, uint32_t first, uint32_t end) {
-  CellBounds b;
-  const float* axes[3] = {p.x, p.y, p.z};
-  for (int a = 0; a < 3; ++a) {
-    if (!axes[a]) {
-      b.lo[a] = b.hi[a] = 0.0f;
-      continue;
-    }
-    __m512 lo = _mm512_set1_ps(kInfinity), hi = _mm512_set1_ps(-kInfinity);
-    for (uint32_t i = first; i < end; i += 16) {
-      const __mmask16 lanes = first_lanes_avx512(end - i);
-      const __m512 v = _mm512_maskz_loadu_ps(lanes, axes[a] + i);
-      lo = _mm512_mask_min_ps(lo, lanes, v, lo);
-      hi = _mm512_mask_max_ps(hi, lanes, v, hi);
-    }
-    b.lo[a] = _mm512_reduce_min_ps(lo);
-    b.hi[a] = _mm512_reduce_max_ps(hi);
-  }
-  return b;
-}
-
-__attribute__((target("avx512f,popcnt"))) uint32_t prune_avx512(const PositionArrays& p, const IndexRange* ranges,
-                                                                uint32_t range_count, uint32_t first, uint32_t end,
-                                                                float r2, uint16_t* masks, const float* box_shift) {
-  const CellBounds box = shifted(cell_box_avx512(p, first, end), box_shift);
-  uint32_t kept = 0;
-  const __m512 limit = _mm512_set1_ps(r2);
-  for (uint32_t r = 0; r < range_count; ++r) {
-    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
-    for (uint32_t t = 0; t < n; t += 16) {
-      const __mmask16 lanes = first_lanes_avx512(n - t);
-      const __m512 x = _mm512_maskz_loadu_ps(lanes, p.x + begin + t);
-      const __m512 y = _mm512_maskz_loadu_ps(lanes, p.y + begin + t);
-      __m512 d2 = _mm512_add_ps(gap2_avx512(x, box.lo[0], box.hi[0]), gap2_avx512(y, box.lo[1], box.hi[1]));
-      if (p.z) d2 = _mm512_add_ps(d2, gap2_avx512(_mm512_maskz_loadu_ps(lanes, p.z + begin + t), box.lo[2], box.hi[2]));
-      const __mmask16 bits = _mm512_mask_cmp_ps_mask(lanes, d2, limit, _CMP_LT_OQ);
-      *masks++ = static_cast<uint16_t>(bits);
-      kept += static_cast<uint32_t>(__builtin_popcount(bits));
-    }
-  }
-  return kept;
-}
-
-#endif
-
-// Up to four sources in one sweep over the cell's chunks: the mask, its count and the loop
-// are shared. Constant sources (no data) are filled by the caller's padding pass instead.
-template <uint32_t kCount>
-__attribute__((target("avx512f,popcnt"))) inline void pack_group_avx512(const IndexRange* ranges,
-                                                                       uint32_t range_count, const uint16_t* masks,
-                                                                       const uint32_t* const* data,
-                                                                       uint32_t* const* out_columns, uint32_t particles,
-                                                                       uint32_t at) {
-  for (uint32_t r = 0; r < range_count; ++r) {
-    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
-    for (uint32_t t = 0; t < n; t += 16) {
-      const __mmask16 bits = *masks++;
-      if (bits == 0) continue;
-      const uint32_t j = begin + t;
-      if (j + 16 <= particles) {
-        for (uint32_t s = 0; s < kCount; ++s)
-          _mm512_storeu_si512(out_columns[s] + at, _mm512_maskz_compress_epi32(bits, _mm512_loadu_si512(data[s] + j)));
-      } else {
-        for (uint32_t s = 0; s < kCount; ++s)
-          _mm512_storeu_si512(out_columns[s] + at,
-                              _mm512_maskz_compress_epi32(bits, _mm512_maskz_loadu_epi32(bits, data[s] + j)));
-      }
-      at += static_cast<uint32_t>(__builtin_popcount(bits));
-    }
-  }
-}
-
-__attribute__((target("avx512f,popcnt"))) void pack_avx512(const IndexRange* ranges, uint32_t range_count,
-                                                            const uint16_t* masks,
-                                                            const NeighborSearch::PackSource* sources,
-                                                            uint32_t source_count, uint32_t particles,
-                                                            uint32_t* const* columns, uint32_t at) {
-  const uint32_t* data[6];
-  uint32_t* out[6];
-  uint32_t count = 0;
-  const auto flush = [&] {
-    switch (count) {
-      case 1: pack_group_avx512<1>(ranges, range_count, masks, data, out, particles, at); break;
-      case 2: pack_group_avx512<2>(ranges, range_count, masks, data, out, particles, at); break;
-      case 3: pack_group_avx512<3>(ranges, range_count, masks, data, out, particles, at); break;
-      case 4: pack_group_avx512<4>(ranges, range_count, masks, data, out, particles, at); break;
-      case 5: pack_group_avx512<5>(ranges, range_count, masks, data, out, particles, at); break;
-      case 6: pack_group_avx512<6>(ranges, range_count, masks, data, out, particles, at); break;
-      default: break;
-    }
-    count = 0;
-  };
-  constexpr uint32_t group = 6;
-  uint32_t with_data = 0;
-  for (uint32_t s = 0; s < source_count; ++s) with_data += sources[s].data != nullptr;
-  const uint32_t groups = (with_data + group - 1) / group;
-  const uint32_t per_group = groups ? (with_data + groups - 1) / groups : 0;  // balanced: 11 -> 6 + 5
-  for (uint32_t s = 0; s < source_count; ++s) {
-    if (!sources[s].data) continue;
-    data[count] = static_cast<const uint32_t*>(sources[s].data);
-    out[count++] = columns[s];
-    if (count == per_group) flush();
-  }
-  flush();
-}
-
-__attribute__((target("avx512f,popcnt"))) void index_avx512(const IndexRange* ranges, uint32_t range_count,
-                                                             const uint16_t* masks, uint32_t* index) {
-  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  for (uint32_t r = 0; r < range_count; ++r) {
-    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
-    for (uint32_t t = 0; t < n; t += 16) {
-      const __mmask16 bits = *masks++;
-      const auto count = static_cast<uint32_t>(__builtin_popcount(bits));
-      const __m512i packed = _mm512_maskz_compress_epi32(bits, _mm512_add_epi32(_mm512_set1_epi32(int(begin + t)), lane));
-      _mm512_mask_storeu_epi32(index, first_lanes_avx512(count), packed);
-      index += count;
-    }
-  }
-}
-
-#ifdef USPH_NSEARCH_X86
-// -- AVX2: 8 lanes; compress by a permutation per 8-bit mask (the positions of its set bits,
-// 3 bits each).
-constexpr auto kCompress8 = [] {
-  std::array<uint32_t, 256> table{};
-  for (uint32_t m = 0; m < 256; ++m) {
-    uint32_t packed = 0, k = 0;
-    for (uint32_t b = 0; b < 8; ++b)
-      if (m >> b & 1) packed |= b << (4 * k++);
-    table[m] = packed;
-  }
-  return table;
-}();
-
-__attribute__((target("avx2"))) inline __m256i compress_permutation(uint32_t m) {
-  const __m256i shifts = _mm256_setr_epi32(0, 4, 8, 12, 16, 20, 24, 28);
-  return _mm256_and_si256(_mm256_srlv_epi32(_mm256_set1_epi32(int(kCompress8[m])), shifts), _mm256_set1_epi32(7));
-}
-
-__attribute__((target("avx2"))) inline __m256i first_lanes_avx2(uint32_t n) {
-  return _mm256_cmpgt_epi32(_mm256_set1_epi32(int(std::min(n, 8u))), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
-}
-
-__attribute__((target("avx2"))) inline __m256 gap2_avx2(__m256 x, float lo, float hi) {
-  const __m256 g = _mm256_max_ps(_mm256_max_ps(_mm256_sub_ps(_mm256_set1_ps(lo), x), _mm256_sub_ps(x, _mm256_set1_ps(hi))),
-                                 _mm256_setzero_ps());
-  return _mm256_mul_ps(g, g);
-}
-
-__attribute__((target("avx2,popcnt"))) uint32_t prune_avx2(const PositionArrays& p, const IndexRange* ranges,
-                                                          uint32_t range_count, uint32_t first, uint32_t end, float r2,
-                                                          uint16_t* masks, const float* box_shift) {
-  const CellBounds box = shifted(cell_box(p, first, end), box_shift);
-  const __m256 limit = _mm256_set1_ps(r2);
-  uint32_t kept = 0;
-  for (uint32_t r = 0; r < range_count; ++r) {
-    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
-    for (uint32_t t = 0; t < n; t += 16) {
-      uint32_t bits = 0;
-      for (uint32_t half = 0; half < 16 && t + half < n; half += 8) {
-        const uint32_t j = begin + t + half;
-        const __m256i lanes = first_lanes_avx2(n - t - half);
-        const __m256 x = _mm256_maskload_ps(p.x + j, lanes), y = _mm256_maskload_ps(p.y + j, lanes);
-        __m256 d2 = _mm256_add_ps(gap2_avx2(x, box.lo[0], box.hi[0]), gap2_avx2(y, box.lo[1], box.hi[1]));
-        if (p.z) d2 = _mm256_add_ps(d2, gap2_avx2(_mm256_maskload_ps(p.z + j, lanes), box.lo[2], box.hi[2]));
-        const __m256 inside = _mm256_and_ps(_mm256_cmp_ps(d2, limit, _CMP_LT_OQ), _mm256_castsi256_ps(lanes));
-        bits |= static_cast<uint32_t>(_mm256_movemask_ps(inside)) << half;
-      }
-      *masks++ = static_cast<uint16_t>(bits);
-      kept += static_cast<uint32_t>(__builtin_popcount(bits));
-    }
-  }
-  return kept;
-}
-
-__attribute__((target("avx2,popcnt"))) void index_avx2(const IndexRange* ranges, uint32_t range_count,
-                                                      const uint16_t* masks, uint32_t* index) {
-  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-  for (uint32_t r = 0; r < range_count; ++r) {
-    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
-    for (uint32_t t = 0; t < n; t += 16) {
-      const uint32_t bits = *masks++;
-      for (uint32_t half = 0; half < 16; half += 8) {
-        const uint32_t m = bits >> half & 0xff;
-        const auto count = static_cast<uint32_t>(__builtin_popcount(m));
-        const __m256i indices = _mm256_add_epi32(_mm256_set1_epi32(int(begin + t + half)), lane);
-        _mm256_maskstore_epi32(reinterpret_cast<int*>(index), first_lanes_avx2(count),
-                               _mm256_permutevar8x32_epi32(indices, compress_permutation(m)));
-        index += count;
-      }
-    }
-  }
-}
-
-template <uint32_t kCount>
-__attribute__((target("avx2,popcnt"))) inline void pack_group_avx2(const IndexRange* ranges, uint32_t range_count,
-                                                                  const uint16_t* masks, const uint32_t* const* data,
-                                                                  uint32_t* const* out_columns, uint32_t particles,
-                                                                  uint32_t at) {
-  for (uint32_t r = 0; r < range_count; ++r) {
-    const uint32_t begin = ranges[r].begin, n = ranges[r].end - begin;
-    for (uint32_t t = 0; t < n; t += 16) {
-      const uint32_t bits = *masks++;
-      if (bits == 0) continue;
-      for (uint32_t half = 0; half < 16; half += 8) {
-        const uint32_t m = bits >> half & 0xff;
-        if (m == 0) continue;
-        const uint32_t j = begin + t + half;
-        const __m256i permutation = compress_permutation(m);
-        const bool inside = j + 8 <= particles;
-        const __m256i lanes = inside ? _mm256_set1_epi32(-1) : first_lanes_avx2(particles - j);
-        for (uint32_t s = 0; s < kCount; ++s) {
-          const __m256i v = inside ? _mm256_loadu_si256(reinterpret_cast<const __m256i*>(data[s] + j))
-                                   : _mm256_maskload_epi32(reinterpret_cast<const int*>(data[s] + j), lanes);
-          _mm256_storeu_si256(reinterpret_cast<__m256i*>(out_columns[s] + at), _mm256_permutevar8x32_epi32(v, permutation));
-        }
-        at += static_cast<uint32_t>(__builtin_popcount(m));
-      }
-    }
-  }
-}
-
-__attribute__((target("avx2,popcnt"))) void pack_avx2(const IndexRange* ranges, uint32_t range_count,
-                                                     const uint16_t* masks, const NeighborSearch::PackSource* sources,
-                                                     uint32_t source_count, uint32_t particles,
-                                                     uint32_t* const* columns, uint32_t at) {
-  const uint32_t* data[4];
-  uint32_t* out[4];
-  uint32_t count = 0;
-  const auto flush = [&] {
-    switch (count) {
-      case 1: pack_group_avx2<1>(ranges, range_count, masks, data, out, particles, at); break;
-      case 2: pack_group_avx2<2>(ranges, range_count, masks, data, out, particles, at); break;
-      case 3: pack_group_avx2<3>(ranges, range_count, masks, data, out, particles, at); break;
-      case 4: pack_group_avx2<4>(ranges, range_count, masks, data, out, particles, at); break;
-      default: break;
-    }
-    count = 0;
-  };
-  for (uint32_t s = 0; s < source_count; ++s) {
-    if (!sources[s].data) continue;
-    data[count] = static_cast<const uint32_t*>(sources[s].data);
-    out[count++] = columns[s];
-    if (count == 4) flush();
-  }
-  flush();
-}
-#endif
+using namespace nsearch;
 
 // The cells' kernels for the instruction set USPH_SIMD and the processor allow.
-struct CellKernels {
-  PruneKernel prune;
-  IndexKernel index;
-  PackKernel pack;
-};
-
 CellKernels select_cell_kernels() {
 #ifdef USPH_NSEARCH_X86
-  if (has_avx512()) return {prune_avx512, index_avx512, pack_avx512};
-  if (has_avx2()) return {prune_avx2, index_avx2, pack_avx2};
+  if (has_avx512()) return avx512_cell_kernels();
+  if (has_avx2()) return avx2_cell_kernels();
 #endif
-  return {prune_portable, index_portable, pack_portable};
+  return portable_cell_kernels();
 }
 
 }  // namespace
@@ -1769,11 +888,7 @@ void NeighborSearch::compute_prune_masks(const PositionArrays& p, float radius, 
   cell_index_.resize(std::size_t{slot} + 2 * kCandidatePadding);
   uint32_t* const indices = align_to_vector(cell_index_.data());  // slots start 64-byte aligned
   cell_index_offset_ = static_cast<uint32_t>(indices - cell_index_.data());
-#ifdef USPH_NSEARCH_X86
   const IndexKernel index = select_cell_kernels().index;
-#else
-  const IndexKernel index = index_portable;
-#endif
   tbb::parallel_for(tbb::blocked_range<uint32_t>(0, cells, kCellGrain), [&](const tbb::blocked_range<uint32_t>& r) {
     for (uint32_t c = r.begin(); c < r.end(); ++c) {
       uint32_t* out = indices + cell_slot_[c];
@@ -1820,9 +935,11 @@ NeighborSearch::PackedCells NeighborSearch::pack(uint32_t first, uint32_t last, 
     index = copy;
   }
 #ifdef USPH_NSEARCH_X86
-  const PackKernel kernel = pack_level_ == 2 ? pack_avx512 : pack_level_ == 1 ? pack_avx2 : pack_portable;
+  const PackKernel kernel = pack_level_ == 2   ? avx512_cell_kernels().pack
+                            : pack_level_ == 1 ? avx2_cell_kernels().pack
+                                               : portable_cell_kernels().pack;
 #else
-  const PackKernel kernel = pack_portable;
+  const PackKernel kernel = portable_cell_kernels().pack;
 #endif
   const uint32_t particles = cell_positions_.count;
   for (uint32_t c = first; c < last; ++c) {
