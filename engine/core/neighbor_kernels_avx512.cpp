@@ -127,11 +127,9 @@ __attribute__((target("avx512f,avx512bw,popcnt"))) void cell_masks_avx512(const 
   }
 }
 
-// Compresses 16 candidates at a time by their mask bits: no branch per neighbor. Full-width
-// stores may spill past a list; the next store overwrites that, and the cell's last stores
-// are masked so nothing lands outside the cell's part of the output.
-__attribute__((target("avx512f,popcnt"))) void decode_avx512(const CellJob& job, const CandidateBuffers& b,
-                                                             const uint32_t* offsets, uint32_t* indices) {
+// The particle index of each candidate, in gathered order (b.index), a vector at a time; the
+// lanes past a range are overwritten by the next one.
+__attribute__((target("avx512f"))) inline void number_candidates_avx512(const CellJob& job, const CandidateBuffers& b) {
   const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
   uint32_t k = 0;
   for (uint32_t r = 0; r < job.range_count; ++r) {
@@ -141,6 +139,14 @@ __attribute__((target("avx512f,popcnt"))) void decode_avx512(const CellJob& job,
                           _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(begin + t)), lane));
     k += n;
   }
+}
+
+// Compresses 16 candidates at a time by their mask bits: no branch per neighbor. Full-width
+// stores may spill past a list; the next store overwrites that, and the cell's last stores
+// are masked so nothing lands outside the cell's part of the output.
+__attribute__((target("avx512f,popcnt"))) void decode_avx512(const CellJob& job, const CandidateBuffers& b,
+                                                             const uint32_t* offsets, uint32_t* indices) {
+  number_candidates_avx512(job, b);
   const uint32_t padded = round_up(job.candidates, kSimdWidth), words = mask_words(job.candidates);
   // Positions, not pointers: `indices` is null when no particle has a neighbor.
   const uint32_t cell_end = offsets[job.count];
@@ -167,15 +173,7 @@ __attribute__((target("avx512f,avx512bw,avx512vbmi2,popcnt"))) void decode_vbmi2
                                                                                  const CandidateBuffers& b,
                                                                                  const uint32_t* offsets,
                                                                                  uint32_t* indices) {
-  const __m512i lane = _mm512_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15);
-  uint32_t k = 0;
-  for (uint32_t r = 0; r < job.range_count; ++r) {
-    const uint32_t begin = job.ranges[r].begin, n = job.ranges[r].end - begin;
-    for (uint32_t t = 0; t < n; t += 16)
-      _mm512_storeu_si512(b.index + k + t,
-                          _mm512_add_epi32(_mm512_set1_epi32(static_cast<int>(begin + t)), lane));
-    k += n;
-  }
+  number_candidates_avx512(job, b);
   static constexpr auto kByteLanes = [] {
     std::array<uint8_t, 64> lanes{};
     for (uint8_t t = 0; t < 64; ++t) lanes[t] = t;
