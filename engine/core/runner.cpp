@@ -280,6 +280,10 @@ nlohmann::json run_statistics(const Simulation& simulation, const RunSummary& su
                       {"group", group},
                       {"thread_ms_per_step", 1e3 * simulation.pass_seconds(n) / steps}});
   }
+  // Passes of behaviors no longer active: their time while they were, over the whole run.
+  for (const auto& [name, seconds] : simulation.retired_pass_seconds())
+    passes.push_back({{"behavior", name.first}, {"pass", name.second}, {"retired", true},
+                      {"thread_ms_per_step", 1e3 * seconds / steps}});
   // The groups of the last graph (the active behaviors set them), over the steps it ran.
   const double graph_steps = std::max<double>(1, double(simulation.graph_steps()));
   json groups = json::array();

@@ -247,7 +247,7 @@ void Simulation::evaluate_behaviors() {
   // The active set changed: rebuild the graph (rare; allocation is fine here), keeping what its
   // passes have cost so far for the statistics.
   if (graph_built_)
-    for (std::size_t n = 0; n < graph_.nodes().size(); ++n) replaced_pass_seconds_[pass_key(n)] += pass_seconds_[n];
+    for (std::size_t n = 0; n < graph_.nodes().size(); ++n) replaced_pass_seconds_[pass_name(n)] += pass_seconds_[n];
   std::vector<const BehaviorType*> types;
   for (int t : active) types.push_back(&blender_->type(t));
   try {
@@ -1214,14 +1214,20 @@ void Simulation::step() {
   ++graph_steps_;
 }
 
-std::string Simulation::pass_key(std::size_t n) const {
+Simulation::PassName Simulation::pass_name(std::size_t n) const {
   const GraphNode& node = graph_.nodes()[n];
-  return node.type->id + "." + node.pass->name;
+  return {node.type->id, node.pass->name};
 }
 
 double Simulation::pass_seconds(std::size_t n) const {
-  const auto earlier = replaced_pass_seconds_.find(pass_key(n));
+  const auto earlier = replaced_pass_seconds_.find(pass_name(n));
   return pass_seconds_[n] + (earlier == replaced_pass_seconds_.end() ? 0.0 : earlier->second);
+}
+
+std::map<Simulation::PassName, double> Simulation::retired_pass_seconds() const {
+  std::map<PassName, double> retired = replaced_pass_seconds_;
+  for (std::size_t n = 0; n < graph_.nodes().size(); ++n) retired.erase(pass_name(n));
+  return retired;
 }
 
 void Simulation::reset_timings() {

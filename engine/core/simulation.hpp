@@ -26,6 +26,7 @@
 #include <optional>
 #include <stdexcept>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace usph::engine {
@@ -135,6 +136,9 @@ class Simulation {
   // Timing: per graph node, thread-seconds summed over batches; per group, wall seconds.
   // Thread time of graph node n's pass over the timed steps, graphs it ran in before a rebuild included.
   double pass_seconds(std::size_t n) const;
+  // Thread time of passes that ran only in graphs since replaced (behaviors no longer active).
+  using PassName = std::pair<std::string, std::string>;  // behavior id, pass name
+  std::map<PassName, double> retired_pass_seconds() const;
   // Wall time of the current graph's groups, over the graph_steps() it has run since it was built.
   const std::vector<double>& group_seconds() const { return group_seconds_; }
   uint64_t graph_steps() const { return graph_steps_; }
@@ -262,9 +266,9 @@ class Simulation {
   std::vector<std::size_t> iteration_stats_slot_;
   std::vector<IterationStats> iteration_stats_;
   std::vector<double> pass_seconds_;
-  std::map<std::string, double> replaced_pass_seconds_;  // by "behavior.pass": from graphs since replaced
+  std::map<PassName, double> replaced_pass_seconds_;  // from graphs since replaced
   uint64_t graph_steps_ = 0;  // timed steps of the current graph
-  std::string pass_key(std::size_t n) const;
+  PassName pass_name(std::size_t n) const;
   std::vector<double> group_seconds_;
   std::vector<int64_t> group_longest_ns_;  // per group: its longest run so far (the watchdog's history)
   // --debug: the written fields' words as the batches run so far left them, and the first batch

@@ -282,7 +282,7 @@ TEST_CASE("statistics: a graph rebuilt by a key keeps its passes' earlier time a
   auto loaded = test::load_scene(test::write_temp("rebuilt_stats.json", two_sets(R"(
     { "type": "gravity", "particles": ["a", "b"] },
     { "name": "late", "type": "probe", "tracks": [ { "particles": ["b"], "interpolation": "step",
-        "keys": [[0, 0], [0.205, 1]] } ] })")));
+        "keys": [[0, 0], [0.205, 1], [0.235, 0]] } ] })")));
   loaded.scene.fixed_step = 0.01;
   engine::Simulation sim(loaded.scene);
   const auto gravity_seconds = [&] {
@@ -303,7 +303,21 @@ TEST_CASE("statistics: a graph rebuilt by a key keeps its passes' earlier time a
   CHECK(gravity_seconds() >= before);
   // ... while the groups, which are the new graph's, count the steps it ran.
   CHECK(sim.graph_steps() == 2);
+  CHECK(sim.retired_pass_seconds().empty());
+  // The probe's key ends: its passes leave the graph, and their time is reported as retired.
+  const double with_probe = gravity_seconds();
+  sim.step();
+  sim.step();
+  CHECK(sim.graph_builds() == 3);
+  CHECK(gravity_seconds() >= with_probe);
+  const auto retired = sim.retired_pass_seconds();
+  CHECK(retired.size() == 2);  // the probe's two passes
+  for (const auto& [name, seconds] : retired) {
+    CHECK(name.first == "probe");
+    CHECK(seconds > 0.0);
+  }
   sim.reset_timings();
+  CHECK(sim.retired_pass_seconds().empty());
   CHECK(gravity_seconds() == 0.0);
   CHECK(sim.graph_steps() == 0);
 }
