@@ -37,6 +37,7 @@ set(USPH_TEST_DEFINITIONS
   USPH_TEST_ABI_1_0_HANDMADE_DIR="${CMAKE_CURRENT_BINARY_DIR}/abi_1_0/handmade"
   USPH_TEST_ABI_1_1_PLUGIN_DIR="${CMAKE_CURRENT_BINARY_DIR}/abi_1_1/plugins"
   USPH_TEST_ABI_1_1_HANDMADE_DIR="${CMAKE_CURRENT_BINARY_DIR}/abi_1_1/handmade"
+  USPH_TEST_ABI_1_4_HANDMADE_DIR="${CMAKE_CURRENT_BINARY_DIR}/abi_1_4/handmade"
   USPH_TEST_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_compile_definitions(usph_unit_tests PRIVATE ${USPH_TEST_DEFINITIONS})
 # test_cell_batches.cpp compiles the fluid's cell loops (fluid_cells.hpp and the loop file it names),
@@ -150,7 +151,9 @@ add_subdirectory(abi_1_0)
 add_subdirectory(abi_1_1)
 add_subdirectory(abi_1_2)
 add_subdirectory(abi_1_3)
-add_dependencies(usph_unit_tests cohesion_abi_1_0 number_density_abi_1_0 sized_1_0 reference_strain_abi_1_1 padding_1_1 padding_1_2)
+add_subdirectory(abi_1_4)
+add_dependencies(usph_unit_tests cohesion_abi_1_0 number_density_abi_1_0 sized_1_0 reference_strain_abi_1_1 padding_1_1 padding_1_2
+  flags_1_4 flags_1_5)
 # docs/scene-format.md against the scene reader's keys.
 target_sources(usph_unit_tests PRIVATE unit/test_scene_format.cpp)
 

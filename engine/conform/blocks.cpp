@@ -189,6 +189,7 @@ void Bench::schedule() {
 void Bench::list_columns() {
   for (int f = 0; f < initial_.field_count(); ++f) {
     const FieldInfo& info = initial_.info(f);
+    if (info.transient) continue;  // a step's scratch: what it holds between passes is the plugin's
     if (info.type == USPH_FIELD_FLOATS || info.type == USPH_FIELD_INTS) {
       const usph_field_type as = info.type == USPH_FIELD_FLOATS ? USPH_FIELD_FLOAT : USPH_FIELD_INT;
       for (uint32_t c = 0; c < info.components; ++c)

@@ -574,9 +574,11 @@ void inspect_cell_agreement(const Bench& bench, const Runs& runs, const Settings
 
 // ---- per-particle state: two steps ------------------------------------------------------------
 
+// Per-particle state: floats, ints and list fields that outlive the step (not transient ones,
+// a step's scratch).
 bool has_state_fields(const BehaviorType& type) {
   return std::any_of(type.fields.begin(), type.fields.end(), [](const FieldInfo& f) {
-    return f.type == USPH_FIELD_FLOATS || f.type == USPH_FIELD_INTS || f.type == USPH_FIELD_LIST;
+    return !f.transient && (f.type == USPH_FIELD_FLOATS || f.type == USPH_FIELD_INTS || f.type == USPH_FIELD_LIST);
   });
 }
 

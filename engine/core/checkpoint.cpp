@@ -26,10 +26,11 @@ std::vector<std::string> behavior_versions(const SceneDesc& scene) {
 }
 
 // One field's particle data, as stored: each array of it whole, except a list's entries, of
-// which only the count of each particle are kept.
+// which only the count of each particle are kept. Transient fields (a step's scratch) store nothing.
 void append_field(std::string& out, const ParticleStore& p, int f) {
   const FieldInfo& info = p.info(f);
   const std::size_t n = p.size();
+  if (info.transient) return;
   if (info.type == USPH_FIELD_LIST) {
     const int32_t* count = p.list_counts(f);
     out.append(reinterpret_cast<const char*>(count), n * 4);
@@ -46,6 +47,7 @@ void append_field(std::string& out, const ParticleStore& p, int f) {
 bool read_field(const std::string& data, std::size_t end, std::size_t& offset, ParticleStore& p, int f) {
   const FieldInfo& info = p.info(f);
   const std::size_t n = p.size();
+  if (info.transient) return true;
   const auto take = [&](void* target, std::size_t bytes) {
     if (offset + bytes > end) return false;
     if (bytes > 0) std::memcpy(target, data.data() + offset, bytes);  // no particles: target may be null

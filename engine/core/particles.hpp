@@ -22,6 +22,7 @@ struct FieldInfo {
   std::string owner;  // "engine" or the behavior id that declared it
   uint32_t components = 1;  // FLOATS, INTS, LIST: values (words) per particle or entry
   uint32_t capacity = 1;    // LIST: entries per particle
+  bool transient = false;   // ABI 1.5: a step's scratch, not moved, saved or shown (USPH_FIELD_TRANSIENT)
 };
 
 class ParticleStore {

@@ -16,9 +16,11 @@ std::string range_text(const PropertyDecl& p) {
 
 // "float", "vec3", "floats[9]", "ints[2]", "list[128 x 4]" (entries x words an entry).
 std::string field_type_text(const FieldInfo& f) {
-  if (f.type == USPH_FIELD_FLOATS || f.type == USPH_FIELD_INTS) return fmt::format("{}[{}]", to_string(f.type), f.components);
-  if (f.type == USPH_FIELD_LIST) return fmt::format("list[{} x {}]", f.capacity, f.components);
-  return to_string(f.type);
+  const std::string prefix = f.transient ? "transient " : "";
+  if (f.type == USPH_FIELD_FLOATS || f.type == USPH_FIELD_INTS)
+    return prefix + fmt::format("{}[{}]", to_string(f.type), f.components);
+  if (f.type == USPH_FIELD_LIST) return prefix + fmt::format("list[{} x {}]", f.capacity, f.components);
+  return prefix + to_string(f.type);
 }
 
 std::string accesses_text(const PassDecl& pass) {
@@ -107,7 +109,7 @@ nlohmann::json plugins_json(const Registry& registry, const std::vector<std::fil
     }
     for (const auto& f : b->fields)
       fields.push_back({{"name", f.name}, {"type", to_string(f.type)}, {"components", f.components}, {"capacity", f.capacity},
-                        {"initial", f.initial_value}, {"unit", f.unit}, {"doc", f.doc}});
+                        {"transient", f.transient}, {"initial", f.initial_value}, {"unit", f.unit}, {"doc", f.doc}});
     for (const auto& pass : b->passes) {
       json accesses = json::array();
       for (const auto& a : pass.accesses) accesses.push_back({{"field", a.field}, {"access", to_string(a.access)}});

@@ -46,6 +46,7 @@ std::vector<Column> columns_of(const ParticleStore& particles) {
   std::vector<Column> columns;
   for (int f = 0; f < particles.field_count(); ++f) {
     const FieldInfo& info = particles.info(f);
+    if (info.transient) continue;  // a step's scratch
     if (info.type == USPH_FIELD_FLOATS || info.type == USPH_FIELD_INTS || info.type == USPH_FIELD_LIST) {
       add_state_columns(particles, f, columns);
       continue;

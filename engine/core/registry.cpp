@@ -122,7 +122,7 @@ PropertyDecl read_property(const usph_property_decl& declared, const std::string
   return d;
 }
 
-FieldInfo read_field(const usph_field_decl& declared, const std::string& where, const std::string& owner) {
+FieldInfo read_field(const usph_field_decl& declared, uint32_t abi_minor, const std::string& where, const std::string& owner) {
   const usph_field_decl f = read_struct(declared, "field", where);
   FieldInfo info;
   info.name = text(f.name);
@@ -138,6 +138,11 @@ FieldInfo read_field(const usph_field_decl& declared, const std::string& where, 
            to_string(info.type));
   if (info.type == USPH_FIELD_LIST && (info.capacity < 1 || info.capacity > 256))
     refuse(LoadRule::types, "{}: list field '{}' has capacity {}; a list holds 1 to 256 entries", where, info.name, f.capacity);
+  // 1.5 members may sit in a 1.4 struct's tail padding: read only from plugins of 1.5 on.
+  const uint32_t flags = abi_minor >= 5 ? f.flags : 0;
+  if (flags & ~USPH_FIELD_TRANSIENT)
+    refuse(LoadRule::types, "{}: field '{}' has unknown flags 0x{:x}", where, info.name, flags & ~USPH_FIELD_TRANSIENT);
+  info.transient = (flags & USPH_FIELD_TRANSIENT) != 0;
   info.initial_value = f.initial_value;
   info.unit = text(f.unit);
   info.doc = text(f.doc);
@@ -359,7 +364,7 @@ std::shared_ptr<BehaviorType> read_behavior(const usph_behavior_decl& declared, 
   if (type->version.empty()) refuse(LoadRule::version, "{}: no version", at);
   type->doc = text(b.doc);
   for (uint32_t k = 0; k < b.property_count; ++k) type->properties.push_back(read_property(element(b.properties, k), at));
-  for (uint32_t k = 0; k < b.field_count; ++k) type->fields.push_back(read_field(element(b.fields, k), at, type->id));
+  for (uint32_t k = 0; k < b.field_count; ++k) type->fields.push_back(read_field(element(b.fields, k), abi_minor, at, type->id));
   for (uint32_t k = 0; k < b.pass_count; ++k) type->passes.push_back(read_pass(element(b.passes, k), at));
   require_unique(type->properties, at, "property");
   require_unique(type->fields, at, "field");
@@ -412,12 +417,14 @@ std::string field_declaration(const FieldInfo& f, const BehaviorType& type) {
   std::string shape = to_string(f.type);
   if (f.type == USPH_FIELD_FLOATS || f.type == USPH_FIELD_INTS) shape += fmt::format(" of {}", f.components);
   if (f.type == USPH_FIELD_LIST) shape += fmt::format(" of {} x {}", f.capacity, f.components);
+  if (f.transient) shape = "transient " + shape;
   return fmt::format("{} in '{}' by behavior '{}' (plugin '{}', {})", shape, f.unit, type.id, type.plugin ? type.plugin->name : "?",
                      type.plugin ? type.plugin->file.string() : "?");
 }
 
 bool same_declaration(const FieldInfo& a, const FieldInfo& b) {
-  return a.type == b.type && a.unit == b.unit && a.components == b.components && a.capacity == b.capacity;
+  return a.type == b.type && a.unit == b.unit && a.components == b.components && a.capacity == b.capacity &&
+         a.transient == b.transient;
 }
 
 }  // namespace

@@ -206,7 +206,8 @@ void Simulation::prepare() {
 }
 
 // The re-sort at the start of a step need not move what that step zeroes before anything reads
-// it: the acceleration and the accumulated shared fields (wall_volume, ...). Those are the
+// it: the acceleration and the accumulated shared fields (wall_volume, ...), and transient
+// fields, which passes write before they read them within a step. Those are the
 // accumulated fields that stay safe if the next graph no longer accumulates them: a shared
 // field no active behavior writes goes back to its initial value. A behavior's own accumulated
 // field keeps what it last accumulated when the behavior goes inactive, so it is moved.
@@ -217,6 +218,8 @@ void Simulation::mark_recomputed_fields() {
                                     [&](const SharedField& f) { return particles_.find(f.name) == field; });
     if (field == acceleration_ || shared) recomputed.push_back(field);
   }
+  for (int field = 0; field < particles_.field_count(); ++field)
+    if (particles_.info(field).transient) recomputed.push_back(field);  // a step's scratch
   particles_.set_recomputed(recomputed);
 }
 

@@ -209,6 +209,10 @@ void initialize_set_particles(const SceneDesc& scene, std::size_t k, ParticleSto
     if (field < 0 || name == USPH_FIELD_ID || name == USPH_FIELD_SET)
       throw std::invalid_argument(fmt::format("{}:{}/fields/{}: no field '{}' on these particles (fields come from the engine and the scene's behaviors)",
                                               scene.file.string(), set.pointer, name, name));
+    if (particles.info(field).transient)
+      throw std::invalid_argument(fmt::format("{}:{}/fields/{}: field '{}' is transient (scratch its behavior writes and "
+                                              "reads within each step); a set cannot give it values",
+                                              scene.file.string(), set.pointer, name, name));
     const usph_field_type type = particles.info(field).type;
     if (type == USPH_FIELD_FLOATS || type == USPH_FIELD_INTS || type == USPH_FIELD_LIST)
       throw std::invalid_argument(fmt::format("{}:{}/fields/{}: field '{}' is per-particle state of type {}, which its behavior "

@@ -13,14 +13,17 @@
 //           m_i sum_j W over this fluid's particles, rho0_i V_j W over the rest — walls,
 //           solids, particles of other behaviors, Akinci et al. 2012 — and rho0_i wall_volume
 //           from volume maps such as box_walls, all over the rest lattice's kernel sum S, so the
-//           rest lattice has the rest density) and the factor beta_i = S G / D_i (below);
-//           then the divergence solve on v^n: rounds until the mean compressive density rate
+//           rest lattice has the rest density) and the factor beta_i = S G / D_i (below), with
+//           each particle's neighbor records: the kernel gradients the rounds of both solves
+//           reuse (dfsph_records.hpp, transient fields, ABI 1.5: positions do not move while
+//           the solves iterate); then the divergence solve on v^n: rounds until the mean compressive density rate
 //           dt (Drho/Dt)+ / rho0 is below divergence_tolerance.
 //   FORCE   laminar viscosity (the fluid's Morris term, with the fluid's lattice factor).
 //   UPDATE  after the engine's v* = v + dt a: the density solve, rounds until the mean predicted
 //           compression (rho_i + dt Drho/Dt - rho0)+ / rho0 is below tolerance; then the engine
 //           moves the particles with the corrected velocity.
-// Each solve round is two cell-batch passes: "error" computes each particle's density rate from
+// Every neighbor pass takes neighbor lists (the records follow their order). Each solve round
+// is two passes over the records: "error" computes each particle's density rate from
 // the solver's velocities and the stiffness k_i (= kappa_i / rho_i, p_i = k_i rho_i^2);
 // "correct" applies v_i -= (dt / G) B_i [sum_j m_j (k_i + k_j) grad W_ij + 2 rho0_i k_i grad V_i]
 // (solids and walls push with the particle's own stiffness mirrored, as the fluid's pressure
@@ -45,7 +48,7 @@
 // rests 4% short of its pressure slope (1.8% without). Relaxed Jacobi rounds that move the
 // pressure both ways (IISPH's 0.5) hold a column from the full last pressure with a third fewer
 // rounds (2D dam break), but leave its time-averaged pressure 6% short of rho0 g per metre.
-#include "dfsph_cells.hpp"
+#include "dfsph_records.hpp"
 
 #include <usph/kernels.hpp>
 #include <usph/sdk.hpp>
@@ -65,6 +68,14 @@ constexpr const char* kSolverVelocity = "dfsph_velocity";
 constexpr const char* kStart = "dfsph_start";
 constexpr const char* kExtrapolation = "dfsph_extrapolation";             // B: xx, yy, zz
 constexpr const char* kExtrapolationCross = "dfsph_extrapolation_cross";  // B: xy, xz, yz
+// Transient (the step's, dfsph_records.hpp): the neighbor records, where each particle's start,
+// their sums, and the rows of four the records' loops read by neighbor index.
+constexpr const char* kRecordPool = "dfsph_record_pool";
+constexpr const char* kRecordStart = "dfsph_record_start";
+constexpr const char* kRecordSums = "dfsph_record_sums";
+constexpr const char* kPositionMass = "dfsph_position_mass";
+constexpr const char* kRoundVelocity = "dfsph_round_velocity";
+constexpr const char* kMassStiffness = "dfsph_mass_stiffness";
 // Particles whose summation density is below this share of the rest density have a deficient
 // neighborhood (the free surface): the divergence solve leaves their expansion and compression
 // to the density solve, as Bender & Koschier skip particles with too few neighbors.
@@ -79,58 +90,9 @@ Lattice lattice_of(const usph::Pass& pass) {
   return {1.0f / sums.density, 1.0f / sums.gradient, sums.density * sums.gradient};
 }
 
-// The candidate slots of a particle's cell (cell batches), which the vector sums of
-// dfsph_cells.hpp take; empty with neighbor lists.
-struct Slots {
-  uint32_t first = 0, last = 0;
-  bool cells = false;
-};
-
-// Calls f(i, slots, visit) for each particle i of the batch the behavior is on. With cell
-// batches the pass sums over slots with the vector paths; with neighbor lists visit(body)
-// calls body(j) for each of i's neighbors, a particle index (i not among them).
-template <class F>
-void for_each_own(const usph::Pass& pass, F&& f) {
-  if (pass.cell_count() > 0) {
-    const auto none = [](auto&&) {};
-    for (uint32_t c = 0; c < pass.cell_count(); ++c) {
-      const usph::Cell cell = pass.cell(c);
-      const Slots slots{cell.candidate_begin, cell.candidate_end, true};
-      for (uint32_t i = cell.begin; i < cell.end; ++i)
-        if (pass.weight(i) != 0.0f) f(i, slots, none);
-    }
-    return;
-  }
-  for (uint32_t i = pass.begin(); i < pass.end(); ++i)
-    if (pass.weight(i) != 0.0f)
-      f(i, Slots{}, [&](auto&& body) {
-        for (const uint32_t j : pass.neighbors(i)) body(j);
-      });
-}
-
 usph_dfsph::KernelSpec kernel_spec(const usph::Pass& pass) {
   return {pass.kernel_type(), pass.support_radius(), pass.dimension()};
 }
-
-// The neighbors' values of fields read from neighbors, by what for_each_own's visit hands out.
-struct Columns {
-  const usph::Pass& pass;
-  bool cells = pass.cell_count() > 0;
-  usph::Vec3ReadView vec3(const char* name) const {
-    return cells ? pass.candidates_vec3(name) : pass.read_vec3(name);
-  }
-  const float* scalar(const char* name) const { return cells ? pass.candidates(name) : pass.read(name).data; }
-  usph::PropertyView<float> weight() const {
-    return cells ? usph::PropertyView<float>{pass.candidate_weights(), 1} : pass.weights();
-  }
-  // The particle index of j (for blended properties).
-  uint32_t index(uint32_t j) const { return cells ? pass.candidate_indices()[j] : j; }
-  // The columns every sum reads, for the vector paths.
-  usph_dfsph::Candidates candidates() const {
-    const usph::Vec3ReadView x = vec3(USPH_FIELD_POSITION);
-    return {x.x, x.y, x.z, weight().data, scalar(USPH_FIELD_VOLUME)};
-  }
-};
 
 // ---- the walls' pressure extrapolation ---------------------------------------------------------
 
@@ -220,87 +182,129 @@ void extrapolation_pass(const usph::Pass& pass) {
 // ---- STATE: mass, density and the solver's factor ------------------------------------------
 
 void mass(const usph::Pass& pass) {
+  const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto volume = pass.read(USPH_FIELD_VOLUME);
   const auto m = pass.write(USPH_FIELD_MASS);
+  const usph::RowsView<float> position_mass = pass.write_floats(kPositionMass);
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
-  for (uint32_t i = pass.begin(); i < pass.end(); ++i)
-    if (pass.weight(i) != 0.0f) m[i] = rho0[i] * volume[i];
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+    if (pass.weight(i) == 0.0f) continue;
+    m[i] = rho0[i] * volume[i];
+    float* row = position_mass[i];
+    row[0] = x.x[i], row[1] = x.y[i], row[2] = x.z[i], row[3] = m[i];
+  }
 }
 
+// Summation density (the fluid's number-density form), the solver's factor, and each
+// particle's neighbor records with their sums (dfsph_records.hpp), from its neighbor list, for
+// the solves' rounds. Solid and wall neighbors get a record of 0 and enter through the sums.
 void density(const usph::Pass& pass) {
+  using usph_dfsph::Sum;
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto m = pass.read(USPH_FIELD_MASS);
+  const auto volume = pass.read(USPH_FIELD_VOLUME);
   const auto wall = pass.read(USPH_FIELD_WALL_VOLUME);
   const auto wall_gradient = pass.read_vec3(USPH_FIELD_WALL_GRADIENT);
+  const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
+  const auto weight = pass.weights();
+  const Extrapolations extrapolation(pass.read_vec3(kExtrapolation), pass.read_vec3(kExtrapolationCross));
   const auto rho = pass.write(kDensity);
   const auto factor = pass.write(kFactor);
-  const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
-  const Columns columns{pass};
-  const Extrapolations own(pass.read_vec3(kExtrapolation), pass.read_vec3(kExtrapolationCross));
-  const Extrapolations neighbor(columns.vec3(kExtrapolation), columns.vec3(kExtrapolationCross));
-  const auto cx = columns.vec3(USPH_FIELD_POSITION);
-  const float* cm = columns.scalar(USPH_FIELD_MASS);
-  const float* cvolume = columns.scalar(USPH_FIELD_VOLUME);
-  const auto cweight = columns.weight();
-  usph_dfsph::Candidates candidates = columns.candidates();
-  candidates.mass = cm;
-  candidates.bxx = neighbor.diagonal.x, candidates.byy = neighbor.diagonal.y, candidates.bzz = neighbor.diagonal.z;
-  candidates.bxy = neighbor.cross.x, candidates.bxz = neighbor.cross.y, candidates.byz = neighbor.cross.z;
-  const usph_dfsph::KernelSpec spec = kernel_spec(pass);
+  float* pool = pass.write_floats(kRecordPool).data;
+  const auto start = pass.write_ints(kRecordStart);
+  const usph::RowsView<float> sums = pass.write_floats(kRecordSums);
   const Lattice lattice = lattice_of(pass);
-  const float h2 = pass.support_radius() * pass.support_radius();
-  usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
-    for_each_own(pass, [&](uint32_t i, const Slots& slots, const auto& visit) {
-      const usph::Vec3 xi = x[i];
-      float fluid = W.value(0.0f), solid = 0.0f;  // lists omit i
-      usph::Vec3 mass_gradient, gradient, solid_gradient = wall_gradient[i];
-      float squares = 0.0f;  // sum_j grad W . B_j grad W over this fluid
-      if (slots.cells) {
-        usph_dfsph::DensitySums sums;
-        const float at[3] = {xi.x, xi.y, xi.z};
-        usph_dfsph::cell_paths().density(candidates, spec, slots.first, slots.last, at, sums);
-        const auto vec = [](const float* v) { return usph::Vec3(v[0], v[1], v[2]); };
-        fluid = sums.fluid, solid = sums.solid;
-        mass_gradient = vec(sums.mass_gradient), gradient = vec(sums.gradient);
-        solid_gradient = solid_gradient + vec(sums.solid_gradient);
-        squares = sums.squares;
+  const usph_dfsph::KernelSpec spec = kernel_spec(pass);
+  const auto kernel_terms = usph_dfsph::record_paths().kernel_terms;
+  const float own_value = usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(),
+                                            [](const auto& W) { return W.value(0.0f); });
+  const float beyond = 4.0f * pass.support_radius() * pass.support_radius();  // pads the vector loop
+  constexpr uint32_t kChunk = 128, kPad = 16;
+  alignas(64) float dx[kChunk], dy[kChunk], dz[kChunk], r2[kChunk + kPad], w[kChunk + kPad], g[kChunk + kPad];
+  std::size_t cursor = std::size_t(pass.begin()) * usph_dfsph::kPoolWords;
+  const std::size_t pool_end = std::size_t(pass.end()) * usph_dfsph::kPoolWords;
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+    start[i][0] = usph_dfsph::kNoRecords;
+    if (pass.weight(i) == 0.0f) continue;
+    const std::span<const uint32_t> list = pass.neighbors(i);
+    const bool kept = cursor + list.size() <= pool_end;
+    const usph::Vec3 xi = x[i];
+    const float mi = m[i], r0 = rho0[i];
+    float fluid = own_value, solid = 0.0f, squares = 0.0f;  // squares: sum grad W . B_j grad W over this fluid
+    usph::Vec3 gradient, solid_gradient, own_push;           // own_push: sum m_j grad W + 2 rho0_i V_j grad W
+    uint32_t solids = 0;
+    for (std::size_t first = 0; first < list.size(); first += kChunk) {
+      const uint32_t count = static_cast<uint32_t>(std::min<std::size_t>(kChunk, list.size() - first));
+      for (uint32_t k = 0; k < count; ++k) {
+        const usph::Vec3 d = xi - x[list[first + k]];
+        dx[k] = d.x, dy[k] = d.y, dz[k] = d.z, r2[k] = d.squared_norm();
       }
-      visit([&](uint32_t k) {
-        const usph::Vec3 d = xi - cx[k];
-        const float r2 = d.squared_norm();
-        if (r2 >= h2) return;
-        const float r = std::sqrt(r2);
-        const float w = W.value(r);
-        const usph::Vec3 g = d * W.gradient_factor(r);
-        if (cweight[k] > 0.0f) {
-          fluid += w;
-          mass_gradient = mass_gradient + g * cm[k];
-          gradient = gradient + g;
-          squares += g.dot(neighbor.times(k, g));
+      const uint32_t padded = (count + kPad - 1) / kPad * kPad;
+      std::fill(r2 + count, r2 + padded, beyond);
+      kernel_terms(spec, r2, padded, w, g);
+      for (uint32_t k = 0; k < count; ++k) {
+        const uint32_t j = list[first + k];
+        const bool is_fluid = weight[j] > 0.0f;
+        if (kept) pool[cursor + first + k] = is_fluid ? mi * g[k] : 0.0f;
+        if (w[k] == 0.0f) continue;  // beyond the support
+        const usph::Vec3 gj(dx[k] * g[k], dy[k] * g[k], dz[k] * g[k]);
+        if (is_fluid) {
+          fluid += w[k];
+          gradient = gradient + gj;
+          own_push = own_push + gj * m[j];
+          squares += gj.dot(extrapolation.times(j, gj));
         } else {
-          solid += cvolume[k] * w;
-          solid_gradient = solid_gradient + g * cvolume[k];
+          solid += volume[j] * w[k];
+          solid_gradient = solid_gradient + gj * volume[j];
+          own_push = own_push + gj * (2.0f * r0 * volume[j]);
+          ++solids;
         }
-      });
-      const float mi = m[i], r0 = rho0[i];
-      const float rho_i = (mi * fluid + r0 * (solid + wall[i])) * lattice.inv_density;
-      rho[i] = rho_i;
-      const usph::Vec3 a = mass_gradient + solid_gradient * (2.0f * r0);
-      const usph::Vec3 b = gradient * mi + solid_gradient * r0;
-      const float diagonal = b.dot(own.times(i, a)) + mi * mi * squares;
-      factor[i] = diagonal > 0.0f ? lattice.density_times_gradient / diagonal : 0.0f;
-    });
-  });
+      }
+    }
+    if (kept) {
+      start[i][0] = static_cast<int32_t>(cursor);
+      cursor += list.size();
+    }
+    float* row = sums[i];
+    row[Sum::kGx] = solid_gradient.x, row[Sum::kGy] = solid_gradient.y, row[Sum::kGz] = solid_gradient.z;
+    row[Sum::kAx] = own_push.x, row[Sum::kAy] = own_push.y, row[Sum::kAz] = own_push.z;
+    row[Sum::kSolidCount] = static_cast<float>(solids);
+    row[Sum::kSolidRate] = 0.0f;
+    rho[i] = (mi * fluid + r0 * (solid + wall[i])) * lattice.inv_density;
+    // The solver's factor: a = sum m_j grad W + 2 rho0_i (walls' and solids' V grad W),
+    // b = m_i sum grad W + rho0_i (the same V grad W).
+    const usph::Vec3 walls = solid_gradient + wall_gradient[i];
+    const usph::Vec3 a = own_push + wall_gradient[i] * (2.0f * r0);
+    const usph::Vec3 b = gradient * mi + walls * r0;
+    const float diagonal = b.dot(extrapolation.times(i, a)) + mi * mi * squares;
+    factor[i] = diagonal > 0.0f ? lattice.density_times_gradient / diagonal : 0.0f;
+  }
 }
 
 // ---- the solves: "error" and "correct" passes ------------------------------------------------
 
 enum class Solve { divergence, density };
 
+// sum over solid and wall neighbors of V_j grad W_ij . v_j: constant over a solve.
+template <class Kernel>
+float solid_rate(const Kernel& W, const usph::Vec3ReadView& x, const usph::ReadView<float>& volume,
+                 const usph::Vec3ReadView& velocity, const usph::PropertyView<float>& weight, float h2, uint32_t i,
+                 std::span<const uint32_t> list) {
+  float sum = 0.0f;
+  for (const uint32_t j : list) {
+    if (weight[j] > 0.0f) continue;
+    const usph::Vec3 d = x[i] - x[j];
+    const float r2 = d.squared_norm();
+    if (r2 < h2) sum += volume[j] * velocity[j].dot(d * W.gradient_factor(std::sqrt(r2)));
+  }
+  return sum;
+}
+
 // The density rate of each particle from the solver's velocities (round 1: the velocities as
 // the solve found them), its stiffness, and the round's error over the tolerance.
 template <Solve kSolve>
 void error(const usph::Pass& pass) {
+  using usph_dfsph::Sum;
   double* reduction = pass.iteration_reduction();
   if (!reduction) throw usph::PassError("dfsph's error passes run only in its iterations");
   const bool first_round = pass.round() == 1;
@@ -308,48 +312,71 @@ void error(const usph::Pass& pass) {
   const auto velocity = pass.read_vec3(USPH_FIELD_VELOCITY);
   const auto solver_velocity = pass.read_vec3(kSolverVelocity);
   const auto m = pass.read(USPH_FIELD_MASS);
+  const auto volume = pass.read(USPH_FIELD_VOLUME);
   const auto rho = pass.read(kDensity);
   const auto factor = pass.read(kFactor);
   const auto wall_gradient = pass.read_vec3(USPH_FIELD_WALL_GRADIENT);
+  const float* pool = pass.read_floats(kRecordPool).data;
+  const auto start = pass.read_ints(kRecordStart);
+  const usph::RowsView<float> sums = pass.write_floats(kRecordSums);
+  const usph_dfsph::Rows rows{pass.read_floats(kPositionMass).data, pass.read_floats(kRoundVelocity).data};
+  const usph_dfsph::RecordPaths& paths = usph_dfsph::record_paths();
   const auto stiffness = pass.write(kStiffness);
+  const auto mass_stiffness = pass.write(kMassStiffness);
   const auto p = kSolve == Solve::density ? pass.write(kPressure) : usph::WriteView<float>{};
   const auto total = kSolve == Solve::density ? pass.write(kTotalStiffness) : usph::WriteView<float>{};
   const auto warm = kSolve == Solve::density ? pass.scalar_property(kWarmStart) : usph::PropertyView<float>{};
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
   const auto tolerance =
       pass.scalar_property(kSolve == Solve::density ? "tolerance" : "divergence_tolerance");
-  const Columns columns{pass};
-  const auto cx = columns.vec3(USPH_FIELD_POSITION);
-  const auto cv = columns.vec3(USPH_FIELD_VELOCITY);
-  const auto cs = columns.vec3(kSolverVelocity);
-  const float* cvolume = columns.scalar(USPH_FIELD_VOLUME);
-  const auto cweight = columns.weight();
-  const auto round_velocity = first_round ? cv : cs;  // of fluid neighbors
-  usph_dfsph::Candidates candidates = columns.candidates();
-  candidates.vx = cv.x, candidates.vy = cv.y, candidates.vz = cv.z;
-  candidates.sx = round_velocity.x, candidates.sy = round_velocity.y, candidates.sz = round_velocity.z;
-  const usph_dfsph::KernelSpec spec = kernel_spec(pass);
+  const auto weight = pass.weights();
+  const auto fluid_velocity = first_round ? velocity : solver_velocity;  // of fluid neighbors, this round
   const Lattice lattice = lattice_of(pass);
   const float h2 = pass.support_radius() * pass.support_radius();
   const float dt = pass.dt();
-  usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
-    for_each_own(pass, [&](uint32_t i, const Slots& slots, const auto& visit) {
-      const usph::Vec3 xi = x[i], vi = first_round ? velocity[i] : solver_velocity[i];
-      const float r0 = rho0[i];
-      float fluid = 0.0f, solid = 0.0f;  // sum_j (v_i - v_j) . grad W_ij, and V_j-weighted
-      if (slots.cells) {
-        const float at[3] = {xi.x, xi.y, xi.z}, u[3] = {vi.x, vi.y, vi.z};
-        usph_dfsph::cell_paths().rate(candidates, spec, slots.first, slots.last, at, u, fluid, solid);
-      }
-      visit([&](uint32_t k) {
-        const usph::Vec3 d = xi - cx[k];
+  // What the records cannot give: the solids' rate term, and every term where there are none.
+  const auto with_kernel = [&](const auto& body) {
+    return usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), body);
+  };
+  const auto solids = [&](uint32_t i, std::span<const uint32_t> list) {
+    return with_kernel([&](const auto& W) { return solid_rate(W, x, volume, velocity, weight, h2, i, list); });
+  };
+  const auto direct = [&](uint32_t i, usph::Vec3 vi, std::span<const uint32_t> list) {
+    return with_kernel([&](const auto& W) {
+      const usph::Vec3 xi = x[i];
+      float fluid = 0.0f, solid = 0.0f;
+      for (const uint32_t j : list) {
+        const usph::Vec3 d = xi - x[j];
         const float r2 = d.squared_norm();
-        if (r2 >= h2) return;
+        if (r2 >= h2) continue;
         const usph::Vec3 g = d * W.gradient_factor(std::sqrt(r2));
-        if (cweight[k] > 0.0f) fluid += (vi - round_velocity[k]).dot(g);
-        else solid += cvolume[k] * (vi - cv[k]).dot(g);
-      });
-      const float rate = (m[i] * fluid + r0 * (solid + vi.dot(wall_gradient[i]))) * lattice.inv_density;
+        if (weight[j] > 0.0f) fluid += (vi - fluid_velocity[j]).dot(g);
+        else solid += volume[j] * (vi - velocity[j]).dot(g);
+      }
+      return m[i] * fluid + rho0[i] * solid;
+    });
+  };
+  {
+    for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+      if (pass.weight(i) == 0.0f) continue;
+      const usph::Vec3 vi = first_round ? velocity[i] : solver_velocity[i];
+      const float r0 = rho0[i];
+      float* row = sums[i];
+      // rate_sum = m_i sum_fluid (v_i - v_j) . grad W + rho0_i sum_solid V_j (v_i - v_j) . grad W
+      const std::span<const uint32_t> list = pass.neighbors(i);
+      float rate_sum;
+      if (start[i][0] != usph_dfsph::kNoRecords) {
+        const float* records = pool + start[i][0];
+        const auto count = static_cast<uint32_t>(list.size());
+        if (first_round && row[Sum::kSolidCount] > 0.0f) row[Sum::kSolidRate] = solids(i, list);  // fixed over the solve
+        const float fluid = first_round ? paths.gradient_dot_columns(records, list.data(), count, rows, i, velocity)
+                                        : paths.gradient_dot(records, list.data(), count, rows, i);
+        const float solid = vi.x * row[Sum::kGx] + vi.y * row[Sum::kGy] + vi.z * row[Sum::kGz] - row[Sum::kSolidRate];
+        rate_sum = fluid + r0 * solid;
+      } else {
+        rate_sum = direct(i, vi, list);
+      }
+      const float rate = (rate_sum + r0 * vi.dot(wall_gradient[i])) * lattice.inv_density;
       float excess, k;  // the error (kg/m^3 over the step) and the stiffness
       if constexpr (kSolve == Solve::density) {
         excess = std::max(rho[i] + dt * rate - r0, 0.0f);
@@ -366,65 +393,82 @@ void error(const usph::Pass& pass) {
         k = compression * factor[i] / dt;
       }
       stiffness[i] = k;
-      const double w = pass.weight(i);
-      reduction[0] += w * excess / (double(r0) * tolerance[i]);
+      mass_stiffness[i] = m[i] * k;
+      const float w = pass.weight(i);
+      reduction[0] += double(w * excess / (r0 * tolerance[i]));
       reduction[1] += w;
-    });
-  });
+    }
+  }
 }
 
 // v*_i += dt a_i, a_i = -(1/G) [sum_j m_j (k_i + k_j) grad W_ij + 2 rho0_i k_i (sum_b V_b grad W_ib + grad V_i)];
 // velocity = v_start + w (v* - v_start).
 void correct(const usph::Pass& pass) {
+  using usph_dfsph::Sum;
   const bool first_round = pass.round() == 1;
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
+  const auto m = pass.read(USPH_FIELD_MASS);
+  const auto volume = pass.read(USPH_FIELD_VOLUME);
   const auto stiffness = pass.read(kStiffness);
+  const auto mass_stiffness = pass.read(kMassStiffness);
   const auto wall_gradient = pass.read_vec3(USPH_FIELD_WALL_GRADIENT);
+  const float* pool = pass.read_floats(kRecordPool).data;
+  const auto record_start = pass.read_ints(kRecordStart);
+  const usph::RowsView<const float> sums = pass.read_floats(kRecordSums);
+  const usph_dfsph::Rows rows{pass.read_floats(kPositionMass).data, nullptr};
+  const usph_dfsph::RecordPaths& paths = usph_dfsph::record_paths();
+  const usph::RowsView<float> round_velocity = pass.write_floats(kRoundVelocity);
   const auto velocity = pass.write_vec3(USPH_FIELD_VELOCITY);
   const auto solver_velocity = pass.write_vec3(kSolverVelocity);
   const auto start = pass.write_vec3(kStart);
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
+  const auto weight = pass.weights();
   const Extrapolations own(pass.read_vec3(kExtrapolation), pass.read_vec3(kExtrapolationCross));
-  const Columns columns{pass};
-  const auto cx = columns.vec3(USPH_FIELD_POSITION);
-  const float* cm = columns.scalar(USPH_FIELD_MASS);
-  const float* cvolume = columns.scalar(USPH_FIELD_VOLUME);
-  const float* ck = columns.scalar(kStiffness);
-  const auto cweight = columns.weight();
-  usph_dfsph::Candidates candidates = columns.candidates();
-  candidates.mass = cm, candidates.stiffness = ck;
-  const usph_dfsph::KernelSpec spec = kernel_spec(pass);
   const Lattice lattice = lattice_of(pass);
   const float h2 = pass.support_radius() * pass.support_radius();
   const float dt = pass.dt();
-  usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
-    for_each_own(pass, [&](uint32_t i, const Slots& slots, const auto& visit) {
+  // Where there are no records: the sums over the neighbor list.
+  const auto direct = [&](uint32_t i, float ki, float mirrored, std::span<const uint32_t> list) {
+    return usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), [&](const auto& W) {
+      const usph::Vec3 xi = x[i];
+      usph::Vec3 push;
+      for (const uint32_t j : list) {
+        const usph::Vec3 d = xi - x[j];
+        const float r2 = d.squared_norm();
+        if (r2 >= h2) continue;
+        const float s = weight[j] > 0.0f ? m[j] * (ki + stiffness[j]) : mirrored * volume[j];
+        push = push + d * (s * W.gradient_factor(std::sqrt(r2)));
+      }
+      return push;
+    });
+  };
+  {
+    for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+      if (pass.weight(i) == 0.0f) continue;
       if (first_round) {
         start.set(i, velocity[i]);
         solver_velocity.set(i, velocity[i]);
       }
-      const usph::Vec3 xi = x[i];
       const float ki = stiffness[i], mirrored = 2.0f * rho0[i] * ki;
+      const float* row = sums[i];
       usph::Vec3 push = wall_gradient[i] * mirrored;
-      if (slots.cells) {
-        const float at[3] = {xi.x, xi.y, xi.z};
-        float sums[3];
-        usph_dfsph::cell_paths().push(candidates, spec, slots.first, slots.last, at, ki, mirrored, sums);
-        push = push + usph::Vec3(sums[0], sums[1], sums[2]);
+      const std::span<const uint32_t> list = pass.neighbors(i);
+      if (record_start[i][0] != usph_dfsph::kNoRecords) {  // k_i A_i + sum_fluid m_j k_j grad W
+        const usph::Vec3 own_push(row[Sum::kAx], row[Sum::kAy], row[Sum::kAz]);
+        const usph::Vec3 others = paths.stiffness_push(pool + record_start[i][0], list.data(),
+                                                       static_cast<uint32_t>(list.size()), rows, i, mass_stiffness.data);
+        push = push + own_push * ki + others * (1.0f / m[i]);
+      } else {
+        push = push + direct(i, ki, mirrored, list);
       }
-      visit([&](uint32_t k) {
-        const usph::Vec3 d = xi - cx[k];
-        const float r2 = d.squared_norm();
-        if (r2 >= h2) return;
-        const float s = cweight[k] > 0.0f ? cm[k] * (ki + ck[k]) : mirrored * cvolume[k];
-        push = push + d * (s * W.gradient_factor(std::sqrt(r2)));
-      });
       const usph::Vec3 a = own.times(i, push * -lattice.inv_gradient);
       const usph::Vec3 v = solver_velocity[i] + a * dt, v0 = start[i];
       solver_velocity.set(i, v);
+      float* u = round_velocity[i];
+      u[0] = v.x, u[1] = v.y, u[2] = v.z, u[3] = 0.0f;
       velocity.set(i, v0 + (v - v0) * pass.weight(i));
-    });
-  });
+    }
+  }
 }
 
 bool converged(const usph::Pass&, const double* reduction, uint32_t) {
@@ -441,53 +485,55 @@ bool density_converged(const usph::Pass& pass, const double* reduction, uint32_t
 
 // The fluid's Morris et al. (1997) term: between particles of this fluid with their mean
 // viscosity and density, against solids with the particle's own viscosity (no slip in
-// proportion to it).
+// proportion to it). Over the density pass's records where the particle has them.
 void viscosity(const usph::Pass& pass) {
+  using usph_dfsph::Sum;
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto v = pass.read_vec3(USPH_FIELD_VELOCITY);
+  const auto m = pass.read(USPH_FIELD_MASS);
+  const auto volume = pass.read(USPH_FIELD_VOLUME);
   const auto rho = pass.read(kDensity);
+  const float* pool = pass.read_floats(kRecordPool).data;
+  const auto record_start = pass.read_ints(kRecordStart);
+  const usph::RowsView<const float> sums = pass.read_floats(kRecordSums);
+  const usph_dfsph::Rows rows{pass.read_floats(kPositionMass).data, nullptr};
+  const usph_dfsph::RecordPaths& paths = usph_dfsph::record_paths();
   const auto acceleration = pass.write_vec3(USPH_FIELD_ACCELERATION);
   const auto nu = pass.scalar_property(USPH_PROP_VISCOSITY);
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
-  const Columns columns{pass};
-  const auto cx = columns.vec3(USPH_FIELD_POSITION);
-  const auto cv = columns.vec3(USPH_FIELD_VELOCITY);
-  const float* cm = columns.scalar(USPH_FIELD_MASS);
-  const float* cvolume = columns.scalar(USPH_FIELD_VOLUME);
-  const float* crho = columns.scalar(kDensity);
-  const auto cweight = columns.weight();
+  const auto weight = pass.weights();
   const float h = pass.support_radius(), h2 = h * h, eta2 = 0.01f * h2;
   const float laminar = usph::lattice_constants(pass).laminar_factor;
-  usph_dfsph::Candidates candidates = columns.candidates();
-  candidates.mass = cm, candidates.density = crho, candidates.vx = cv.x, candidates.vy = cv.y, candidates.vz = cv.z;
-  const usph_dfsph::KernelSpec spec = kernel_spec(pass);
+  const usph_dfsph::Laminar viscosities{v, rho.data, nu.data, nu.stride, eta2};
   usph::with_kernel(pass.kernel_type(), h, pass.dimension(), [&](const auto& W) {
-    for_each_own(pass, [&](uint32_t i, const Slots& slots, const auto& visit) {
+    for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+      if (pass.weight(i) == 0.0f) continue;
       const usph::Vec3 xi = x[i], vi = v[i];
       const float rho_i = rho[i];
-      if (!(rho_i > 0.0f)) return;
-      // One neighbor's term: fluid pairs with their mean viscosity and density, solids with i's own.
-      const auto term = [&](uint32_t k) {
-        const usph::Vec3 d = xi - cx[k];
+      if (!(rho_i > 0.0f)) continue;
+      // One neighbor's term, kernel and all: fluid pairs with their mean viscosity and density, solids with i's own.
+      const auto term = [&](uint32_t j) {
+        const usph::Vec3 d = xi - x[j];
         const float r2 = d.squared_norm();
         if (r2 >= h2) return usph::Vec3();
-        const float mu = (vi - cv[k]).dot(d) / (r2 + eta2);
-        const float s = cweight[k] > 0.0f ? 0.5f * (nu[i] + nu[columns.index(k)]) * cm[k] * 2.0f / (rho_i + crho[k])
-                                          : nu[i] * rho0[i] * cvolume[k] / rho_i;
-        return d * (laminar * s * mu * W.gradient_factor(std::sqrt(r2)));
+        const float mu = (vi - v[j]).dot(d) / (r2 + eta2);
+        const float s = weight[j] > 0.0f ? 0.5f * (nu[i] + nu[j]) * m[j] * 2.0f / (rho_i + rho[j])
+                                         : nu[i] * rho0[i] * volume[j] / rho_i;
+        return d * (s * mu * W.gradient_factor(std::sqrt(r2)));
       };
+      const std::span<const uint32_t> list = pass.neighbors(i);
       usph::Vec3 a;
-      if (slots.cells && nu.uniform()) {  // the vector path: nu factors out
-        const float at[3] = {xi.x, xi.y, xi.z}, u[3] = {vi.x, vi.y, vi.z};
-        float sums[3];
-        usph_dfsph::cell_paths().laminar(candidates, spec, slots.first, slots.last, at, u, rho_i, rho0[i], eta2, sums);
-        a = usph::Vec3(sums[0], sums[1], sums[2]) * (laminar * nu[i]);
-      } else if (slots.cells) {  // blended viscosities, per candidate
-        for (uint32_t k = slots.first; k < slots.last; ++k) a = a + term(k);
+      if (record_start[i][0] != usph_dfsph::kNoRecords) {  // this fluid from the records, solids term by term
+        a = paths.laminar(pool + record_start[i][0], list.data(), static_cast<uint32_t>(list.size()), rows, i,
+                          viscosities) * (1.0f / m[i]);
+        if (sums[i][Sum::kSolidCount] > 0.0f)
+          for (const uint32_t j : list)
+            if (!(weight[j] > 0.0f)) a = a + term(j);
+      } else {
+        for (const uint32_t j : list) a = a + term(j);
       }
-      visit([&](uint32_t k) { a = a + term(k); });
-      acceleration.add(i, a * pass.weight(i));
-    });
+      acceleration.add(i, a * (laminar * pass.weight(i)));
+    }
   });
 }
 
@@ -508,16 +554,21 @@ void declare_solve(usph::Behavior& b, usph_stage stage) {
   const char* error_name = kDensitySolve ? "density_error" : "divergence_error";
   const char* correct_name = kDensitySolve ? "density_correct" : "divergence_correct";
   auto error_pass = b.pass(error_name, USPH_PASS_NEIGHBOR, stage);
-  error_pass.cell_batches()
-      .reads_neighbors(USPH_FIELD_POSITION)
+  error_pass.reads_neighbors(USPH_FIELD_POSITION)
       .reads_neighbors(USPH_FIELD_VELOCITY)
       .reads_neighbors(kSolverVelocity)
+      .reads_neighbors(kRoundVelocity)
+      .reads_neighbors(kPositionMass)
       .reads_neighbors(USPH_FIELD_VOLUME)
       .reads(USPH_FIELD_MASS)
       .reads(kDensity)
       .reads(kFactor)
       .reads(USPH_FIELD_WALL_GRADIENT)
-      .writes(kStiffness);
+      .reads_neighbors(kRecordPool)
+      .reads(kRecordStart)
+      .writes(kRecordSums)
+      .writes(kStiffness)
+      .writes(kMassStiffness);
   if constexpr (kDensitySolve) error_pass.writes(kPressure).writes(kTotalStiffness);
   error_pass
       .doc(kDensitySolve
@@ -526,17 +577,22 @@ void declare_solve(usph::Behavior& b, usph_stage stage) {
                : "Compressive density rate (Drho/Dt)+ from the solver's velocities, and the stiffness.")
       .run<error<kSolve>>();
   b.pass(correct_name, USPH_PASS_NEIGHBOR, stage)
-      .cell_batches()
       .reads_neighbors(USPH_FIELD_POSITION)
       .reads_neighbors(USPH_FIELD_MASS)
       .reads_neighbors(USPH_FIELD_VOLUME)
       .reads_neighbors(kStiffness)
+      .reads_neighbors(kMassStiffness)
+      .reads_neighbors(kPositionMass)
       .reads(USPH_FIELD_WALL_GRADIENT)
       .reads(kExtrapolation)
       .reads(kExtrapolationCross)
+      .reads_neighbors(kRecordPool)
+      .reads(kRecordStart)
+      .reads(kRecordSums)
       .writes(USPH_FIELD_VELOCITY)
       .writes(kSolverVelocity)
       .writes(kStart)
+      .writes(kRoundVelocity)
       .doc("Pressure velocity correction of the solver's velocity; velocity = start + weight (solver - start).")
       .run<correct>();
   if constexpr (kDensitySolve)
@@ -552,7 +608,7 @@ void declare_solve(usph::Behavior& b, usph_stage stage) {
 }
 
 usph::Behavior declare() {
-  usph::Behavior b("dfsph", "1.1.0", "Divergence-free SPH fluid (Bender & Koschier 2015): incompressible.");
+  usph::Behavior b("dfsph", "1.2.0", "Divergence-free SPH fluid (Bender & Koschier 2015): incompressible.");
   b.scalar(USPH_PROP_REST_DENSITY, 1000).range(1, 1e5).unit("kg/m^3").doc("Density of the fluid at rest.");
   b.scalar(USPH_PROP_VISCOSITY, 1e-6).range(0, 1e3).unit("m^2/s")
       .doc("Kinematic viscosity of the laminar (Morris) viscosity term.");
@@ -584,12 +640,29 @@ usph::Behavior declare() {
   b.field(kExtrapolation, USPH_FIELD_VEC3, 1.0, "1",
           "B = (I - M / G)^-1, diagonal (xx, yy, zz): the pressure acceleration with walls extrapolating the pressure.");
   b.field(kExtrapolationCross, USPH_FIELD_VEC3, 0.0, "1", "B, off-diagonal (xy, xz, yz).");
+  b.floats_field(kRecordPool, usph_dfsph::kPoolWords, 0.0, "kg/m^5",
+                 "The solves' neighbor records, m_i (dW/dr)/r per entry of the neighbor list (0 for solids), packed "
+                 "batch by batch into the batch's rows.")
+      .transient();
+  b.ints_field(kRecordStart, 1, -1.0, "1", "Where the particle's records start in the pool (-1: none kept).").transient();
+  b.floats_field(kRecordSums, usph_dfsph::kSumCount, 0.0, "1",
+                 "Sums over the neighbors: m_i grad W (rho0_i V_j grad W for solids), the own-stiffness push, the solid "
+                 "neighbors' count and their V_j grad W . v_j.")
+      .transient();
+  b.floats_field(kPositionMass, 4, 0.0, "m", "Position and mass (x, y, z, m) as one row, for the records' loops.")
+      .transient();
+  b.floats_field(kRoundVelocity, 4, 0.0, "m/s", "The solve's velocity (x, y, z, 0) as one row, for the records' loops.")
+      .transient();
+  b.field(kMassStiffness, USPH_FIELD_FLOAT, 0.0, "m^5/s^2", "m_i k_i of the solve's round, for the records' loops.")
+      .transient();
   usph::declare_wall_fields(b);
 
   b.pass("mass", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
+      .reads(USPH_FIELD_POSITION)
       .reads(USPH_FIELD_VOLUME)
       .writes(USPH_FIELD_MASS)
-      .doc("mass = rest_density * volume.")
+      .writes(kPositionMass)
+      .doc("mass = rest_density * volume; the rows of position and mass the solves' records read.")
       .run<mass>();
   b.pass("extrapolation", USPH_PASS_PARTICLE, USPH_STAGE_STATE)
       .reads(USPH_FIELD_WALL_GRADIENT)
@@ -600,7 +673,6 @@ usph::Behavior declare() {
       .doc("B = (I - M / G)^-1, the walls' pressure extrapolation (M their moment, G the lattice's gradient sum).")
       .run<extrapolation_pass>();
   b.pass("density", USPH_PASS_NEIGHBOR, USPH_STAGE_STATE)
-      .cell_batches()
       .reads_neighbors(USPH_FIELD_POSITION)
       .reads_neighbors(USPH_FIELD_MASS)
       .reads_neighbors(USPH_FIELD_VOLUME)
@@ -610,17 +682,24 @@ usph::Behavior declare() {
       .reads_neighbors(kExtrapolationCross)
       .writes(kDensity)
       .writes(kFactor)
-      .doc("Summation density (solids and walls as rho0_i V W) and the solver's factor.")
+      .writes(kRecordPool)
+      .writes(kRecordStart)
+      .writes(kRecordSums)
+      .doc("Summation density (solids and walls as rho0_i V W), the solver's factor, and each particle's neighbor "
+           "records (m_i (dW/dr)/r per neighbor) with their sums, kept for the solves' rounds.")
       .run<density>();
   declare_solve<Solve::divergence>(b, USPH_STAGE_STATE);
   b.pass("viscosity", USPH_PASS_NEIGHBOR, USPH_STAGE_FORCE)
-      .cell_batches()
       .antisymmetric()
       .reads_neighbors(USPH_FIELD_POSITION)
       .reads_neighbors(USPH_FIELD_VELOCITY)
       .reads_neighbors(USPH_FIELD_MASS)
       .reads_neighbors(USPH_FIELD_VOLUME)
       .reads_neighbors(kDensity)
+      .reads_neighbors(kPositionMass)
+      .reads_neighbors(kRecordPool)
+      .reads(kRecordStart)
+      .reads(kRecordSums)
       .accumulates(USPH_FIELD_ACCELERATION)
       .doc("Morris laminar viscosity; solids hold the fluid back by its own viscosity.")
       .run<viscosity>();
@@ -631,4 +710,4 @@ usph::Behavior declare() {
 
 }  // namespace
 
-USPH_PLUGIN("dfsph", "1.1.0", "Divergence-free SPH fluid.", declare)
+USPH_PLUGIN("dfsph", "1.2.0", "Divergence-free SPH fluid.", declare)

@@ -8,7 +8,7 @@ set(USPH_BAD_PLUGIN_TARGETS
     bad_duplicate_property bad_duplicate_behavior bad_field_type bad_pass_kind
     bad_unknown_access bad_shared_field_type bad_struct_size bad_cluster_field_type
     bad_neighbor_set_without_radius bad_neighbor_set_type bad_time_step_field
-    bad_connect_field_type bad_connect_undeclared bad_connect_not_cluster)
+    bad_connect_field_type bad_connect_undeclared bad_connect_not_cluster bad_field_flags)
 set(USPH_BAD_PLUGIN_TARGETS ${USPH_BAD_PLUGIN_TARGETS} PARENT_SCOPE)  # the unit tests depend on them
 foreach(name ${USPH_BAD_PLUGIN_TARGETS})
   usph_add_behavior_plugin(${name} SOURCES ${name}.cpp OUTPUT_DIR ${CMAKE_CURRENT_BINARY_DIR} NO_INSTALL)

@@ -73,6 +73,21 @@ for n in 24 25 26 27; do
   f=$(printf 'frame_%05d.ply' $n)
   cmp -s "$work/jet/$f" "$work/jet_resumed/$f" && ok || fail "jet $f differs after resuming checkpoint 24"
 done
+# DFSPH keeps its neighbor records in transient fields (ABI 1.5), which checkpoints do not save:
+# resumed from a checkpoint, the run writes the same frames, and on 1 and 2 threads the same bytes.
+dfsph=("$usph" run "$src/scenes/dam_break_dfsph.json" --end-time 0.2 -q --checkpoint-every 3)
+"${dfsph[@]}" --threads 2 --out "$work/dfsph" >/dev/null 2>&1 || fail "dfsph run"
+"${dfsph[@]}" --threads 1 --out "$work/dfsph_one" >/dev/null 2>&1 || fail "dfsph run on 1 thread"
+for f in "$work"/dfsph/frame_*.ply; do
+  cmp -s "$f" "$work/dfsph_one/$(basename "$f")" && ok || fail "dfsph frame $(basename "$f") differs between 1 and 2 threads"
+done
+head -c 2000 "$work/dfsph/frame_00001.ply" | grep -aq "dfsph_record" && fail "a transient field is in the frames" || ok
+mkdir -p "$work/dfsph_resumed" && cp "$work/dfsph/checkpoint_00003.usph" "$work/dfsph_resumed/"
+"${dfsph[@]}" --threads 2 --out "$work/dfsph_resumed" --resume >/dev/null 2>&1 || fail "dfsph resume"
+for n in 3 4 5 6; do
+  f=$(printf 'frame_%05d.ply' $n)
+  cmp -s "$work/dfsph/$f" "$work/dfsph_resumed/$f" && ok || fail "dfsph $f differs after resuming checkpoint 3"
+done
 # A checkpoint of another format version (the magic's last byte) is refused, naming both.
 mkdir -p "$work/version" && cp "$work"/whole/checkpoint_*.usph "$work/version/"
 for f in "$work"/version/checkpoint_*.usph; do printf '1' | dd of="$f" bs=1 seek=7 conv=notrunc 2>/dev/null; done

@@ -66,6 +66,7 @@ TEST_CASE("faulty plugins are refused with a message naming the fault") {
   CHECK(refusal_of("bad_duplicate_property").find("duplicate property name 'viscosity'") != std::string::npos);
   CHECK(refusal_of("bad_duplicate_behavior").find("duplicate behavior id 'twin'") != std::string::npos);
   CHECK(refusal_of("bad_field_type").find("unknown type 42") != std::string::npos);
+  CHECK(refusal_of("bad_field_flags").find("field 'odd_field' has unknown flags 0x6") != std::string::npos);
   CHECK(refusal_of("bad_pass_kind").find("unknown pass kind 9") != std::string::npos);
   CHECK(refusal_of("bad_unknown_access").find("unknown access mode 0") != std::string::npos);
   CHECK(refusal_of("bad_shared_field_type").find("shared field 'wall_volume' must be declared with type float") !=
@@ -99,7 +100,7 @@ TEST_CASE("faulty plugins are refused with a message naming the fault") {
 TEST_CASE("a folder of faulty plugins beside good ones: the good ones still load") {
   engine::Registry registry;
   registry.load_directories({test::bad_plugin_dir, test::plugin_dir});
-  CHECK(registry.failures().size() == 19);
+  CHECK(registry.failures().size() == 20);
   CHECK(registry.find("fluid") != nullptr);
   for (const auto& failure : registry.failures()) CHECK(failure.file.string().find("bad_") != std::string::npos);
 }
@@ -236,6 +237,17 @@ TEST_CASE("a 1.2 member in a 1.1 struct's tail padding is read from 1.2 plugins 
   REQUIRE(registry.load_file(dir / "usph_padding_1_2.so"));
   CHECK(registry.find("padding_1_1")->min_set_particles == 0);
   CHECK(registry.find("padding_1_2")->min_set_particles == 7);
+}
+
+// usph_field_decl.flags (1.5) lies past the 1.4 struct: a 1.4 plugin's fields are never transient.
+TEST_CASE("a field's 1.5 flags are read from 1.5 plugins only") {
+  engine::Registry registry;
+  const std::filesystem::path dir = USPH_TEST_ABI_1_4_HANDMADE_DIR;
+  REQUIRE(registry.load_file(dir / "usph_flags_1_4.so"));
+  REQUIRE(registry.load_file(dir / "usph_flags_1_5.so"));
+  REQUIRE(registry.find("flags_1_4")->fields.size() == 1);
+  CHECK_FALSE(registry.find("flags_1_4")->fields[0].transient);
+  CHECK(registry.find("flags_1_5")->fields[0].transient);
 }
 
 TEST_CASE("declarations of the 1.0 struct sizes made by hand load, walked at their stride, and run") {

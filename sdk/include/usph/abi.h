@@ -23,6 +23,7 @@
  *     host reads a plugin's members of minor m only from a plugin that declares abi_minor >= m.
  *   - Members marked "1.3" were appended in ABI 1.3, with the same rules.
  *   - Members marked "1.4" were appended in ABI 1.4, with the same rules.
+ *   - Members marked "1.5" were appended in ABI 1.5, with the same rules.
  *   - Arrays the host hands out (field views, property views, packed candidate fields) keep their
  *     element layout for the whole major version, because a plugin indexes them with its own
  *     sizeof; what a later minor has to say per element comes as a parallel array.
@@ -41,7 +42,7 @@ extern "C" {
 #endif
 
 #define USPH_ABI_MAJOR 1u
-#define USPH_ABI_MINOR 4u
+#define USPH_ABI_MINOR 5u
 
 /* Set by usph_add_behavior_plugin(): headers of another ABI major than the package's. */
 #if defined(USPH_EXPECTED_ABI_MAJOR) && (USPH_EXPECTED_ABI_MAJOR != USPH_ABI_MAJOR)
@@ -199,7 +200,18 @@ typedef struct usph_field_decl {
   /* 1.1 */
   uint32_t components;    /* FLOATS, INTS, LIST: values (words) per particle or entry, 1..64 */
   uint32_t capacity;      /* LIST: the most entries one particle holds, 1..256 */
+  /* 1.5 */
+  uint32_t flags;         /* USPH_FIELD_TRANSIENT, or 0 */
 } usph_field_decl;
+
+/* usph_field_decl.flags (1.5). A transient field is a step's scratch: passes of one step hand
+ * values to later passes of the same step through it (a solver's per-neighbor terms kept across
+ * its rounds, an array-of-structs copy of a vector field). Its values do not outlive the step:
+ * the re-sort does not move them, checkpoints do not save them, frames do not show them, and
+ * `usph conform` does not compare them. Read a transient field only where a pass of the same
+ * step wrote it first; at particles no pass wrote this step it holds nothing meaningful. A pass
+ * may write it at any particle of its batch, weight 0 included. */
+#define USPH_FIELD_TRANSIENT 1u
 
 typedef struct usph_field_access {
   uint32_t struct_size;

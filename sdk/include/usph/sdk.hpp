@@ -635,6 +635,22 @@ class StringPool {
 // ---- declaration builders ----------------------------------------------------------------------
 
 // Edits one property declaration in place; returned by Behavior::scalar() and friends.
+// What a field declaration can add (ABI 1.5): held by index, so declaring more fields keeps it valid.
+class FieldBuilder {
+ public:
+  FieldBuilder(std::vector<usph_field_decl>& fields, std::size_t index) : fields_(fields), index_(index) {}
+  // A step's scratch (USPH_FIELD_TRANSIENT in usph/abi.h): not moved by the re-sort, not saved,
+  // not in frames; read it only after a pass of the same step wrote it.
+  FieldBuilder& transient() {
+    fields_[index_].flags |= USPH_FIELD_TRANSIENT;
+    return *this;
+  }
+
+ private:
+  std::vector<usph_field_decl>& fields_;
+  std::size_t index_;
+};
+
 class PropertyBuilder {
  public:
   PropertyBuilder(usph_property_decl& decl, detail::StringPool& pool) : d_(decl), pool_(pool) {}
@@ -800,8 +816,8 @@ class Behavior {
   }
 
   // A field this behavior adds to every particle.
-  void field(std::string name, usph_field_type type, double initial_value, std::string unit,
-             std::string doc) {
+  FieldBuilder field(std::string name, usph_field_type type, double initial_value, std::string unit,
+                     std::string doc) {
     usph_field_decl f{};
     f.struct_size = sizeof(usph_field_decl);
     f.type = type;
@@ -810,23 +826,27 @@ class Behavior {
     f.unit = pool_.keep(std::move(unit));
     f.doc = pool_.keep(std::move(doc));
     fields_.push_back(f);
+    return FieldBuilder(fields_, fields_.size() - 1);
   }
 
   // ABI 1.1, per-particle state: `components` floats or int32 per particle (every one starts at
   // initial_value), or a list of up to `capacity` entries of `components` 32-bit words (starts
   // empty). See usph_field_type in usph/abi.h for the layout.
-  void floats_field(std::string name, uint32_t components, double initial_value, std::string unit, std::string doc) {
+  FieldBuilder floats_field(std::string name, uint32_t components, double initial_value, std::string unit, std::string doc) {
     field(std::move(name), USPH_FIELD_FLOATS, initial_value, std::move(unit), std::move(doc));
     fields_.back().components = components;
+    return FieldBuilder(fields_, fields_.size() - 1);
   }
-  void ints_field(std::string name, uint32_t components, double initial_value, std::string unit, std::string doc) {
+  FieldBuilder ints_field(std::string name, uint32_t components, double initial_value, std::string unit, std::string doc) {
     field(std::move(name), USPH_FIELD_INTS, initial_value, std::move(unit), std::move(doc));
     fields_.back().components = components;
+    return FieldBuilder(fields_, fields_.size() - 1);
   }
-  void list_field(std::string name, uint32_t components, uint32_t capacity, std::string unit, std::string doc) {
+  FieldBuilder list_field(std::string name, uint32_t components, uint32_t capacity, std::string unit, std::string doc) {
     field(std::move(name), USPH_FIELD_LIST, 0.0, std::move(unit), std::move(doc));
     fields_.back().components = components;
     fields_.back().capacity = capacity;
+    return FieldBuilder(fields_, fields_.size() - 1);
   }
 
   PassBuilder pass(std::string name, usph_pass_kind kind, usph_stage stage) {

@@ -1,0 +1,103 @@
+// dfsph's loops over neighbor lists and their records (dfsph_records.hpp), written once and
+// compiled per SIMD backend S (usph/simd_paths.inc) for its instruction set: the density pass's
+// kernel terms, S::width at a time, and the records' sums, on four lanes (128 bits) that the AVX2
+// and AVX-512 builds encode with VEX and fused multiply-adds. No include guard, by design.
+
+#include <usph/kernels_simd.inc>
+
+// W and (dW/dr) / r of `count` squared distances (a multiple of S::width: the caller pads), both 0
+// beyond the support: the density pass's kernel terms over a neighbor list.
+inline void kernel_terms(const KernelSpec& spec, const float* r2, uint32_t count, float* value, float* gradient) {
+  const auto run = [&](const auto& W) {
+    for (uint32_t k = 0; k < count; k += S::width) {
+      const Distance d = distance_of(S::loadu(r2 + k), W.inv_h, W.h);
+      S::store(value + k, W.value_q(d.q));
+      S::store(gradient + k, W.gradient_factor_q(d.q, d.inverse_q));
+    }
+  };
+  if (spec.type == USPH_KERNEL_WENDLAND_C2) run(simd_kernel(usph::WendlandC2Kernel(spec.h, spec.dimension)));
+  else run(simd_kernel(usph::CubicSplineKernel(spec.h, spec.dimension)));
+}
+
+// Four lanes, as one 128-bit register on every target GCC and clang compile for.
+typedef float Lanes __attribute__((vector_size(16)));
+
+inline Lanes load_lanes(const float* p) {
+  Lanes v;
+  std::memcpy(&v, p, sizeof v);
+  return v;
+}
+
+
+// sum_k c_k (x_i - x_j) . (u_i - u_j) over the records [0, count): sum over this fluid's neighbors
+// of m_i grad W . (u_i - u_j), the difference taken per pair (a sum of u_j alone, subtracted from
+// u_i times the sum of gradients, would lose the rate to round-off in a fast, uniform flow).
+// Four sums in flight: one chain of dependent adds would bound the loop by the adder's latency.
+inline float gradient_dot(const float* records, const uint32_t* neighbors, uint32_t count, const Rows& rows, uint32_t i) {
+  const Lanes xi = load_lanes(rows.position_mass + 4u * std::size_t(i));
+  const Lanes ui = load_lanes(rows.velocity + 4u * std::size_t(i));
+  Lanes a0 = {0, 0, 0, 0}, a1 = a0, a2 = a0, a3 = a0;
+  const auto term = [&](uint32_t k) {
+    const std::size_t j = neighbors[k];
+    return (xi - load_lanes(rows.position_mass + 4u * j)) * (ui - load_lanes(rows.velocity + 4u * j)) * records[k];
+  };
+  uint32_t k = 0;
+  for (; k + 4 <= count; k += 4) a0 += term(k), a1 += term(k + 1), a2 += term(k + 2), a3 += term(k + 3);
+  for (; k < count; ++k) a0 += term(k);
+  const Lanes t = (a0 + a1) + (a2 + a3);  // lane 3 is (m_i - m_j) * 0
+  return t[0] + t[1] + t[2];
+}
+
+// The same with u from a vec3 field's arrays (the first round's velocities).
+inline float gradient_dot_columns(const float* records, const uint32_t* neighbors, uint32_t count, const Rows& rows, uint32_t i,
+                          const usph::Vec3ReadView& u) {
+  const float* xi = rows.position_mass + 4u * std::size_t(i);
+  const usph::Vec3 ui = u[i];
+  float sum = 0.0f;
+  for (uint32_t k = 0; k < count; ++k) {
+    const uint32_t j = neighbors[k];
+    const float* xj = rows.position_mass + 4u * std::size_t(j);
+    sum += records[k] * ((xi[0] - xj[0]) * (ui.x - u.x[j]) + (xi[1] - xj[1]) * (ui.y - u.y[j]) + (xi[2] - xj[2]) * (ui.z - u.z[j]));
+  }
+  return sum;
+}
+
+// sum_k c_k q_j (x_i - x_j) over the records, q = m k by particle: m_i times the fluid part of
+// sum m_j k_j grad W.
+inline usph::Vec3 stiffness_push(const float* records, const uint32_t* neighbors, uint32_t count, const Rows& rows,
+                                 uint32_t i, const float* mass_stiffness) {
+  const Lanes xi = load_lanes(rows.position_mass + 4u * std::size_t(i));
+  Lanes a0 = {0, 0, 0, 0}, a1 = a0, a2 = a0, a3 = a0;
+  const auto term = [&](uint32_t k) {
+    const std::size_t j = neighbors[k];
+    return (xi - load_lanes(rows.position_mass + 4u * j)) * (records[k] * mass_stiffness[j]);
+  };
+  uint32_t k = 0;
+  for (; k + 4 <= count; k += 4) a0 += term(k), a1 += term(k + 1), a2 += term(k + 2), a3 += term(k + 3);
+  for (; k < count; ++k) a0 += term(k);
+  const Lanes t = (a0 + a1) + (a2 + a3);
+  return {t[0], t[1], t[2]};
+}
+
+
+// sum_k (nu_i + nu_j) m_j / (rho_i + rho_j) (v_i - v_j) . x_ij / (r^2 + eta^2) c_k x_ij over the
+// records, x_ij = x_i - x_j: m_i times the fluid part of the Morris sum (the caller scales by the
+// lattice's laminar factor).
+inline usph::Vec3 laminar(const float* records, const uint32_t* neighbors, uint32_t count, const Rows& rows, uint32_t i,
+                          const Laminar& l) {
+  const float* xi = rows.position_mass + 4u * std::size_t(i);
+  const usph::Vec3ReadView& v = l.velocity;
+  const float vx = v.x[i], vy = v.y[i], vz = v.z[i], rho_i = l.density[i], nu_i = l.nu[i * l.nu_stride];
+  float ax = 0.0f, ay = 0.0f, az = 0.0f;
+  for (uint32_t k = 0; k < count; ++k) {
+    const uint32_t j = neighbors[k];
+    const float* xj = rows.position_mass + 4u * std::size_t(j);
+    const float dx = xi[0] - xj[0], dy = xi[1] - xj[1], dz = xi[2] - xj[2];
+    const float r2 = dx * dx + dy * dy + dz * dz;
+    const float approach = (vx - v.x[j]) * dx + (vy - v.y[j]) * dy + (vz - v.z[j]) * dz;
+    const float s = records[k] * (nu_i + l.nu[j * l.nu_stride]) * xj[3] * approach /
+                    ((r2 + l.eta2) * (rho_i + l.density[j]));
+    ax += s * dx, ay += s * dy, az += s * dz;
+  }
+  return {ax, ay, az};
+}
