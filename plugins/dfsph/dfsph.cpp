@@ -33,7 +33,7 @@
 // b_i = m_i sum_j grad W_ij + rho0_i g_i, g_i the solids' and walls' sum V grad W: the exact
 // change of rho_i that k_i alone makes (Bender & Koschier's alpha_i for these sums).
 //
-// Blending: the solver iterates on its own velocity dfsph_velocity (v* of a particle fully
+// Blending: the solver iterates on its own velocity dfsph_round_velocity (v* of a particle fully
 // under DFSPH) and sets velocity = v_start + w (v* - v_start): a particle at weight w gets w
 // times DFSPH's velocity correction, i.e. w times its pressure acceleration, beside what other
 // behaviors add. Walls of box_walls enter through wall_volume and wall_gradient (the static
@@ -64,7 +64,6 @@ constexpr const char* kFactor = "dfsph_factor";
 constexpr const char* kStiffness = "dfsph_stiffness";
 constexpr const char* kTotalStiffness = "dfsph_total_stiffness";  // the density solve's sum of rounds
 constexpr const char* kWarmStart = "warm_start";
-constexpr const char* kSolverVelocity = "dfsph_velocity";
 constexpr const char* kStart = "dfsph_start";
 constexpr const char* kExtrapolation = "dfsph_extrapolation";             // B: xx, yy, zz
 constexpr const char* kExtrapolationCross = "dfsph_extrapolation_cross";  // B: xy, xz, yz
@@ -76,6 +75,7 @@ constexpr const char* kRecordSums = "dfsph_record_sums";
 constexpr const char* kPositionMass = "dfsph_position_mass";
 constexpr const char* kRoundVelocity = "dfsph_round_velocity";
 constexpr const char* kMassStiffness = "dfsph_mass_stiffness";
+constexpr const char* kWalled = "dfsph_walled";  // 1 where B is not the identity
 // Particles whose summation density is below this share of the rest density have a deficient
 // neighborhood (the free surface): the divergence solve leaves their expansion and compression
 // to the density solve, as Bender & Koschier skip particles with too few neighbors.
@@ -170,12 +170,16 @@ void extrapolation_pass(const usph::Pass& pass) {
   const auto moment = pass.read_vec3(USPH_FIELD_WALL_MOMENT), cross = pass.read_vec3(USPH_FIELD_WALL_MOMENT_CROSS);
   const auto normal = pass.read_vec3(USPH_FIELD_WALL_GRADIENT);
   const auto diagonal_out = pass.write_vec3(kExtrapolation), cross_out = pass.write_vec3(kExtrapolationCross);
+  const auto walled = pass.write_ints(kWalled);
   const float c = lattice_of(pass).inv_gradient;
   for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
     if (pass.weight(i) == 0.0f) continue;
     const Extrapolation e = extrapolation(c, moment[i], cross[i], normal[i], pass.dimension());
     diagonal_out.set(i, usph::Vec3(e.b[0][0], e.b[1][1], e.b[2][2]));
     cross_out.set(i, usph::Vec3(e.b[0][1], e.b[0][2], e.b[1][2]));
+    const bool identity = e.b[0][0] == 1.0f && e.b[1][1] == 1.0f && e.b[2][2] == 1.0f && e.b[0][1] == 0.0f &&
+                          e.b[0][2] == 0.0f && e.b[1][2] == 0.0f;
+    walled[i][0] = identity ? 0 : 1;
   }
 }
 
@@ -208,19 +212,18 @@ void density(const usph::Pass& pass) {
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
   const auto weight = pass.weights();
   const Extrapolations extrapolation(pass.read_vec3(kExtrapolation), pass.read_vec3(kExtrapolationCross));
+  const auto walled = pass.read_ints(kWalled);
   const auto rho = pass.write(kDensity);
   const auto factor = pass.write(kFactor);
   float* pool = pass.write_floats(kRecordPool).data;
   const auto start = pass.write_ints(kRecordStart);
   const usph::RowsView<float> sums = pass.write_floats(kRecordSums);
   const Lattice lattice = lattice_of(pass);
-  const usph_dfsph::KernelSpec spec = kernel_spec(pass);
-  const auto kernel_terms = usph_dfsph::record_paths().kernel_terms;
   const float own_value = usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(),
                                             [](const auto& W) { return W.value(0.0f); });
-  const float beyond = 4.0f * pass.support_radius() * pass.support_radius();  // pads the vector loop
-  constexpr uint32_t kChunk = 128, kPad = 16;
-  alignas(64) float dx[kChunk], dy[kChunk], dz[kChunk], r2[kChunk + kPad], w[kChunk + kPad], g[kChunk + kPad];
+  const usph_dfsph::DensityNeighbors neighbors{x, m.data, volume.data, weight.data, weight.stride, extrapolation.diagonal,
+                                               extrapolation.cross, walled.data, kernel_spec(pass), own_value};
+  const auto density_neighbors = usph_dfsph::record_paths().density;
   std::size_t cursor = std::size_t(pass.begin()) * usph_dfsph::kPoolWords;
   const std::size_t pool_end = std::size_t(pass.end()) * usph_dfsph::kPoolWords;
   for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
@@ -228,55 +231,25 @@ void density(const usph::Pass& pass) {
     if (pass.weight(i) == 0.0f) continue;
     const std::span<const uint32_t> list = pass.neighbors(i);
     const bool kept = cursor + list.size() <= pool_end;
-    const usph::Vec3 xi = x[i];
     const float mi = m[i], r0 = rho0[i];
-    float fluid = own_value, solid = 0.0f, squares = 0.0f;  // squares: sum grad W . B_j grad W over this fluid
-    usph::Vec3 gradient, solid_gradient, own_push;           // own_push: sum m_j grad W + 2 rho0_i V_j grad W
-    uint32_t solids = 0;
-    for (std::size_t first = 0; first < list.size(); first += kChunk) {
-      const uint32_t count = static_cast<uint32_t>(std::min<std::size_t>(kChunk, list.size() - first));
-      for (uint32_t k = 0; k < count; ++k) {
-        const usph::Vec3 d = xi - x[list[first + k]];
-        dx[k] = d.x, dy[k] = d.y, dz[k] = d.z, r2[k] = d.squared_norm();
-      }
-      const uint32_t padded = (count + kPad - 1) / kPad * kPad;
-      std::fill(r2 + count, r2 + padded, beyond);
-      kernel_terms(spec, r2, padded, w, g);
-      for (uint32_t k = 0; k < count; ++k) {
-        const uint32_t j = list[first + k];
-        const bool is_fluid = weight[j] > 0.0f;
-        if (kept) pool[cursor + first + k] = is_fluid ? mi * g[k] : 0.0f;
-        if (w[k] == 0.0f) continue;  // beyond the support
-        const usph::Vec3 gj(dx[k] * g[k], dy[k] * g[k], dz[k] * g[k]);
-        if (is_fluid) {
-          fluid += w[k];
-          gradient = gradient + gj;
-          own_push = own_push + gj * m[j];
-          squares += gj.dot(extrapolation.times(j, gj));
-        } else {
-          solid += volume[j] * w[k];
-          solid_gradient = solid_gradient + gj * volume[j];
-          own_push = own_push + gj * (2.0f * r0 * volume[j]);
-          ++solids;
-        }
-      }
-    }
+    usph_dfsph::DensitySums d;
+    density_neighbors(neighbors, i, list.data(), static_cast<uint32_t>(list.size()), mi, r0, kept ? pool + cursor : nullptr, d);
     if (kept) {
       start[i][0] = static_cast<int32_t>(cursor);
       cursor += list.size();
     }
     float* row = sums[i];
-    row[Sum::kGx] = solid_gradient.x, row[Sum::kGy] = solid_gradient.y, row[Sum::kGz] = solid_gradient.z;
-    row[Sum::kAx] = own_push.x, row[Sum::kAy] = own_push.y, row[Sum::kAz] = own_push.z;
-    row[Sum::kSolidCount] = static_cast<float>(solids);
+    row[Sum::kGx] = d.solid_gradient.x, row[Sum::kGy] = d.solid_gradient.y, row[Sum::kGz] = d.solid_gradient.z;
+    row[Sum::kAx] = d.own_push.x, row[Sum::kAy] = d.own_push.y, row[Sum::kAz] = d.own_push.z;
+    row[Sum::kSolidCount] = static_cast<float>(d.solids);
     row[Sum::kSolidRate] = 0.0f;
-    rho[i] = (mi * fluid + r0 * (solid + wall[i])) * lattice.inv_density;
+    rho[i] = (mi * d.fluid + r0 * (d.solid + wall[i])) * lattice.inv_density;
     // The solver's factor: a = sum m_j grad W + 2 rho0_i (walls' and solids' V grad W),
     // b = m_i sum grad W + rho0_i (the same V grad W).
-    const usph::Vec3 walls = solid_gradient + wall_gradient[i];
-    const usph::Vec3 a = own_push + wall_gradient[i] * (2.0f * r0);
-    const usph::Vec3 b = gradient * mi + walls * r0;
-    const float diagonal = b.dot(extrapolation.times(i, a)) + mi * mi * squares;
+    const usph::Vec3 walls = d.solid_gradient + wall_gradient[i];
+    const usph::Vec3 a = d.own_push + wall_gradient[i] * (2.0f * r0);
+    const usph::Vec3 b = d.gradient * mi + walls * r0;
+    const float diagonal = b.dot(extrapolation.times(i, a)) + mi * mi * d.squares;
     factor[i] = diagonal > 0.0f ? lattice.density_times_gradient / diagonal : 0.0f;
   }
 }
@@ -300,6 +273,22 @@ float solid_rate(const Kernel& W, const usph::Vec3ReadView& x, const usph::ReadV
   return sum;
 }
 
+// A solve's start, in its first round: the velocity as the stage left it, also as rows for the
+// records' loops.
+void start(const usph::Pass& pass) {
+  if (pass.round() != 1) return;
+  const auto velocity = pass.read_vec3(USPH_FIELD_VELOCITY);
+  const auto start = pass.write_vec3(kStart);
+  const usph::RowsView<float> round_velocity = pass.write_floats(kRoundVelocity);
+  for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+    if (pass.weight(i) == 0.0f) continue;
+    const usph::Vec3 v = velocity[i];
+    start.set(i, v);
+    float* row = round_velocity[i];
+    row[0] = v.x, row[1] = v.y, row[2] = v.z, row[3] = 0.0f;
+  }
+}
+
 // The density rate of each particle from the solver's velocities (round 1: the velocities as
 // the solve found them), its stiffness, and the round's error over the tolerance.
 template <Solve kSolve>
@@ -310,7 +299,6 @@ void error(const usph::Pass& pass) {
   const bool first_round = pass.round() == 1;
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto velocity = pass.read_vec3(USPH_FIELD_VELOCITY);
-  const auto solver_velocity = pass.read_vec3(kSolverVelocity);
   const auto m = pass.read(USPH_FIELD_MASS);
   const auto volume = pass.read(USPH_FIELD_VOLUME);
   const auto rho = pass.read(kDensity);
@@ -320,20 +308,26 @@ void error(const usph::Pass& pass) {
   const auto start = pass.read_ints(kRecordStart);
   const usph::RowsView<float> sums = pass.write_floats(kRecordSums);
   const usph_dfsph::Rows rows{pass.read_floats(kPositionMass).data, pass.read_floats(kRoundVelocity).data};
+  const auto solver_velocity = [&](uint32_t j) {  // the solve's velocity of particle j, this round
+    const float* u = rows.velocity + 4u * std::size_t(j);
+    return usph::Vec3(u[0], u[1], u[2]);
+  };
   const usph_dfsph::RecordPaths& paths = usph_dfsph::record_paths();
   const auto stiffness = pass.write(kStiffness);
   const auto mass_stiffness = pass.write(kMassStiffness);
-  const auto p = kSolve == Solve::density ? pass.write(kPressure) : usph::WriteView<float>{};
+  const auto p = pass.write(kPressure);
   const auto total = kSolve == Solve::density ? pass.write(kTotalStiffness) : usph::WriteView<float>{};
   const auto warm = kSolve == Solve::density ? pass.scalar_property(kWarmStart) : usph::PropertyView<float>{};
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
   const auto tolerance =
       pass.scalar_property(kSolve == Solve::density ? "tolerance" : "divergence_tolerance");
   const auto weight = pass.weights();
-  const auto fluid_velocity = first_round ? velocity : solver_velocity;  // of fluid neighbors, this round
   const Lattice lattice = lattice_of(pass);
   const float h2 = pass.support_radius() * pass.support_radius();
-  const float dt = pass.dt();
+  const float dt = pass.dt(), inv_dt = 1.0f / dt, inv_dt2 = inv_dt * inv_dt;
+  // 1 / (rho0 tolerance): the error's scale, once when both are the same on every particle.
+  const bool uniform_scale = rho0.uniform() && tolerance.uniform();
+  const float uniform_inverse = uniform_scale ? 1.0f / (rho0[0] * tolerance[0]) : 0.0f;
   // What the records cannot give: the solids' rate term, and every term where there are none.
   const auto with_kernel = [&](const auto& body) {
     return usph::with_kernel(pass.kernel_type(), pass.support_radius(), pass.dimension(), body);
@@ -350,7 +344,7 @@ void error(const usph::Pass& pass) {
         const float r2 = d.squared_norm();
         if (r2 >= h2) continue;
         const usph::Vec3 g = d * W.gradient_factor(std::sqrt(r2));
-        if (weight[j] > 0.0f) fluid += (vi - fluid_velocity[j]).dot(g);
+        if (weight[j] > 0.0f) fluid += (vi - solver_velocity(j)).dot(g);
         else solid += volume[j] * (vi - velocity[j]).dot(g);
       }
       return m[i] * fluid + rho0[i] * solid;
@@ -359,7 +353,7 @@ void error(const usph::Pass& pass) {
   {
     for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
       if (pass.weight(i) == 0.0f) continue;
-      const usph::Vec3 vi = first_round ? velocity[i] : solver_velocity[i];
+      const usph::Vec3 vi = solver_velocity(i);
       const float r0 = rho0[i];
       float* row = sums[i];
       // rate_sum = m_i sum_fluid (v_i - v_j) . grad W + rho0_i sum_solid V_j (v_i - v_j) . grad W
@@ -369,8 +363,7 @@ void error(const usph::Pass& pass) {
         const float* records = pool + start[i][0];
         const auto count = static_cast<uint32_t>(list.size());
         if (first_round && row[Sum::kSolidCount] > 0.0f) row[Sum::kSolidRate] = solids(i, list);  // fixed over the solve
-        const float fluid = first_round ? paths.gradient_dot_columns(records, list.data(), count, rows, i, velocity)
-                                        : paths.gradient_dot(records, list.data(), count, rows, i);
+        const float fluid = paths.gradient_dot(records, list.data(), count, rows, i);
         const float solid = vi.x * row[Sum::kGx] + vi.y * row[Sum::kGy] + vi.z * row[Sum::kGz] - row[Sum::kSolidRate];
         rate_sum = fluid + r0 * solid;
       } else {
@@ -380,22 +373,26 @@ void error(const usph::Pass& pass) {
       float excess, k;  // the error (kg/m^3 over the step) and the stiffness
       if constexpr (kSolve == Solve::density) {
         excess = std::max(rho[i] + dt * rate - r0, 0.0f);
-        k = excess * factor[i] / (dt * dt);
+        k = excess * factor[i] * inv_dt2;
         if (first_round && warm[i] > 0.0f) {  // the warm start alone; round 2 measures what it left
           k = warm[i] * total[i];
           reduction[2] += 1.0;
         }
         total[i] = (first_round ? 0.0f : total[i]) + k;
-        p[i] = (first_round ? 0.0f : p[i]) + k * rho[i] * rho[i];  // the rounds' sum: the step's pressure
       } else {
         const float compression = rho[i] >= kFullNeighborhood * r0 ? std::max(rate, 0.0f) : 0.0f;
         excess = dt * compression;
-        k = compression * factor[i] / dt;
+        k = compression * factor[i] * inv_dt;
       }
+      // The step's pressure p = rho^2 k summed over both solves' rounds: a correction dv = -dt (1/G)
+      // sum m_j (k_i + k_j) grad W is the pressure acceleration with p / rho^2 = k, whichever solve
+      // makes it (the divergence solve takes up what the last density solve left).
+      const bool step_start = kSolve == Solve::divergence && first_round;
+      p[i] = (step_start ? 0.0f : p[i]) + k * rho[i] * rho[i];
       stiffness[i] = k;
       mass_stiffness[i] = m[i] * k;
       const float w = pass.weight(i);
-      reduction[0] += double(w * excess / (r0 * tolerance[i]));
+      reduction[0] += double(w * excess * (uniform_scale ? uniform_inverse : 1.0f / (r0 * tolerance[i])));
       reduction[1] += w;
     }
   }
@@ -405,7 +402,6 @@ void error(const usph::Pass& pass) {
 // velocity = v_start + w (v* - v_start).
 void correct(const usph::Pass& pass) {
   using usph_dfsph::Sum;
-  const bool first_round = pass.round() == 1;
   const auto x = pass.read_vec3(USPH_FIELD_POSITION);
   const auto m = pass.read(USPH_FIELD_MASS);
   const auto volume = pass.read(USPH_FIELD_VOLUME);
@@ -419,8 +415,7 @@ void correct(const usph::Pass& pass) {
   const usph_dfsph::RecordPaths& paths = usph_dfsph::record_paths();
   const usph::RowsView<float> round_velocity = pass.write_floats(kRoundVelocity);
   const auto velocity = pass.write_vec3(USPH_FIELD_VELOCITY);
-  const auto solver_velocity = pass.write_vec3(kSolverVelocity);
-  const auto start = pass.write_vec3(kStart);
+  const auto start = pass.read_vec3(kStart);
   const auto rho0 = pass.scalar_property(USPH_PROP_REST_DENSITY);
   const auto weight = pass.weights();
   const Extrapolations own(pass.read_vec3(kExtrapolation), pass.read_vec3(kExtrapolationCross));
@@ -445,10 +440,6 @@ void correct(const usph::Pass& pass) {
   {
     for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
       if (pass.weight(i) == 0.0f) continue;
-      if (first_round) {
-        start.set(i, velocity[i]);
-        solver_velocity.set(i, velocity[i]);
-      }
       const float ki = stiffness[i], mirrored = 2.0f * rho0[i] * ki;
       const float* row = sums[i];
       usph::Vec3 push = wall_gradient[i] * mirrored;
@@ -462,11 +453,11 @@ void correct(const usph::Pass& pass) {
         push = push + direct(i, ki, mirrored, list);
       }
       const usph::Vec3 a = own.times(i, push * -lattice.inv_gradient);
-      const usph::Vec3 v = solver_velocity[i] + a * dt, v0 = start[i];
-      solver_velocity.set(i, v);
       float* u = round_velocity[i];
-      u[0] = v.x, u[1] = v.y, u[2] = v.z, u[3] = 0.0f;
-      velocity.set(i, v0 + (v - v0) * pass.weight(i));
+      const usph::Vec3 v = usph::Vec3(u[0], u[1], u[2]) + a * dt;
+      u[0] = v.x, u[1] = v.y, u[2] = v.z;
+      const float w = pass.weight(i);
+      velocity.set(i, w == 1.0f ? v : start[i] + (v - start[i]) * w);
     }
   }
 }
@@ -553,10 +544,16 @@ void declare_solve(usph::Behavior& b, usph_stage stage) {
   constexpr bool kDensitySolve = kSolve == Solve::density;
   const char* error_name = kDensitySolve ? "density_error" : "divergence_error";
   const char* correct_name = kDensitySolve ? "density_correct" : "divergence_correct";
+  const char* start_name = kDensitySolve ? "density_start" : "divergence_start";
+  b.pass(start_name, USPH_PASS_PARTICLE, stage)
+      .reads(USPH_FIELD_VELOCITY)
+      .writes(kStart)
+      .writes(kRoundVelocity)
+      .doc("Round 1: the solve starts from the velocity the stage left (start, solver velocity and its rows).")
+      .run<start>();
   auto error_pass = b.pass(error_name, USPH_PASS_NEIGHBOR, stage);
   error_pass.reads_neighbors(USPH_FIELD_POSITION)
       .reads_neighbors(USPH_FIELD_VELOCITY)
-      .reads_neighbors(kSolverVelocity)
       .reads_neighbors(kRoundVelocity)
       .reads_neighbors(kPositionMass)
       .reads_neighbors(USPH_FIELD_VOLUME)
@@ -569,12 +566,14 @@ void declare_solve(usph::Behavior& b, usph_stage stage) {
       .writes(kRecordSums)
       .writes(kStiffness)
       .writes(kMassStiffness);
-  if constexpr (kDensitySolve) error_pass.writes(kPressure).writes(kTotalStiffness);
+  error_pass.writes(kPressure);
+  if constexpr (kDensitySolve) error_pass.writes(kTotalStiffness);
   error_pass
       .doc(kDensitySolve
                ? "Predicted compression (rho + dt Drho/Dt - rho0)+ from the solver's velocities, the stiffness, and "
-                 "pressure = the rounds' sum of stiffness rho^2."
-               : "Compressive density rate (Drho/Dt)+ from the solver's velocities, and the stiffness.")
+                 "its share of the step's pressure (rho^2 times the stiffness, summed over both solves' rounds)."
+               : "Compressive density rate (Drho/Dt)+ from the solver's velocities, the stiffness, and its share of "
+                 "the step's pressure.")
       .run<error<kSolve>>();
   b.pass(correct_name, USPH_PASS_NEIGHBOR, stage)
       .reads_neighbors(USPH_FIELD_POSITION)
@@ -589,19 +588,18 @@ void declare_solve(usph::Behavior& b, usph_stage stage) {
       .reads_neighbors(kRecordPool)
       .reads(kRecordStart)
       .reads(kRecordSums)
+      .reads(kStart)
       .writes(USPH_FIELD_VELOCITY)
-      .writes(kSolverVelocity)
-      .writes(kStart)
       .writes(kRoundVelocity)
       .doc("Pressure velocity correction of the solver's velocity; velocity = start + weight (solver - start).")
       .run<correct>();
   if constexpr (kDensitySolve)
-    b.iteration<density_converged>("density_solve", {"density_error", "density_correct"}, 3)
+    b.iteration<density_converged>("density_solve", {start_name, "density_error", "density_correct"}, 3)
         .rounds(1, 100)
         .max_rounds_property("max_iterations")
         .doc("Rounds until the mean predicted compression over rest density is below tolerance.");
   else
-    b.iteration<converged>("divergence_solve", {"divergence_error", "divergence_correct"}, 2)
+    b.iteration<converged>("divergence_solve", {start_name, "divergence_error", "divergence_correct"}, 2)
         .rounds(1, 100)
         .max_rounds_property("max_divergence_iterations")
         .doc("Rounds until the mean compressive density change over a step is below divergence_tolerance.");
@@ -628,14 +626,13 @@ usph::Behavior declare() {
       .doc("Most rounds of the divergence solve per step.");
 
   b.field(kDensity, USPH_FIELD_FLOAT, 0.0, "kg/m^3", "SPH density by summation.");
-  b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "Pressure of the step's density solve.");
+  b.field(kPressure, USPH_FIELD_FLOAT, 0.0, "Pa", "The step's pressure: rho^2 times the stiffness of both solves' rounds.");
   b.field(kFactor, USPH_FIELD_FLOAT, 0.0, "m^8/kg^2",
           "S G / D_i (3D units): the stiffness per unit density error, DFSPH's alpha_i over rho_i.");
   b.field(kStiffness, USPH_FIELD_FLOAT, 0.0, "m^5/(kg s^2)", "kappa_i / rho_i of the solve's current round.");
   b.field(kTotalStiffness, USPH_FIELD_FLOAT, 0.0, "m^5/(kg s^2)",
           "The density solve's stiffness summed over its rounds (pressure / rho^2): what the next step's warm start "
           "takes its share of.");
-  b.field(kSolverVelocity, USPH_FIELD_VEC3, 0.0, "m/s", "The solve's velocity of the particle at full weight.");
   b.field(kStart, USPH_FIELD_VEC3, 0.0, "m/s", "Velocity when the current solve began.");
   b.field(kExtrapolation, USPH_FIELD_VEC3, 1.0, "1",
           "B = (I - M / G)^-1, diagonal (xx, yy, zz): the pressure acceleration with walls extrapolating the pressure.");
@@ -651,9 +648,11 @@ usph::Behavior declare() {
       .transient();
   b.floats_field(kPositionMass, 4, 0.0, "m", "Position and mass (x, y, z, m) as one row, for the records' loops.")
       .transient();
-  b.floats_field(kRoundVelocity, 4, 0.0, "m/s", "The solve's velocity (x, y, z, 0) as one row, for the records' loops.")
+  b.floats_field(kRoundVelocity, 4, 0.0, "m/s", "The solve's velocity of the particle at full weight, (x, y, z, 0) as one row.")
       .transient();
   b.field(kMassStiffness, USPH_FIELD_FLOAT, 0.0, "m^5/s^2", "m_i k_i of the solve's round, for the records' loops.")
+      .transient();
+  b.ints_field(kWalled, 1, 0.0, "1", "1 where the walls' extrapolation B is not the identity (the density pass's shortcut).")
       .transient();
   usph::declare_wall_fields(b);
 
@@ -670,6 +669,7 @@ usph::Behavior declare() {
       .reads(USPH_FIELD_WALL_MOMENT_CROSS)
       .writes(kExtrapolation)
       .writes(kExtrapolationCross)
+      .writes(kWalled)
       .doc("B = (I - M / G)^-1, the walls' pressure extrapolation (M their moment, G the lattice's gradient sum).")
       .run<extrapolation_pass>();
   b.pass("density", USPH_PASS_NEIGHBOR, USPH_STAGE_STATE)
@@ -680,6 +680,7 @@ usph::Behavior declare() {
       .reads(USPH_FIELD_WALL_GRADIENT)
       .reads_neighbors(kExtrapolation)
       .reads_neighbors(kExtrapolationCross)
+      .reads_neighbors(kWalled)
       .writes(kDensity)
       .writes(kFactor)
       .writes(kRecordPool)

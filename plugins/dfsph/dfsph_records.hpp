@@ -17,6 +17,7 @@
 #include <usph/sdk.hpp>
 #include <usph/simd.hpp>
 
+#include <algorithm>
 #include <cstdint>
 #include <cstring>
 
@@ -58,6 +59,23 @@ struct Laminar {
   float eta2;
 };
 
+// What the density pass reads by neighbor index, and what it sums over one particle's list.
+struct DensityNeighbors {
+  usph::Vec3ReadView position;
+  const float *mass, *volume;
+  const float* weight;
+  uint32_t weight_stride;
+  usph::Vec3ReadView diagonal, cross;  // the walls' extrapolation B of each particle
+  const int32_t* walled;               // 1 where B is not the identity
+  KernelSpec kernel;
+  float own_value;                     // W(0): the particle itself, which its list omits
+};
+struct DensitySums {
+  float fluid = 0, solid = 0, squares = 0;  // sum W, sum V W (solids), sum grad W . B_j grad W
+  usph::Vec3 gradient, solid_gradient, own_push;  // sum grad W, sum V grad W (solids), A (kAx..)
+  uint32_t solids = 0;
+};
+
 #define USPH_SIMD_PATHS_FILE "dfsph_records.inc"
 #include <usph/simd_paths.inc>
 
@@ -66,13 +84,13 @@ struct RecordPaths {
   float (*gradient_dot_columns)(const float*, const uint32_t*, uint32_t, const Rows&, uint32_t, const usph::Vec3ReadView&);
   usph::Vec3 (*stiffness_push)(const float*, const uint32_t*, uint32_t, const Rows&, uint32_t, const float*);
   usph::Vec3 (*laminar)(const float*, const uint32_t*, uint32_t, const Rows&, uint32_t, const Laminar&);
-  void (*kernel_terms)(const KernelSpec&, const float*, uint32_t, float*, float*);
+  void (*density)(const DensityNeighbors&, uint32_t, const uint32_t*, uint32_t, float, float, float*, DensitySums&);
 };
 
 // The processor's best paths (capped by USPH_SIMD), picked once.
 inline const RecordPaths& record_paths() {
   static const RecordPaths paths{USPH_SIMD_PICK(gradient_dot), USPH_SIMD_PICK(gradient_dot_columns),
-                                 USPH_SIMD_PICK(stiffness_push), USPH_SIMD_PICK(laminar), USPH_SIMD_PICK(kernel_terms)};
+                                 USPH_SIMD_PICK(stiffness_push), USPH_SIMD_PICK(laminar), USPH_SIMD_PICK(density_neighbors)};
   return paths;
 }
 

@@ -29,6 +29,59 @@ inline Lanes load_lanes(const float* p) {
 }
 
 
+// The density pass's sums over particle i's neighbor list [list, list + count), with m_i and
+// rho0_i, and its records (c = m_i (dW/dr)/r for this fluid's neighbors, 0 for the rest) when
+// `records` is not null. The kernel terms come S::width at a time, a chunk of the list after
+// another; the sums run in list order.
+inline void density_neighbors(const DensityNeighbors& in, uint32_t i, const uint32_t* list, uint32_t count, float mi,
+                              float r0, float* records, DensitySums& out) {
+  constexpr uint32_t kChunk = 128, kPad = 16;
+  alignas(64) float dx[kChunk], dy[kChunk], dz[kChunk], r2[kChunk + kPad], w[kChunk + kPad], g[kChunk + kPad];
+  const float beyond = 4.0f * in.kernel.h * in.kernel.h;  // pads the vector loop
+  const float xi = in.position.x[i], yi = in.position.y[i], zi = in.position.z[i];
+  // Sums in locals, written out once: `out` may alias the records, which would keep them in memory.
+  float fluid = in.own_value, solid = 0.0f, squares = 0.0f;
+  usph::Vec3 gradient, solid_gradient, own_push;
+  uint32_t solids = 0;
+  for (uint32_t first = 0; first < count; first += kChunk) {
+    const uint32_t n = std::min(kChunk, count - first);
+    for (uint32_t k = 0; k < n; ++k) {
+      const uint32_t j = list[first + k];
+      dx[k] = xi - in.position.x[j], dy[k] = yi - in.position.y[j], dz[k] = zi - in.position.z[j];
+      r2[k] = dx[k] * dx[k] + dy[k] * dy[k] + dz[k] * dz[k];
+    }
+    const uint32_t padded = (n + kPad - 1) / kPad * kPad;
+    for (uint32_t k = n; k < padded; ++k) r2[k] = beyond;
+    kernel_terms(in.kernel, r2, padded, w, g);
+    for (uint32_t k = 0; k < n; ++k) {
+      const uint32_t j = list[first + k];
+      const bool is_fluid = in.weight[j * in.weight_stride] > 0.0f;
+      if (records) records[first + k] = is_fluid ? mi * g[k] : 0.0f;
+      if (w[k] == 0.0f) continue;  // beyond the support
+      const usph::Vec3 gj(dx[k] * g[k], dy[k] * g[k], dz[k] * g[k]);
+      if (is_fluid) {
+        fluid += w[k];
+        gradient = gradient + gj;
+        own_push = own_push + gj * in.mass[j];
+        if (in.walled[j]) {
+          const usph::Vec3 d = in.diagonal[j], c = in.cross[j];
+          squares += gj.x * (d.x * gj.x + c.x * gj.y + c.y * gj.z) + gj.y * (c.x * gj.x + d.y * gj.y + c.z * gj.z) +
+                     gj.z * (c.y * gj.x + c.z * gj.y + d.z * gj.z);
+        } else {
+          squares += gj.squared_norm();
+        }
+      } else {
+        solid += in.volume[j] * w[k];
+        solid_gradient = solid_gradient + gj * in.volume[j];
+        own_push = own_push + gj * (2.0f * r0 * in.volume[j]);
+        ++solids;
+      }
+    }
+  }
+  out.fluid = fluid, out.solid = solid, out.squares = squares;
+  out.gradient = gradient, out.solid_gradient = solid_gradient, out.own_push = own_push, out.solids = solids;
+}
+
 // sum_k c_k (x_i - x_j) . (u_i - u_j) over the records [0, count): sum over this fluid's neighbors
 // of m_i grad W . (u_i - u_j), the difference taken per pair (a sum of u_j alone, subtracted from
 // u_i times the sum of gradients, would lose the rate to round-off in a fast, uniform flow).
