@@ -45,7 +45,8 @@
 // after it measure and push the rest (Bender & Koschier 2017; SPlisHSPlasH starts from half).
 // These rounds only push (Bender & Koschier's, SPlisHSPlasH's), so what the start over-pushes
 // stays: from the full last pressure a column blows up, from 0.75 it expands, and from 0.4 it
-// rests 4% short of its pressure slope (1.8% without). Relaxed Jacobi rounds that move the
+// keeps its pressure slope within 3.8% (2.9% without) but jitters at 0.63 m/s (0.26 without).
+// Relaxed Jacobi rounds that move the
 // pressure both ways (IISPH's 0.5) hold a column from the full last pressure with a third fewer
 // rounds (2D dam break), but leave its time-averaged pressure 6% short of rho0 g per metre.
 #include "dfsph_records.hpp"
@@ -618,8 +619,8 @@ usph::Behavior declare() {
   b.scalar(kWarmStart, 0).range(0, 1).unit("1")
       .doc("Density solve: the share of the last step's pressure its first round applies before it measures "
            "(Bender & Koschier 2017's warm start; SPlisHSPlasH starts from half). The rounds only push, so what it "
-           "over-pushes stays: 0.4 takes the 97k dam break's rounds from 8.2 to 5.9 per step but leaves a column at "
-           "rest 4% short of its pressure slope (1.8% without); at 0.75 a column at rest expands.");
+           "over-pushes stays: 0.4 takes the 97k dam break's rounds from 7.7 to 5.8 per step, and a column at rest "
+           "keeps its pressure slope within 3.8% (2.9% without) but jitters twice as fast; at 0.75 it expands.");
   b.integer("max_iterations", 100).range(1, 10000).unit("1")
       .doc("Most rounds of the density solve per step.");
   b.integer("max_divergence_iterations", 100).range(1, 10000).unit("1")
