@@ -81,7 +81,6 @@ struct DensitySums {
 
 struct RecordPaths {
   float (*gradient_dot)(const float*, const uint32_t*, uint32_t, const Rows&, uint32_t);
-  float (*gradient_dot_columns)(const float*, const uint32_t*, uint32_t, const Rows&, uint32_t, const usph::Vec3ReadView&);
   usph::Vec3 (*stiffness_push)(const float*, const uint32_t*, uint32_t, const Rows&, uint32_t, const float*);
   usph::Vec3 (*laminar)(const float*, const uint32_t*, uint32_t, const Rows&, uint32_t, const Laminar&);
   void (*density)(const DensityNeighbors&, uint32_t, const uint32_t*, uint32_t, float, float, float*, DensitySums&);
@@ -89,8 +88,8 @@ struct RecordPaths {
 
 // The processor's best paths (capped by USPH_SIMD), picked once.
 inline const RecordPaths& record_paths() {
-  static const RecordPaths paths{USPH_SIMD_PICK(gradient_dot), USPH_SIMD_PICK(gradient_dot_columns),
-                                 USPH_SIMD_PICK(stiffness_push), USPH_SIMD_PICK(laminar), USPH_SIMD_PICK(density_neighbors)};
+  static const RecordPaths paths{USPH_SIMD_PICK(gradient_dot), USPH_SIMD_PICK(stiffness_push), USPH_SIMD_PICK(laminar),
+                                 USPH_SIMD_PICK(density_neighbors)};
   return paths;
 }
 

@@ -101,20 +101,6 @@ inline float gradient_dot(const float* records, const uint32_t* neighbors, uint3
   return t[0] + t[1] + t[2];
 }
 
-// The same with u from a vec3 field's arrays (the first round's velocities).
-inline float gradient_dot_columns(const float* records, const uint32_t* neighbors, uint32_t count, const Rows& rows, uint32_t i,
-                          const usph::Vec3ReadView& u) {
-  const float* xi = rows.position_mass + 4u * std::size_t(i);
-  const usph::Vec3 ui = u[i];
-  float sum = 0.0f;
-  for (uint32_t k = 0; k < count; ++k) {
-    const uint32_t j = neighbors[k];
-    const float* xj = rows.position_mass + 4u * std::size_t(j);
-    sum += records[k] * ((xi[0] - xj[0]) * (ui.x - u.x[j]) + (xi[1] - xj[1]) * (ui.y - u.y[j]) + (xi[2] - xj[2]) * (ui.z - u.z[j]));
-  }
-  return sum;
-}
-
 // sum_k c_k q_j (x_i - x_j) over the records, q = m k by particle: m_i times the fluid part of
 // sum m_j k_j grad W.
 inline usph::Vec3 stiffness_push(const float* records, const uint32_t* neighbors, uint32_t count, const Rows& rows,
