@@ -22,8 +22,9 @@
 //   UPDATE  after the engine's v* = v + dt a: the density solve, rounds until the mean predicted
 //           compression (rho_i + dt Drho/Dt - rho0)+ / rho0 is below tolerance; then the engine
 //           moves the particles with the corrected velocity.
-// Every neighbor pass takes neighbor lists (the records follow their order). Each solve round
-// is two passes over the records: "error" computes each particle's density rate from
+// Every neighbor pass takes neighbor lists (the records follow their order). A solve's "start"
+// pass takes the velocity the stage left (round 1 only); then each round is two passes over the
+// records: "error" computes each particle's density rate from
 // the solver's velocities and the stiffness k_i (= kappa_i / rho_i, p_i = k_i rho_i^2);
 // "correct" applies v_i -= (dt / G) B_i [sum_j m_j (k_i + k_j) grad W_ij + 2 rho0_i k_i grad V_i]
 // (solids and walls push with the particle's own stiffness mirrored, as the fluid's pressure
