@@ -55,7 +55,10 @@ double wcsph_step() {
 // Runs a dam break of column width a = 0.2 m (height 2a) to T = t sqrt(2 g / a) = 3.1 and checks
 // the front, the density error at every step and the step size. Returns the density solve's
 // rounds per step.
-double check_dam_break(const std::filesystem::path& scene) {
+// Which path the rounds take: over the density pass's records everywhere, or, where a batch's
+// neighbors outnumber the records' pool, over the direct sums for some particles too.
+enum class Records { everywhere, partly };
+double check_dam_break(const std::filesystem::path& scene, Records records = Records::everywhere) {
   auto loaded = test::load_scene(scene);
   const double a = 0.2, g = 9.81, rho0 = 1000, s = loaded.scene.spacing;
   const double time_scale = std::sqrt(2 * g / a);
@@ -66,9 +69,18 @@ double check_dam_break(const std::filesystem::path& scene) {
   DensityError worst;
   double step_sum = 0;
   uint64_t steps = 0;
+  // The transient start of each particle's records, as each step leaves it (-1: none kept).
+  const int record_start = sim.particles().find("dfsph_record_start");
+  REQUIRE(record_start >= 0);
+  const int water_set = test::set_index(sim, "water");
+  std::size_t particle_steps = 0, direct = 0;
   while (sim.time() * time_scale < 3.1) {
     sim.step();
     step_sum += sim.last_dt(), ++steps;
+    const int32_t* starts = sim.particles().ints(record_start);
+    const int32_t* sets = sim.particles().ints(sim.particles().find(USPH_FIELD_SET));
+    for (uint32_t i = 0; i < sim.particles().size(); ++i)
+      if (sets[i] == water_set) ++particle_steps, direct += starts[i] < 0 ? 1 : 0;
     const auto water = test::sample(sim, "water");
     const DensityError e = density_error(water, rho0);
     worst.mean = std::max(worst.mean, e.mean);
@@ -105,19 +117,30 @@ double check_dam_break(const std::filesystem::path& scene) {
   CHECK(worst.mean < 0.01);
   CHECK(mean_step >= 5 * wcsph);
   test::check_fluid_mass(sim, "water", rho0);
+  MESSAGE("direct sums on " << 100.0 * double(direct) / double(particle_steps) << "% of particle-steps");
+  if (records == Records::everywhere) CHECK(direct == 0);
+  else CHECK(direct >= particle_steps / 100);
   for (const auto& stats : sim.iteration_stats())
     if (stats.iteration == "density_solve") return double(stats.rounds) / double(stats.steps);
   FAIL("no density solve ran");
   return 0;
 }
 
-// The scene (a file of scenes/ with no paths in it) with dfsph's warm_start set.
-std::filesystem::path with_warm_start(const char* scene, double share) {
+// The scene (a file of scenes/ with no paths in it) as `edit` changes it, written as `name`.
+template <class Edit>
+std::filesystem::path edited(const char* scene, const std::string& name, const Edit& edit) {
   std::ifstream in(test::scene_dir / scene);
   nlohmann::json j = nlohmann::json::parse(in);
-  for (auto& behavior : j.at("behaviors"))
-    if (behavior.at("type") == "dfsph") behavior["properties"]["warm_start"] = share;
-  return test::write_temp(fmt::format("warm_start_{}", scene), j.dump());
+  edit(j);
+  return test::write_temp(name, j.dump());
+}
+
+// The scene with dfsph's warm_start set.
+std::filesystem::path with_warm_start(const char* scene, double share) {
+  return edited(scene, fmt::format("warm_start_{}", scene), [&](nlohmann::json& j) {
+    for (auto& behavior : j.at("behaviors"))
+      if (behavior.at("type") == "dfsph") behavior["properties"]["warm_start"] = share;
+  });
 }
 
 }  // namespace
@@ -128,6 +151,16 @@ TEST_CASE("dfsph dam break 2D: Martin & Moyce front, density within 1%, steps 5x
 
 TEST_CASE("dfsph dam break 3D: Martin & Moyce front, density within 1%, steps 5x WCSPH's") {
   check_dam_break(test::scene_dir / "dam_break_3d_dfsph.json");
+}
+
+// At 2.5 spacings of support a 3D particle in the bulk has about 80 neighbors, more than the
+// records' pool holds (48 a particle on its batch's average): where the block is whole, its
+// particles take the direct sums over their lists, the path the records stand in for; where it
+// has spread, records again. The same physics must come out of the mix.
+TEST_CASE("dfsph dam break 3D at 2.5 spacings of support: records and direct sums") {
+  check_dam_break(edited("dam_break_3d_dfsph.json", "support_2_5_dam_break_3d_dfsph.json",
+                         [](nlohmann::json& j) { j["support_factor"] = 2.5; }),
+                  Records::partly);
 }
 
 // warm_start 0.4 (the density solve's first round applies 0.4 of the last step's pressure): the

@@ -634,7 +634,6 @@ class StringPool {
 
 // ---- declaration builders ----------------------------------------------------------------------
 
-// Edits one property declaration in place; returned by Behavior::scalar() and friends.
 // What a field declaration can add (ABI 1.5): held by index, so declaring more fields keeps it valid.
 class FieldBuilder {
  public:
@@ -651,6 +650,7 @@ class FieldBuilder {
   std::size_t index_;
 };
 
+// Edits one property declaration in place; returned by Behavior::scalar() and friends.
 class PropertyBuilder {
  public:
   PropertyBuilder(usph_property_decl& decl, detail::StringPool& pool) : d_(decl), pool_(pool) {}
