@@ -16,6 +16,7 @@ void plan_candidate_packing(const GraphNode& node, const std::vector<usph_field_
                             const ParticleStore& particles, const usph_pass_context& context,
                             CandidatePacking& packing) {
   packing.sources.clear();
+  packing.arrays.clear();
   packing.columns.clear();
   packing.shared.clear();
   const int position = particles.find(USPH_FIELD_POSITION);
@@ -44,6 +45,39 @@ void plan_candidate_packing(const GraphNode& node, const std::vector<usph_field_
   weight.pad_with_value = true;
   weight.pad = 0;
   packing.sources.push_back(weight);
+  for (const auto& source : packing.sources) packing.arrays.push_back(source.data);
+}
+
+namespace {
+
+// Whether the n words from `words` on are all the same (compared by bits: -0 and 0 differ,
+// which only packs one more column). Chunks OR-ed branch-free, so the common non-uniform
+// column stops after its first chunk and a uniform one streams at memory speed.
+bool uniform_words(const uint32_t* words, uint32_t n) {
+  constexpr uint32_t kChunk = 256;
+  const uint32_t first = words[0];
+  for (uint32_t begin = 0; begin < n; begin += kChunk) {
+    const uint32_t end = std::min(n, begin + kChunk);
+    uint32_t differ = 0;
+    for (uint32_t i = begin; i < end; ++i) differ |= words[i] ^ first;
+    if (differ != 0) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+void pack_uniform_as_constants(std::vector<NeighborSearch::PackSource>& sources, const std::vector<const void*>& arrays,
+                               uint32_t particles) {
+  for (std::size_t s = 0; s < sources.size(); ++s) {
+    NeighborSearch::PackSource& source = sources[s];
+    source.data = arrays[s];
+    if (!source.data || source.position_axis >= 0 || particles == 0) continue;
+    const auto* words = static_cast<const uint32_t*>(source.data);
+    if (!uniform_words(words, particles)) continue;
+    source.value = words[0];
+    source.data = nullptr;
+  }
 }
 
 void mark_active_cells(const NeighborSearch& search, const float* weight, uint32_t weight_stride, uint8_t* active,
@@ -143,6 +177,7 @@ void SharedCandidates::plan(const PassGraph& graph, std::vector<CandidatePacking
   for (std::size_t g = 0; g < groups.size(); ++g) {
     std::vector<NeighborSearch::PackSource>& sources = groups_[g].sources;
     sources.clear();
+    groups_[g].arrays.clear();
     groups_[g].cell_passes = 0;
     for (int node : groups[g].nodes) {
       if (!takes[node]) continue;
@@ -152,13 +187,20 @@ void SharedCandidates::plan(const PassGraph& graph, std::vector<CandidatePacking
       for (std::size_t s = 0; s < p.sources.size(); ++s) {
         std::size_t u = 0;
         while (u < sources.size() && !same_source(sources[u], p.sources[s])) ++u;
-        if (u == sources.size()) sources.push_back(p.sources[s]);
+        if (u == sources.size()) {
+          sources.push_back(p.sources[s]);
+          groups_[g].arrays.push_back(p.arrays[s]);
+        }
         p.shared[s] = static_cast<uint32_t>(u);
       }
     }
   }
   const auto threads = static_cast<std::size_t>(tbb::this_task_arena::max_concurrency());
   if (blocks_.size() < threads) blocks_.resize(threads);
+}
+
+void SharedCandidates::pack_uniform_as_constants(std::size_t group, uint32_t particles) {
+  engine::pack_uniform_as_constants(groups_[group].sources, groups_[group].arrays, particles);
 }
 
 void SharedCandidates::pack_block(const NeighborSearch& search, std::size_t group, const std::vector<int>& full,

@@ -24,9 +24,11 @@ constexpr uint32_t kCellBlockSlots = 2048;
 // What one pass's candidates are packed from: each component of the fields it reads from
 // neighbors (padding far away for the position), then its type's weight (0 on padding); and
 // the pass's field view and component each source but the last fills.
-// SharedCandidates::plan sets `shared`: each source's place among its group's.
+// SharedCandidates::plan sets `shared`: each source's place among its group's. `arrays` keeps
+// each source's particle array while pack_uniform_as_constants may pack a source as a constant.
 struct CandidatePacking {
   std::vector<NeighborSearch::PackSource> sources;
+  std::vector<const void*> arrays;
   std::vector<std::pair<uint32_t, uint32_t>> columns;
   std::vector<uint32_t> shared;
 };
@@ -36,6 +38,13 @@ struct CandidatePacking {
 void plan_candidate_packing(const GraphNode& node, const std::vector<usph_field_view>& views,
                             const ParticleStore& particles, const usph_pass_context& context,
                             CandidatePacking& packing);
+
+// Sources whose particle array holds one value for all `particles` (the volume and mass of a
+// set spawned on one lattice) are packed as that constant: filling slots costs less than
+// compressing them from memory; the others from their arrays again. Called for the group about
+// to run, since a later group may write a field uniform now. Positions are always packed.
+void pack_uniform_as_constants(std::vector<NeighborSearch::PackSource>& sources, const std::vector<const void*>& arrays,
+                               uint32_t particles);
 
 // active[c * stride] = whether `weight` (one value when weight_stride is 0) is > 0 on some
 // particle of cell c, for every cell of the search's last build_cells.
@@ -84,6 +93,8 @@ class SharedCandidates {
                    const std::vector<usph_field_view>& pass_views, usph_field_view* views) const;
   // Sources of the group, each once (what a block of it packs when all its passes share).
   std::size_t source_count(std::size_t group) const { return groups_[group].sources.size(); }
+  // pack_uniform_as_constants on the group's sources.
+  void pack_uniform_as_constants(std::size_t group, uint32_t particles);
 
  private:
   struct Block {  // what the thread packed last
@@ -97,6 +108,7 @@ class SharedCandidates {
   };
   struct Group {
     std::vector<NeighborSearch::PackSource> sources;  // each once
+    std::vector<const void*> arrays;                  // their particle arrays
     std::size_t cell_passes = 0;                      // its nodes that take cells
   };
   std::vector<Group> groups_;

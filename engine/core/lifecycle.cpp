@@ -203,8 +203,7 @@ void Simulation::run_transition_group(const PassGroup& group) {
       }
     }
   }); });
-  pass_nanoseconds_[node_index]->fetch_add(
-      std::chrono::duration_cast<std::chrono::nanoseconds>(std::chrono::steady_clock::now() - start).count());
+  pass_times_.add_since(node_index, start);
   if (!error.empty()) fail_pass(node, error);
 }
 

@@ -942,6 +942,8 @@ NeighborSearch::PackedCells NeighborSearch::pack(uint32_t first, uint32_t last, 
   const PackKernel kernel = portable_cell_kernels().pack;
 #endif
   const uint32_t particles = cell_positions_.count;
+  for (uint32_t s = 0; s < source_count; ++s)  // constant sources: the value in every slot, padding below
+    if (!sources[s].data) std::fill_n(buffer.columns[s], slots, sources[s].value);
   for (uint32_t c = first; c < last; ++c) {
     const uint32_t at = buffer.slot_begin[c - first], end = buffer.slot_begin[c - first + 1];
     if (at == end) continue;  // left out (or no candidates)
@@ -949,11 +951,9 @@ NeighborSearch::PackedCells NeighborSearch::pack(uint32_t first, uint32_t last, 
            source_count, particles, buffer.columns.data(), at);
     if (images_) shift_packed_images(c, sources, source_count, buffer.columns.data(), at);
     const uint32_t filled = at + cell_pruned_[c];
-    for (uint32_t s = 0; s < source_count; ++s)  // constant sources: the value, then the padding
-      if (!sources[s].data)
-        for (uint32_t k = at; k < filled; ++k) buffer.columns[s][k] = sources[s].value;
     if (filled == end) continue;
     for (uint32_t s = 0; s < source_count; ++s) {
+      if (!sources[s].data && !sources[s].pad_with_value) continue;  // padded with the value already
       uint32_t* column = buffer.columns[s];
       const uint32_t pad = sources[s].pad_with_value ? sources[s].pad : column[filled - 1];
       for (uint32_t k = filled; k < end; ++k) column[k] = pad;

@@ -275,9 +275,8 @@ void Simulation::evaluate_behaviors() {
   group_seconds_.assign(graph_.groups().size(), 0.0);
   graph_steps_ = 0;
   group_longest_ns_.assign(graph_.groups().size(), 0);
-  pass_nanoseconds_.clear();
+  pass_times_.reset(nodes);
   for (std::size_t n = 0; n < nodes; ++n) {
-    pass_nanoseconds_.push_back(std::make_unique<std::atomic<int64_t>>(0));
     const GraphNode& node = graph_.nodes()[n];
     for (std::size_t k = 0; k < node.field_ids.size(); ++k) {
       usph_field_view view{};
@@ -615,6 +614,9 @@ void Simulation::run_group(const PassGroup& group) {
     const bool shared = share_candidates_ && std::less_equal<>()(groups, &group) &&
                         std::less<>()(&group, groups + graph_.groups().size());
     const std::size_t group_index = shared ? static_cast<std::size_t>(&group - groups) : 0;
+    for (int node : group.nodes)
+      if (cell_pass_[node]) pack_uniform_as_constants(packing_[node].sources, packing_[node].arrays, n);
+    if (shared) shared_candidates_.pack_uniform_as_constants(group_index, n);
     // Isolated: a worker waiting inside a pass's own parallel loop runs only that loop's tasks,
     // never another block of this group, which would reuse the thread's candidate scratch.
     const auto body = [&](const tbb::blocked_range<uint32_t>& r) { tbb::this_task_arena::isolate([&] {
@@ -635,9 +637,7 @@ void Simulation::run_group(const PassGroup& group) {
         if (!full.empty()) {  // timed as the first sharing pass's, as its own packing would be
           const auto pack_start = Clock::now();
           shared_candidates_.pack_block(search_, group_index, full, packing_, first, last);
-          pass_nanoseconds_[full.front()]->fetch_add(
-              std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - pack_start).count(),
-              std::memory_order_relaxed);
+          pass_times_.add_since(full.front(), pack_start);
         }
         for (int node : group.nodes) {
           const GraphNode& graph_node = graph_.nodes()[node];
@@ -668,9 +668,7 @@ void Simulation::run_group(const PassGroup& group) {
           const uint32_t status = graph_node.pass->run(&contexts_[node], &batch, &message);
           InFlight::leave(running);
           if (watch_batches_) watch_batch(node, batch.begin, batch.end);
-          pass_nanoseconds_[node]->fetch_add(
-              std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - pass_start).count(),
-              std::memory_order_relaxed);
+          pass_times_.add_since(node, pass_start);
           if (status != USPH_OK) {
             std::lock_guard lock(error_mutex);
             if (error_node < 0) error_node = node, error = text[0] ? text : "unspecified error";
@@ -713,8 +711,7 @@ void Simulation::run_group(const PassGroup& group) {
         const uint32_t status = graph_node.pass->run(&contexts_[node], &batch, &message);
         InFlight::leave(running);
         if (watch_batches_) watch_batch(node, batch.begin, batch.end);
-        pass_nanoseconds_[node]->fetch_add(
-            std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count(), std::memory_order_relaxed);
+        pass_times_.add_since(node, start);
         if (status != USPH_OK) {
           std::lock_guard lock(error_mutex);
           if (error_node < 0) error_node = node, error = text[0] ? text : "unspecified error";
@@ -739,8 +736,7 @@ void Simulation::run_cluster_group(const PassGroup& group) {
   const auto failure = run_cluster_pass(*node.pass, contexts_[node_index], cluster_membership_, cluster_scratch_,
                                         cluster_state_of(node));
   InFlight::leave(running);
-  pass_nanoseconds_[node_index]->fetch_add(
-      std::chrono::duration_cast<std::chrono::nanoseconds>(Clock::now() - start).count());
+  pass_times_.add_since(node_index, start);
   if (failure) fail_pass(node, fmt::format("{}: {}", failure->batch, failure->message));
 }
 
@@ -1200,8 +1196,7 @@ void Simulation::step() {
   check_runaway(dt);
   remove_expired();
 
-  for (std::size_t k = 0; k < pass_nanoseconds_.size(); ++k)
-    pass_seconds_[k] = 1e-9 * double(pass_nanoseconds_[k]->load(std::memory_order_relaxed));
+  for (std::size_t k = 0; k < pass_times_.size(); ++k) pass_seconds_[k] = 1e-9 * double(pass_times_.total(k));
   if (settling_) {  // the clock stands still
     settle_report_.time += dt;
     ++settle_report_.steps;
@@ -1240,7 +1235,7 @@ void Simulation::reset_timings() {
   std::fill(pass_seconds_.begin(), pass_seconds_.end(), 0.0);
   replaced_pass_seconds_.clear();
   graph_steps_ = 0;
-  for (auto& nanoseconds : pass_nanoseconds_) nanoseconds->store(0, std::memory_order_relaxed);
+  pass_times_.clear();
 }
 
 }  // namespace usph::engine

@@ -15,6 +15,7 @@
 #include "neighbor_search.hpp"
 #include "own_lists.hpp"
 #include "pass_graph.hpp"
+#include "pass_times.hpp"
 #include "particles.hpp"
 #include "scene.hpp"
 
@@ -276,7 +277,7 @@ class Simulation {
   bool watch_batches_ = false;
   std::vector<std::vector<uint32_t>> watched_words_;  // per written access and array
   std::string scatter_error_;
-  std::vector<std::unique_ptr<std::atomic<int64_t>>> pass_nanoseconds_;
+  PassTimes pass_times_;
 
   // Cell batches (run_group): what this step's search built, on which cells each scheduled
   // type has weight (cell * types + slot), the blocks of cells of the group being run, and per

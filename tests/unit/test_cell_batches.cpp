@@ -1,6 +1,7 @@
 // Cell batches: the neighbor search's cells and packed candidates against brute force, the
 // engine's cell batches against neighbor lists, and the fluid's vector paths against its
 // scalar path.
+#include "cell_batches.hpp"
 #include "neighbor_search.hpp"
 #include "support.hpp"
 
@@ -205,6 +206,57 @@ engine::PeriodicDomain periodic_unit_box(bool px, bool py, bool pz) {
 }
 
 }  // namespace
+
+TEST_CASE("a column with one value packs as that constant, with the same bits in every slot") {
+  const unsigned dimension = 3;
+  const float radius = 0.12f;
+  const Cloud cloud = random_cloud(3000, dimension, 0.0f, 1.0f, 11, false);
+  NeighborSearch search;
+  search.compute_sort_order(cloud.view(dimension), radius, dimension);
+  const Cloud sorted = cloud.permuted(search.sort_order());
+  search.build_cells(sorted.view(dimension), radius, dimension);
+  const uint32_t n = sorted.size(), cells = search.cell_count();
+  std::vector<float> volume(n, 0.25f), weight(n, 1.0f);
+  std::vector<int32_t> ids(n);
+  for (uint32_t i = 0; i < n; ++i) ids[i] = static_cast<int32_t>(i);
+  std::vector<NeighborSearch::PackSource> from_arrays(4);
+  from_arrays[0].data = sorted.x.data();
+  from_arrays[0].pad_with_value = true;
+  from_arrays[0].pad = bits(USPH_PADDING_POSITION);
+  from_arrays[0].position_axis = 0;
+  from_arrays[1].data = volume.data();
+  from_arrays[2].data = ids.data();
+  from_arrays[3].data = weight.data();  // a weight: 0 on padding
+  from_arrays[3].pad_with_value = true;
+  std::vector<const void*> arrays;
+  for (const auto& source : from_arrays) arrays.push_back(source.data);
+  // Every slot of cells [first, last) packed from `sources`, column by column.
+  const auto pack_all = [&](const std::vector<NeighborSearch::PackSource>& sources) {
+    std::vector<std::vector<uint32_t>> columns(sources.size());
+    for (uint32_t first = 0; first < cells; first += 5) {
+      const uint32_t last = std::min(cells, first + 5);
+      const NeighborSearch::PackedCells packed = search.pack(first, last, sources.data(), 4);
+      for (std::size_t s = 0; s < sources.size(); ++s)
+        columns[s].insert(columns[s].end(), packed.columns[s], packed.columns[s] + packed.slots);
+    }
+    return columns;
+  };
+  std::vector<NeighborSearch::PackSource> sources = from_arrays;
+  engine::pack_uniform_as_constants(sources, arrays, n);
+  CHECK(sources[0].data == sorted.x.data());  // positions are always packed
+  CHECK(sources[1].data == nullptr);
+  CHECK(sources[1].value == bits(0.25f));
+  CHECK(sources[2].data == ids.data());
+  CHECK(sources[3].data == nullptr);
+  CHECK(sources[3].value == bits(1.0f));
+  CHECK(pack_all(sources) == pack_all(from_arrays));
+  // Written since: the column is packed from its array again.
+  volume[n / 2] = 0.5f;
+  engine::pack_uniform_as_constants(sources, arrays, n);
+  CHECK(sources[1].data == volume.data());
+  CHECK(sources[3].data == nullptr);
+  CHECK(pack_all(sources) == pack_all(from_arrays));
+}
 
 TEST_CASE("periodic cell candidates are minimum images, packed at their shifted positions") {
   for (const char* level : {"portable", "avx2", "avx512f", "best"}) {
