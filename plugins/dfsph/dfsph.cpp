@@ -83,6 +83,11 @@ constexpr const char* kWalled = "dfsph_walled";  // 1 where B is not the identit
 // to the density solve, as Bender & Koschier skip particles with too few neighbors.
 constexpr float kFullNeighborhood = 0.95f;
 
+// max(x, 0) without a branch: GCC compiles std::max(x, 0.0f) in the solves' per-particle loops
+// to a compare and jump, whose sign is a coin toss where a solve is nearly converged (perf: the
+// instruction after that jump held 12% of the density error pass). NaN stays NaN.
+inline float positive_part(float x) { return x * float(x > 0.0f); }
+
 // 1 / the rest lattice's kernel sum S and gradient sum G (usph::lattice_sums).
 struct Lattice {
   float inv_density, inv_gradient, density_times_gradient;
@@ -352,8 +357,14 @@ void error(const usph::Pass& pass) {
       return m[i] * fluid + rho0[i] * solid;
     });
   };
-  {
-    for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+  // The records' sums a chunk of particles at a time, then the per-particle code over them.
+  const usph_dfsph::RecordBatch records_of{pool,   start.data, pass.batch()->neighbor_offsets, pass.batch()->neighbor_indices,
+                                           rows,   weight.data, weight.stride};
+  float fluid_rates[usph_dfsph::kRecordChunk];
+  for (uint32_t chunk = pass.begin(); chunk < pass.end(); chunk += usph_dfsph::kRecordChunk) {
+    const uint32_t chunk_end = std::min(pass.end(), chunk + usph_dfsph::kRecordChunk);
+    paths.gradient_dots(records_of, chunk, chunk_end, fluid_rates);
+    for (uint32_t i = chunk; i < chunk_end; ++i) {
       if (pass.weight(i) == 0.0f) continue;
       const usph::Vec3 vi = solver_velocity(i);
       const float r0 = rho0[i];
@@ -362,10 +373,8 @@ void error(const usph::Pass& pass) {
       const std::span<const uint32_t> list = pass.neighbors(i);
       float rate_sum;
       if (start[i][0] != usph_dfsph::kNoRecords) {
-        const float* records = pool + start[i][0];
-        const auto count = static_cast<uint32_t>(list.size());
         if (first_round && row[Sum::kSolidCount] > 0.0f) row[Sum::kSolidRate] = solids(i, list);  // fixed over the solve
-        const float fluid = paths.gradient_dot(records, list.data(), count, rows, i);
+        const float fluid = fluid_rates[i - chunk];
         const float solid = vi.x * row[Sum::kGx] + vi.y * row[Sum::kGy] + vi.z * row[Sum::kGz] - row[Sum::kSolidRate];
         rate_sum = fluid + r0 * solid;
       } else {
@@ -374,7 +383,7 @@ void error(const usph::Pass& pass) {
       const float rate = (rate_sum + r0 * vi.dot(wall_gradient[i])) * lattice.inv_density;
       float excess, k;  // the error (kg/m^3 over the step) and the stiffness
       if constexpr (kSolve == Solve::density) {
-        excess = std::max(rho[i] + dt * rate - r0, 0.0f);
+        excess = positive_part(rho[i] + dt * rate - r0);
         k = excess * factor[i] * inv_dt2;
         if (first_round && warm[i] > 0.0f) {  // the warm start alone; round 2 measures what it left
           k = warm[i] * total[i];
@@ -382,7 +391,7 @@ void error(const usph::Pass& pass) {
         }
         total[i] = (first_round ? 0.0f : total[i]) + k;
       } else {
-        const float compression = rho[i] >= kFullNeighborhood * r0 ? std::max(rate, 0.0f) : 0.0f;
+        const float compression = positive_part(rate) * float(rho[i] >= kFullNeighborhood * r0);
         excess = dt * compression;
         k = compression * factor[i] * inv_dt;
       }
@@ -439,8 +448,14 @@ void correct(const usph::Pass& pass) {
       return push;
     });
   };
-  {
-    for (uint32_t i = pass.begin(); i < pass.end(); ++i) {
+  // The records' sums a chunk of particles at a time, then the per-particle code over them.
+  const usph_dfsph::RecordBatch records_of{pool,   record_start.data, pass.batch()->neighbor_offsets,
+                                           pass.batch()->neighbor_indices, rows, weight.data, weight.stride};
+  float pushes[3 * usph_dfsph::kRecordChunk];
+  for (uint32_t chunk = pass.begin(); chunk < pass.end(); chunk += usph_dfsph::kRecordChunk) {
+    const uint32_t chunk_end = std::min(pass.end(), chunk + usph_dfsph::kRecordChunk);
+    paths.stiffness_pushes(records_of, chunk, chunk_end, mass_stiffness.data, pushes);
+    for (uint32_t i = chunk; i < chunk_end; ++i) {
       if (pass.weight(i) == 0.0f) continue;
       const float ki = stiffness[i], mirrored = 2.0f * rho0[i] * ki;
       const float* row = sums[i];
@@ -448,8 +463,8 @@ void correct(const usph::Pass& pass) {
       const std::span<const uint32_t> list = pass.neighbors(i);
       if (record_start[i][0] != usph_dfsph::kNoRecords) {  // k_i A_i + sum_fluid m_j k_j grad W
         const usph::Vec3 own_push(row[Sum::kAx], row[Sum::kAy], row[Sum::kAz]);
-        const usph::Vec3 others = paths.stiffness_push(pool + record_start[i][0], list.data(),
-                                                       static_cast<uint32_t>(list.size()), rows, i, mass_stiffness.data);
+        const float* others_of = pushes + 3 * std::size_t(i - chunk);
+        const usph::Vec3 others(others_of[0], others_of[1], others_of[2]);
         push = push + own_push * ki + others * (1.0f / m[i]);
       } else {
         push = push + direct(i, ki, mirrored, list);

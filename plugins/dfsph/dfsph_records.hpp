@@ -29,6 +29,8 @@ namespace {
 // the rest take the direct sums over their lists (kNoRecords).
 constexpr uint32_t kPoolWords = 48;
 constexpr int32_t kNoRecords = -1;
+// Particles a range of the records' loops takes at a time (their sums on the caller's stack).
+constexpr uint32_t kRecordChunk = 256;
 
 struct KernelSpec {
   usph_kernel_type type;
@@ -47,6 +49,20 @@ enum Sum : uint32_t { kGx, kGy, kGz, kAx, kAy, kAz, kSolidCount, kSolidRate, kSu
 struct Rows {
   const float* position_mass;
   const float* velocity;
+};
+
+// A batch's records, for the loops that take a range of its particles at a time: each
+// particle with weight and records (start[i] != kNoRecords) gets its sum, the others are
+// skipped. One call per range, not per particle: the per-particle code around the sums then
+// has no call in it to spill its values across.
+struct RecordBatch {
+  const float* pool;
+  const int32_t* start;       // one per particle
+  const uint32_t* offsets;    // the neighbor lists (CSR), by particle
+  const uint32_t* neighbors;
+  Rows rows;
+  const float* weight;
+  uint32_t weight_stride;     // 0: one weight for every particle
 };
 
 // What the records' viscosity loop reads by neighbor index: velocity, density and viscosity
@@ -80,15 +96,15 @@ struct DensitySums {
 #include <usph/simd_paths.inc>
 
 struct RecordPaths {
-  float (*gradient_dot)(const float*, const uint32_t*, uint32_t, const Rows&, uint32_t);
-  usph::Vec3 (*stiffness_push)(const float*, const uint32_t*, uint32_t, const Rows&, uint32_t, const float*);
+  void (*gradient_dots)(const RecordBatch&, uint32_t, uint32_t, float*);
+  void (*stiffness_pushes)(const RecordBatch&, uint32_t, uint32_t, const float*, float*);
   usph::Vec3 (*laminar)(const float*, const uint32_t*, uint32_t, const Rows&, uint32_t, const Laminar&);
   void (*density)(const DensityNeighbors&, uint32_t, const uint32_t*, uint32_t, float, float, float*, DensitySums&);
 };
 
 // The processor's best paths (capped by USPH_SIMD), picked once.
 inline const RecordPaths& record_paths() {
-  static const RecordPaths paths{USPH_SIMD_PICK(gradient_dot), USPH_SIMD_PICK(stiffness_push), USPH_SIMD_PICK(laminar),
+  static const RecordPaths paths{USPH_SIMD_PICK(gradient_dots), USPH_SIMD_PICK(stiffness_pushes), USPH_SIMD_PICK(laminar),
                                  USPH_SIMD_PICK(density_neighbors)};
   return paths;
 }

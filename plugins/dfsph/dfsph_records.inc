@@ -118,6 +118,29 @@ inline usph::Vec3 stiffness_push(const float* records, const uint32_t* neighbors
   return {t[0], t[1], t[2]};
 }
 
+// gradient_dot of each particle of [begin, end) with weight and records: out[i - begin].
+inline void gradient_dots(const RecordBatch& b, uint32_t begin, uint32_t end, float* out) {
+  for (uint32_t i = begin; i < end; ++i) {
+    const int32_t first = b.start[i];
+    if (first == kNoRecords || b.weight[i * b.weight_stride] == 0.0f) continue;
+    const uint32_t at = b.offsets[i];
+    out[i - begin] = gradient_dot(b.pool + first, b.neighbors + at, b.offsets[i + 1] - at, b.rows, i);
+  }
+}
+
+// stiffness_push of each particle of [begin, end) with weight and records: out[3 (i - begin) ..].
+inline void stiffness_pushes(const RecordBatch& b, uint32_t begin, uint32_t end, const float* mass_stiffness,
+                             float* out) {
+  for (uint32_t i = begin; i < end; ++i) {
+    const int32_t first = b.start[i];
+    if (first == kNoRecords || b.weight[i * b.weight_stride] == 0.0f) continue;
+    const uint32_t at = b.offsets[i];
+    const usph::Vec3 push =
+        stiffness_push(b.pool + first, b.neighbors + at, b.offsets[i + 1] - at, b.rows, i, mass_stiffness);
+    float* o = out + 3 * std::size_t(i - begin);
+    o[0] = push.x, o[1] = push.y, o[2] = push.z;
+  }
+}
 
 // sum_k (nu_i + nu_j) m_j / (rho_i + rho_j) (v_i - v_j) . x_ij / (r^2 + eta^2) c_k x_ij over the
 // records, x_ij = x_i - x_j: m_i times the fluid part of the Morris sum (the caller scales by the
