@@ -32,29 +32,56 @@ inline Lanes load_lanes(const float* p) {
 // The density pass's sums over particle i's neighbor list [list, list + count), with m_i and
 // rho0_i, and its records (c = m_i (dW/dr)/r for this fluid's neighbors, 0 for the rest) when
 // `records` is not null. The kernel terms come S::width at a time, a chunk of the list after
-// another; the sums run in list order.
+// another. Where every neighbor is of this fluid and none has walls in reach (B = I: the
+// particles more than a support from the walls, most of them) the sums are vector sums too;
+// elsewhere they run in list order, term by term.
 inline void density_neighbors(const DensityNeighbors& in, uint32_t i, const uint32_t* list, uint32_t count, float mi,
                               float r0, float* records, DensitySums& out) {
   constexpr uint32_t kChunk = 128, kPad = 16;
-  alignas(64) float dx[kChunk], dy[kChunk], dz[kChunk], r2[kChunk + kPad], w[kChunk + kPad], g[kChunk + kPad];
+  alignas(64) float dx[kChunk + kPad], dy[kChunk + kPad], dz[kChunk + kPad], r2[kChunk + kPad], w[kChunk + kPad],
+      g[kChunk + kPad];
+  alignas(64) uint32_t index[kChunk + kPad];
   const float beyond = 4.0f * in.kernel.h * in.kernel.h;  // pads the vector loop
   const float xi = in.position.x[i], yi = in.position.y[i], zi = in.position.z[i];
+  const bool all_fluid = in.weight_stride == 0 && in.weight[0] > 0.0f;
   // Sums in locals, written out once: `out` may alias the records, which would keep them in memory.
   float fluid = in.own_value, solid = 0.0f, squares = 0.0f;
   usph::Vec3 gradient, solid_gradient, own_push;
   uint32_t solids = 0;
   for (uint32_t first = 0; first < count; first += kChunk) {
     const uint32_t n = std::min(kChunk, count - first);
+    int32_t walled = 0;
     for (uint32_t k = 0; k < n; ++k) {
       const uint32_t j = list[first + k];
+      index[k] = j;
+      walled |= in.walled[j];
       dx[k] = xi - in.position.x[j], dy[k] = yi - in.position.y[j], dz[k] = zi - in.position.z[j];
       r2[k] = dx[k] * dx[k] + dy[k] * dy[k] + dz[k] * dz[k];
     }
     const uint32_t padded = (n + kPad - 1) / kPad * kPad;
-    for (uint32_t k = n; k < padded; ++k) r2[k] = beyond;
+    for (uint32_t k = n; k < padded; ++k) r2[k] = beyond, dx[k] = dy[k] = dz[k] = 0.0f, index[k] = i;
     kernel_terms(in.kernel, r2, padded, w, g);
+    if (all_fluid && walled == 0) {
+      if (records)
+        for (uint32_t k = 0; k < n; ++k) records[first + k] = mi * g[k];
+      using F = typename S::F;
+      F sum_w = S::zero(), gx = sum_w, gy = sum_w, gz = sum_w, px = sum_w, py = sum_w, pz = sum_w, sq = sum_w;
+      for (uint32_t k = 0; k < padded; k += S::width) {  // padding: w = g = 0
+        const F gk = S::load(g + k);
+        const F ax = S::load(dx + k) * gk, ay = S::load(dy + k) * gk, az = S::load(dz + k) * gk;
+        const F mj = S::gather(in.mass, index + k);
+        sum_w = sum_w + S::load(w + k);
+        gx = gx + ax, gy = gy + ay, gz = gz + az;
+        px = S::fma(ax, mj, px), py = S::fma(ay, mj, py), pz = S::fma(az, mj, pz);
+        sq = S::fma(ax, ax, S::fma(ay, ay, S::fma(az, az, sq)));
+      }
+      fluid += S::sum(sum_w), squares += S::sum(sq);
+      gradient = gradient + usph::Vec3(S::sum(gx), S::sum(gy), S::sum(gz));
+      own_push = own_push + usph::Vec3(S::sum(px), S::sum(py), S::sum(pz));
+      continue;
+    }
     for (uint32_t k = 0; k < n; ++k) {
-      const uint32_t j = list[first + k];
+      const uint32_t j = index[k];
       const bool is_fluid = in.weight[j * in.weight_stride] > 0.0f;
       if (records) records[first + k] = is_fluid ? mi * g[k] : 0.0f;
       if (w[k] == 0.0f) continue;  // beyond the support
