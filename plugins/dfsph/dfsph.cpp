@@ -358,8 +358,7 @@ void error(const usph::Pass& pass) {
     });
   };
   // The records' sums a chunk of particles at a time, then the per-particle code over them.
-  const usph_dfsph::RecordBatch records_of{pool,   start.data, pass.batch()->neighbor_offsets, pass.batch()->neighbor_indices,
-                                           rows,   weight.data, weight.stride};
+  const usph_dfsph::RecordBatch records_of = usph_dfsph::records_of(pass, pool, start.data, rows);
   float fluid_rates[usph_dfsph::kRecordChunk];
   for (uint32_t chunk = pass.begin(); chunk < pass.end(); chunk += usph_dfsph::kRecordChunk) {
     const uint32_t chunk_end = std::min(pass.end(), chunk + usph_dfsph::kRecordChunk);
@@ -391,7 +390,7 @@ void error(const usph::Pass& pass) {
         }
         total[i] = (first_round ? 0.0f : total[i]) + k;
       } else {
-        const float compression = positive_part(rate) * float(rho[i] >= kFullNeighborhood * r0);
+        const float compression = rho[i] >= kFullNeighborhood * r0 ? positive_part(rate) : 0.0f;
         excess = dt * compression;
         k = compression * factor[i] * inv_dt;
       }
@@ -449,8 +448,7 @@ void correct(const usph::Pass& pass) {
     });
   };
   // The records' sums a chunk of particles at a time, then the per-particle code over them.
-  const usph_dfsph::RecordBatch records_of{pool,   record_start.data, pass.batch()->neighbor_offsets,
-                                           pass.batch()->neighbor_indices, rows, weight.data, weight.stride};
+  const usph_dfsph::RecordBatch records_of = usph_dfsph::records_of(pass, pool, record_start.data, rows);
   float pushes[3 * usph_dfsph::kRecordChunk];
   for (uint32_t chunk = pass.begin(); chunk < pass.end(); chunk += usph_dfsph::kRecordChunk) {
     const uint32_t chunk_end = std::min(pass.end(), chunk + usph_dfsph::kRecordChunk);

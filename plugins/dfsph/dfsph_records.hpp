@@ -65,6 +65,14 @@ struct RecordBatch {
   uint32_t weight_stride;     // 0: one weight for every particle
 };
 
+// The RecordBatch of a pass's batch (its neighbor lists; none in a batch without them).
+inline RecordBatch records_of(const usph::Pass& pass, const float* pool, const int32_t* start, const Rows& rows) {
+  const usph_batch* batch = pass.batch();
+  const usph::PropertyView<float> weight = pass.weights();
+  return {pool, start, batch ? batch->neighbor_offsets : nullptr, batch ? batch->neighbor_indices : nullptr,
+          rows, weight.data, weight.stride};
+}
+
 // What the records' viscosity loop reads by neighbor index: velocity, density and viscosity
 // (nu[j * nu_stride]: stride 0 when every particle has the same).
 struct Laminar {
