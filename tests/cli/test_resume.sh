@@ -14,6 +14,27 @@ fail() { failures=$((failures + 1)); echo "FAIL: $*"; }
 wait_for() {  # wait_for <file>: up to 120 s
   for _ in $(seq 1200); do [ -e "$1" ] && return 0; sleep 0.1; done; return 1
 }
+# same_on_threads <name> <command array>: the run on 2 threads (into $work/<name>) and on 1 thread
+# write the same bytes in every frame.
+same_on_threads() {
+  local name=$1; local -n command=$2
+  "${command[@]}" --threads 2 --out "$work/$name" >/dev/null 2>&1 || fail "$name run"
+  "${command[@]}" --threads 1 --out "$work/${name}_one" >/dev/null 2>&1 || fail "$name run on 1 thread"
+  for f in "$work/$name"/frame_*.ply; do
+    cmp -s "$f" "$work/${name}_one/$(basename "$f")" && ok || fail "$name frame $(basename "$f") differs between 1 and 2 threads"
+  done
+}
+# same_after_resume <name> <command array> <checkpoint> <last frame>: resumed from that checkpoint
+# alone, the run writes frames <checkpoint>..<last frame> as the run in $work/<name> did.
+same_after_resume() {
+  local name=$1; local -n command=$2; local checkpoint=$3 last=$4 n f
+  mkdir -p "$work/${name}_resumed" && cp "$work/$name/$(printf 'checkpoint_%05d.usph' "$checkpoint")" "$work/${name}_resumed/"
+  "${command[@]}" --threads 2 --out "$work/${name}_resumed" --resume >/dev/null 2>&1 || fail "$name resume"
+  for n in $(seq "$checkpoint" "$last"); do
+    f=$(printf 'frame_%05d.ply' "$n")
+    cmp -s "$work/$name/$f" "$work/${name}_resumed/$f" && ok || fail "$name $f differs after resuming checkpoint $checkpoint"
+  done
+}
 
 "${run[@]}" --out "$work/whole" >/dev/null 2>&1 || fail "uninterrupted run"
 
@@ -59,35 +80,17 @@ grep -q "written for another scene" "$work/foreign.err" && ok || fail "message: 
 # frames hold each step's particles, the same bytes on 1 and 2 threads, and a run resumed from a
 # checkpoint written mid-emission (only that one kept: the run keeps its last two) writes the same frames.
 jet=("$usph" run "$src/scenes/jet.json" --end-time 0.9 -q --checkpoint-every 4)
-"${jet[@]}" --threads 2 --out "$work/jet" >/dev/null 2>&1 || fail "jet run"
-"${jet[@]}" --threads 1 --out "$work/jet_one" >/dev/null 2>&1 || fail "jet run on 1 thread"
-for f in "$work"/jet/frame_*.ply; do
-  cmp -s "$f" "$work/jet_one/$(basename "$f")" && ok || fail "jet frame $(basename "$f") differs between 1 and 2 threads"
-done
+same_on_threads jet jet
 first=$(head -c 400 "$work/jet/frame_00001.ply" | grep -a -m1 'element vertex' | cut -d' ' -f3)
 last=$(head -c 400 "$work/jet/frame_00027.ply" | grep -a -m1 'element vertex' | cut -d' ' -f3)
 [ -n "$first" ] && [ -n "$last" ] && [ "$last" -gt "$first" ] && ok || fail "jet frames do not grow: $first then $last particles"
-mkdir -p "$work/jet_resumed" && cp "$work/jet/checkpoint_00024.usph" "$work/jet_resumed/"
-"${jet[@]}" --threads 2 --out "$work/jet_resumed" --resume >/dev/null 2>&1 || fail "jet resume"
-for n in 24 25 26 27; do
-  f=$(printf 'frame_%05d.ply' $n)
-  cmp -s "$work/jet/$f" "$work/jet_resumed/$f" && ok || fail "jet $f differs after resuming checkpoint 24"
-done
+same_after_resume jet jet 24 27
 # DFSPH keeps its neighbor records in transient fields (ABI 1.5), which checkpoints do not save:
 # resumed from a checkpoint, the run writes the same frames, and on 1 and 2 threads the same bytes.
 dfsph=("$usph" run "$src/scenes/dam_break_dfsph.json" --end-time 0.2 -q --checkpoint-every 3)
-"${dfsph[@]}" --threads 2 --out "$work/dfsph" >/dev/null 2>&1 || fail "dfsph run"
-"${dfsph[@]}" --threads 1 --out "$work/dfsph_one" >/dev/null 2>&1 || fail "dfsph run on 1 thread"
-for f in "$work"/dfsph/frame_*.ply; do
-  cmp -s "$f" "$work/dfsph_one/$(basename "$f")" && ok || fail "dfsph frame $(basename "$f") differs between 1 and 2 threads"
-done
+same_on_threads dfsph dfsph
 head -c 2000 "$work/dfsph/frame_00001.ply" | grep -aq "dfsph_record" && fail "a transient field is in the frames" || ok
-mkdir -p "$work/dfsph_resumed" && cp "$work/dfsph/checkpoint_00003.usph" "$work/dfsph_resumed/"
-"${dfsph[@]}" --threads 2 --out "$work/dfsph_resumed" --resume >/dev/null 2>&1 || fail "dfsph resume"
-for n in 3 4 5 6; do
-  f=$(printf 'frame_%05d.ply' $n)
-  cmp -s "$work/dfsph/$f" "$work/dfsph_resumed/$f" && ok || fail "dfsph $f differs after resuming checkpoint 3"
-done
+same_after_resume dfsph dfsph 3 6
 # A checkpoint of another format version (the magic's last byte) is refused, naming both.
 mkdir -p "$work/version" && cp "$work"/whole/checkpoint_*.usph "$work/version/"
 for f in "$work"/version/checkpoint_*.usph; do printf '1' | dd of="$f" bs=1 seek=7 conv=notrunc 2>/dev/null; done
